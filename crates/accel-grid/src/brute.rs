@@ -1,0 +1,65 @@
+use geometry::{Ray, Triangles, WatertightRay};
+
+use crate::{AccelStats, Accelerator, Hit};
+
+/// Tests every triangle: the slow, obviously right reference.
+#[derive(Debug)]
+pub struct BruteForce {
+    tris: Triangles,
+}
+
+impl BruteForce {
+    pub fn new(tris: Triangles) -> Self {
+        BruteForce { tris }
+    }
+}
+
+impl Accelerator for BruteForce {
+    fn triangles(&self) -> &Triangles {
+        &self.tris
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        let w = WatertightRay::new(ray);
+        let mut best: Option<Hit> = None;
+        let mut t_best = t_max;
+        for (i, tri) in self.tris.as_slice().iter().enumerate() {
+            if let Some(h) = w.intersect(tri, t_min, t_best) {
+                t_best = h.t;
+                best = Some(Hit {
+                    t: h.t,
+                    prim: i as u32,
+                    u: h.u,
+                    v: h.v,
+                });
+            }
+        }
+        best
+    }
+
+    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        let w = WatertightRay::new(ray);
+        self.tris
+            .as_slice()
+            .iter()
+            .any(|tri| w.intersect(tri, t_min, t_max).is_some())
+    }
+
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+        let w = WatertightRay::new(ray);
+        for (i, tri) in self.tris.as_slice().iter().enumerate() {
+            if let Some(h) = w.intersect(tri, t_min, t_max) {
+                visit(i as u32, h.t);
+            }
+        }
+    }
+
+    fn stats(&self) -> AccelStats {
+        AccelStats {
+            kind: "brute",
+            triangles: self.tris.len(),
+            memory_bytes: self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>(),
+            ..AccelStats::default()
+        }
+    }
+}

@@ -1,0 +1,83 @@
+//! Ray casting accelerators for lightmesh, behind one trait.
+//!
+//! Main types: the [`Accelerator`] trait (nearest hit, any-hit occlusion on a
+//! segment, and the surface crossings of a segment for LMM's parity test),
+//! [`BruteForce`] (the reference every other implementation is tested
+//! against), [`UniformGrid`] and the paper's two-level [`NestedGrid`], and
+//! [`build_accelerator`], the single place where an [`AccelKind`] chosen at
+//! run time becomes an implementation.
+//!
+//! The grids cost roughly in proportion to the length of the segment they
+//! walk (3D-DDA with early exit), which is what the Light Meshes Method needs
+//! for its many short local-visibility rays.
+//!
+//! Architecture invariant: this crate knows triangles and rays only; it knows
+//! nothing of lights, materials, light meshes or file formats.
+
+mod brute;
+mod registry;
+
+pub use brute::BruteForce;
+pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
+
+use geometry::{Ray, Triangles};
+
+/// The nearest hit found on a ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    /// Index of the triangle in the accelerator's [`Triangles`].
+    pub prim: u32,
+    /// Barycentric weight of the triangle's vertex 1.
+    pub u: f32,
+    /// Barycentric weight of the triangle's vertex 2.
+    pub v: f32,
+}
+
+/// Build-time figures reported in the render summary.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AccelStats {
+    pub kind: &'static str,
+    pub triangles: usize,
+    /// First-level cells (per axis).
+    pub resolution: [u32; 3],
+    /// Cells of all levels.
+    pub cells: usize,
+    /// Cells that were subdivided into a subgrid (nested grid only).
+    pub subgrids: usize,
+    /// Primitive references stored in cells, over all levels.
+    pub references: usize,
+    pub memory_bytes: usize,
+}
+
+/// A ray caster over a fixed set of triangles.
+///
+/// Every query takes an open t-range `(t_min, t_max)` in units of the ray's
+/// direction; a segment a -> b is `Ray::segment(a, b)` with `(0, 1)`.
+/// Implementations must agree with [`BruteForce`]: same hit or miss, same
+/// primitive (ties between equal t broken towards the smaller id), same t.
+pub trait Accelerator: Send + Sync + std::fmt::Debug {
+    fn triangles(&self) -> &Triangles;
+
+    /// The nearest hit with `t_min < t < t_max`.
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit>;
+
+    /// Whether any triangle is hit with `t_min < t < t_max` (shadow rays).
+    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        self.intersect(ray, t_min, t_max).is_some()
+    }
+
+    /// Calls `visit(prim, t)` once for every triangle the ray crosses with
+    /// `t_min < t < t_max`, in no particular order. Used for parity (inside
+    /// tests) and for finding which objects a segment crosses.
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32));
+
+    /// The number of crossings with `t_min < t < t_max`.
+    fn count_crossings(&self, ray: &Ray, t_min: f32, t_max: f32) -> u32 {
+        let mut n = 0;
+        self.crossings(ray, t_min, t_max, &mut |_, _| n += 1);
+        n
+    }
+
+    fn stats(&self) -> AccelStats;
+}

@@ -1,0 +1,132 @@
+use glam::Vec3;
+
+use crate::Ray;
+
+/// An axis-aligned box. An empty box has `min > max` on every axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Default for Aabb {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
+
+    pub fn new(min: Vec3, max: Vec3) -> Self {
+        Aabb { min, max }
+    }
+
+    pub fn from_points(points: impl IntoIterator<Item = Vec3>) -> Self {
+        points.into_iter().fold(Self::EMPTY, |b, p| b.grow(p))
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
+    }
+
+    #[must_use]
+    pub fn grow(self, p: Vec3) -> Self {
+        Aabb {
+            min: self.min.min(p),
+            max: self.max.max(p),
+        }
+    }
+
+    #[must_use]
+    pub fn union(self, o: Aabb) -> Self {
+        Aabb {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    pub fn extent(&self) -> Vec3 {
+        if self.is_empty() {
+            Vec3::ZERO
+        } else {
+            self.max - self.min
+        }
+    }
+
+    pub fn center(&self) -> Vec3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// The box grown by `d` on every side.
+    #[must_use]
+    pub fn padded(self, d: f32) -> Self {
+        Aabb {
+            min: self.min - Vec3::splat(d),
+            max: self.max + Vec3::splat(d),
+        }
+    }
+
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+
+    /// Slab test: the parametric interval of `ray` inside the box, clipped to
+    /// `[t_min, t_max]`, or `None` when they do not overlap. Zero direction
+    /// components (either sign) are handled: the ray is inside the slab for
+    /// every t or for none.
+    pub fn clip(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+        let mut t0 = t_min;
+        let mut t1 = t_max;
+        for k in 0..3 {
+            let o = ray.origin[k];
+            let d = ray.dir[k];
+            if d == 0.0 {
+                if o < self.min[k] || o > self.max[k] {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d;
+            let (mut a, mut b) = ((self.min[k] - o) * inv, (self.max[k] - o) * inv);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            // Widen by a few ulps so that rounding never drops a ray that
+            // grazes a face (the robust slab test of Ize, JCGT 2013).
+            b *= 1.0 + 2.0 * gamma3();
+            t0 = t0.max(a);
+            t1 = t1.min(b);
+            if t0 > t1 {
+                return None;
+            }
+        }
+        Some((t0, t1))
+    }
+}
+
+fn gamma3() -> f32 {
+    let e = f32::EPSILON * 0.5;
+    3.0 * e / (1.0 - 3.0 * e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clip_handles_zero_and_negative_zero_directions() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        let r = Ray::new(Vec3::new(0.5, 0.5, -1.0), Vec3::new(0.0, -0.0, 1.0));
+        let (t0, t1) = b.clip(&r, 0.0, f32::INFINITY).expect("hits");
+        assert!((t0 - 1.0).abs() < 1e-6 && (t1 - 2.0).abs() < 1e-5);
+        let miss = Ray::new(Vec3::new(1.5, 0.5, -1.0), Vec3::new(-0.0, 0.0, 1.0));
+        assert!(b.clip(&miss, 0.0, f32::INFINITY).is_none());
+        // A ray lying in a face plane is inside (closed box).
+        let face = Ray::new(Vec3::new(1.0, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert!(b.clip(&face, 0.0, f32::INFINITY).is_some());
+    }
+}

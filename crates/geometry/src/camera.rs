@@ -1,0 +1,125 @@
+use glam::Vec3;
+
+use crate::Ray;
+
+/// Why a camera could not be built.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CameraError {
+    #[error("camera target equals the eye position {0:?}")]
+    TargetIsEye(Vec3),
+    #[error("camera up vector {0:?} is zero or parallel to the view direction")]
+    BadUp(Vec3),
+    #[error("vertical field of view {0} degrees is outside (0, 180)")]
+    BadFov(f32),
+    #[error("camera has a non-finite coordinate")]
+    NotFinite,
+    #[error("image size {0}x{1} has a zero side")]
+    ZeroImage(u32, u32),
+}
+
+/// A pinhole camera. The aspect ratio comes from the image size, so the
+/// vertical field of view is kept and the horizontal one follows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    tan_half_fov: f32,
+    width: u32,
+    height: u32,
+}
+
+impl Camera {
+    pub fn look_at(
+        eye: Vec3,
+        target: Vec3,
+        up: Vec3,
+        vfov_deg: f32,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, CameraError> {
+        if !(eye.is_finite() && target.is_finite() && up.is_finite()) {
+            return Err(CameraError::NotFinite);
+        }
+        if width == 0 || height == 0 {
+            return Err(CameraError::ZeroImage(width, height));
+        }
+        if !(vfov_deg > 0.0 && vfov_deg < 180.0) {
+            return Err(CameraError::BadFov(vfov_deg));
+        }
+        let view = target - eye;
+        if view.length_squared() == 0.0 {
+            return Err(CameraError::TargetIsEye(eye));
+        }
+        let forward = view.normalize();
+        let right = forward.cross(up);
+        if right.length_squared() < 1e-12 * up.length_squared().max(f32::MIN_POSITIVE) {
+            return Err(CameraError::BadUp(up));
+        }
+        let right = right.normalize();
+        Ok(Camera {
+            eye,
+            forward,
+            right,
+            up: right.cross(forward),
+            tan_half_fov: (0.5 * vfov_deg.to_radians()).tan(),
+            width,
+            height,
+        })
+    }
+
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    pub fn forward(&self) -> Vec3 {
+        self.forward
+    }
+
+    /// The primary ray through image position `(x, y)` in pixels, with
+    /// `(0, 0)` the top-left corner of the image and `(0.5, 0.5)` the centre
+    /// of the first pixel. The direction is normalised.
+    pub fn ray(&self, x: f32, y: f32) -> Ray {
+        let aspect = self.width as f32 / self.height as f32;
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_fov * aspect;
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_fov;
+        let dir = (self.forward + sx * self.right + sy * self.up).normalize();
+        Ray::new(self.eye, dir)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_ray_looks_at_target_and_corners_span_the_fov() {
+        let cam = Camera::look_at(Vec3::ZERO, -Vec3::Z, Vec3::Y, 90.0, 200, 100).expect("camera");
+        let c = cam.ray(100.0, 50.0);
+        assert!((c.dir - -Vec3::Z).length() < 1e-6);
+        let top = cam.ray(100.0, 0.0);
+        // 45 degrees up at the top edge for a 90 degree vertical fov.
+        assert!((top.dir.y - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-5);
+        let left = cam.ray(0.0, 50.0);
+        assert!(left.dir.x < 0.0);
+    }
+
+    #[test]
+    fn bad_cameras_are_errors() {
+        assert_eq!(
+            Camera::look_at(Vec3::ONE, Vec3::ONE, Vec3::Y, 45.0, 1, 1),
+            Err(CameraError::TargetIsEye(Vec3::ONE))
+        );
+        assert!(matches!(
+            Camera::look_at(Vec3::ZERO, Vec3::Y, Vec3::Y, 45.0, 1, 1),
+            Err(CameraError::BadUp(_))
+        ));
+        assert!(Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::Y, 0.0, 1, 1).is_err());
+        assert!(Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::Y, 45.0, 0, 1).is_err());
+    }
+}

@@ -1,0 +1,105 @@
+use std::collections::HashMap;
+
+use glam::Vec3;
+
+/// What [`check_closed`] found about one object's triangles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClosedReport {
+    /// Edges used by one triangle only (holes).
+    pub boundary_edges: usize,
+    /// Edges used by more than two triangles, or by two with the same
+    /// orientation (inconsistent winding).
+    pub bad_edges: usize,
+    /// Triangles with a repeated vertex, left out of the check.
+    pub degenerate: usize,
+}
+
+impl ClosedReport {
+    /// Closed: every edge is shared by exactly two triangles of opposite
+    /// orientation, so the object bounds a solid and crossing parity works.
+    pub fn is_closed(&self) -> bool {
+        self.boundary_edges == 0 && self.bad_edges == 0
+    }
+}
+
+/// Checks whether triangles form a closed, consistently oriented surface.
+/// Vertices are matched by exact position, so UV or normal seams in the
+/// source file do not open the mesh.
+pub fn check_closed(tris: &[[Vec3; 3]]) -> ClosedReport {
+    let mut ids: HashMap<[u32; 3], u32> = HashMap::new();
+    let mut id = |p: Vec3| {
+        let key = [norm_bits(p.x), norm_bits(p.y), norm_bits(p.z)];
+        let n = ids.len() as u32;
+        *ids.entry(key).or_insert(n)
+    };
+    // Directed edge (a, b) with a < b -> (count a->b, count b->a).
+    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
+    let mut report = ClosedReport::default();
+    for t in tris {
+        let v = [id(t[0]), id(t[1]), id(t[2])];
+        if v[0] == v[1] || v[1] == v[2] || v[0] == v[2] {
+            report.degenerate += 1;
+            continue;
+        }
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            let e = edges.entry((a.min(b), a.max(b))).or_default();
+            if a < b {
+                e.0 += 1;
+            } else {
+                e.1 += 1;
+            }
+        }
+    }
+    for &(fwd, back) in edges.values() {
+        match (fwd, back) {
+            (1, 1) => {}
+            (1, 0) | (0, 1) => report.boundary_edges += 1,
+            _ => report.bad_edges += 1,
+        }
+    }
+    report
+}
+
+/// Bits of a float with -0.0 folded into +0.0, so both match.
+fn norm_bits(x: f32) -> u32 {
+    if x == 0.0 {
+        0
+    } else {
+        x.to_bits()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cube() -> Vec<[Vec3; 3]> {
+        let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let quads = [
+            [p(0., 0., 0.), p(0., 1., 0.), p(1., 1., 0.), p(1., 0., 0.)],
+            [p(0., 0., 1.), p(1., 0., 1.), p(1., 1., 1.), p(0., 1., 1.)],
+            [p(0., 0., 0.), p(1., 0., 0.), p(1., 0., 1.), p(0., 0., 1.)],
+            [p(0., 1., 0.), p(0., 1., 1.), p(1., 1., 1.), p(1., 1., 0.)],
+            [p(0., 0., 0.), p(0., 0., 1.), p(0., 1., 1.), p(0., 1., 0.)],
+            [p(1., 0., 0.), p(1., 1., 0.), p(1., 1., 1.), p(1., 0., 1.)],
+        ];
+        quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect()
+    }
+
+    #[test]
+    fn cube_is_closed_and_open_or_flipped_cube_is_not() {
+        let c = cube();
+        assert!(check_closed(&c).is_closed());
+        let open = &c[..10];
+        let r = check_closed(open);
+        assert!(!r.is_closed());
+        assert_eq!(r.boundary_edges, 4);
+        let mut flipped = c.clone();
+        flipped[0].swap(1, 2);
+        assert!(check_closed(&flipped).bad_edges > 0);
+    }
+}

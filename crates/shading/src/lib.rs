@@ -1,0 +1,14 @@
+//! Scenes, shading and the renderer of lightmesh.
+//!
+//! Main types: [`Scene`] (triangles with materials, objects with their
+//! closedness, point lights, camera, ambient term and render settings) and
+//! its loaders ([`load_scene`] for OBJ, glTF/GLB and the TOML scene file).
+//!
+//! Architecture invariant: shading decides what light reaches the eye; it
+//! never decides *how* visibility is computed (that is a
+//! `lightmesh_core::Visibility`) nor how rays are cast (an
+//! `accel_grid::Accelerator`).
+
+pub mod scene;
+
+pub use scene::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
