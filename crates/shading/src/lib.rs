@@ -9,6 +9,12 @@
 //! `lightmesh_core::Visibility`) nor how rays are cast (an
 //! `accel_grid::Accelerator`).
 
+pub mod load;
 pub mod scene;
 
+pub use load::load_scene;
+
 pub use scene::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
+pub mod output;
+pub mod pipeline;
+pub mod render;

@@ -120,6 +120,46 @@ impl Scene {
     pub fn all_closed(&self) -> bool {
         self.objects.iter().all(|o| o.closed.is_closed())
     }
+
+    /// A camera looking at the bounds' centre from the front-right and above,
+    /// far enough for the bounding sphere to fit the vertical field of view.
+    pub fn default_camera(&self) -> CameraSpec {
+        let b = self.bounds();
+        let (center, radius) = if b.is_empty() {
+            (Vec3::ZERO, 1.0)
+        } else {
+            (b.center(), (b.extent().length() * 0.5).max(1e-6))
+        };
+        let vfov_deg: f32 = 40.0;
+        let dist = radius / (vfov_deg.to_radians() * 0.5).sin();
+        let dir = Vec3::new(0.35, 0.35, 1.0).normalize();
+        CameraSpec {
+            eye: center + dir * dist,
+            target: center,
+            up: Vec3::Y,
+            vfov_deg,
+        }
+    }
+
+    /// A white key light above and in front of the scene, bright enough to
+    /// light the bounds' centre with unit irradiance.
+    pub fn default_light(&self) -> PointLight {
+        let cam = self.default_camera();
+        let b = self.bounds();
+        let (center, radius) = if b.is_empty() {
+            (Vec3::ZERO, 1.0)
+        } else {
+            (b.center(), (b.extent().length() * 0.5).max(1e-6))
+        };
+        let toward_eye = (cam.eye - center).normalize_or_zero();
+        let position = center + (toward_eye + Vec3::new(-0.5, 1.5, 0.0)).normalize() * radius * 2.5;
+        let d2 = (position - center).length_squared();
+        PointLight {
+            name: "default key light".to_string(),
+            position,
+            intensity: Vec3::splat(d2),
+        }
+    }
 }
 
 /// Why a scene could not be loaded. Every variant names the file.

@@ -1,0 +1,103 @@
+use std::time::Duration;
+
+use serde_json::{json, Value};
+use shading::pipeline::RenderReport;
+
+fn secs(d: Duration) -> f64 {
+    d.as_secs_f64()
+}
+
+pub fn print(r: &RenderReport) {
+    let c = &r.counters;
+    let v = &c.visibility;
+    let t = &r.times;
+    if let Some(out) = &r.out {
+        println!("wrote {} ({}x{}, {} spp, method {})", out.display(), r.width, r.height, r.spp, r.method);
+    }
+    println!(
+        "scene    {}: {} triangles, {} objects ({} closed), {} lights",
+        r.scene.display(),
+        r.triangles,
+        r.objects,
+        r.closed_objects,
+        r.lights
+    );
+    for note in &r.notes {
+        println!("note     {note}");
+    }
+    println!(
+        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {:.1} MiB",
+        r.accel.kind,
+        r.accel.resolution,
+        r.accel.cells,
+        r.accel.subgrids,
+        r.accel.references,
+        r.accel.memory_bytes as f64 / (1 << 20) as f64
+    );
+    println!(
+        "time     load {:.3}s  build {:.3}s  setup {:.3}s  render {:.3}s  write {:.3}s  ({} threads)",
+        secs(t.load),
+        secs(t.build),
+        secs(t.setup),
+        secs(t.render),
+        secs(t.write),
+        r.threads
+    );
+    let render_s = secs(t.render).max(1e-9);
+    println!(
+        "rays     primary {}  shadow {}  reflection {}  ({:.2} M rays/s)",
+        c.primary_rays,
+        v.shadow_rays,
+        c.reflection_rays,
+        (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays) as f64 / render_s / 1e6
+    );
+    if let Some(m) = r.peak_memory_bytes {
+        println!("memory   peak {:.1} MiB", m as f64 / (1 << 20) as f64);
+    }
+}
+
+pub fn json(r: &RenderReport) -> Value {
+    let c = &r.counters;
+    let v = &c.visibility;
+    let t = &r.times;
+    json!({
+        "scene": r.scene,
+        "out": r.out,
+        "width": r.width,
+        "height": r.height,
+        "spp": r.spp,
+        "method": r.method,
+        "triangles": r.triangles,
+        "objects": r.objects,
+        "closed_objects": r.closed_objects,
+        "lights": r.lights,
+        "notes": r.notes,
+        "accel": {
+            "kind": r.accel.kind,
+            "resolution": r.accel.resolution,
+            "cells": r.accel.cells,
+            "subgrids": r.accel.subgrids,
+            "references": r.accel.references,
+            "memory_bytes": r.accel.memory_bytes,
+        },
+        "times_s": {
+            "load": secs(t.load),
+            "build": secs(t.build),
+            "setup": secs(t.setup),
+            "render": secs(t.render),
+            "write": secs(t.write),
+        },
+        "rays": {
+            "primary": c.primary_rays,
+            "shadow": v.shadow_rays,
+            "reflection": c.reflection_rays,
+            "short": v.short_rays,
+            "parity_segments": v.parity_segments,
+        },
+        "lights_culled": c.lights_culled,
+        "empty_set_fallbacks": v.empty_set_fallbacks,
+        "open_fallbacks": v.open_fallbacks,
+        "threads": r.threads,
+        "peak_memory_bytes": r.peak_memory_bytes,
+    })
+}

@@ -1,0 +1,296 @@
+//! One render, wired stage after stage: load the scene, build the
+//! accelerator, set up visibility, render, write. Each stage is a tracing
+//! span and is timed for the summary.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use accel_grid::{build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator};
+use geometry::{Camera, CameraError, Vec3};
+use lightmesh_core::{HardShadows, Visibility};
+
+use crate::output::{write_frame, Aov, OutputError};
+use crate::render::{Frame, Integrator, RenderCounters, RenderOptions};
+use crate::{load_scene, Scene, SceneError};
+
+/// How visibility is computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Hard shadows by one shadow ray per light (the paper's RT).
+    Rt,
+}
+
+impl Method {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Rt => "rt",
+        }
+    }
+}
+
+/// Everything a render needs besides the scene file's own contents. `None`
+/// fields keep the scene's value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderJob {
+    pub scene: PathBuf,
+    pub out: Option<PathBuf>,
+    pub aov: Aov,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub spp: Option<u32>,
+    pub max_depth: Option<u32>,
+    pub method: Method,
+    pub accel: AccelKind,
+    pub accel_config: AccelConfig,
+}
+
+impl RenderJob {
+    pub fn new(scene: impl Into<PathBuf>) -> Self {
+        RenderJob {
+            scene: scene.into(),
+            out: None,
+            aov: Aov::Color,
+            width: None,
+            height: None,
+            spp: None,
+            max_depth: None,
+            method: Method::Rt,
+            accel: AccelKind::Nested,
+            accel_config: AccelConfig::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("{path}: {source}")]
+    Accel {
+        path: PathBuf,
+        #[source]
+        source: AccelError,
+    },
+    #[error("{path}: {source}")]
+    Camera {
+        path: PathBuf,
+        #[source]
+        source: CameraError,
+    },
+    #[error("{0}")]
+    Settings(String),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// Wall time of each stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    pub load: Duration,
+    pub build: Duration,
+    pub setup: Duration,
+    pub render: Duration,
+    pub write: Duration,
+}
+
+/// What a render did, for the summary and `--json`.
+#[derive(Clone, Debug)]
+pub struct RenderReport {
+    pub scene: PathBuf,
+    pub out: Option<PathBuf>,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub method: &'static str,
+    pub triangles: usize,
+    pub objects: usize,
+    pub closed_objects: usize,
+    pub lights: usize,
+    /// Things made up or skipped: default camera or light, loader warnings.
+    pub notes: Vec<String>,
+    pub accel: AccelStats,
+    pub times: StageTimes,
+    pub counters: RenderCounters,
+    pub threads: usize,
+    pub peak_memory_bytes: Option<u64>,
+}
+
+/// Told about progress while the image renders.
+pub trait Progress: Sync {
+    fn start(&self, total_pixels: u64);
+    fn advance(&self, pixels: u64);
+    fn finish(&self);
+}
+
+/// A scene ready to render: loaded, completed with defaults, accelerated.
+#[derive(Debug)]
+pub struct Prepared {
+    pub scene: Scene,
+    pub accel: Box<dyn Accelerator>,
+    pub camera: Camera,
+    pub options: RenderOptions,
+    pub notes: Vec<String>,
+    pub times: StageTimes,
+}
+
+/// Loads the scene, applies the job's overrides and defaults, and builds
+/// the accelerator.
+pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
+    let mut times = StageTimes::default();
+    let t = Instant::now();
+    let mut scene = load_scene(&job.scene)?;
+    times.load = t.elapsed();
+    let mut notes = std::mem::take(&mut scene.warnings);
+    apply_overrides(&mut scene, job)?;
+    if scene.camera.is_none() {
+        scene.camera = Some(scene.default_camera());
+        notes.push("no camera in the scene: using a default camera framing its bounds".into());
+    }
+    if scene.lights.is_empty() {
+        let light = scene.default_light();
+        notes.push(format!(
+            "no lights in the scene: using a default key light at {:?}",
+            light.position
+        ));
+        scene.lights.push(light);
+    }
+    let camera = make_camera(&scene, &job.scene)?;
+    let t = Instant::now();
+    let accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config)
+        .map_err(|source| PipelineError::Accel {
+            path: job.scene.clone(),
+            source,
+        })?;
+    times.build = t.elapsed();
+    let options = RenderOptions {
+        spp: scene.settings.spp,
+        max_depth: scene.settings.max_depth,
+        background: scene.settings.background,
+    };
+    Ok(Prepared {
+        scene,
+        accel,
+        camera,
+        options,
+        notes,
+        times,
+    })
+}
+
+fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineError> {
+    let s = &mut scene.settings;
+    s.width = job.width.unwrap_or(s.width);
+    s.height = job.height.unwrap_or(s.height);
+    s.spp = job.spp.unwrap_or(s.spp);
+    s.max_depth = job.max_depth.unwrap_or(s.max_depth);
+    if s.spp == 0 {
+        return Err(PipelineError::Settings("samples per pixel must be at least 1".into()));
+    }
+    if s.width > 32768 || s.height > 32768 {
+        return Err(PipelineError::Settings(format!(
+            "image size {}x{} is larger than 32768 on a side",
+            s.width, s.height
+        )));
+    }
+    Ok(())
+}
+
+fn make_camera(scene: &Scene, path: &Path) -> Result<Camera, PipelineError> {
+    let spec = scene.camera.unwrap_or_else(|| scene.default_camera());
+    Camera::look_at(
+        spec.eye,
+        spec.target,
+        spec.up,
+        spec.vfov_deg,
+        scene.settings.width,
+        scene.settings.height,
+    )
+    .map_err(|source| PipelineError::Camera {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Builds the visibility the job's method asks for.
+pub fn make_visibility<'a>(
+    method: Method,
+    prepared: &'a Prepared,
+) -> Result<Box<dyn Visibility + 'a>, PipelineError> {
+    let lights: Vec<Vec3> = prepared.scene.lights.iter().map(|l| l.position).collect();
+    Ok(match method {
+        Method::Rt => Box::new(HardShadows::new(prepared.accel.as_ref(), lights)),
+    })
+}
+
+/// Renders a prepared scene to a frame.
+pub fn render_prepared(
+    prepared: &Prepared,
+    vis: &dyn Visibility,
+    progress: &dyn Progress,
+) -> (Frame, RenderCounters) {
+    let _span = tracing::info_span!(
+        "render",
+        width = prepared.camera.width(),
+        height = prepared.camera.height(),
+        method = vis.name()
+    )
+    .entered();
+    let integrator = Integrator {
+        scene: &prepared.scene,
+        accel: prepared.accel.as_ref(),
+        vis,
+        camera: prepared.camera,
+        options: prepared.options,
+    };
+    progress.start(prepared.camera.width() as u64 * prepared.camera.height() as u64);
+    let out = integrator.render(&|n| progress.advance(n));
+    progress.finish();
+    out
+}
+
+/// The whole render: prepare, set up visibility, render, write.
+pub fn run(job: &RenderJob, progress: &dyn Progress) -> Result<(RenderReport, Frame), PipelineError> {
+    let mut prepared = prepare(job)?;
+    let t = Instant::now();
+    let vis = make_visibility(job.method, &prepared)?;
+    let setup = t.elapsed();
+    let t = Instant::now();
+    let (frame, counters) = render_prepared(&prepared, vis.as_ref(), progress);
+    let render = t.elapsed();
+    drop(vis);
+    let t = Instant::now();
+    if let Some(out) = &job.out {
+        write_frame(&frame, job.aov, out)?;
+    }
+    prepared.times.setup = setup;
+    prepared.times.render = render;
+    prepared.times.write = t.elapsed();
+    let scene = &prepared.scene;
+    let report = RenderReport {
+        scene: job.scene.clone(),
+        out: job.out.clone(),
+        width: frame.width,
+        height: frame.height,
+        spp: prepared.options.spp,
+        method: job.method.name(),
+        triangles: scene.triangles.len(),
+        objects: scene.objects.len(),
+        closed_objects: scene.objects.iter().filter(|o| o.closed.is_closed()).count(),
+        lights: scene.lights.len(),
+        notes: prepared.notes.clone(),
+        accel: prepared.accel.stats(),
+        times: prepared.times,
+        counters,
+        threads: rayon::current_num_threads(),
+        peak_memory_bytes: peak_memory_bytes(),
+    };
+    Ok((report, frame))
+}
+
+/// Peak resident memory of this process (Linux `VmHWM`), if known.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}

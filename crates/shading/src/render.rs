@@ -1,0 +1,245 @@
+//! The Whitted-style integrator of formulas (1) and (2): primary rays,
+//! local illumination per light scaled by a pluggable visibility factor,
+//! mirror reflection to a bounded depth; tiles rendered in parallel.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use accel_grid::{Accelerator, Hit};
+use geometry::{offset_ray_origin, Camera, Ray, Vec3};
+use lightmesh_core::{Counters, ShadePoint, Visibility};
+use rayon::prelude::*;
+
+use crate::Scene;
+
+/// Side of the square tiles the image is cut into for parallel rendering.
+const TILE: u32 = 16;
+
+/// What the integrator needs beyond the scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    pub spp: u32,
+    pub max_depth: u32,
+    pub background: Vec3,
+}
+
+/// A linear-RGB image, row-major, top row first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<Vec3>,
+    /// Per pixel, the visibility factor summed over lights at the first hit
+    /// (the average over samples), for the `visibility` AOV.
+    pub visibility: Vec<f32>,
+}
+
+/// Rays and events counted during a render.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RenderCounters {
+    pub primary_rays: u64,
+    pub reflection_rays: u64,
+    /// Light evaluations skipped because the light was behind the surface.
+    pub lights_culled: u64,
+    pub visibility: Counters,
+}
+
+impl std::ops::AddAssign for RenderCounters {
+    fn add_assign(&mut self, o: Self) {
+        self.primary_rays += o.primary_rays;
+        self.reflection_rays += o.reflection_rays;
+        self.lights_culled += o.lights_culled;
+        self.visibility += o.visibility;
+    }
+}
+
+/// The pieces one render shares across threads.
+#[derive(Debug)]
+pub struct Integrator<'a> {
+    pub scene: &'a Scene,
+    pub accel: &'a dyn Accelerator,
+    pub vis: &'a dyn Visibility,
+    pub camera: Camera,
+    pub options: RenderOptions,
+}
+
+impl Integrator<'_> {
+    /// Renders the whole image. `progress` is told how many pixels each
+    /// finished tile held. The result does not depend on the thread count:
+    /// every pixel is computed from its own coordinates only.
+    pub fn render(&self, progress: &(dyn Fn(u64) + Sync)) -> (Frame, RenderCounters) {
+        let (w, h) = (self.camera.width(), self.camera.height());
+        let tiles_x = w.div_ceil(TILE);
+        let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
+            .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
+            .collect();
+        let done = AtomicU64::new(0);
+        let results: Vec<_> = tiles
+            .par_iter()
+            .map(|&(tx, ty)| {
+                let r = self.render_tile(tx * TILE, ty * TILE);
+                let n = r.0.len() as u64;
+                done.fetch_add(n, Ordering::Relaxed);
+                progress(n);
+                r
+            })
+            .collect();
+        let mut frame = Frame {
+            width: w,
+            height: h,
+            pixels: vec![Vec3::ZERO; (w * h) as usize],
+            visibility: vec![0.0; (w * h) as usize],
+        };
+        let mut counters = RenderCounters::default();
+        for (&(tx, ty), (px, vis, c)) in tiles.iter().zip(results) {
+            counters += c;
+            let (x0, y0) = (tx * TILE, ty * TILE);
+            let tw = TILE.min(w - x0);
+            for (i, (p, v)) in px.into_iter().zip(vis).enumerate() {
+                let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
+                let k = (y * w + x) as usize;
+                frame.pixels[k] = p;
+                frame.visibility[k] = v;
+            }
+        }
+        (frame, counters)
+    }
+
+    fn render_tile(&self, x0: u32, y0: u32) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
+        let _span = tracing::trace_span!("render_tile", x = x0, y = y0).entered();
+        let (w, h) = (self.camera.width(), self.camera.height());
+        let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+        let n = ((x1 - x0) * (y1 - y0)) as usize;
+        let mut px = Vec::with_capacity(n);
+        let mut vis = Vec::with_capacity(n);
+        let mut c = RenderCounters::default();
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (p, v) = self.pixel(x, y, &mut c);
+                px.push(p);
+                vis.push(v);
+            }
+        }
+        (px, vis, c)
+    }
+
+    /// One pixel: `spp` stratified samples, jittered by a hash of
+    /// (pixel, sample) so the image is reproducible; one sample is the centre.
+    pub fn pixel(&self, x: u32, y: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+        let spp = self.options.spp.max(1);
+        let side = (spp as f32).sqrt().ceil() as u32;
+        let mut sum = Vec3::ZERO;
+        let mut vis_sum = 0.0;
+        for s in 0..spp {
+            let (jx, jy) = if spp == 1 {
+                (0.5, 0.5)
+            } else {
+                let (sx, sy) = (s % side, s / side);
+                let r = hash2(x, y, s);
+                (
+                    (sx as f32 + unit(r)) / side as f32,
+                    ((sy % side) as f32 + unit(r >> 32)) / side as f32,
+                )
+            };
+            let ray = self.camera.ray(x as f32 + jx, y as f32 + jy);
+            c.primary_rays += 1;
+            let (l, v) = self.trace(&ray, 0, c);
+            sum += l;
+            vis_sum += v;
+        }
+        (sum / spp as f32, vis_sum / spp as f32)
+    }
+
+    /// Radiance along `ray`, and the summed light visibility at its hit.
+    fn trace(&self, ray: &Ray, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+        let Some(hit) = self.accel.intersect(ray, 0.0, f32::INFINITY) else {
+            return (self.options.background, 0.0);
+        };
+        self.shade(ray, &hit, depth, c)
+    }
+
+    fn shade(&self, ray: &Ray, hit: &Hit, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+        let scene = self.scene;
+        let p = ray.at(hit.t);
+        let ng_raw = self.accel.triangles().geometric_normal(hit.prim);
+        let len = ng_raw.length();
+        if !(len > 0.0 && len.is_finite()) {
+            return (self.options.background, 0.0);
+        }
+        // Surfaces are two-sided: face the normal towards the incoming ray.
+        let mut ng = ng_raw / len;
+        if ng.dot(ray.dir) > 0.0 {
+            ng = -ng;
+        }
+        let ns = shading_normal(scene, hit, ng);
+        let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
+        let view = -ray.dir.normalize();
+        let sp = ShadePoint { p, n: ng, prim: hit.prim };
+
+        let mut l = scene.ambient * mat.kd;
+        let mut vis_total = 0.0;
+        for (i, light) in scene.lights.iter().enumerate() {
+            let to_light = light.position - p;
+            let d2 = to_light.length_squared();
+            let wi = to_light / d2.sqrt();
+            // No shadow work for a light behind the (geometric) surface.
+            if !(ng.dot(wi) > 0.0) {
+                c.lights_culled += 1;
+                continue;
+            }
+            let v = self.vis.visibility(&sp, i, &mut c.visibility);
+            vis_total += v;
+            if v <= 0.0 {
+                continue;
+            }
+            let cos = ns.dot(wi).max(0.0);
+            let half = (wi + view).normalize_or_zero();
+            let spec = if mat.ks == Vec3::ZERO {
+                0.0
+            } else {
+                ns.dot(half).max(0.0).powf(mat.shininess)
+            };
+            l += v * light.intensity / d2 * (mat.kd * cos + mat.ks * spec);
+        }
+        if depth < self.options.max_depth && mat.kr != Vec3::ZERO {
+            let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
+            let dir = if dir.dot(ng) > 0.0 { dir } else { ray.dir - 2.0 * ray.dir.dot(ng) * ng };
+            let r = Ray::new(offset_ray_origin(p, ng), dir);
+            c.reflection_rays += 1;
+            l += mat.kr * self.trace(&r, depth + 1, c).0;
+        }
+        debug_assert!(l.is_finite(), "non-finite radiance at {p:?}");
+        (l, vis_total)
+    }
+}
+
+/// The interpolated vertex normal turned to the side of `ng`, or `ng` when
+/// the scene has none or the interpolation degenerates.
+fn shading_normal(scene: &Scene, hit: &Hit, ng: Vec3) -> Vec3 {
+    let Some(normals) = &scene.normals else {
+        return ng;
+    };
+    let [n0, n1, n2] = normals[hit.prim as usize];
+    let n = ((1.0 - hit.u - hit.v) * n0 + hit.u * n1 + hit.v * n2).normalize_or_zero();
+    if n == Vec3::ZERO {
+        return ng;
+    }
+    if n.dot(ng) < 0.0 {
+        -n
+    } else {
+        n
+    }
+}
+
+/// A 64-bit hash of (pixel, sample) (SplitMix64 finaliser): deterministic
+/// jitter with no RNG state shared between threads.
+fn hash2(x: u32, y: u32, s: u32) -> u64 {
+    let mut z = ((x as u64) << 40) ^ ((y as u64) << 16) ^ s as u64;
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn unit(r: u64) -> f32 {
+    ((r & 0xFF_FFFF) as f32) / (1u32 << 24) as f32
+}

@@ -1,0 +1,136 @@
+//! Images whose expected value is known in closed form.
+
+use accel_grid::{Accelerator, BruteForce};
+use geometry::{Camera, ClosedReport, Triangles, Vec3};
+use lightmesh_core::HardShadows;
+use shading::output::linear_to_srgb8;
+use shading::render::{Integrator, RenderOptions};
+use shading::{Material, Object, PointLight, RenderSettings, Scene};
+
+fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3) -> Scene {
+    let p = [
+        Vec3::new(-half, 0.0, -half),
+        Vec3::new(half, 0.0, -half),
+        Vec3::new(half, 0.0, half),
+        Vec3::new(-half, 0.0, half),
+    ];
+    let tris = vec![[p[0], p[2], p[1]], [p[0], p[3], p[2]]];
+    Scene {
+        source: "analytic-plane".into(),
+        triangles: Triangles::new(tris),
+        normals: None,
+        material_of: vec![0, 0],
+        object_of: vec![0, 0],
+        materials: vec![Material {
+            kd,
+            ..Material::default()
+        }],
+        objects: vec![Object {
+            name: "plane".into(),
+            triangles: 0..2,
+            closed: ClosedReport::default(),
+        }],
+        lights: vec![PointLight {
+            name: "key".into(),
+            position: light,
+            intensity,
+        }],
+        camera: None,
+        ambient,
+        settings: RenderSettings::default(),
+        warnings: vec![],
+    }
+}
+
+/// A plane lit by one point light with no occluder: every pixel equals
+/// formula (1), A * kd + I / d^2 * kd * cos(theta), within 1/255 after
+/// sRGB encoding.
+#[test]
+fn lit_plane_matches_formula_one_per_pixel() {
+    let light = Vec3::new(0.3, 2.0, -0.2);
+    let intensity = Vec3::new(3.0, 2.5, 2.0);
+    let kd = Vec3::new(0.8, 0.6, 0.4);
+    let ambient = Vec3::splat(0.03);
+    let scene = plane_scene(4.0, light, intensity, kd, ambient);
+    let background = Vec3::new(0.1, 0.2, 0.3);
+    let (w, h) = (64, 48);
+    let camera = Camera::look_at(
+        Vec3::new(0.0, 3.0, 3.0),
+        Vec3::ZERO,
+        Vec3::Y,
+        60.0,
+        w,
+        h,
+    )
+    .expect("camera");
+    let accel = BruteForce::new(scene.triangles.clone());
+    let vis = HardShadows::new(&accel, vec![light]);
+    let integrator = Integrator {
+        scene: &scene,
+        accel: &accel,
+        vis: &vis,
+        camera,
+        options: RenderOptions {
+            spp: 1,
+            max_depth: 0,
+            background,
+        },
+    };
+    let (frame, counters) = integrator.render(&|_| {});
+    assert_eq!(counters.primary_rays, (w * h) as u64);
+    let mut lit = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+            // Independent ray-plane intersection, y = 0.
+            let t = -ray.origin.y / ray.dir.y;
+            let p = ray.origin + t * ray.dir;
+            let expected = if t > 0.0 && p.x.abs() < 4.0 && p.z.abs() < 4.0 {
+                lit += 1;
+                let to_l = light - p;
+                let d2 = to_l.length_squared();
+                let cos = (to_l.y / d2.sqrt()).max(0.0);
+                ambient * kd + intensity / d2 * kd * cos
+            } else {
+                background
+            };
+            let got = frame.pixels[(y * w + x) as usize];
+            for k in 0..3 {
+                let (a, b) = (linear_to_srgb8(got[k]), linear_to_srgb8(expected[k]));
+                assert!(
+                    a.abs_diff(b) <= 1,
+                    "pixel ({x},{y}) channel {k}: got {a}, expected {b}"
+                );
+            }
+        }
+    }
+    assert!(lit > w * h / 2, "the plane should fill most of the frame");
+    assert_eq!(accel.triangles().len(), 2);
+}
+
+/// The same plane with a light below it: no light reaches the top side and
+/// no shadow ray is cast for it.
+#[test]
+fn light_behind_the_surface_costs_no_shadow_ray() {
+    let light = Vec3::new(0.0, -1.0, 0.0);
+    let scene = plane_scene(4.0, light, Vec3::ONE, Vec3::ONE, Vec3::ZERO);
+    let camera = Camera::look_at(Vec3::new(0.0, 3.0, 0.1), Vec3::ZERO, Vec3::Y, 40.0, 16, 16)
+        .expect("camera");
+    let accel = BruteForce::new(scene.triangles.clone());
+    let vis = HardShadows::new(&accel, vec![light]);
+    let integrator = Integrator {
+        scene: &scene,
+        accel: &accel,
+        vis: &vis,
+        camera,
+        options: RenderOptions {
+            spp: 1,
+            max_depth: 0,
+            background: Vec3::ZERO,
+        },
+    };
+    let (frame, counters) = integrator.render(&|_| {});
+    assert_eq!(counters.visibility.shadow_rays, 0);
+    assert!(counters.lights_culled > 0);
+    assert!(frame.pixels.iter().all(|p| *p == Vec3::ZERO));
+}
