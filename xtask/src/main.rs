@@ -1,1 +1,40 @@
-fn main() {}
+//! Developer tasks for lightmesh, run as `cargo xtask <task>` (alias in
+//! `.cargo/config.toml`). Each task lives in its own module with a clap
+//! `Args` struct and a `run(args) -> anyhow::Result<()>`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod gen_scenes;
+mod gen_templates;
+
+#[derive(Debug, Parser)]
+#[command(name = "xtask", about = "lightmesh developer tasks")]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Debug, Subcommand)]
+enum Task {
+    /// Write the procedural paper-like scenes (gazebo, child park, garden).
+    GenScenes(gen_scenes::Args),
+    /// Write the interpolation-sphere template files.
+    GenTemplates(gen_templates::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.task {
+        Task::GenScenes(a) => gen_scenes::run(a),
+        Task::GenTemplates(a) => gen_templates::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
