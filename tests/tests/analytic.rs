@@ -1,10 +1,11 @@
 //! Images whose expected value is known in closed form.
 
 use accel_grid::{Accelerator, BruteForce};
-use geometry::{Camera, ClosedReport, Triangles, Vec3};
+use geometry::{Camera, Triangles, Vec3};
 use lightmesh_core::HardShadows;
+use shading::effects::{plan_effects, EffectsOverride};
 use shading::output::linear_to_srgb8;
-use shading::render::{Integrator, RenderOptions};
+use shading::render::{Integrator, Region, RenderOptions};
 use shading::{Material, Object, PointLight, RenderSettings, Scene};
 
 fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3) -> Scene {
@@ -17,7 +18,7 @@ fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3)
     let tris = vec![[p[0], p[2], p[1]], [p[0], p[3], p[2]]];
     Scene {
         source: "analytic-plane".into(),
-        triangles: Triangles::new(tris),
+        triangles: Triangles::new(tris.clone()),
         normals: None,
         material_of: vec![0, 0],
         object_of: vec![0, 0],
@@ -28,7 +29,7 @@ fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3)
         objects: vec![Object {
             name: "plane".into(),
             triangles: 0..2,
-            closed: ClosedReport::default(),
+            closed: geometry::check_closed(&tris),
         }],
         lights: vec![PointLight {
             name: "key".into(),
@@ -54,26 +55,21 @@ fn lit_plane_matches_formula_one_per_pixel() {
     let scene = plane_scene(4.0, light, intensity, kd, ambient);
     let background = Vec3::new(0.1, 0.2, 0.3);
     let (w, h) = (64, 48);
-    let camera = Camera::look_at(
-        Vec3::new(0.0, 3.0, 3.0),
-        Vec3::ZERO,
-        Vec3::Y,
-        60.0,
-        w,
-        h,
-    )
-    .expect("camera");
+    let camera =
+        Camera::look_at(Vec3::new(0.0, 3.0, 3.0), Vec3::ZERO, Vec3::Y, 60.0, w, h).expect("camera");
     let accel = BruteForce::new(scene.triangles.clone());
     let vis = HardShadows::new(&accel, vec![light]);
     let integrator = Integrator {
         scene: &scene,
         accel: &accel,
         vis: &vis,
+        plan: &plan_effects(&scene, &[], false, &EffectsOverride::default()),
         camera,
         options: RenderOptions {
             spp: 1,
             max_depth: 0,
             background,
+            region: Region::full(w, h),
         },
     };
     let (frame, counters) = integrator.render(&|_| {});
@@ -122,11 +118,13 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
         scene: &scene,
         accel: &accel,
         vis: &vis,
+        plan: &plan_effects(&scene, &[], false, &EffectsOverride::default()),
         camera,
         options: RenderOptions {
             spp: 1,
             max_depth: 0,
             background: Vec3::ZERO,
+            region: Region::full(16, 16),
         },
     };
     let (frame, counters) = integrator.render(&|_| {});

@@ -2,8 +2,10 @@ use std::path::PathBuf;
 
 use accel_grid::{AccelConfig, AccelKind};
 use clap::{Args, Parser, Subcommand};
+use shading::effects::{EffectsOverride, ShadowMode};
 use shading::output::Aov;
 use shading::pipeline::{Method, RenderJob};
+use shading::render::Region;
 
 /// Soft shadows from point lights by the Light Meshes Method.
 #[derive(Debug, Parser)]
@@ -23,6 +25,35 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene (.toml scene file, .obj or .gltf/.glb) to an image.
     Render(RenderArgs),
+    /// Describe a scene: triangles, objects and their closedness, lights,
+    /// camera, bounds, a suggested light-mesh density, the effects plan.
+    Info(InfoArgs),
+    /// Join region renders (`render --region`) into the full image.
+    Assemble(AssembleArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// Scene file: .toml, .obj, .gltf or .glb.
+    pub scene: PathBuf,
+    /// Target light-mesh step h in scene units, for the suggested CC
+    /// (CC = light points along X = extent_x / h). Default: 1/100 of the
+    /// X extent, the paper's CC = 100.
+    #[arg(long)]
+    pub step: Option<f32>,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct AssembleArgs {
+    /// The part images; each has its `IMAGE.part` file beside it.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// The full image to write (.png or .exr).
+    #[arg(short, long)]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -48,9 +79,10 @@ pub struct RenderArgs {
     /// Visibility method.
     #[arg(long, value_enum, default_value_t = MethodArg::Rt)]
     pub method: MethodArg,
-    /// Ray-casting accelerator: brute, grid or nested.
-    #[arg(long, default_value = "nested")]
-    pub accel: String,
+    /// Ray-casting accelerator: brute (reference), grid (uniform) or nested
+    /// (the paper's two-level grid).
+    #[arg(long, default_value = "nested", value_parser = parse_accel)]
+    pub accel: AccelKind,
     /// First-level grid resolution, e.g. 81 or 81,40,81 (default: automatic).
     #[arg(long, value_parser = parse_resolution)]
     pub grid_res: Option<[u32; 3]>,
@@ -60,6 +92,30 @@ pub struct RenderArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Render only the pixels x0 <= x < x1, y0 <= y < y1 of the full image;
+    /// a `OUT.part` file records where the part goes (`lmm-cli assemble`).
+    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = parse_region)]
+    pub region: Option<Region>,
+    /// Force effects on or off for experiments, e.g.
+    /// `shadows=hard,reflections=off,occluder-proof=off`. shadows takes
+    /// auto|soft|hard|none; reflections on|off; occluder-proof off makes
+    /// every light test every surface.
+    #[arg(long, value_name = "LIST", value_parser = parse_effects)]
+    pub effects: Option<EffectsOverride>,
+    /// Write every tracing span to FILE: folded stacks for a flamegraph
+    /// (inferno, `cargo xtask flamegraph`), or a Chrome trace if FILE ends
+    /// in .json. Folded values are span wall time in nanoseconds, not samples.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+}
+
+impl Cli {
+    pub fn trace_file(&self) -> Option<&std::path::Path> {
+        match &self.command {
+            Command::Render(r) => r.trace.as_deref(),
+            Command::Info(_) | Command::Assemble(_) => None,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -75,8 +131,7 @@ pub enum AovArg {
 }
 
 impl RenderArgs {
-    pub fn to_job(&self) -> anyhow::Result<RenderJob> {
-        let accel: AccelKind = self.accel.parse()?;
+    pub fn to_job(&self) -> RenderJob {
         let mut job = RenderJob::new(&self.scene);
         job.out = Some(self.out.clone());
         job.aov = match self.aov {
@@ -90,12 +145,14 @@ impl RenderArgs {
         job.method = match self.method {
             MethodArg::Rt => Method::Rt,
         };
-        job.accel = accel;
+        job.accel = self.accel;
+        job.region = self.region;
+        job.effects = self.effects.unwrap_or_default();
         job.accel_config = AccelConfig {
             resolution: self.grid_res,
             ..AccelConfig::default()
         };
-        Ok(job)
+        job
     }
 }
 
@@ -109,4 +166,52 @@ fn parse_resolution(s: &str) -> Result<[u32; 3], String> {
         [x, y, z] => Ok([*x, *y, *z]),
         _ => Err("expected N or NX,NY,NZ".into()),
     }
+}
+
+fn parse_region(s: &str) -> Result<Region, String> {
+    let n: Vec<u32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<u32>().map_err(|e| format!("'{p}': {e}")))
+        .collect::<Result<_, _>>()?;
+    let [x0, y0, x1, y1] = n.as_slice() else {
+        return Err("expected X0,Y0,X1,Y1".into());
+    };
+    if x0 >= x1 || y0 >= y1 {
+        return Err("the region is empty: need x0 < x1 and y0 < y1".into());
+    }
+    Ok(Region {
+        x0: *x0,
+        y0: *y0,
+        x1: *x1,
+        y1: *y1,
+    })
+}
+
+fn parse_effects(s: &str) -> Result<EffectsOverride, String> {
+    let mut e = EffectsOverride::default();
+    for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        let (key, value) = item
+            .split_once('=')
+            .ok_or_else(|| format!("'{item}': expected KEY=VALUE"))?;
+        let on_off = |v: &str| match v {
+            "on" => Ok(true),
+            "off" => Ok(false),
+            _ => Err(format!("'{key}': expected on or off, got '{v}'")),
+        };
+        match key {
+            "shadows" => e.shadows = Some(value.parse::<ShadowMode>()?),
+            "reflections" => e.reflections = Some(on_off(value)?),
+            "occluder-proof" => e.no_occluder_proof = !on_off(value)?,
+            _ => {
+                return Err(format!(
+                    "unknown effect '{key}' (known: shadows, reflections, occluder-proof)"
+                ))
+            }
+        }
+    }
+    Ok(e)
+}
+
+fn parse_accel(s: &str) -> Result<AccelKind, String> {
+    s.parse::<AccelKind>().map_err(|e| e.to_string())
 }

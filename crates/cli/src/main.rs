@@ -5,6 +5,7 @@
 //! the only crate that touches clap, indicatif and tracing-subscriber.
 
 mod args;
+mod info;
 mod progress;
 mod summary;
 
@@ -14,17 +15,33 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let args = args::Cli::parse();
-    init_logging(&args);
-    match run(args) {
+    let guard = match init_logging(&args) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(1);
+        }
+    };
+    let code = match run(args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
         }
-    }
+    };
+    drop(guard);
+    code
 }
 
-fn init_logging(args: &args::Cli) {
+/// Keeps a trace file's writer alive until the process ends; dropping it
+/// flushes the file.
+type TraceGuard = Option<Box<dyn std::any::Any>>;
+
+/// Log lines to stderr at the `-v`/`-q` level (or `RUST_LOG`), and, with
+/// `--trace FILE`, every span to a folded-stack file (or a Chrome trace when
+/// FILE ends in `.json`) whatever the log level.
+fn init_logging(args: &args::Cli) -> anyhow::Result<TraceGuard> {
+    use tracing_subscriber::prelude::*;
     use tracing_subscriber::EnvFilter;
     let default = match (args.quiet, args.verbose) {
         (true, _) => "error",
@@ -34,20 +51,38 @@ fn init_logging(args: &args::Cli) {
         _ => "trace",
     };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_target(false)
-        .init();
+        .with_filter(filter);
+    let registry = tracing_subscriber::registry().with(fmt);
+    let Some(path) = args.trace_file() else {
+        registry.init();
+        return Ok(None);
+    };
+    if path.extension().is_some_and(|e| e == "json") {
+        let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new()
+            .file(path)
+            .include_args(true)
+            .build();
+        registry.with(layer).init();
+        return Ok(Some(Box::new(guard)));
+    }
+    let (layer, guard) = tracing_flame::FlameLayer::with_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot write the trace: {e}", path.display()))?;
+    registry.with(layer.with_threads_collapsed(true)).init();
+    Ok(Some(Box::new(guard)))
 }
 
 fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
     match args.command {
         args::Command::Render(r) => {
             if let Some(n) = r.threads {
-                rayon::ThreadPoolBuilder::new().num_threads(n).build_global()?;
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()?;
             }
-            let job = r.to_job()?;
+            let job = r.to_job();
             let bar = progress::Bar::new(args.quiet || r.json);
             let (report, _frame) = shading::pipeline::run(&job, &bar)?;
             if r.json {
@@ -55,7 +90,14 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
             } else if !args.quiet {
                 summary::print(&report);
             }
-            Ok(ExitCode::SUCCESS)
+        }
+        args::Command::Info(i) => info::run(&i)?,
+        args::Command::Assemble(a) => {
+            shading::output::assemble(&a.parts, &a.out)?;
+            if !args.quiet {
+                println!("wrote {} from {} parts", a.out.display(), a.parts.len());
+            }
         }
     }
+    Ok(ExitCode::SUCCESS)
 }

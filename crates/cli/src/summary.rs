@@ -12,7 +12,14 @@ pub fn print(r: &RenderReport) {
     let v = &c.visibility;
     let t = &r.times;
     if let Some(out) = &r.out {
-        println!("wrote {} ({}x{}, {} spp, method {})", out.display(), r.width, r.height, r.spp, r.method);
+        println!(
+            "wrote {} ({}x{}, {} spp, method {})",
+            out.display(),
+            r.width,
+            r.height,
+            r.spp,
+            r.method
+        );
     }
     println!(
         "scene    {}: {} triangles, {} objects ({} closed), {} lights",
@@ -24,6 +31,9 @@ pub fn print(r: &RenderReport) {
     );
     for note in &r.notes {
         println!("note     {note}");
+    }
+    for line in &r.plan {
+        println!("plan     {line}");
     }
     println!(
         "accel    {} {:?}: {} cells, {} subgrids, {} refs, {:.1} MiB",
@@ -95,6 +105,8 @@ pub fn json(r: &RenderReport) -> Value {
             "parity_segments": v.parity_segments,
         },
         "lights_culled": c.lights_culled,
+        "lights_unoccludable": c.lights_unoccludable,
+        "plan": r.plan,
         "empty_set_fallbacks": v.empty_set_fallbacks,
         "open_fallbacks": v.open_fallbacks,
         "threads": r.threads,

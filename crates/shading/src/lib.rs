@@ -9,6 +9,7 @@
 //! `lightmesh_core::Visibility`) nor how rays are cast (an
 //! `accel_grid::Accelerator`).
 
+pub mod effects;
 pub mod load;
 pub mod scene;
 

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use geometry::Vec3;
 
-use crate::render::Frame;
+use crate::render::{Frame, Region};
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -16,6 +16,195 @@ pub enum OutputError {
     },
     #[error("{path}: unknown image extension (expected .png or .exr)")]
     UnknownExtension { path: PathBuf },
+    #[error("{path}: cannot read image: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
+    #[error("{path}: {message}")]
+    Part { path: PathBuf, message: String },
+}
+
+/// A linear-RGB image read back from a file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<Vec3>,
+}
+
+/// Reads a PNG (8-bit sRGB, converted to linear) or EXR (linear) image.
+pub fn read_image(path: &Path) -> Result<Image, OutputError> {
+    let err = |source| OutputError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let img = image::open(path).map_err(err)?;
+    let (width, height) = (img.width(), img.height());
+    let is_exr = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    let pixels = if is_exr {
+        img.into_rgb32f()
+            .pixels()
+            .map(|p| Vec3::from_array(p.0))
+            .collect()
+    } else {
+        img.into_rgb8()
+            .pixels()
+            .map(|p| Vec3::from_array(p.0.map(srgb8_to_linear)))
+            .collect()
+    };
+    Ok(Image {
+        width,
+        height,
+        pixels,
+    })
+}
+
+/// Where a region render sits in the full image, kept next to the part's
+/// image as `PART.part` (four numbers and the full size, one line) so that
+/// `lmm-cli assemble` can put the parts together.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PartInfo {
+    pub region: Region,
+    pub full_width: u32,
+    pub full_height: u32,
+}
+
+impl PartInfo {
+    pub fn sidecar(image: &Path) -> PathBuf {
+        let mut s = image.as_os_str().to_owned();
+        s.push(".part");
+        PathBuf::from(s)
+    }
+
+    pub fn write(&self, image: &Path) -> Result<(), OutputError> {
+        let path = Self::sidecar(image);
+        let r = self.region;
+        let text = format!(
+            "region {} {} {} {} of {} {}\n",
+            r.x0, r.y0, r.x1, r.y1, self.full_width, self.full_height
+        );
+        std::fs::write(&path, text).map_err(|e| OutputError::Part {
+            path,
+            message: format!("cannot write: {e}"),
+        })
+    }
+
+    pub fn read(image: &Path) -> Result<PartInfo, OutputError> {
+        let path = Self::sidecar(image);
+        let bad = |message: String| OutputError::Part {
+            path: path.clone(),
+            message,
+        };
+        let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let words: Vec<&str> = text.split_whitespace().collect();
+        let n: Vec<u32> = match words.as_slice() {
+            ["region", a, b, c, d, "of", w, h] => [a, b, c, d, w, h]
+                .iter()
+                .map(|v| v.parse::<u32>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| bad(format!("bad number: {e}")))?,
+            _ => return Err(bad("expected 'region X0 Y0 X1 Y1 of W H'".into())),
+        };
+        let info = PartInfo {
+            region: Region {
+                x0: n[0],
+                y0: n[1],
+                x1: n[2],
+                y1: n[3],
+            },
+            full_width: n[4],
+            full_height: n[5],
+        };
+        if !info.region.fits(info.full_width, info.full_height) {
+            return Err(bad("region lies outside the full image".into()));
+        }
+        Ok(info)
+    }
+}
+
+/// Joins region renders into the full image at `out`. Every pixel must be
+/// covered exactly once and the parts must agree on the full size.
+pub fn assemble(parts: &[PathBuf], out: &Path) -> Result<(), OutputError> {
+    let _span = tracing::info_span!("assemble", parts = parts.len()).entered();
+    let mut full: Option<(u32, u32, Vec<Vec3>, Vec<u8>)> = None;
+    for part in parts {
+        let info = PartInfo::read(part)?;
+        let img = read_image(part)?;
+        let bad = |message: String| OutputError::Part {
+            path: part.clone(),
+            message,
+        };
+        let r = info.region;
+        if (img.width, img.height) != (r.width(), r.height()) {
+            return Err(bad(format!(
+                "image is {}x{} but its region is {}x{}",
+                img.width,
+                img.height,
+                r.width(),
+                r.height()
+            )));
+        }
+        let (w, h, pixels, covered) = full.get_or_insert_with(|| {
+            let n = (info.full_width * info.full_height) as usize;
+            (
+                info.full_width,
+                info.full_height,
+                vec![Vec3::ZERO; n],
+                vec![0u8; n],
+            )
+        });
+        if (*w, *h) != (info.full_width, info.full_height) {
+            return Err(bad(format!(
+                "full image is {}x{} here but {}x{} in the first part",
+                info.full_width, info.full_height, w, h
+            )));
+        }
+        for y in 0..r.height() {
+            for x in 0..r.width() {
+                let k = ((r.y0 + y) * *w + r.x0 + x) as usize;
+                if covered[k] != 0 {
+                    return Err(bad(format!(
+                        "pixel ({}, {}) is covered by two parts",
+                        r.x0 + x,
+                        r.y0 + y
+                    )));
+                }
+                covered[k] = 1;
+                pixels[k] = img.pixels[(y * r.width() + x) as usize];
+            }
+        }
+    }
+    let Some((w, h, pixels, covered)) = full else {
+        return Err(OutputError::Part {
+            path: out.to_path_buf(),
+            message: "no parts given".into(),
+        });
+    };
+    if let Some(k) = covered.iter().position(|&c| c == 0) {
+        return Err(OutputError::Part {
+            path: out.to_path_buf(),
+            message: format!(
+                "pixel ({}, {}) is not covered by any part",
+                k as u32 % w,
+                k as u32 / w
+            ),
+        });
+    }
+    let frame = Frame {
+        width: w,
+        height: h,
+        region: Region::full(w, h),
+        full_width: w,
+        full_height: h,
+        visibility: vec![0.0; pixels.len()],
+        pixels,
+    };
+    write_frame(&frame, Aov::Color, out)
 }
 
 /// Which buffer of a frame to write.
@@ -48,8 +237,14 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
                 .iter()
                 .flat_map(|p| p.to_array().map(linear_to_srgb8))
                 .collect();
-            image::save_buffer(path, &bytes, frame.width, frame.height, image::ColorType::Rgb8)
-                .map_err(err)
+            image::save_buffer(
+                path,
+                &bytes,
+                frame.width,
+                frame.height,
+                image::ColorType::Rgb8,
+            )
+            .map_err(err)
         }
         Some("exr") => {
             let floats: Vec<f32> = pixels.iter().flat_map(|p| p.to_array()).collect();

@@ -9,8 +9,9 @@ use accel_grid::{build_accelerator, AccelConfig, AccelError, AccelKind, AccelSta
 use geometry::{Camera, CameraError, Vec3};
 use lightmesh_core::{HardShadows, Visibility};
 
-use crate::output::{write_frame, Aov, OutputError};
-use crate::render::{Frame, Integrator, RenderCounters, RenderOptions};
+use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
+use crate::output::{write_frame, Aov, OutputError, PartInfo};
+use crate::render::{Frame, Integrator, Region, RenderCounters, RenderOptions};
 use crate::{load_scene, Scene, SceneError};
 
 /// How visibility is computed.
@@ -24,6 +25,13 @@ impl Method {
     pub fn name(&self) -> &'static str {
         match self {
             Method::Rt => "rt",
+        }
+    }
+
+    /// Whether the method makes soft shadows (lights in `auto` mode follow).
+    pub fn is_soft(&self) -> bool {
+        match self {
+            Method::Rt => false,
         }
     }
 }
@@ -42,6 +50,9 @@ pub struct RenderJob {
     pub method: Method,
     pub accel: AccelKind,
     pub accel_config: AccelConfig,
+    /// Render only this part of the image (full-image pixel coordinates).
+    pub region: Option<Region>,
+    pub effects: EffectsOverride,
 }
 
 impl RenderJob {
@@ -57,6 +68,8 @@ impl RenderJob {
             method: Method::Rt,
             accel: AccelKind::Nested,
             accel_config: AccelConfig::default(),
+            region: None,
+            effects: EffectsOverride::default(),
         }
     }
 }
@@ -108,6 +121,7 @@ pub struct RenderReport {
     pub lights: usize,
     /// Things made up or skipped: default camera or light, loader warnings.
     pub notes: Vec<String>,
+    pub plan: Vec<String>,
     pub accel: AccelStats,
     pub times: StageTimes,
     pub counters: RenderCounters,
@@ -129,6 +143,7 @@ pub struct Prepared {
     pub accel: Box<dyn Accelerator>,
     pub camera: Camera,
     pub options: RenderOptions,
+    pub plan: EffectsPlan,
     pub notes: Vec<String>,
     pub times: StageTimes,
 }
@@ -140,8 +155,48 @@ pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
     let t = Instant::now();
     let mut scene = load_scene(&job.scene)?;
     times.load = t.elapsed();
-    let mut notes = std::mem::take(&mut scene.warnings);
     apply_overrides(&mut scene, job)?;
+    let notes = complete_scene(&mut scene);
+    let camera = make_camera(&scene, &job.scene)?;
+    let t = Instant::now();
+    let accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config).map_err(
+        |source| PipelineError::Accel {
+            path: job.scene.clone(),
+            source,
+        },
+    )?;
+    times.build = t.elapsed();
+    let requested = vec![ShadowMode::Auto; scene.lights.len()];
+    let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
+    let full = Region::full(scene.settings.width, scene.settings.height);
+    let region = job.region.unwrap_or(full);
+    if !region.fits(full.x1, full.y1) {
+        return Err(PipelineError::Settings(format!(
+            "region {},{},{},{} is empty or outside the {}x{} image",
+            region.x0, region.y0, region.x1, region.y1, full.x1, full.y1
+        )));
+    }
+    let options = RenderOptions {
+        spp: scene.settings.spp,
+        max_depth: plan.reflection_depth,
+        background: scene.settings.background,
+        region,
+    };
+    Ok(Prepared {
+        scene,
+        accel,
+        camera,
+        options,
+        plan,
+        notes,
+        times,
+    })
+}
+
+/// Fills in what the scene lacks (a camera framing its bounds, a key
+/// light) and returns the loader's warnings plus a note for each default.
+pub fn complete_scene(scene: &mut Scene) -> Vec<String> {
+    let mut notes = std::mem::take(&mut scene.warnings);
     if scene.camera.is_none() {
         scene.camera = Some(scene.default_camera());
         notes.push("no camera in the scene: using a default camera framing its bounds".into());
@@ -154,27 +209,7 @@ pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
         ));
         scene.lights.push(light);
     }
-    let camera = make_camera(&scene, &job.scene)?;
-    let t = Instant::now();
-    let accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config)
-        .map_err(|source| PipelineError::Accel {
-            path: job.scene.clone(),
-            source,
-        })?;
-    times.build = t.elapsed();
-    let options = RenderOptions {
-        spp: scene.settings.spp,
-        max_depth: scene.settings.max_depth,
-        background: scene.settings.background,
-    };
-    Ok(Prepared {
-        scene,
-        accel,
-        camera,
-        options,
-        notes,
-        times,
-    })
+    notes
 }
 
 fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineError> {
@@ -184,7 +219,9 @@ fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineErr
     s.spp = job.spp.unwrap_or(s.spp);
     s.max_depth = job.max_depth.unwrap_or(s.max_depth);
     if s.spp == 0 {
-        return Err(PipelineError::Settings("samples per pixel must be at least 1".into()));
+        return Err(PipelineError::Settings(
+            "samples per pixel must be at least 1".into(),
+        ));
     }
     if s.width > 32768 || s.height > 32768 {
         return Err(PipelineError::Settings(format!(
@@ -211,15 +248,56 @@ fn make_camera(scene: &Scene, path: &Path) -> Result<Camera, PipelineError> {
     })
 }
 
-/// Builds the visibility the job's method asks for.
+/// Builds the visibility the plan asks for: soft lights go to the method's
+/// soft-shadow visibility, hard lights to shadow rays.
 pub fn make_visibility<'a>(
     method: Method,
     prepared: &'a Prepared,
 ) -> Result<Box<dyn Visibility + 'a>, PipelineError> {
     let lights: Vec<Vec3> = prepared.scene.lights.iter().map(|l| l.position).collect();
-    Ok(match method {
-        Method::Rt => Box::new(HardShadows::new(prepared.accel.as_ref(), lights)),
-    })
+    let hard = HardShadows::new(prepared.accel.as_ref(), lights);
+    let soft_lights = prepared.plan.soft_lights();
+    let soft: Option<Box<dyn Visibility + 'a>> = match method {
+        Method::Rt => None,
+    };
+    let mut soft_index = vec![None; prepared.scene.lights.len()];
+    if soft.is_some() {
+        for (j, &i) in soft_lights.iter().enumerate() {
+            soft_index[i] = Some(j);
+        }
+    }
+    Ok(Box::new(RoutedVisibility {
+        hard,
+        soft,
+        soft_index,
+    }))
+}
+
+/// Sends each light to the visibility its shadow mode needs.
+#[derive(Debug)]
+struct RoutedVisibility<'a> {
+    hard: HardShadows<'a>,
+    soft: Option<Box<dyn Visibility + 'a>>,
+    /// Per scene light: its index among the soft visibility's lights.
+    soft_index: Vec<Option<usize>>,
+}
+
+impl Visibility for RoutedVisibility<'_> {
+    fn visibility(
+        &self,
+        sp: &lightmesh_core::ShadePoint,
+        light: usize,
+        counters: &mut lightmesh_core::Counters,
+    ) -> f32 {
+        match (&self.soft, self.soft_index[light]) {
+            (Some(soft), Some(j)) => soft.visibility(sp, j, counters),
+            _ => self.hard.visibility(sp, light, counters),
+        }
+    }
+
+    fn name(&self) -> &'static str {
+        self.soft.as_ref().map_or(self.hard.name(), |s| s.name())
+    }
 }
 
 /// Renders a prepared scene to a frame.
@@ -239,17 +317,22 @@ pub fn render_prepared(
         scene: &prepared.scene,
         accel: prepared.accel.as_ref(),
         vis,
+        plan: &prepared.plan,
         camera: prepared.camera,
         options: prepared.options,
     };
-    progress.start(prepared.camera.width() as u64 * prepared.camera.height() as u64);
+    let r = prepared.options.region;
+    progress.start(r.width() as u64 * r.height() as u64);
     let out = integrator.render(&|n| progress.advance(n));
     progress.finish();
     out
 }
 
 /// The whole render: prepare, set up visibility, render, write.
-pub fn run(job: &RenderJob, progress: &dyn Progress) -> Result<(RenderReport, Frame), PipelineError> {
+pub fn run(
+    job: &RenderJob,
+    progress: &dyn Progress,
+) -> Result<(RenderReport, Frame), PipelineError> {
     let mut prepared = prepare(job)?;
     let t = Instant::now();
     let vis = make_visibility(job.method, &prepared)?;
@@ -261,6 +344,14 @@ pub fn run(job: &RenderJob, progress: &dyn Progress) -> Result<(RenderReport, Fr
     let t = Instant::now();
     if let Some(out) = &job.out {
         write_frame(&frame, job.aov, out)?;
+        if job.region.is_some() {
+            let info = PartInfo {
+                region: frame.region,
+                full_width: frame.full_width,
+                full_height: frame.full_height,
+            };
+            info.write(out)?;
+        }
     }
     prepared.times.setup = setup;
     prepared.times.render = render;
@@ -275,9 +366,14 @@ pub fn run(job: &RenderJob, progress: &dyn Progress) -> Result<(RenderReport, Fr
         method: job.method.name(),
         triangles: scene.triangles.len(),
         objects: scene.objects.len(),
-        closed_objects: scene.objects.iter().filter(|o| o.closed.is_closed()).count(),
+        closed_objects: scene
+            .objects
+            .iter()
+            .filter(|o| o.closed.is_closed())
+            .count(),
         lights: scene.lights.len(),
         notes: prepared.notes.clone(),
+        plan: prepared.plan.describe(scene),
         accel: prepared.accel.stats(),
         times: prepared.times,
         counters,

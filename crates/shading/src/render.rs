@@ -2,13 +2,12 @@
 //! local illumination per light scaled by a pluggable visibility factor,
 //! mirror reflection to a bounded depth; tiles rendered in parallel.
 
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use accel_grid::{Accelerator, Hit};
 use geometry::{offset_ray_origin, Camera, Ray, Vec3};
 use lightmesh_core::{Counters, ShadePoint, Visibility};
 use rayon::prelude::*;
 
+use crate::effects::{EffectsPlan, ShadowMode};
 use crate::Scene;
 
 /// Side of the square tiles the image is cut into for parallel rendering.
@@ -18,15 +17,56 @@ const TILE: u32 = 16;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
     pub spp: u32,
+    /// Mirror-reflection depth (the effects plan sets 0 when nothing reflects).
     pub max_depth: u32,
     pub background: Vec3,
+    /// The pixels to render, in full-image coordinates.
+    pub region: Region,
 }
 
-/// A linear-RGB image, row-major, top row first.
+/// A half-open rectangle of pixels `[x0, x1) x [y0, y1)` of the full image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Region {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Region {
+    pub fn full(width: u32, height: u32) -> Self {
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    pub fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+
+    pub fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+
+    /// Whether the region is non-empty and inside a `width` x `height` image.
+    pub fn fits(&self, width: u32, height: u32) -> bool {
+        self.x0 < self.x1 && self.y0 < self.y1 && self.x1 <= width && self.y1 <= height
+    }
+}
+
+/// A linear-RGB image, row-major, top row first. For a region render it
+/// holds only the region's pixels.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
     pub width: u32,
     pub height: u32,
+    /// Where the pixels sit in the full image, and its size.
+    pub region: Region,
+    pub full_width: u32,
+    pub full_height: u32,
     pub pixels: Vec<Vec3>,
     /// Per pixel, the visibility factor summed over lights at the first hit
     /// (the average over samples), for the `visibility` AOV.
@@ -40,6 +80,8 @@ pub struct RenderCounters {
     pub reflection_rays: u64,
     /// Light evaluations skipped because the light was behind the surface.
     pub lights_culled: u64,
+    /// Light evaluations the effects plan proved unoccluded (no test made).
+    pub lights_unoccludable: u64,
     pub visibility: Counters,
 }
 
@@ -48,6 +90,7 @@ impl std::ops::AddAssign for RenderCounters {
         self.primary_rays += o.primary_rays;
         self.reflection_rays += o.reflection_rays;
         self.lights_culled += o.lights_culled;
+        self.lights_unoccludable += o.lights_unoccludable;
         self.visibility += o.visibility;
     }
 }
@@ -58,6 +101,7 @@ pub struct Integrator<'a> {
     pub scene: &'a Scene,
     pub accel: &'a dyn Accelerator,
     pub vis: &'a dyn Visibility,
+    pub plan: &'a EffectsPlan,
     pub camera: Camera,
     pub options: RenderOptions,
 }
@@ -67,35 +111,43 @@ impl Integrator<'_> {
     /// finished tile held. The result does not depend on the thread count:
     /// every pixel is computed from its own coordinates only.
     pub fn render(&self, progress: &(dyn Fn(u64) + Sync)) -> (Frame, RenderCounters) {
-        let (w, h) = (self.camera.width(), self.camera.height());
-        let tiles_x = w.div_ceil(TILE);
-        let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
-            .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
-            .collect();
-        let done = AtomicU64::new(0);
-        let results: Vec<_> = tiles
-            .par_iter()
-            .map(|&(tx, ty)| {
-                let r = self.render_tile(tx * TILE, ty * TILE);
-                let n = r.0.len() as u64;
-                done.fetch_add(n, Ordering::Relaxed);
-                progress(n);
-                r
+        let r = self.options.region;
+        let tiles: Vec<Region> = (r.y0..r.y1)
+            .step_by(TILE as usize)
+            .flat_map(|y0| {
+                (r.x0..r.x1).step_by(TILE as usize).map(move |x0| Region {
+                    x0,
+                    y0,
+                    x1: (x0 + TILE).min(r.x1),
+                    y1: (y0 + TILE).min(r.y1),
+                })
             })
             .collect();
+        let results: Vec<_> = tiles
+            .par_iter()
+            .map(|tile| {
+                let out = self.render_tile(tile);
+                progress(out.0.len() as u64);
+                out
+            })
+            .collect();
+        let (w, h) = (r.width(), r.height());
         let mut frame = Frame {
             width: w,
             height: h,
+            region: r,
+            full_width: self.camera.width(),
+            full_height: self.camera.height(),
             pixels: vec![Vec3::ZERO; (w * h) as usize],
             visibility: vec![0.0; (w * h) as usize],
         };
         let mut counters = RenderCounters::default();
-        for (&(tx, ty), (px, vis, c)) in tiles.iter().zip(results) {
+        for (tile, (px, vis, c)) in tiles.iter().zip(results) {
             counters += c;
-            let (x0, y0) = (tx * TILE, ty * TILE);
-            let tw = TILE.min(w - x0);
+            let tw = tile.width();
             for (i, (p, v)) in px.into_iter().zip(vis).enumerate() {
-                let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
+                let x = tile.x0 - r.x0 + i as u32 % tw;
+                let y = tile.y0 - r.y0 + i as u32 / tw;
                 let k = (y * w + x) as usize;
                 frame.pixels[k] = p;
                 frame.visibility[k] = v;
@@ -104,16 +156,14 @@ impl Integrator<'_> {
         (frame, counters)
     }
 
-    fn render_tile(&self, x0: u32, y0: u32) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
-        let _span = tracing::trace_span!("render_tile", x = x0, y = y0).entered();
-        let (w, h) = (self.camera.width(), self.camera.height());
-        let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-        let n = ((x1 - x0) * (y1 - y0)) as usize;
+    fn render_tile(&self, tile: &Region) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
+        let _span = tracing::trace_span!("render_tile", x = tile.x0, y = tile.y0).entered();
+        let n = (tile.width() * tile.height()) as usize;
         let mut px = Vec::with_capacity(n);
         let mut vis = Vec::with_capacity(n);
         let mut c = RenderCounters::default();
-        for y in y0..y1 {
-            for x in x0..x1 {
+        for y in tile.y0..tile.y1 {
+            for x in tile.x0..tile.x1 {
                 let (p, v) = self.pixel(x, y, &mut c);
                 px.push(p);
                 vis.push(v);
@@ -173,7 +223,11 @@ impl Integrator<'_> {
         let ns = shading_normal(scene, hit, ng);
         let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
         let view = -ray.dir.normalize();
-        let sp = ShadePoint { p, n: ng, prim: hit.prim };
+        let sp = ShadePoint {
+            p,
+            n: ng,
+            prim: hit.prim,
+        };
 
         let mut l = scene.ambient * mat.kd;
         let mut vis_total = 0.0;
@@ -186,7 +240,15 @@ impl Integrator<'_> {
                 c.lights_culled += 1;
                 continue;
             }
-            let v = self.vis.visibility(&sp, i, &mut c.visibility);
+            let object = scene.object_of[hit.prim as usize] as usize;
+            let v = if self.plan.shadows[i] == ShadowMode::None
+                || !self.plan.may_be_shadowed[object][i]
+            {
+                c.lights_unoccludable += 1;
+                1.0
+            } else {
+                self.vis.visibility(&sp, i, &mut c.visibility)
+            };
             vis_total += v;
             if v <= 0.0 {
                 continue;
@@ -202,7 +264,11 @@ impl Integrator<'_> {
         }
         if depth < self.options.max_depth && mat.kr != Vec3::ZERO {
             let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
-            let dir = if dir.dot(ng) > 0.0 { dir } else { ray.dir - 2.0 * ray.dir.dot(ng) * ng };
+            let dir = if dir.dot(ng) > 0.0 {
+                dir
+            } else {
+                ray.dir - 2.0 * ray.dir.dot(ng) * ng
+            };
             let r = Ray::new(offset_ray_origin(p, ng), dir);
             c.reflection_rays += 1;
             l += mat.kr * self.trace(&r, depth + 1, c).0;

@@ -1,0 +1,97 @@
+use serde_json::json;
+use shading::effects::{plan_effects, EffectsOverride, ShadowMode};
+use shading::pipeline::complete_scene;
+
+use crate::args::InfoArgs;
+
+pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
+    let mut scene = shading::load_scene(&args.scene)?;
+    let notes = complete_scene(&mut scene);
+    let b = scene.bounds();
+    let extent = b.extent();
+    let step = args.step.unwrap_or(extent.x / 100.0);
+    anyhow::ensure!(
+        step.is_finite() && step > 0.0,
+        "--step must be a positive length, got {step}"
+    );
+    let suggested_cc = (extent.x / step).ceil().max(1.0) as u64;
+    let requested = vec![ShadowMode::Auto; scene.lights.len()];
+    let plan = plan_effects(&scene, &requested, true, &EffectsOverride::default()).describe(&scene);
+    let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
+    if args.json {
+        let objects: Vec<_> = scene
+            .objects
+            .iter()
+            .map(|o| {
+                json!({
+                    "name": o.name,
+                    "triangles": o.triangles.end - o.triangles.start,
+                    "closed": o.closed.is_closed(),
+                    "boundary_edges": o.closed.boundary_edges,
+                    "bad_edges": o.closed.bad_edges,
+                })
+            })
+            .collect();
+        let lights: Vec<_> = scene
+            .lights
+            .iter()
+            .map(|l| json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array()}))
+            .collect();
+        let v = json!({
+            "scene": args.scene,
+            "triangles": scene.triangles.len(),
+            "objects": objects,
+            "lights": lights,
+            "camera": {"eye": camera.eye.to_array(), "target": camera.target.to_array(), "up": camera.up.to_array(), "vfov_deg": camera.vfov_deg},
+            "bounds": {"min": b.min.to_array(), "max": b.max.to_array()},
+            "suggested_cc": suggested_cc,
+            "step": step,
+            "plan": plan,
+            "notes": notes,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("scene    {}", args.scene.display());
+    println!("triangles {}", scene.triangles.len());
+    let closed = scene
+        .objects
+        .iter()
+        .filter(|o| o.closed.is_closed())
+        .count();
+    println!("objects  {} ({closed} closed)", scene.objects.len());
+    for o in &scene.objects {
+        let state = if o.closed.is_closed() {
+            "closed".to_string()
+        } else {
+            format!(
+                "open: {} boundary edges, {} bad edges",
+                o.closed.boundary_edges, o.closed.bad_edges
+            )
+        };
+        println!(
+            "  {:<24} {:>8} triangles  {state}",
+            o.name,
+            o.triangles.end - o.triangles.start
+        );
+    }
+    for l in &scene.lights {
+        println!(
+            "light    {}: position {:?}, intensity {:?}",
+            l.name, l.position, l.intensity
+        );
+    }
+    println!(
+        "camera   eye {:?} target {:?} up {:?} vfov {}",
+        camera.eye, camera.target, camera.up, camera.vfov_deg
+    );
+    println!("bounds   {:?} .. {:?} (extent {:?})", b.min, b.max, extent);
+    println!("light mesh: step h = {step} gives CC = {suggested_cc}");
+    for line in plan {
+        println!("plan     {line}");
+    }
+    for n in notes {
+        println!("note     {n}");
+    }
+    Ok(())
+}

@@ -1,0 +1,330 @@
+//! The effects plan: before rendering, the scene is analysed to find which
+//! effects it actually calls for, so the renderer does no work for effects
+//! the scene does not use (no reflection rays without a reflective
+//! material, no shadow rays where no occluder can exist, no light mesh when
+//! no light casts soft shadows).
+
+use std::fmt;
+use std::str::FromStr;
+
+use geometry::{Aabb, Vec3};
+
+use crate::Scene;
+
+/// How one light's shadows are made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ShadowMode {
+    /// Whatever the render method makes: soft under `lmm`, hard under `rt`.
+    #[default]
+    Auto,
+    /// Soft shadows by the Light Meshes Method.
+    Soft,
+    /// Hard shadows by one shadow ray per shaded point.
+    Hard,
+    /// The light casts no shadows at all.
+    None,
+}
+
+impl ShadowMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            ShadowMode::Auto => "auto",
+            ShadowMode::Soft => "soft",
+            ShadowMode::Hard => "hard",
+            ShadowMode::None => "none",
+        }
+    }
+}
+
+impl fmt::Display for ShadowMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ShadowMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [
+            ShadowMode::Auto,
+            ShadowMode::Soft,
+            ShadowMode::Hard,
+            ShadowMode::None,
+        ]
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| format!("unknown shadow mode '{s}' (known: auto, soft, hard, none)"))
+    }
+}
+
+/// Forced settings for experiments (`--effects`); `None` keeps the analysis.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EffectsOverride {
+    /// Every light's shadow mode.
+    pub shadows: Option<ShadowMode>,
+    /// Reflection on (`Some(true)`: the scene's depth even if the analysis
+    /// found nothing reflective) or off.
+    pub reflections: Option<bool>,
+    /// Disable the proof that lets a light skip shadow tests on an object.
+    pub no_occluder_proof: bool,
+}
+
+/// What the renderer will simulate, decided before it starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EffectsPlan {
+    /// Per light: the resolved mode (never `Auto`).
+    pub shadows: Vec<ShadowMode>,
+    /// Per object, per light: whether some occluder could lie between the
+    /// object's surface and the light. `false` means visibility is exactly 1
+    /// there and no shadow test is made.
+    pub may_be_shadowed: Vec<Vec<bool>>,
+    /// Mirror-reflection depth actually used (0 when nothing reflects).
+    pub reflection_depth: u32,
+    /// Materials with k_r > 0.
+    pub reflective_materials: usize,
+    /// Whether the LMM light mesh is needed at all.
+    pub light_mesh: bool,
+    /// Objects that are not closed: near them `ct` falls back to `ot`.
+    pub open_objects: Vec<String>,
+    /// Textures are never sampled by this renderer; loaders warn about them.
+    pub textures_sampled: bool,
+}
+
+impl EffectsPlan {
+    /// Indices of the lights whose shadows are soft.
+    pub fn soft_lights(&self) -> Vec<usize> {
+        self.lights_with(ShadowMode::Soft)
+    }
+
+    pub fn lights_with(&self, mode: ShadowMode) -> Vec<usize> {
+        (0..self.shadows.len())
+            .filter(|&i| self.shadows[i] == mode)
+            .collect()
+    }
+
+    /// A multi-line description for the summary.
+    pub fn describe(&self, scene: &Scene) -> Vec<String> {
+        let mut lines = Vec::new();
+        for (i, light) in scene.lights.iter().enumerate() {
+            let objects = self.may_be_shadowed.len();
+            let shadowed = self.may_be_shadowed.iter().filter(|o| o[i]).count();
+            lines.push(format!(
+                "light '{}': {} shadows, may be occluded on {shadowed} of {objects} objects",
+                light.name, self.shadows[i]
+            ));
+        }
+        lines.push(if self.reflection_depth == 0 {
+            "reflection: off (no material reflects)".to_string()
+        } else {
+            format!(
+                "reflection: depth {} ({} reflective materials)",
+                self.reflection_depth, self.reflective_materials
+            )
+        });
+        lines.push(format!(
+            "light mesh: {}",
+            if self.light_mesh {
+                "needed"
+            } else {
+                "not needed"
+            }
+        ));
+        lines.push(if self.open_objects.is_empty() {
+            "local visibility: every object closed, ct is exact parity everywhere".to_string()
+        } else {
+            format!(
+                "local visibility: {} open objects ({}), ct falls back to ot near them",
+                self.open_objects.len(),
+                abbreviate(&self.open_objects, 4)
+            )
+        });
+        lines.push("textures: none sampled".to_string());
+        lines
+    }
+}
+
+fn abbreviate(names: &[String], n: usize) -> String {
+    let mut s = names.iter().take(n).cloned().collect::<Vec<_>>().join(", ");
+    if names.len() > n {
+        s.push_str(&format!(", and {} more", names.len() - n));
+    }
+    s
+}
+
+/// Analyses `scene` into a plan. `requested` is each light's mode as the
+/// scene asks (`Auto` where it says nothing), `method_soft` whether the
+/// render method makes soft shadows (so `Auto` becomes `Soft`).
+pub fn plan_effects(
+    scene: &Scene,
+    requested: &[ShadowMode],
+    method_soft: bool,
+    forced: &EffectsOverride,
+) -> EffectsPlan {
+    let _span = tracing::info_span!("plan_effects", objects = scene.objects.len()).entered();
+    let shadows: Vec<ShadowMode> = (0..scene.lights.len())
+        .map(|i| {
+            let asked = forced
+                .shadows
+                .unwrap_or(requested.get(i).copied().unwrap_or_default());
+            resolve(asked, method_soft)
+        })
+        .collect();
+    let may_be_shadowed = if forced.no_occluder_proof {
+        vec![vec![true; scene.lights.len()]; scene.objects.len()]
+    } else {
+        occluder_proof(scene)
+    };
+    let reflective_materials = scene
+        .materials
+        .iter()
+        .filter(|m| m.kr.max_element() > 0.0)
+        .count();
+    let reflects = forced.reflections.unwrap_or(reflective_materials > 0);
+    let light_mesh = (0..scene.lights.len())
+        .any(|i| shadows[i] == ShadowMode::Soft && may_be_shadowed.iter().any(|o| o[i]));
+    EffectsPlan {
+        shadows,
+        may_be_shadowed,
+        reflection_depth: if reflects {
+            scene.settings.max_depth
+        } else {
+            0
+        },
+        reflective_materials,
+        light_mesh,
+        open_objects: scene
+            .objects
+            .iter()
+            .filter(|o| !o.closed.is_closed())
+            .map(|o| o.name.clone())
+            .collect(),
+        textures_sampled: false,
+    }
+}
+
+fn resolve(mode: ShadowMode, method_soft: bool) -> ShadowMode {
+    match (mode, method_soft) {
+        (ShadowMode::Auto, true) => ShadowMode::Soft,
+        // The RT baseline makes hard shadows only.
+        (ShadowMode::Auto | ShadowMode::Soft, false) => ShadowMode::Hard,
+        (m, _) => m,
+    }
+}
+
+/// For each object and light, whether an occluder may lie between the
+/// object and the light. The proof that none can: the object is a closed
+/// convex solid (so it cannot shadow its own lit side) and no other object's
+/// box meets the box spanned by the object and the light (every segment
+/// from the object to the light lies in that box).
+fn occluder_proof(scene: &Scene) -> Vec<Vec<bool>> {
+    let tris = scene.triangles.as_slice();
+    let boxes: Vec<Aabb> = scene
+        .objects
+        .iter()
+        .map(|o| {
+            Aabb::from_points(
+                tris[o.triangles.start as usize..o.triangles.end as usize]
+                    .iter()
+                    .flatten()
+                    .copied(),
+            )
+        })
+        .collect();
+    scene
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(k, o)| {
+            let own = &tris[o.triangles.start as usize..o.triangles.end as usize];
+            let convex = o.closed.is_closed() && is_convex(own);
+            scene
+                .lights
+                .iter()
+                .map(|l| {
+                    if !convex {
+                        return true;
+                    }
+                    let span = boxes[k].grow(l.position);
+                    boxes
+                        .iter()
+                        .enumerate()
+                        .any(|(j, b)| j != k && overlaps(&span, b))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn overlaps(a: &Aabb, b: &Aabb) -> bool {
+    !a.is_empty() && !b.is_empty() && a.min.cmple(b.max).all() && b.min.cmple(a.max).all()
+}
+
+/// Objects larger than this are not tested for convexity (the test is
+/// quadratic) and are treated as possibly self-shadowing.
+const CONVEXITY_TEST_LIMIT: usize = 4096;
+
+/// Whether every vertex lies on the inner side of every face plane, up to a
+/// tolerance relative to the object's size.
+fn is_convex(tris: &[[Vec3; 3]]) -> bool {
+    if tris.is_empty() || tris.len() > CONVEXITY_TEST_LIMIT {
+        return false;
+    }
+    let b = Aabb::from_points(tris.iter().flatten().copied());
+    let tol = 1e-5 * b.extent().max_element().max(f32::MIN_POSITIVE);
+    let mut verts: Vec<Vec3> = tris.iter().flatten().copied().collect();
+    verts.sort_by(|a, b| {
+        a.to_array()
+            .partial_cmp(&b.to_array())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    verts.dedup();
+    tris.iter().all(|t| {
+        let n = (t[1] - t[0]).cross(t[2] - t[0]);
+        let len = n.length();
+        if !(len > 0.0) {
+            return true;
+        }
+        let n = n / len;
+        verts.iter().all(|&v| n.dot(v - t[0]) <= tol)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cube(c: Vec3, s: f32) -> Vec<[Vec3; 3]> {
+        let v = |x: f32, y: f32, z: f32| c + s * Vec3::new(x, y, z);
+        let q = |a: Vec3, b: Vec3, cc: Vec3, d: Vec3| [[a, b, cc], [a, cc, d]];
+        let (p000, p100, p110, p010) = (v(0., 0., 0.), v(1., 0., 0.), v(1., 1., 0.), v(0., 1., 0.));
+        let (p001, p101, p111, p011) = (v(0., 0., 1.), v(1., 0., 1.), v(1., 1., 1.), v(0., 1., 1.));
+        [
+            q(p000, p010, p110, p100),
+            q(p001, p101, p111, p011),
+            q(p000, p100, p101, p001),
+            q(p010, p011, p111, p110),
+            q(p000, p001, p011, p010),
+            q(p100, p110, p111, p101),
+        ]
+        .concat()
+    }
+
+    #[test]
+    fn a_cube_is_convex_and_an_l_shape_is_not() {
+        assert!(is_convex(&cube(Vec3::ZERO, 1.0)));
+        let mut l = cube(Vec3::ZERO, 1.0);
+        l.extend(cube(Vec3::new(1.0, 0.0, 0.0), 1.0));
+        l.extend(cube(Vec3::new(0.0, 1.0, 0.0), 1.0));
+        assert!(!is_convex(&l));
+    }
+
+    #[test]
+    fn auto_follows_the_method_and_rt_never_makes_soft_shadows() {
+        assert_eq!(resolve(ShadowMode::Auto, true), ShadowMode::Soft);
+        assert_eq!(resolve(ShadowMode::Auto, false), ShadowMode::Hard);
+        assert_eq!(resolve(ShadowMode::Soft, false), ShadowMode::Hard);
+        assert_eq!(resolve(ShadowMode::None, true), ShadowMode::None);
+        assert_eq!(resolve(ShadowMode::Hard, true), ShadowMode::Hard);
+    }
+}
