@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod flamegraph;
 mod gen_scenes;
 mod gen_templates;
 
@@ -22,6 +23,8 @@ enum Task {
     GenScenes(gen_scenes::Args),
     /// Write the interpolation-sphere template files.
     GenTemplates(gen_templates::Args),
+    /// Render with tracing spans and draw them as a flamegraph SVG.
+    Flamegraph(flamegraph::Args),
 }
 
 fn main() -> ExitCode {
@@ -29,6 +32,7 @@ fn main() -> ExitCode {
     let result = match cli.task {
         Task::GenScenes(a) => gen_scenes::run(a),
         Task::GenTemplates(a) => gen_templates::run(a),
+        Task::Flamegraph(a) => flamegraph::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
