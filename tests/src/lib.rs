@@ -1,1 +1,118 @@
-//! Cross-crate integration tests for lightmesh; see `tests/`.
+//! Cross-crate integration tests for lightmesh live in `tests/*.rs`; this
+//! library holds the small scene builders they share, so each test states
+//! its geometry in a line instead of repeating mesh code.
+
+use geometry::{check_closed, Triangles, Vec3};
+use shading::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene};
+
+/// The 12 outward-facing triangles of the box `[min, max]` (a closed solid).
+pub fn box_mesh(min: Vec3, max: Vec3) -> Vec<[Vec3; 3]> {
+    let v = |x: bool, y: bool, z: bool| {
+        Vec3::new(
+            if x { max.x } else { min.x },
+            if y { max.y } else { min.y },
+            if z { max.z } else { min.z },
+        )
+    };
+    let quad = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| [[a, b, c], [a, c, d]];
+    let (f, t) = (false, true);
+    [
+        quad(v(f, f, f), v(f, t, f), v(t, t, f), v(t, f, f)), // -z
+        quad(v(f, f, t), v(t, f, t), v(t, t, t), v(f, t, t)), // +z
+        quad(v(f, f, f), v(t, f, f), v(t, f, t), v(f, f, t)), // -y
+        quad(v(f, t, f), v(f, t, t), v(t, t, t), v(t, t, f)), // +y
+        quad(v(f, f, f), v(f, f, t), v(f, t, t), v(f, t, f)), // -x
+        quad(v(t, f, f), v(t, t, f), v(t, t, t), v(t, f, t)), // +x
+    ]
+    .concat()
+}
+
+/// A single-sided quad (an open object) with corners `a, b, c, d` in order.
+pub fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> Vec<[Vec3; 3]> {
+    vec![[a, b, c], [a, c, d]]
+}
+
+/// One piece of a test scene.
+#[derive(Clone, Debug)]
+pub struct Part {
+    pub name: &'static str,
+    pub triangles: Vec<[Vec3; 3]>,
+    pub material: Material,
+}
+
+impl Part {
+    pub fn new(name: &'static str, triangles: Vec<[Vec3; 3]>) -> Self {
+        Part {
+            name,
+            triangles,
+            material: Material::default(),
+        }
+    }
+}
+
+/// A scene from parts (each its own object and material, closedness
+/// checked as the loaders do), point lights and a camera.
+pub fn scene(parts: Vec<Part>, lights: &[(Vec3, Vec3)], camera: CameraSpec, size: (u32, u32)) -> Scene {
+    let mut tris = Vec::new();
+    let mut material_of = Vec::new();
+    let mut object_of = Vec::new();
+    let mut materials = Vec::new();
+    let mut objects = Vec::new();
+    for (k, part) in parts.into_iter().enumerate() {
+        let start = tris.len() as u32;
+        material_of.extend(std::iter::repeat_n(k as u32, part.triangles.len()));
+        object_of.extend(std::iter::repeat_n(k as u32, part.triangles.len()));
+        objects.push(Object {
+            name: part.name.to_string(),
+            triangles: start..start + part.triangles.len() as u32,
+            closed: check_closed(&part.triangles),
+        });
+        tris.extend(part.triangles);
+        materials.push(part.material);
+    }
+    Scene {
+        source: "test-scene".into(),
+        triangles: Triangles::new(tris),
+        normals: None,
+        material_of,
+        object_of,
+        materials,
+        objects,
+        lights: lights
+            .iter()
+            .enumerate()
+            .map(|(i, &(position, intensity))| PointLight {
+                name: format!("light{i}"),
+                position,
+                intensity,
+            })
+            .collect(),
+        camera: Some(camera),
+        ambient: Vec3::splat(0.02),
+        settings: RenderSettings {
+            width: size.0,
+            height: size.1,
+            ..RenderSettings::default()
+        },
+        warnings: vec![],
+    }
+}
+
+/// A ground slab with a box floating above it and a light above both: a
+/// large occluder casting a clear shadow, seen from the front and above.
+pub fn box_over_ground(size: (u32, u32)) -> Scene {
+    scene(
+        vec![
+            Part::new("ground", box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0))),
+            Part::new("occluder", box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0))),
+        ],
+        &[(Vec3::new(0.5, 4.0, 0.3), Vec3::splat(16.0))],
+        CameraSpec {
+            eye: Vec3::new(0.0, 6.0, 7.0),
+            target: Vec3::new(0.0, 0.3, 0.0),
+            up: Vec3::Y,
+            vfov_deg: 45.0,
+        },
+        size,
+    )
+}

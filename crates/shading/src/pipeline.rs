@@ -151,10 +151,18 @@ pub struct Prepared {
 /// Loads the scene, applies the job's overrides and defaults, and builds
 /// the accelerator.
 pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
-    let mut times = StageTimes::default();
     let t = Instant::now();
-    let mut scene = load_scene(&job.scene)?;
-    times.load = t.elapsed();
+    let scene = load_scene(&job.scene)?;
+    let load = t.elapsed();
+    let mut prepared = prepare_scene(scene, job)?;
+    prepared.times.load = load;
+    Ok(prepared)
+}
+
+/// [`prepare`] for a scene already in memory (`job.scene` names it in
+/// messages only).
+pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, PipelineError> {
+    let mut times = StageTimes::default();
     apply_overrides(&mut scene, job)?;
     let notes = complete_scene(&mut scene);
     let camera = make_camera(&scene, &job.scene)?;

@@ -1,0 +1,95 @@
+//! Region renders: parts of the image rendered separately assemble into
+//! exactly the full image, in memory and through files.
+
+use std::path::PathBuf;
+
+use lightmesh_tests::box_over_ground;
+use shading::output::{assemble, read_image, write_frame, Aov, PartInfo};
+use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Progress, RenderJob};
+use shading::render::{Frame, Region};
+
+#[derive(Debug)]
+struct Quiet;
+
+impl Progress for Quiet {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+fn render(region: Option<Region>) -> Frame {
+    let mut job = RenderJob::new("box-over-ground");
+    job.region = region;
+    let prepared = prepare_scene(box_over_ground((37, 29)), &job).expect("prepare");
+    let vis = make_visibility(job.method, &prepared).expect("visibility");
+    render_prepared(&prepared, vis.as_ref(), &Quiet).0
+}
+
+/// Uneven parts that do not line up with the 16-pixel tiles.
+fn parts() -> Vec<Region> {
+    vec![
+        Region { x0: 0, y0: 0, x1: 37, y1: 5 },
+        Region { x0: 0, y0: 5, x1: 20, y1: 29 },
+        Region { x0: 20, y0: 5, x1: 37, y1: 29 },
+    ]
+}
+
+#[test]
+fn parts_hold_exactly_the_pixels_of_the_full_image() {
+    let full = render(None);
+    for r in parts() {
+        let part = render(Some(r));
+        assert_eq!((part.width, part.height), (r.width(), r.height()));
+        for y in 0..r.height() {
+            for x in 0..r.width() {
+                let a = part.pixels[(y * r.width() + x) as usize];
+                let b = full.pixels[((r.y0 + y) * full.width + r.x0 + x) as usize];
+                assert_eq!(a, b, "pixel ({}, {})", r.x0 + x, r.y0 + y);
+            }
+        }
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lightmesh-region-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn write_part(dir: &std::path::Path, i: usize, r: Region) -> PathBuf {
+    let frame = render(Some(r));
+    let path = dir.join(format!("part{i}.png"));
+    write_frame(&frame, Aov::Color, &path).expect("write part");
+    PartInfo { region: r, full_width: 37, full_height: 29 }.write(&path).expect("sidecar");
+    path
+}
+
+#[test]
+fn assembled_png_equals_the_full_png() {
+    let dir = temp_dir("assemble");
+    let full_path = dir.join("full.png");
+    write_frame(&render(None), Aov::Color, &full_path).expect("write full");
+    let part_paths: Vec<PathBuf> = parts().into_iter().enumerate().map(|(i, r)| write_part(&dir, i, r)).collect();
+    let out = dir.join("assembled.png");
+    assemble(&part_paths, &out).expect("assemble");
+    assert_eq!(read_image(&out).expect("read"), read_image(&full_path).expect("read"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn overlapping_or_missing_parts_are_errors() {
+    let dir = temp_dir("bad");
+    let p = parts();
+    let a = write_part(&dir, 0, p[0]);
+    let b = write_part(&dir, 1, p[1]);
+    let out = dir.join("out.png");
+    let missing = assemble(&[a.clone(), b.clone()], &out).expect_err("a part is missing");
+    assert!(missing.to_string().contains("not covered"), "{missing}");
+    let twice = assemble(&[a.clone(), b, a], &out).expect_err("a part is given twice");
+    assert!(twice.to_string().contains("covered by two parts"), "{twice}");
+    let no_sidecar = dir.join("lonely.png");
+    std::fs::copy(dir.join("part0.png"), &no_sidecar).expect("copy");
+    let err = assemble(&[no_sidecar], &out).expect_err("no sidecar");
+    assert!(err.to_string().contains("lonely.png.part"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
