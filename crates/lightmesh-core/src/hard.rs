@@ -22,9 +22,17 @@ impl<'a> HardShadows<'a> {
 /// off the surface; the far end stops just short of the target so that a
 /// light lying on a surface does not shadow itself.
 pub fn segment_blocked(accel: &dyn Accelerator, p: Vec3, n: Vec3, target: Vec3) -> bool {
-    let o = offset_ray_origin(p, n);
-    let ray = Ray::segment(o, target);
-    accel.occluded(&ray, 0.0, 1.0 - 1e-5)
+    blocked_from(accel, offset_ray_origin(p, n), target)
+}
+
+/// The far end of every occlusion segment, in units of the segment.
+pub(crate) const SEGMENT_END: f32 = 1.0 - 1e-5;
+
+/// Whether the segment from `origin` (already off any surface) to `target`
+/// is blocked, with the same far-end rule as [`segment_blocked`].
+#[inline]
+pub(crate) fn blocked_from(accel: &dyn Accelerator, origin: Vec3, target: Vec3) -> bool {
+    accel.occluded(&Ray::segment(origin, target), 0.0, SEGMENT_END)
 }
 
 impl Visibility for HardShadows<'_> {
@@ -34,6 +42,23 @@ impl Visibility for HardShadows<'_> {
             0.0
         } else {
             1.0
+        }
+    }
+
+    /// One shadow ray per light in front of the surface; lights behind it
+    /// get 0 without a ray.
+    fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        for (v, &light) in out.iter_mut().zip(&self.lights) {
+            *v = if sp.n.dot(light - sp.p) > 0.0 {
+                counters.shadow_rays += 1;
+                if segment_blocked(self.accel, sp.p, sp.n, light) {
+                    0.0
+                } else {
+                    1.0
+                }
+            } else {
+                0.0
+            };
         }
     }
 

@@ -1,17 +1,31 @@
 //! Visibility of point lights from shaded points: hard shadows by shadow
-//! rays (the paper's RT) and, in later modules, the Light Meshes Method.
+//! rays (the paper's RT) and the Light Meshes Method (LMM).
 //!
 //! Main types: the [`Visibility`] trait that shading calls for the factor
 //! V(L_i, P) of formulas (1) and (2), the [`ShadePoint`] it is asked about,
-//! [`Counters`] (per-thread ray and event counts, summed at the end), and
-//! [`HardShadows`], one shadow ray per light per point.
+//! [`Counters`] (per-thread ray and event counts, summed at the end),
+//! [`HardShadows`], one shadow ray per light per point, and
+//! [`LmmVisibility`], formula (2) over a lazily computed, sparse [`LightMesh`]
+//! with the local visibility modes of [`LocalVisibility`]. The
+//! [`reference`] module holds LMM's continuous limit for error measurement.
+//! `docs/lmm.md` describes the method as implemented.
 //!
 //! Architecture invariant: this crate knows lights only as positions and
 //! knows nothing of materials, colours, images or file formats.
 
+mod buckets;
 mod hard;
+mod lattice;
+mod lmm;
+mod mesh;
+mod params;
+pub mod reference;
 
 pub use hard::{segment_blocked, HardShadows};
+pub use lattice::{Lattice, LatticeIndex};
+pub use lmm::LmmVisibility;
+pub use mesh::{LightMesh, LightMeshStats, LocalClass, PointState};
+pub use params::{LmmError, LmmParams, LocalVisibility, MAX_KI};
 
 use geometry::Vec3;
 
@@ -38,9 +52,14 @@ pub struct Counters {
     pub parity_segments: u64,
     /// Shade points whose interpolation set was empty (exact ray instead).
     pub empty_set_fallbacks: u64,
-    /// Light points whose parity crossed open geometry (exact test instead).
+    /// `ct`: (shaded point, light point) pairs filtered by an exact short
+    /// ray because an open triangle lies within r of the light point.
     pub open_fallbacks: u64,
-    /// Sum of interpolation-set sizes, and how many sets were formed.
+    /// `ct`: pairs filtered by an exact short ray because a closed surface
+    /// passes within a rounding margin of the light point.
+    pub surface_fallbacks: u64,
+    /// Sum of interpolation-set sizes after the local visibility filter,
+    /// and how many sets were formed (one per shaded point, empty included).
     pub set_size_sum: u64,
     pub sets: u64,
 }
@@ -52,6 +71,7 @@ impl std::ops::AddAssign for Counters {
         self.parity_segments += o.parity_segments;
         self.empty_set_fallbacks += o.empty_set_fallbacks;
         self.open_fallbacks += o.open_fallbacks;
+        self.surface_fallbacks += o.surface_fallbacks;
         self.set_size_sum += o.set_size_sum;
         self.sets += o.sets;
     }
@@ -63,6 +83,18 @@ pub trait Visibility: Send + Sync + std::fmt::Debug {
     /// The caller has already checked that the light is in front of the
     /// surface (n . l > 0).
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32;
+
+    /// `out[i]` = the visibility of light `i` for every light at once
+    /// (`out.len()` = the number of lights). Implementations that share
+    /// work between lights (LMM forms one interpolation set per point)
+    /// override it. Callers still cull lights behind the surface
+    /// (n . (L_i - P) <= 0): implementations may report 0 for them without
+    /// doing any work.
+    fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = self.visibility(sp, i, counters);
+        }
+    }
 
     /// Short name for summaries ("rt", "lmm", ...).
     fn name(&self) -> &'static str;

@@ -1,0 +1,311 @@
+//! Range queries over a subset of triangles: "does any triangle come within
+//! distance d of point x?".
+//!
+//! `ct` needs this to decide, once per light point and independently of the
+//! shaded point, whether parity can be trusted (no open triangle within r,
+//! no closed triangle within a rounding margin). The ray accelerators answer
+//! ray queries only, so this is a separate uniform bucket grid of the
+//! selected triangles, with an exact point-triangle distance.
+
+use geometry::{Aabb, Vec3};
+use glam::DVec3;
+
+/// Cells per axis at most; the grid aims at about one cell per triangle.
+const MAX_AXIS_CELLS: f32 = 128.0;
+
+pub(crate) struct TriangleBuckets {
+    origin: Vec3,
+    cell: Vec3,
+    dims: [u32; 3],
+    /// CSR: triangles of cell c are `refs[start[c]..start[c + 1]]`.
+    start: Vec<u32>,
+    refs: Vec<u32>,
+}
+
+impl std::fmt::Debug for TriangleBuckets {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TriangleBuckets")
+            .field("dims", &self.dims)
+            .field("refs", &self.refs.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl TriangleBuckets {
+    /// Buckets of the triangles `i` of `tris` with `select(i)`.
+    pub(crate) fn new(tris: &[[Vec3; 3]], select: impl Fn(usize) -> bool) -> Self {
+        let chosen: Vec<usize> = (0..tris.len()).filter(|&i| select(i)).collect();
+        let bounds = Aabb::from_points(chosen.iter().flat_map(|&i| tris[i]));
+        if chosen.is_empty() || !(bounds.min.is_finite() && bounds.max.is_finite()) {
+            return TriangleBuckets {
+                origin: Vec3::ZERO,
+                cell: Vec3::ONE,
+                dims: [1, 1, 1],
+                start: vec![0, 0],
+                refs: Vec::new(),
+            };
+        }
+        let ext = bounds.extent();
+        // Flat sets (a floor) still get cubical-ish cells.
+        let ext = ext.max(Vec3::splat(
+            (ext.max_element() * 1e-3).max(f32::MIN_POSITIVE),
+        ));
+        let side = (ext.x * ext.y * ext.z / chosen.len() as f32).cbrt();
+        let dims = [0, 1, 2].map(|k| (ext[k] / side).ceil().clamp(1.0, MAX_AXIS_CELLS) as u32);
+        let cell = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let mut grid = TriangleBuckets {
+            origin: bounds.min,
+            cell,
+            dims,
+            start: Vec::new(),
+            refs: Vec::new(),
+        };
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        for &t in &chosen {
+            grid.cells_of_triangle(&tris[t], |c| pairs.push((c, t as u32)));
+        }
+        pairs.sort_unstable();
+        let n_cells = dims.iter().map(|&d| d as usize).product::<usize>();
+        let mut start = vec![0u32; n_cells + 1];
+        for &(c, _) in &pairs {
+            start[c as usize + 1] += 1;
+        }
+        for c in 0..n_cells {
+            start[c + 1] += start[c];
+        }
+        grid.start = start;
+        grid.refs = pairs.into_iter().map(|(_, t)| t).collect();
+        grid
+    }
+
+    pub(crate) fn memory_bytes(&self) -> usize {
+        4 * (self.start.len() + self.refs.len())
+    }
+
+    /// Whether some selected triangle has a point at distance <= `d` from
+    /// `x` (exact, in f64; deterministic for given inputs).
+    pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
+        if self.refs.is_empty() {
+            return false;
+        }
+        let Some((lo, hi)) = self.cell_range(x - Vec3::splat(d), x + Vec3::splat(d)) else {
+            return false;
+        };
+        let xd = x.as_dvec3();
+        let d2 = f64::from(d) * f64::from(d);
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let c = self.cell_id([i, j, k]);
+                    let refs = &self.refs[self.start[c] as usize..self.start[c + 1] as usize];
+                    if refs
+                        .iter()
+                        .any(|&t| point_triangle_distance2(xd, &tris[t as usize]) <= d2)
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    fn cell_id(&self, c: [u32; 3]) -> usize {
+        let [nx, ny, _] = self.dims.map(|d| d as usize);
+        c[0] as usize + nx * (c[1] as usize + ny * c[2] as usize)
+    }
+
+    /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
+    /// box misses the grid.
+    fn cell_range(&self, lo: Vec3, hi: Vec3) -> Option<([u32; 3], [u32; 3])> {
+        let top = self.origin
+            + self.cell
+                * Vec3::new(
+                    self.dims[0] as f32,
+                    self.dims[1] as f32,
+                    self.dims[2] as f32,
+                );
+        if !(hi.cmpge(self.origin).all() && lo.cmple(top).all()) {
+            return None;
+        }
+        let index = |q: Vec3| {
+            let t = (q - self.origin) / self.cell;
+            [0, 1, 2].map(|k| (t[k].floor() as i64).clamp(0, i64::from(self.dims[k]) - 1) as u32)
+        };
+        Some((index(lo), index(hi)))
+    }
+
+    /// Calls `push(cell)` for every cell the triangle may touch: the cells
+    /// of its box whose (slightly grown) box meets the triangle's plane.
+    fn cells_of_triangle(&self, tri: &[Vec3; 3], mut push: impl FnMut(u32)) {
+        let b = Aabb::from_points(tri.iter().copied());
+        let Some((lo, hi)) = self.cell_range(b.min, b.max) else {
+            return;
+        };
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let plane_test = n.length_squared() > 0.0 && n.is_finite();
+        let half = 0.5 * self.cell * (1.0 + 1e-3);
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let centre =
+                        self.origin + self.cell * (Vec3::new(i as f32, j as f32, k as f32) + 0.5);
+                    if plane_test && n.dot(centre - tri[0]).abs() > n.abs().dot(half) {
+                        continue;
+                    }
+                    push(self.cell_id([i, j, k]) as u32);
+                }
+            }
+        }
+    }
+}
+
+/// Squared distance from `p` to a triangle (Ericson, Real-Time Collision
+/// Detection, 5.1.5), with degenerate triangles reduced to their edges.
+pub(crate) fn point_triangle_distance2(p: DVec3, tri: &[Vec3; 3]) -> f64 {
+    let [a, b, c] = tri.map(|v| v.as_dvec3());
+    let ab = b - a;
+    let ac = c - a;
+    if ab.cross(ac).length_squared() <= f64::EPSILON * ab.length_squared() * ac.length_squared() {
+        return segment_distance2(p, a, b)
+            .min(segment_distance2(p, b, c))
+            .min(segment_distance2(p, a, c));
+    }
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return ap.length_squared();
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return bp.length_squared();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (p - (a + v * ab)).length_squared();
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return cp.length_squared();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (p - (a + w * ac)).length_squared();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (p - (b + w * (c - b))).length_squared();
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    (p - (a + ab * v + ac * w)).length_squared()
+}
+
+fn segment_distance2(p: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + t * ab)).length_squared()
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    use super::*;
+
+    /// Distance by dense sampling of the triangle (independent of Ericson's
+    /// case analysis); an upper bound that converges from above.
+    fn sampled_distance(p: Vec3, t: &[Vec3; 3]) -> f32 {
+        let n = 300;
+        let mut best = f32::INFINITY;
+        for i in 0..=n {
+            for j in 0..=(n - i) {
+                let (u, v) = (i as f32 / n as f32, j as f32 / n as f32);
+                let q = t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+                best = best.min((q - p).length());
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn point_triangle_distance_matches_sampling() {
+        let mut rng = Pcg64::seed_from_u64(7);
+        let mut v = || {
+            Vec3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            )
+        };
+        for _ in 0..60 {
+            let t = [v(), v(), v()];
+            let p = 2.0 * v();
+            let exact = point_triangle_distance2(p.as_dvec3(), &t).sqrt() as f32;
+            let sampled = sampled_distance(p, &t);
+            assert!(exact <= sampled + 1e-5, "{exact} > {sampled}");
+            assert!(sampled - exact < 0.02, "{exact} vs {sampled}");
+        }
+        let line = [Vec3::ZERO, Vec3::X, Vec3::splat(2.0) * Vec3::X];
+        let d = point_triangle_distance2(DVec3::new(0.5, 1.0, 0.0), &line);
+        assert!((d - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn any_within_agrees_with_a_scan_of_all_triangles() {
+        let mut rng = Pcg64::seed_from_u64(11);
+        let mut tris = Vec::new();
+        for _ in 0..400 {
+            let c = Vec3::new(
+                rng.gen_range(0.0..10.0),
+                rng.gen_range(0.0..2.0),
+                rng.gen_range(0.0..10.0),
+            );
+            let mut e = || {
+                Vec3::new(
+                    rng.gen_range(-0.3..0.3),
+                    rng.gen_range(-0.3..0.3),
+                    rng.gen_range(-0.3..0.3),
+                )
+            };
+            tris.push([c + e(), c + e(), c + e()]);
+        }
+        // One big floor triangle crossing many cells.
+        tris.push([
+            Vec3::new(-1.0, 0.0, -1.0),
+            Vec3::new(30.0, 0.0, -1.0),
+            Vec3::new(-1.0, 0.0, 30.0),
+        ]);
+        let select = |i: usize| i % 3 != 0;
+        let grid = TriangleBuckets::new(&tris, select);
+        for q in 0..3000 {
+            let x = Vec3::new(
+                rng.gen_range(-1.0..11.0),
+                rng.gen_range(-1.0..3.0),
+                rng.gen_range(-1.0..11.0),
+            );
+            let d = if q % 2 == 0 { 0.05 } else { 0.4 };
+            let want = (0..tris.len())
+                .filter(|&i| select(i))
+                .any(|i| point_triangle_distance2(x.as_dvec3(), &tris[i]) <= f64::from(d * d));
+            assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
+        }
+        let empty = TriangleBuckets::new(&tris, |_| false);
+        assert!(!empty.any_within(&tris, Vec3::ONE, 100.0));
+    }
+}

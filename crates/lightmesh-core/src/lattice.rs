@@ -1,0 +1,246 @@
+use geometry::{Aabb, Vec3};
+
+use crate::LmmError;
+
+/// Lattice indices (i, j, k) of a light point.
+pub type LatticeIndex = [u32; 3];
+
+/// A scene extent along X below this fraction of the largest extent counts
+/// as zero, and h is taken from the largest extent instead (a scene that is a
+/// wall in the YZ plane would otherwise get an absurdly fine mesh).
+const FLAT_X: f32 = 1e-4;
+
+/// Fraction of h by which the lattice is shifted off the padded box corner
+/// (1 - 1/golden ratio). Scenes often have faces at round coordinates, such
+/// as a floor at the box's lower face; an irrational-looking shift keeps
+/// light points off them, where a point's shadow ray would be decided by
+/// rounding.
+const SHIFT: f32 = 0.381_966;
+
+/// The step must stay this many ulps of the largest coordinate, or light
+/// points would collapse onto the same f32 positions.
+const MIN_STEP_ULPS: f32 = 64.0;
+
+/// Largest light-point count per axis: keeps `i as f32` exact and every
+/// index product inside u64.
+const MAX_AXIS_POINTS: u64 = 1 << 21;
+
+/// The uniform lattice of light points and the interpolation radius.
+///
+/// The lattice covers the scene box padded by `r + h` (plus the shift) on
+/// every side, so the whole interpolation sphere of every point of the
+/// scene box lies inside it, with one spare layer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    origin: Vec3,
+    h: f32,
+    r: f32,
+    dims: [u32; 3],
+}
+
+impl Lattice {
+    /// The lattice for `bounds` (the scene's box) with `cc` points along X
+    /// and radius `ki * h`. An empty box is treated as the single point at
+    /// the origin; a box with no extent at all gets h = 1 / cc.
+    pub fn new(bounds: Aabb, cc: u32, ki: f32) -> Result<Self, LmmError> {
+        let bounds = if bounds.is_empty() {
+            Aabb::new(Vec3::ZERO, Vec3::ZERO)
+        } else {
+            bounds
+        };
+        if !(bounds.min.is_finite() && bounds.max.is_finite()) {
+            return Err(LmmError::NonFiniteBounds {
+                min: bounds.min.to_array(),
+                max: bounds.max.to_array(),
+            });
+        }
+        let ext = bounds.extent();
+        let largest = ext.max_element();
+        let base = if ext.x > FLAT_X * largest {
+            ext.x
+        } else if largest > 0.0 {
+            largest
+        } else {
+            1.0
+        };
+        let h = base / cc.max(1) as f32;
+        let magnitude = bounds.min.abs().max(bounds.max.abs()).max_element();
+        if !h.is_normal() || h <= MIN_STEP_ULPS * f32::EPSILON * magnitude {
+            return Err(LmmError::StepTooSmall { h, magnitude });
+        }
+        let r = ki * h;
+        let pad = r + h + SHIFT * h;
+        let mut dims64 = [0u64; 3];
+        for (k, d) in dims64.iter_mut().enumerate() {
+            let span = (f64::from(ext[k]) + 2.0 * f64::from(pad)) / f64::from(h);
+            *d = span.ceil() as u64 + 1;
+        }
+        let chunks: u64 = dims64
+            .iter()
+            .map(|&d| d.div_ceil(u64::from(crate::mesh::CHUNK_POINTS)))
+            .product();
+        if dims64.iter().any(|&d| d > MAX_AXIS_POINTS) || chunks > crate::mesh::MAX_CHUNKS {
+            return Err(LmmError::LatticeTooLarge { dims: dims64 });
+        }
+        Ok(Lattice {
+            origin: bounds.min - Vec3::splat(pad),
+            h,
+            r,
+            dims: dims64.map(|d| d as u32),
+        })
+    }
+
+    /// The mesh step.
+    pub fn h(&self) -> f32 {
+        self.h
+    }
+
+    /// The interpolation radius r = kI * h.
+    pub fn r(&self) -> f32 {
+        self.r
+    }
+
+    /// Position of light point (0, 0, 0).
+    pub fn origin(&self) -> Vec3 {
+        self.origin
+    }
+
+    /// Light points per axis.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    pub fn points_total(&self) -> u64 {
+        self.dims.iter().map(|&d| u64::from(d)).product()
+    }
+
+    /// Position of a light point. Every use of a light point's position
+    /// goes through here, so it is the same f32 value everywhere.
+    #[inline]
+    pub fn point(&self, idx: LatticeIndex) -> Vec3 {
+        self.origin + self.h * Vec3::new(idx[0] as f32, idx[1] as f32, idx[2] as f32)
+    }
+
+    /// Linear index in x-fastest order (for reports and snapshots).
+    pub fn linear(&self, idx: LatticeIndex) -> u64 {
+        let [nx, ny, _] = self.dims.map(u64::from);
+        u64::from(idx[0]) + nx * (u64::from(idx[1]) + ny * u64::from(idx[2]))
+    }
+
+    /// Replaces `out` with the indices of the light points strictly inside
+    /// the sphere of radius r around `p`, in lattice order.
+    ///
+    /// This is the paper's triple loop over the cube around the sphere;
+    /// templates (issue 4) are meant to replace exactly this function.
+    pub(crate) fn sphere_candidates(&self, p: Vec3, out: &mut Vec<LatticeIndex>) {
+        out.clear();
+        let r2 = self.r * self.r;
+        // floor/ceil with one spare step on each side: the index box only
+        // has to contain the sphere; the distance test decides.
+        let lo = self.axis_range(p - Vec3::splat(self.r), f32::floor);
+        let hi = self.axis_range(p + Vec3::splat(self.r), f32::ceil);
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let idx = [i, j, k];
+                    if (self.point(idx) - p).length_squared() < r2 {
+                        out.push(idx);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Lattice coordinates of `q`, rounded by `round` and clamped to the
+    /// lattice (NaN lands on 0 and is then rejected by the distance test).
+    fn axis_range(&self, q: Vec3, round: fn(f32) -> f32) -> [u32; 3] {
+        let t = (q - self.origin) / self.h;
+        [0, 1, 2].map(|k| {
+            let top = i64::from(self.dims[k]) - 1;
+            (round(t[k]) as i64).clamp(0, top) as u32
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_box() -> Aabb {
+        Aabb::new(Vec3::ZERO, Vec3::new(1.0, 0.5, 2.0))
+    }
+
+    #[test]
+    fn padding_holds_every_sphere_of_the_scene_box() {
+        let l = Lattice::new(unit_box(), 10, 2.0).expect("valid");
+        assert!((l.h() - 0.1).abs() < 1e-7);
+        assert!((l.r() - 0.2).abs() < 1e-7);
+        let max = l.point(l.dims().map(|d| d - 1));
+        let b = unit_box();
+        assert!(l.origin().cmple(b.min - Vec3::splat(l.r() + l.h())).all());
+        assert!(max.cmpge(b.max + Vec3::splat(l.r() + l.h())).all());
+    }
+
+    #[test]
+    fn candidates_match_a_brute_force_scan() {
+        let l = Lattice::new(unit_box(), 7, 2.3).expect("valid");
+        let mut out = Vec::new();
+        let probes = [
+            Vec3::new(0.3, 0.2, 0.9),
+            l.point([3, 3, 3]),
+            Vec3::new(l.point([2, 2, 2]).x, 0.11, 1.7),
+            l.point(l.dims().map(|d| d - 1)),
+            Vec3::new(-50.0, 0.2, 0.3),
+        ];
+        for p in probes {
+            l.sphere_candidates(p, &mut out);
+            let mut want = Vec::new();
+            for k in 0..l.dims()[2] {
+                for j in 0..l.dims()[1] {
+                    for i in 0..l.dims()[0] {
+                        if (l.point([i, j, k]) - p).length_squared() < l.r() * l.r() {
+                            want.push([i, j, k]);
+                        }
+                    }
+                }
+            }
+            assert_eq!(out, want, "probe {p:?}");
+        }
+    }
+
+    #[test]
+    fn flat_and_degenerate_boxes_get_a_positive_step() {
+        let wall = Aabb::new(Vec3::ZERO, Vec3::new(0.0, 3.0, 4.0));
+        let l = Lattice::new(wall, 8, 2.0).expect("valid");
+        assert!((l.h() - 0.5).abs() < 1e-7, "h from the largest extent");
+        let point = Aabb::new(Vec3::splat(2.0), Vec3::splat(2.0));
+        let l = Lattice::new(point, 4, 1.5).expect("valid");
+        assert_eq!(l.h(), 0.25);
+        let l = Lattice::new(Aabb::EMPTY, 1, 1.0).expect("valid");
+        assert_eq!(l.h(), 1.0);
+        assert!(l.points_total() > 0);
+    }
+
+    #[test]
+    fn bad_boxes_are_typed_errors() {
+        let inf = Aabb::new(Vec3::ZERO, Vec3::new(f32::INFINITY, 1.0, 1.0));
+        assert!(matches!(
+            Lattice::new(inf, 10, 2.0),
+            Err(LmmError::NonFiniteBounds { .. })
+        ));
+        let far = Aabb::new(Vec3::splat(1e7), Vec3::splat(1e7 + 1.0));
+        assert!(matches!(
+            Lattice::new(far, 1000, 2.0),
+            Err(LmmError::StepTooSmall { .. })
+        ));
+        assert!(matches!(
+            Lattice::new(unit_box(), u32::MAX, 2.0),
+            Err(LmmError::LatticeTooLarge { .. }) | Err(LmmError::StepTooSmall { .. })
+        ));
+        let cube = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        assert!(matches!(
+            Lattice::new(cube, 8000, 2.0),
+            Err(LmmError::LatticeTooLarge { .. })
+        ));
+    }
+}
