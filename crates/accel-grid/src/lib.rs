@@ -15,10 +15,21 @@
 //! nothing of lights, materials, light meshes or file formats.
 
 mod brute;
+mod cells;
+mod lattice;
+mod nested;
+mod query;
 mod registry;
+mod sat;
+#[cfg(test)]
+mod testutil;
+mod uniform;
 
 pub use brute::BruteForce;
+pub use cells::{CellRef, GridDefect};
+pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL};
 pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
+pub use uniform::UniformGrid;
 
 use geometry::{Ray, Triangles};
 

@@ -3,7 +3,8 @@ use std::str::FromStr;
 
 use geometry::Triangles;
 
-use crate::{Accelerator, BruteForce};
+use crate::cells::check_input;
+use crate::{Accelerator, BruteForce, NestedGrid, UniformGrid};
 
 /// The accelerators that can be chosen at run time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -60,6 +61,12 @@ pub enum AccelError {
     BadResolution([u32; 3]),
     #[error("triangle {0} has a non-finite vertex")]
     NonFinite(u32),
+    #[error("grid resolution {resolution:?} needs more than {limit} cells")]
+    TooManyCells { resolution: [u32; 3], limit: usize },
+    #[error(
+        "the grid would store more than {limit} triangle references; use a coarser resolution"
+    )]
+    TooManyReferences { limit: usize },
 }
 
 /// The one selection point: builds the accelerator of `kind` over `tris`.
@@ -70,21 +77,63 @@ pub fn build_accelerator(
 ) -> Result<Box<dyn Accelerator>, AccelError> {
     let _span =
         tracing::info_span!("build_accelerator", kind = kind.name(), n_tris = tris.len()).entered();
-    if let Some(i) = tris
-        .as_slice()
-        .iter()
-        .position(|t| !t.iter().all(|v| v.is_finite()))
-    {
-        return Err(AccelError::NonFinite(i as u32));
-    }
-    if let Some(r) = config.resolution {
-        if r.iter().any(|&n| n == 0 || n > 4096) {
-            return Err(AccelError::BadResolution(r));
-        }
-    }
+    check_input(&tris, config.resolution)?;
+    report_unused(kind, config);
     Ok(match kind {
         AccelKind::Brute => Box::new(BruteForce::new(tris)),
-        AccelKind::Grid => todo!("UniformGrid"),
-        AccelKind::Nested => todo!("NestedGrid"),
+        AccelKind::Grid => Box::new(UniformGrid::new(tris, config)?),
+        AccelKind::Nested => Box::new(NestedGrid::new(tris, config)?),
     })
+}
+
+/// Parameters the chosen kind ignores are reported, not silently dropped.
+fn report_unused(kind: AccelKind, config: &AccelConfig) {
+    if kind == AccelKind::Brute && config.resolution.is_some() {
+        tracing::warn!("the brute-force accelerator ignores the grid resolution");
+    }
+    if kind != AccelKind::Nested && config.max_prims_per_cell.is_some() {
+        tracing::warn!("{kind} ignores max_prims_per_cell (nested grid only)");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use geometry::{Ray, Vec3};
+
+    use super::*;
+    use crate::testutil::soup;
+
+    #[test]
+    fn every_kind_builds_and_reports_its_name() {
+        let tris = soup(1, 50, 0.2);
+        for kind in AccelKind::ALL {
+            let a = build_accelerator(kind, tris.clone(), &AccelConfig::default()).expect("builds");
+            assert_eq!(a.stats().kind, kind.name());
+            assert_eq!(a.stats().triangles, 50);
+            assert_eq!(kind.name().parse::<AccelKind>(), Ok(kind));
+            let empty = build_accelerator(kind, Triangles::default(), &AccelConfig::default())
+                .expect("empty builds");
+            assert!(empty
+                .intersect(&Ray::new(Vec3::ZERO, Vec3::X), 0.0, f32::INFINITY)
+                .is_none());
+        }
+    }
+
+    #[test]
+    fn bad_names_and_parameters_are_errors() {
+        assert_eq!(
+            "bvh".parse::<AccelKind>(),
+            Err(AccelError::UnknownKind("bvh".into()))
+        );
+        let config = AccelConfig {
+            resolution: Some([0, 4, 4]),
+            ..AccelConfig::default()
+        };
+        for kind in AccelKind::ALL {
+            assert_eq!(
+                build_accelerator(kind, soup(2, 5, 0.1), &config).err(),
+                Some(AccelError::BadResolution([0, 4, 4]))
+            );
+        }
+    }
 }

@@ -1,0 +1,220 @@
+//! The three queries, written once for every grid: a grid walks the cells a
+//! ray passes through and hands each cell's primitives to a [`CellVisitor`].
+
+use std::ops::ControlFlow;
+
+use geometry::{Vec3, WatertightRay};
+
+use crate::lattice::Span;
+use crate::Hit;
+
+/// What a query does with the primitives of each cell the ray visits, in
+/// order along the ray.
+pub(crate) trait CellVisitor {
+    fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()>;
+}
+
+/// Slots of the per-query mailbox. A direct-mapped cache is enough: a
+/// primitive spanning many cells is met in consecutive cells, so it is
+/// still in its slot when met again.
+const MAILBOX_SLOTS: usize = 16;
+
+/// Remembers the last primitives tested by a query (and their hit t, NaN for
+/// a miss) so that a triangle spanning many cells is intersected once.
+#[derive(Clone, Copy, Debug)]
+struct Mailbox {
+    prim: [u32; MAILBOX_SLOTS],
+    t: [f32; MAILBOX_SLOTS],
+}
+
+impl Mailbox {
+    fn new() -> Self {
+        Mailbox {
+            prim: [u32::MAX; MAILBOX_SLOTS],
+            t: [f32::NAN; MAILBOX_SLOTS],
+        }
+    }
+
+    /// Whether `p` was already tested; marks it tested otherwise.
+    #[inline]
+    fn seen(&mut self, p: u32) -> bool {
+        let slot = &mut self.prim[p as usize % MAILBOX_SLOTS];
+        let hit = *slot == p;
+        *slot = p;
+        hit
+    }
+
+    /// The hit t of `p` (NaN: no hit), computing and caching it when `p` is
+    /// not in the mailbox.
+    #[inline]
+    fn t_of(&mut self, p: u32, test: impl FnOnce() -> f32) -> f32 {
+        let i = p as usize % MAILBOX_SLOTS;
+        if self.prim[i] != p {
+            self.prim[i] = p;
+            self.t[i] = test();
+        }
+        self.t[i]
+    }
+}
+
+/// Nearest hit. Keeps the best hit over all cells visited so far and stops
+/// once it lies before the current cell's end: any closer triangle would
+/// have its hit in a cell already visited.
+#[derive(Debug)]
+pub(crate) struct Nearest<'a> {
+    w: WatertightRay,
+    tris: &'a [[Vec3; 3]],
+    t_min: f32,
+    t_max: f32,
+    pub best: Option<Hit>,
+    mailbox: Mailbox,
+}
+
+impl<'a> Nearest<'a> {
+    pub fn new(w: WatertightRay, tris: &'a [[Vec3; 3]], t_min: f32, t_max: f32) -> Self {
+        Nearest {
+            w,
+            tris,
+            t_min,
+            t_max,
+            best: None,
+            mailbox: Mailbox::new(),
+        }
+    }
+}
+
+impl CellVisitor for Nearest<'_> {
+    #[inline]
+    fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()> {
+        for &p in prims {
+            if self.mailbox.seen(p) {
+                continue;
+            }
+            // The full range, not the best t so far: an equal t with a
+            // smaller id must still win, as it does in brute force.
+            let Some(h) = self
+                .w
+                .intersect(&self.tris[p as usize], self.t_min, self.t_max)
+            else {
+                continue;
+            };
+            let better = match self.best {
+                None => true,
+                Some(b) => h.t < b.t || (h.t == b.t && p < b.prim),
+            };
+            if better {
+                self.best = Some(Hit {
+                    t: h.t,
+                    prim: p,
+                    u: h.u,
+                    v: h.v,
+                });
+            }
+        }
+        match self.best {
+            // Strict: a hit exactly on the boundary may have a tie with a
+            // smaller id owned by the next cell.
+            Some(b) if b.t < span.hi => ControlFlow::Break(()),
+            _ => ControlFlow::Continue(()),
+        }
+    }
+}
+
+/// Any hit in range (shadow rays): the first one found ends the walk.
+#[derive(Debug)]
+pub(crate) struct AnyHit<'a> {
+    w: WatertightRay,
+    tris: &'a [[Vec3; 3]],
+    t_min: f32,
+    t_max: f32,
+    pub found: bool,
+    mailbox: Mailbox,
+}
+
+impl<'a> AnyHit<'a> {
+    pub fn new(w: WatertightRay, tris: &'a [[Vec3; 3]], t_min: f32, t_max: f32) -> Self {
+        AnyHit {
+            w,
+            tris,
+            t_min,
+            t_max,
+            found: false,
+            mailbox: Mailbox::new(),
+        }
+    }
+}
+
+impl CellVisitor for AnyHit<'_> {
+    #[inline]
+    fn visit(&mut self, prims: &[u32], _span: &Span) -> ControlFlow<()> {
+        for &p in prims {
+            if self.mailbox.seen(p) {
+                continue;
+            }
+            if self
+                .w
+                .intersect(&self.tris[p as usize], self.t_min, self.t_max)
+                .is_some()
+            {
+                self.found = true;
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+/// Every crossing, each reported once: by the cell whose span owns its t
+/// (the spans of a walk partition the t-range exactly).
+pub(crate) struct Crossings<'a, 'v> {
+    w: WatertightRay,
+    tris: &'a [[Vec3; 3]],
+    t_min: f32,
+    t_max: f32,
+    visit: &'v mut dyn FnMut(u32, f32),
+    mailbox: Mailbox,
+}
+
+impl std::fmt::Debug for Crossings<'_, '_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Crossings")
+            .field("t_min", &self.t_min)
+            .field("t_max", &self.t_max)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a, 'v> Crossings<'a, 'v> {
+    pub fn new(
+        w: WatertightRay,
+        tris: &'a [[Vec3; 3]],
+        t_min: f32,
+        t_max: f32,
+        visit: &'v mut dyn FnMut(u32, f32),
+    ) -> Self {
+        Crossings {
+            w,
+            tris,
+            t_min,
+            t_max,
+            visit,
+            mailbox: Mailbox::new(),
+        }
+    }
+}
+
+impl CellVisitor for Crossings<'_, '_> {
+    #[inline]
+    fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()> {
+        for &p in prims {
+            let (w, tri, t_min, t_max) = (&self.w, &self.tris[p as usize], self.t_min, self.t_max);
+            let t = self.mailbox.t_of(p, || {
+                w.intersect(tri, t_min, t_max).map_or(f32::NAN, |h| h.t)
+            });
+            if t >= span.lo && t < span.hi {
+                (self.visit)(p, t);
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
