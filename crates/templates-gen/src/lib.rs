@@ -27,3 +27,14 @@ pub use files::{load_or_generate, Origin, TemplateError};
 pub use format::{FormatError, FORMAT_VERSION, MAGIC};
 pub use params::{ParamError, Params, KI_MAX, MAX_CANDIDATES, NS_RANGE};
 pub use template::{Snap, SubgridSet, Template};
+
+/// The ns values the docs and benchmarks use; `cargo xtask gen-templates`
+/// writes these by default.
+pub const DEFAULT_NS: [u32; 5] = [1, 2, 4, 8, 16];
+
+/// The kI values the docs and benchmarks use (the paper's 1.1, 1.2, 2, 3).
+pub const DEFAULT_KI: [f32; 4] = [1.1, 1.2, 2.0, 3.0];
+
+/// Default template directory, relative to the workspace root (for the
+/// xtask) or the working directory (for the renderer's `--templates-dir`).
+pub const DEFAULT_TEMPLATES_DIR: &str = "templates";

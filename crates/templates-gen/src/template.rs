@@ -228,9 +228,7 @@ mod tests {
     use std::collections::HashSet;
 
     use super::*;
-
-    const DEFAULT_NS: [u32; 5] = [1, 2, 4, 8, 16];
-    const DEFAULT_KI: [f32; 4] = [1.1, 1.2, 2.0, 3.0];
+    use crate::{DEFAULT_KI, DEFAULT_NS};
 
     /// Brute force in f64 over a cube wider than any template. For dyadic
     /// ns every quantity is exact in f64; for other ns, points within 1e-9
