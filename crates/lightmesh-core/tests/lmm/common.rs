@@ -1,0 +1,113 @@
+//! Scene building blocks and helpers shared by the LMM tests.
+
+use accel_grid::BruteForce;
+use geometry::{check_closed, Aabb, Triangles, Vec3};
+use lightmesh_core::{
+    Counters, HardShadows, LmmParams, LmmVisibility, LocalVisibility, ShadePoint, Visibility,
+};
+
+/// A triangle soup with, per triangle, whether its object is open.
+#[derive(Default)]
+pub struct Scene {
+    pub tris: Vec<[Vec3; 3]>,
+    pub open: Vec<bool>,
+}
+
+impl Scene {
+    pub fn closed(mut self, tris: Vec<[Vec3; 3]>) -> Self {
+        assert!(check_closed(&tris).is_closed(), "test object is not closed");
+        self.open.extend(std::iter::repeat_n(false, tris.len()));
+        self.tris.extend(tris);
+        self
+    }
+
+    pub fn open(mut self, tris: Vec<[Vec3; 3]>) -> Self {
+        self.open.extend(std::iter::repeat_n(true, tris.len()));
+        self.tris.extend(tris);
+        self
+    }
+
+    pub fn accel(&self) -> BruteForce {
+        BruteForce::new(Triangles::new(self.tris.clone()))
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        Aabb::from_points(self.tris.iter().flatten().copied())
+    }
+}
+
+/// Two triangles a-b-c, a-c-d.
+pub fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> Vec<[Vec3; 3]> {
+    vec![[a, b, c], [a, c, d]]
+}
+
+/// A closed box with outward-facing triangles, its corners mapped by
+/// `place` (identity for an axis-aligned box; a rotation keeps it convex).
+pub fn cuboid_with(min: Vec3, max: Vec3, place: impl Fn(Vec3) -> Vec3) -> Vec<[Vec3; 3]> {
+    let corner = |i: u32| {
+        Vec3::new(
+            if i & 1 == 0 { min.x } else { max.x },
+            if i & 2 == 0 { min.y } else { max.y },
+            if i & 4 == 0 { min.z } else { max.z },
+        )
+    };
+    // Each face as a corner cycle; orientation fixed up below.
+    let faces = [
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+    ];
+    let centre = 0.5 * (min + max);
+    let mut out = Vec::new();
+    for f in faces {
+        let [a, b, c, d] = f.map(corner);
+        let n = (b - a).cross(c - a);
+        let q = if n.dot(a - centre) > 0.0 {
+            [a, b, c, d]
+        } else {
+            [a, d, c, b]
+        };
+        out.extend(quad(q[0], q[1], q[2], q[3]));
+    }
+    out.into_iter().map(|t| t.map(&place)).collect()
+}
+
+pub fn cuboid(min: Vec3, max: Vec3) -> Vec<[Vec3; 3]> {
+    cuboid_with(min, max, |v| v)
+}
+
+pub fn params(cc: u32, ki: f32, mode: LocalVisibility) -> LmmParams {
+    LmmParams::new(cc, ki, mode).expect("valid parameters")
+}
+
+pub fn lmm<'a>(
+    accel: &'a BruteForce,
+    scene: &Scene,
+    lights: &[Vec3],
+    bounds: Aabb,
+    p: LmmParams,
+) -> LmmVisibility<'a> {
+    LmmVisibility::new(accel, lights.to_vec(), bounds, p, scene.open.clone())
+        .expect("valid light mesh")
+}
+
+pub fn sp(p: Vec3, n: Vec3) -> ShadePoint {
+    ShadePoint { p, n, prim: 0 }
+}
+
+/// Visibility of every light at `s`.
+pub fn all(vis: &dyn Visibility, s: &ShadePoint, n_lights: usize, c: &mut Counters) -> Vec<f32> {
+    let mut out = vec![f32::NAN; n_lights];
+    vis.visibility_all(s, &mut out, c);
+    out
+}
+
+/// Exact (RT) visibility of `light` at `s`.
+pub fn rt(accel: &BruteForce, s: &ShadePoint, light: Vec3) -> f32 {
+    HardShadows::new(accel, vec![light]).visibility(s, 0, &mut Counters::default())
+}
+
+pub const UP: Vec3 = Vec3::Y;
