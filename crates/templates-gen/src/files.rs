@@ -3,6 +3,7 @@
 use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use thiserror::Error;
 
@@ -50,7 +51,11 @@ impl Template {
         })?;
         let mut tmp_name = std::ffi::OsString::from(".");
         tmp_name.push(name);
-        tmp_name.push(format!(".tmp{}", std::process::id()));
+        // Process id and a counter keep concurrent writers (other processes
+        // or threads) off each other's temporary files.
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        tmp_name.push(format!(".tmp{}-{n}", std::process::id()));
         let tmp = path.with_file_name(tmp_name);
         let written = write_synced(&tmp, &self.to_bytes()).and_then(|()| fs::rename(&tmp, path));
         if let Err(e) = written {
