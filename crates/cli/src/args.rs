@@ -30,6 +30,32 @@ pub enum Command {
     Info(InfoArgs),
     /// Join region renders (`render --region`) into the full image.
     Assemble(AssembleArgs),
+    /// Error metrics of image A against reference B (whole image and inside
+    /// the penumbrae), optionally an error heat map.
+    Compare(CompareArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The image to judge (.exr linear, or .png).
+    pub image: PathBuf,
+    /// The reference (.exr linear, or .png).
+    pub reference: PathBuf,
+    /// The reference's visibility buffer (`render --aov visibility`, .exr):
+    /// pixels where it lies strictly inside (lo, hi) form the penumbra region.
+    #[arg(long)]
+    pub reference_visibility: Option<PathBuf>,
+    /// Penumbra bounds on the reference visibility, per light summed.
+    #[arg(long, default_value_t = 0.02)]
+    pub penumbra_lo: f32,
+    #[arg(long, default_value_t = 0.98)]
+    pub penumbra_hi: f32,
+    /// Write an error heat map PNG here.
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -113,7 +139,7 @@ impl Cli {
     pub fn trace_file(&self) -> Option<&std::path::Path> {
         match &self.command {
             Command::Render(r) => r.trace.as_deref(),
-            Command::Info(_) | Command::Assemble(_) => None,
+            Command::Info(_) | Command::Assemble(_) | Command::Compare(_) => None,
         }
     }
 }

@@ -5,6 +5,7 @@
 //! the only crate that touches clap, indicatif and tracing-subscriber.
 
 mod args;
+mod compare;
 mod info;
 mod progress;
 mod summary;
@@ -92,6 +93,7 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
             }
         }
         args::Command::Info(i) => info::run(&i)?,
+        args::Command::Compare(c) => compare::run(&c)?,
         args::Command::Assemble(a) => {
             shading::output::assemble(&a.parts, &a.out)?;
             if !args.quiet {

@@ -11,6 +11,7 @@
 
 pub mod effects;
 pub mod load;
+pub mod metrics;
 pub mod scene;
 
 pub use load::load_scene;

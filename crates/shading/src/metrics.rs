@@ -1,0 +1,1 @@
+//! Error metrics between an image and its reference.
