@@ -135,13 +135,27 @@ impl Lattice {
     pub(crate) fn sphere_candidates(&self, p: Vec3, out: &mut Vec<LatticeIndex>) {
         out.clear();
         let r2 = self.r * self.r;
-        // floor/ceil with one spare step on each side: the index box only
-        // has to contain the sphere; the distance test decides.
-        let lo = self.axis_range(p - Vec3::splat(self.r), f32::floor);
-        let hi = self.axis_range(p + Vec3::splat(self.r), f32::ceil);
+        // floor/ceil: the index box only has to contain the sphere; the
+        // distance test decides.
+        let lo = self.axis_range(p - Vec3::splat(self.r), floor_i64);
+        let hi = self.axis_range(p + Vec3::splat(self.r), ceil_i64);
+        // A row is skipped only when it is clearly outside; the margin
+        // absorbs the different rounding of the full distance below.
+        let skip = r2 * (1.0 + 1e-4);
         for k in lo[2]..=hi[2] {
             for j in lo[1]..=hi[1] {
-                for i in lo[0]..=hi[0] {
+                let d = self.point([lo[0], j, k]) - p;
+                let dyz = d.y * d.y + d.z * d.z;
+                if dyz >= skip {
+                    continue;
+                }
+                // The row's chord, widened by one step on each side.
+                let half = (r2 - dyz).max(0.0).sqrt();
+                let t0 = (p.x - half - self.origin.x) / self.h;
+                let t1 = (p.x + half - self.origin.x) / self.h;
+                let i0 = (floor_i64(t0) - 1).clamp(i64::from(lo[0]), i64::from(hi[0])) as u32;
+                let i1 = (ceil_i64(t1) + 1).clamp(i64::from(lo[0]), i64::from(hi[0])) as u32;
+                for i in i0..=i1 {
                     let idx = [i, j, k];
                     if (self.point(idx) - p).length_squared() < r2 {
                         out.push(idx);
@@ -153,21 +167,57 @@ impl Lattice {
 
     /// Lattice coordinates of `q`, rounded by `round` and clamped to the
     /// lattice (NaN lands on 0 and is then rejected by the distance test).
-    fn axis_range(&self, q: Vec3, round: fn(f32) -> f32) -> [u32; 3] {
+    fn axis_range(&self, q: Vec3, round: fn(f32) -> i64) -> [u32; 3] {
         let t = (q - self.origin) / self.h;
         [0, 1, 2].map(|k| {
             let top = i64::from(self.dims[k]) - 1;
-            (round(t[k]) as i64).clamp(0, top) as u32
+            round(t[k]).clamp(0, top) as u32
         })
     }
 }
 
+// `f32::floor` is a libm call on targets without SSE4.1, and these run per
+// row of every sphere. Casts saturate (NaN gives 0); the callers clamp.
+#[inline]
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f32) > x)
+}
+
+#[inline]
+fn ceil_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t + i64::from((t as f32) < x)
+}
+
 #[cfg(test)]
 mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
     use super::*;
 
     fn unit_box() -> Aabb {
         Aabb::new(Vec3::ZERO, Vec3::new(1.0, 0.5, 2.0))
+    }
+
+    #[test]
+    fn integer_floor_and_ceil_agree_with_std() {
+        for x in [
+            -2.5f32,
+            -2.0,
+            -0.3,
+            -0.0,
+            0.0,
+            0.7,
+            3.0,
+            1e6 + 0.5,
+            12345.678,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
+        }
+        assert_eq!(floor_i64(f32::NAN), 0);
     }
 
     #[test]
@@ -183,15 +233,28 @@ mod tests {
 
     #[test]
     fn candidates_match_a_brute_force_scan() {
-        let l = Lattice::new(unit_box(), 7, 2.3).expect("valid");
+        let mut rng = Pcg64::seed_from_u64(2);
+        for (cc, ki) in [(7, 2.3), (5, 0.4), (9, 1.0), (3, 3.7)] {
+            check_candidates(&Lattice::new(unit_box(), cc, ki).expect("valid"), &mut rng);
+        }
+    }
+
+    fn check_candidates(l: &Lattice, rng: &mut Pcg64) {
         let mut out = Vec::new();
-        let probes = [
+        let mut probes = vec![
             Vec3::new(0.3, 0.2, 0.9),
             l.point([3, 3, 3]),
             Vec3::new(l.point([2, 2, 2]).x, 0.11, 1.7),
             l.point(l.dims().map(|d| d - 1)),
+            l.point([0, 0, 0]),
             Vec3::new(-50.0, 0.2, 0.3),
+            // Exactly r from a node along one axis.
+            l.point([2, 3, 4]) + Vec3::new(l.r(), 0.0, 0.0),
         ];
+        for _ in 0..40 {
+            let t = Vec3::new(rng.gen(), rng.gen(), rng.gen());
+            probes.push(l.origin() + t * (l.point(l.dims().map(|d| d - 1)) - l.origin()));
+        }
         for p in probes {
             l.sphere_candidates(p, &mut out);
             let mut want = Vec::new();
