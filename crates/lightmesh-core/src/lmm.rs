@@ -283,8 +283,10 @@ fn ct_support(
     } else {
         bounds.min.abs().max(bounds.max.abs()).max_element() + bounds.extent().max_element()
     };
-    // The segment from the offset origin may be a hair longer than r.
-    let open_radius = r * (1.0 + 1e-3);
+    // The segment from the offset origin may be a hair longer than r: by
+    // ulps far from 0, by up to sqrt(3) / 65536 near it (the absolute step
+    // of `offset_ray_origin`).
+    let open_radius = r * (1.0 + 1e-3) + 3e-5;
     // Far above the rounding of a crossing's t near the segment's end
     // (ulps of the coordinates and of triangle sizes up to the scene
     // extent), and above the 1e-5 end gap of `ot`'s short rays, so that
