@@ -6,6 +6,11 @@ use std::path::Path;
 
 use crate::{Scene, SceneError};
 
+mod builder;
+mod mtl;
+mod obj;
+mod triangulate;
+
 /// Loads a scene file, choosing the loader by extension.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let _span = tracing::info_span!("load_scene", path = %path.display()).entered();
@@ -14,6 +19,7 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
+        Some("obj") => obj::load(path),
         _ => Err(SceneError::UnknownFormat {
             path: path.to_path_buf(),
         }),

@@ -1,0 +1,203 @@
+//! Accumulates triangles, materials and objects and hands out a [`Scene`]
+//! whose invariants hold. Every loader goes through it, so the checks live
+//! in one place: degenerate triangles are dropped (and counted), missing or
+//! broken shading normals are replaced by geometric ones, every object's
+//! closedness is computed, and every coordinate is checked finite.
+
+use std::path::{Path, PathBuf};
+
+use geometry::{check_closed, Triangles, Vec3};
+
+use crate::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
+
+/// Ambient light A of a scene file that names none (a bare OBJ or glTF):
+/// enough to see shadowed surfaces, small against a default key light.
+pub(crate) const DEFAULT_AMBIENT: f32 = 0.03;
+
+#[derive(Debug)]
+pub(crate) struct SceneBuilder {
+    source: PathBuf,
+    tris: Vec<[Vec3; 3]>,
+    normals: Vec<[Vec3; 3]>,
+    any_normals: bool,
+    material_of: Vec<u32>,
+    object_of: Vec<u32>,
+    materials: Vec<Material>,
+    default_material: Option<u32>,
+    objects: Vec<Object>,
+    open_object: Option<(String, u32)>,
+    degenerate: usize,
+    bad_normals: usize,
+    pub lights: Vec<PointLight>,
+    pub camera: Option<CameraSpec>,
+    pub ambient: Vec3,
+    pub settings: RenderSettings,
+    pub warnings: Vec<String>,
+}
+
+impl SceneBuilder {
+    pub(crate) fn new(source: &Path) -> Self {
+        SceneBuilder {
+            source: source.to_path_buf(),
+            tris: Vec::new(),
+            normals: Vec::new(),
+            any_normals: false,
+            material_of: Vec::new(),
+            object_of: Vec::new(),
+            materials: Vec::new(),
+            default_material: None,
+            objects: Vec::new(),
+            open_object: None,
+            degenerate: 0,
+            bad_normals: 0,
+            lights: Vec::new(),
+            camera: None,
+            ambient: Vec3::splat(DEFAULT_AMBIENT),
+            settings: RenderSettings::default(),
+            warnings: Vec::new(),
+        }
+    }
+
+    pub(crate) fn reserve(&mut self, triangles: usize) {
+        self.tris.reserve(triangles);
+        self.normals.reserve(triangles);
+        self.material_of.reserve(triangles);
+        self.object_of.reserve(triangles);
+    }
+
+    pub(crate) fn add_material(&mut self, m: Material) -> u32 {
+        self.materials.push(m);
+        (self.materials.len() - 1) as u32
+    }
+
+    pub(crate) fn material_count(&self) -> u32 {
+        self.materials.len() as u32
+    }
+
+    /// The index of [`Material::default`], added on first use.
+    pub(crate) fn default_material(&mut self) -> u32 {
+        if let Some(i) = self.default_material {
+            return i;
+        }
+        let i = self.add_material(Material::default());
+        self.default_material = Some(i);
+        i
+    }
+
+    /// Starts a new object; the previous one ends. Objects left without
+    /// triangles are dropped.
+    pub(crate) fn begin_object(&mut self, name: &str) {
+        self.end_object();
+        self.open_object = Some((name.to_string(), self.tris.len() as u32));
+    }
+
+    fn end_object(&mut self) {
+        let Some((name, start)) = self.open_object.take() else {
+            return;
+        };
+        let end = self.tris.len() as u32;
+        if start == end {
+            return;
+        }
+        let closed = check_closed(&self.tris[start as usize..end as usize]);
+        self.objects.push(Object {
+            name,
+            triangles: start..end,
+            closed,
+        });
+    }
+
+    /// Adds a triangle to the open object (starting an unnamed one if none
+    /// is open). A triangle with no area is dropped and counted; shading
+    /// normals that are zero or not finite are replaced by the geometric
+    /// normal. Positions must be finite (the loaders check them with a
+    /// better message; [`finish`](Self::finish) re-checks).
+    pub(crate) fn push(&mut self, tri: [Vec3; 3], normals: Option<[Vec3; 3]>, material: u32) {
+        let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        if cross == Vec3::ZERO {
+            self.degenerate += 1;
+            return;
+        }
+        if self.open_object.is_none() {
+            self.begin_object("unnamed");
+        }
+        let geometric = cross.normalize_or_zero();
+        let normals = match normals.map(|n| n.map(Vec3::normalize_or_zero)) {
+            Some(n) if n.iter().all(|v| *v != Vec3::ZERO) => {
+                self.any_normals = true;
+                n
+            }
+            Some(_) => {
+                self.bad_normals += 1;
+                [geometric; 3]
+            }
+            None => [geometric; 3],
+        };
+        debug_assert!((material as usize) < self.materials.len());
+        self.tris.push(tri);
+        self.normals.push(normals);
+        self.material_of.push(material);
+        self.object_of.push(self.objects.len() as u32);
+    }
+
+    pub(crate) fn warn(&mut self, message: impl Into<String>) {
+        self.warnings.push(message.into());
+    }
+
+    /// The scene, after checking its invariants.
+    pub(crate) fn finish(mut self) -> Result<Scene, SceneError> {
+        self.end_object();
+        if self.degenerate > 0 {
+            let n = self.degenerate;
+            self.warn(format!("{n} triangles with zero area skipped"));
+        }
+        if self.bad_normals > 0 {
+            let n = self.bad_normals;
+            self.warn(format!(
+                "{n} triangles had zero or non-finite shading normals: geometric normals used"
+            ));
+        }
+        if let Some(i) = self
+            .tris
+            .iter()
+            .position(|t| !t.iter().all(|p| p.is_finite()))
+        {
+            return Err(self.invalid(format!(
+                "triangle {i} has a non-finite coordinate after transformation"
+            )));
+        }
+        if self.tris.is_empty() {
+            self.warn("the scene has no triangles");
+        }
+        let materials = if self.materials.is_empty() {
+            vec![Material::default()]
+        } else {
+            self.materials
+        };
+        debug_assert!(self
+            .material_of
+            .iter()
+            .all(|&m| (m as usize) < materials.len()));
+        Ok(Scene {
+            source: self.source,
+            triangles: Triangles::new(self.tris),
+            normals: self.any_normals.then_some(self.normals),
+            material_of: self.material_of,
+            object_of: self.object_of,
+            materials,
+            objects: self.objects,
+            lights: self.lights,
+            camera: self.camera,
+            ambient: self.ambient,
+            settings: self.settings,
+            warnings: self.warnings,
+        })
+    }
+
+    pub(crate) fn invalid(&self, message: impl Into<String>) -> SceneError {
+        SceneError::Invalid {
+            path: self.source.clone(),
+            message: message.into(),
+        }
+    }
+}

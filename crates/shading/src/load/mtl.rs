@@ -1,0 +1,165 @@
+//! MTL material libraries.
+//!
+//! Parsed here rather than by tobj: tobj panics on a colour statement with
+//! fewer than three numbers (`Kd 0.5`, which the MTL format allows), and a
+//! broken statement should cost a warning, not the file. The mapping to
+//! [`Material`] is documented in docs/scene-format.md.
+
+use glam::Vec3;
+
+use crate::Material;
+
+/// One `newmtl` block, with the statements this project uses.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct MtlMaterial {
+    pub name: String,
+    pub kd: Option<Vec3>,
+    pub ks: Option<Vec3>,
+    pub ns: Option<f32>,
+    pub illum: Option<u32>,
+    pub textured: bool,
+}
+
+/// The materials of an MTL file and a message for every statement that
+/// could not be used (with its line number).
+pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
+    let mut materials: Vec<MtlMaterial> = Vec::new();
+    let mut problems = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        let mut words = line.split_whitespace();
+        let Some(key) = words.next() else {
+            continue;
+        };
+        let rest: Vec<&str> = words.collect();
+        if key == "newmtl" {
+            let name = line["newmtl".len()..].trim();
+            if name.is_empty() {
+                problems.push(format!("line {}: newmtl without a name", i + 1));
+            }
+            materials.push(MtlMaterial {
+                name: name.to_string(),
+                ..MtlMaterial::default()
+            });
+            continue;
+        }
+        let Some(m) = materials.last_mut() else {
+            if !key.starts_with("map_") && !matches!(key, "bump" | "disp" | "decal" | "refl") {
+                problems.push(format!("line {}: `{key}` before any newmtl", i + 1));
+            }
+            continue;
+        };
+        if let Err(e) = apply_statement(m, key, &rest) {
+            problems.push(format!("line {}: {e}", i + 1));
+        }
+    }
+    (materials, problems)
+}
+
+fn apply_statement(m: &mut MtlMaterial, key: &str, args: &[&str]) -> Result<(), String> {
+    match key {
+        "Kd" => m.kd = Some(parse_colour(key, args)?),
+        "Ks" => m.ks = Some(parse_colour(key, args)?),
+        "Ns" => m.ns = Some(parse_number(key, args.first().copied())?),
+        "illum" => {
+            let word = args.first().copied().unwrap_or("");
+            m.illum = Some(
+                word.parse()
+                    .map_err(|_| format!("illum `{word}` is not a small integer"))?,
+            );
+        }
+        k if k.starts_with("map_") || matches!(k, "bump" | "disp" | "decal" | "refl") => {
+            m.textured = true
+        }
+        // Ambient, emission, transparency and optics have no place in
+        // formula (1); other statements are unknown to us.
+        _ => {}
+    }
+    Ok(())
+}
+
+/// `K r [g b]`: one number means grey. `spectral` and `xyz` forms are not
+/// supported.
+fn parse_colour(key: &str, args: &[&str]) -> Result<Vec3, String> {
+    let nums: Vec<f32> = args
+        .iter()
+        .map(|w| parse_number(key, Some(w)))
+        .collect::<Result<_, _>>()?;
+    match nums.as_slice() {
+        [g] => Ok(Vec3::splat(*g)),
+        [r, g, b] => Ok(Vec3::new(*r, *g, *b)),
+        _ => Err(format!("{key} needs 1 or 3 numbers, got {}", nums.len())),
+    }
+}
+
+fn parse_number(key: &str, word: Option<&str>) -> Result<f32, String> {
+    let word = word.ok_or_else(|| format!("{key} without a value"))?;
+    match word.parse::<f32>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("{key}: `{word}` is not a finite number")),
+    }
+}
+
+/// `illum` models whose formula includes a ray-traced mirror term
+/// (3 to 7 in the MTL specification; 4 and 6 add transparency, which we
+/// do not simulate).
+fn illum_reflects(illum: u32) -> bool {
+    (3..=7).contains(&illum)
+}
+
+impl MtlMaterial {
+    /// Kd -> kd; Ks -> ks unless illum is 0 or 1 (no highlight); Ks -> kr
+    /// when illum includes ray-traced reflection; Ns -> shininess, clamped
+    /// to [1, 10000]. Colours are clamped to be non-negative.
+    pub(crate) fn to_material(&self) -> Material {
+        let d = Material::default();
+        let ks = self.ks.unwrap_or(Vec3::ZERO).max(Vec3::ZERO);
+        let illum = self.illum.unwrap_or(2);
+        Material {
+            name: self.name.clone(),
+            kd: self.kd.map_or(d.kd, |k| k.max(Vec3::ZERO)),
+            ks: if illum >= 2 { ks } else { Vec3::ZERO },
+            shininess: self.ns.map_or(d.shininess, |n| n.clamp(1.0, 10_000.0)),
+            kr: if illum_reflects(illum) {
+                ks
+            } else {
+                Vec3::ZERO
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statements_map_to_materials() {
+        let text = "newmtl a\nKd 0.5\nKs 0.1 0.2 0.3 # comment\nNs 0\nillum 3\nmap_Kd t.png\n\
+                    newmtl b\n Kd 1 0 0\nillum 1\nKs 1 1 1\n";
+        let (mats, problems) = parse_mtl(text);
+        assert!(problems.is_empty(), "{problems:?}");
+        let a = mats[0].to_material();
+        assert_eq!(a.kd, Vec3::splat(0.5));
+        assert_eq!(a.ks, Vec3::new(0.1, 0.2, 0.3));
+        assert_eq!(a.kr, a.ks);
+        assert_eq!(a.shininess, 1.0);
+        assert!(mats[0].textured);
+        let b = mats[1].to_material();
+        assert_eq!(b.kd, Vec3::X);
+        assert_eq!(b.ks, Vec3::ZERO);
+        assert_eq!(b.kr, Vec3::ZERO);
+    }
+
+    #[test]
+    fn broken_statements_are_reported_with_their_line() {
+        let (mats, problems) = parse_mtl("Kd 1 1 1\nnewmtl a\nKd 1 2\nNs nan\nillum x\nKs 0.5\n");
+        assert_eq!(mats.len(), 1);
+        assert_eq!(mats[0].ks, Some(Vec3::splat(0.5)));
+        assert_eq!(mats[0].kd, None);
+        assert_eq!(problems.len(), 4, "{problems:?}");
+        assert!(problems[0].starts_with("line 1:"));
+        assert!(problems[1].starts_with("line 3:"));
+        assert!(problems[2].contains("nan"));
+    }
+}

@@ -1,0 +1,538 @@
+//! Wavefront OBJ + MTL.
+//!
+//! The file is read in three steps:
+//! 1. a pre-scan of our own checks every record tobj would trust or trip
+//!    over (unparsable or non-finite numbers, index 0, indices out of range,
+//!    normal indices without normals), so errors name the line; it also
+//!    counts the `l` and `p` records, which are not surfaces;
+//! 2. tobj parses a filtered copy of the text (positions, normals, faces,
+//!    `o`/`g`/`usemtl` grouping) without triangulating, so every face keeps
+//!    its corners; material libraries are parsed by [`super::mtl`];
+//! 3. each face is triangulated by [`Triangulator`]. tobj keeps the faces in
+//!    file order, so face k of its output is the k-th `f` record of the
+//!    pre-scan, which gives warnings their line numbers.
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+use super::builder::SceneBuilder;
+use super::mtl::{parse_mtl, MtlMaterial};
+use super::triangulate::{Outcome, Triangles, Triangulator};
+use crate::{Scene, SceneError};
+
+pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
+    let _span = tracing::info_span!("load_obj", path = %path.display()).entered();
+    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut b = SceneBuilder::new(path);
+    let scan = prescan(&text).map_err(|message| b.invalid(message))?;
+    let filtered = filter(&text, scan.keep_normals);
+
+    let libs = MaterialLibs {
+        dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        ..MaterialLibs::default()
+    };
+    let options = tobj::LoadOptions {
+        single_index: false,
+        triangulate: false,
+        ignore_points: false,
+        ignore_lines: false,
+    };
+    let (models, _) = tobj::load_obj_buf(&mut filtered.as_bytes(), &options, |p| libs.load(p))
+        .map_err(|e| b.invalid(format!("OBJ rejected by tobj: {e}")))?;
+
+    for w in scan.warnings {
+        b.warn(w);
+    }
+    let first_material = add_materials(&mut b, &libs, &scan.usemtl);
+    build_triangles(&mut b, &models, &scan.faces, first_material)?;
+    b.finish()
+}
+
+/// One `f` record: where it is and whether every corner names a normal.
+#[derive(Clone, Copy, Debug)]
+struct FaceInfo {
+    line: u32,
+    has_normals: bool,
+}
+
+#[derive(Debug, Default)]
+struct Prescan {
+    faces: Vec<FaceInfo>,
+    /// Normals are used unless a face refers to one that does not exist.
+    keep_normals: bool,
+    /// Distinct `usemtl` names with the line of first use.
+    usemtl: Vec<(String, u32)>,
+    warnings: Vec<String>,
+}
+
+/// Running counts of the records seen so far, for resolving relative
+/// (negative) indices, and totals, for checking absolute ones.
+#[derive(Clone, Copy, Debug, Default)]
+struct Counts {
+    v: usize,
+    vn: usize,
+}
+
+fn records(text: &str) -> impl Iterator<Item = (u32, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| (i as u32 + 1, l.trim()))
+}
+
+fn keyword(line: &str) -> &str {
+    line.split_whitespace().next().unwrap_or("")
+}
+
+fn count_records(text: &str) -> Counts {
+    let mut c = Counts::default();
+    for (_, line) in records(text) {
+        match keyword(line) {
+            "v" => c.v += 1,
+            "vn" => c.vn += 1,
+            _ => {}
+        }
+    }
+    c
+}
+
+/// Checks the records; an `Err` is the message for [`SceneError::Invalid`].
+fn prescan(text: &str) -> Result<Prescan, String> {
+    let total = count_records(text);
+    let mut seen = Counts::default();
+    let mut scan = Prescan {
+        keep_normals: true,
+        ..Prescan::default()
+    };
+    let mut bad_normal: Option<String> = None;
+    let (mut lines_skipped, mut points_skipped, mut empty_usemtl) = (0usize, 0usize, 0usize);
+    for (no, line) in records(text) {
+        let at = |msg: String| format!("line {no}: {msg}");
+        let mut words = line.split_whitespace();
+        match words.next().unwrap_or("") {
+            "v" => {
+                check_position(words).map_err(at)?;
+                seen.v += 1;
+            }
+            "vn" => {
+                if let Err(e) = check_numbers(words, 3, "normal") {
+                    bad_normal.get_or_insert(at(e));
+                }
+                seen.vn += 1;
+            }
+            "f" => {
+                let has_normals =
+                    check_face(words, seen, total, &mut bad_normal, no).map_err(at)?;
+                scan.faces.push(FaceInfo {
+                    line: no,
+                    has_normals,
+                });
+            }
+            "l" => lines_skipped += 1,
+            "p" => points_skipped += 1,
+            "usemtl" => {
+                let name = line["usemtl".len()..].trim();
+                if name.is_empty() {
+                    empty_usemtl += 1;
+                } else if !scan.usemtl.iter().any(|(n, _)| n == name) {
+                    scan.usemtl.push((name.to_string(), no));
+                }
+            }
+            _ => {}
+        }
+    }
+    if let Some(why) = bad_normal {
+        scan.keep_normals = false;
+        scan.warnings.push(format!(
+            "vertex normals ignored ({why}): geometric normals used"
+        ));
+    }
+    if lines_skipped > 0 {
+        scan.warnings.push(format!(
+            "{lines_skipped} line records skipped: lines are not surfaces"
+        ));
+    }
+    if points_skipped > 0 {
+        scan.warnings.push(format!(
+            "{points_skipped} point records skipped: points are not surfaces"
+        ));
+    }
+    if empty_usemtl > 0 {
+        scan.warnings.push(format!(
+            "{empty_usemtl} usemtl records without a name ignored"
+        ));
+    }
+    Ok(scan)
+}
+
+/// `v x y z [w]`, or `v x y z r g b` (the colour is ignored).
+fn check_position<'a>(words: impl Iterator<Item = &'a str>) -> Result<(), String> {
+    let words: Vec<&str> = words.collect();
+    if words.len() < 3 {
+        return Err(format!(
+            "vertex record needs 3 coordinates, got {}",
+            words.len()
+        ));
+    }
+    let xyz = parse_numbers(&words[..3], "vertex coordinate")?;
+    if words.len() == 4 {
+        let w = parse_numbers(&words[3..], "vertex weight")?[0];
+        if w == 0.0 || xyz.iter().any(|c| !(c / w).is_finite()) {
+            return Err(format!("vertex weight {w} gives a non-finite position"));
+        }
+    }
+    Ok(())
+}
+
+fn check_numbers<'a>(
+    words: impl Iterator<Item = &'a str>,
+    n: usize,
+    what: &str,
+) -> Result<(), String> {
+    let words: Vec<&str> = words.collect();
+    if words.len() < n {
+        return Err(format!(
+            "{what} record needs {n} numbers, got {}",
+            words.len()
+        ));
+    }
+    parse_numbers(&words[..n], what).map(|_| ())
+}
+
+fn parse_numbers(words: &[&str], what: &str) -> Result<Vec<f32>, String> {
+    words
+        .iter()
+        .map(|w| match w.parse::<f32>() {
+            Ok(x) if x.is_finite() => Ok(x),
+            Ok(_) => Err(format!("{what} `{w}` is not a finite number")),
+            Err(_) => Err(format!("cannot parse {what} `{w}`")),
+        })
+        .collect()
+}
+
+/// Checks the corners `v`, `v/vt`, `v//vn`, `v/vt/vn` of a face. Vertex
+/// index errors are fatal; a normal index that names no normal turns the
+/// file's normals off (recorded in `bad_normal`). Returns whether every
+/// corner names a normal.
+fn check_face<'a>(
+    corners: impl Iterator<Item = &'a str>,
+    seen: Counts,
+    total: Counts,
+    bad_normal: &mut Option<String>,
+    line: u32,
+) -> Result<bool, String> {
+    let mut all_normals = true;
+    for corner in corners {
+        let parts: Vec<&str> = corner.split('/').collect();
+        if parts.len() > 3 {
+            return Err(format!(
+                "face corner `{corner}` has more than three indices"
+            ));
+        }
+        let index = |s: &str| {
+            s.parse::<i64>()
+                .map_err(|_| format!("cannot parse index `{s}` in face corner `{corner}`"))
+        };
+        let v = index(parts[0])?;
+        resolve(v, seen.v, total.v).map_err(|e| format!("vertex {e} in face corner `{corner}`"))?;
+        if let Some(vt) = parts.get(1).filter(|s| !s.is_empty()) {
+            index(vt)?;
+        }
+        match parts.get(2).filter(|s| !s.is_empty()) {
+            Some(vn) => {
+                let vn = index(vn)?;
+                if let Err(e) = resolve(vn, seen.vn, total.vn) {
+                    bad_normal.get_or_insert(format!("line {line}: normal {e}"));
+                }
+            }
+            None => all_normals = false,
+        }
+    }
+    Ok(all_normals)
+}
+
+/// Checks a 1-based OBJ index: positive ones count from the file's first
+/// record, negative ones back from the latest.
+fn resolve(index: i64, seen: usize, total: usize) -> Result<(), String> {
+    if index == 0 {
+        return Err("index 0 is invalid (OBJ indices start at 1)".to_string());
+    }
+    if index > 0 {
+        if index as u64 > total as u64 {
+            return Err(format!(
+                "index {index} is out of range (the file has {total})"
+            ));
+        }
+    } else if index.unsigned_abs() > seen as u64 {
+        return Err(format!(
+            "relative index {index} reaches before the first (only {seen} defined so far)"
+        ));
+    }
+    Ok(())
+}
+
+/// The records tobj needs, cleaned up: texture coordinates, lines, points,
+/// smoothing groups and comments are dropped (we use none of them, and
+/// tobj turns `l` records into faces); normals are dropped when they cannot
+/// be trusted; vertex colours are cut off (tobj rejects a file where only
+/// some vertices have one); `usemtl`/`mtllib` get a single space after the
+/// keyword, which tobj's name split needs.
+fn filter(text: &str, keep_normals: bool) -> String {
+    let mut out = String::with_capacity(text.len());
+    for (_, line) in records(text) {
+        match keyword(line) {
+            "v" => {
+                let n = line.split_whitespace().count();
+                if n <= 5 {
+                    out.push_str(line);
+                } else {
+                    out.push('v');
+                    for w in line.split_whitespace().skip(1).take(3) {
+                        out.push(' ');
+                        out.push_str(w);
+                    }
+                }
+            }
+            "vn" if keep_normals => out.push_str(line),
+            "f" | "o" | "g" => out.push_str(line),
+            kw @ ("usemtl" | "mtllib") => {
+                let name = line[kw.len()..].trim();
+                if name.is_empty() {
+                    continue;
+                }
+                out.push_str(kw);
+                out.push(' ');
+                out.push_str(name);
+            }
+            _ => continue,
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Material libraries loaded for tobj: tobj gets only the names (to map
+/// `usemtl` to indices), the materials themselves come from [`parse_mtl`]
+/// in the same order.
+#[derive(Debug, Default)]
+struct MaterialLibs {
+    dir: PathBuf,
+    materials: RefCell<Vec<MtlMaterial>>,
+    warnings: RefCell<Vec<String>>,
+}
+
+impl MaterialLibs {
+    fn load(&self, name: &Path) -> tobj::MTLLoadResult {
+        let path = self.dir.join(name);
+        let text = match std::fs::read(&path) {
+            Ok(bytes) => String::from_utf8_lossy(&bytes).into_owned(),
+            Err(e) => {
+                self.warnings.borrow_mut().push(format!(
+                    "{}: cannot read material library ({e}): its materials fall back to the default",
+                    path.display()
+                ));
+                return Ok((Vec::new(), Default::default()));
+            }
+        };
+        let (mats, problems) = parse_mtl(&text);
+        for p in problems {
+            self.warnings
+                .borrow_mut()
+                .push(format!("{}: {p} (statement ignored)", path.display()));
+        }
+        // Later definitions of a name win, as in tobj.
+        let map = mats
+            .iter()
+            .enumerate()
+            .map(|(i, m)| (m.name.clone(), i))
+            .collect();
+        let names = mats
+            .iter()
+            .map(|m| tobj::Material {
+                name: m.name.clone(),
+                ..tobj::Material::default()
+            })
+            .collect();
+        self.materials.borrow_mut().extend(mats);
+        Ok((names, map))
+    }
+}
+
+/// Adds every library material to the scene in tobj's order and warns
+/// about `usemtl` names no library defines. Returns the scene index of
+/// tobj's material 0.
+fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u32)]) -> u32 {
+    for w in libs.warnings.borrow_mut().drain(..) {
+        b.warn(w);
+    }
+    let mats = libs.materials.borrow();
+    let first = b.material_count();
+    let mut textured = 0;
+    for m in mats.iter() {
+        textured += usize::from(m.textured);
+        b.add_material(m.to_material());
+    }
+    if textured > 0 {
+        b.warn(format!(
+            "{textured} materials have texture maps: textures are ignored"
+        ));
+    }
+    let unknown: Vec<String> = usemtl
+        .iter()
+        .filter(|(name, _)| !mats.iter().any(|m| &m.name == name))
+        .map(|(name, line)| format!("`{name}` (line {line})"))
+        .collect();
+    if !unknown.is_empty() {
+        b.warn(format!(
+            "usemtl names materials no material library defines: {}; the default material is used",
+            unknown.join(", ")
+        ));
+    }
+    first
+}
+
+/// How often a kind of polygon problem occurred, and its first line.
+#[derive(Debug, Default)]
+struct Tally {
+    count: usize,
+    first_line: u32,
+}
+
+impl Tally {
+    fn add(&mut self, line: u32) {
+        if self.count == 0 {
+            self.first_line = line;
+        }
+        self.count += 1;
+    }
+
+    fn report(&self, b: &mut SceneBuilder, what: &str) {
+        if self.count > 0 {
+            b.warn(format!(
+                "{} {what} (first at line {})",
+                self.count, self.first_line
+            ));
+        }
+    }
+}
+
+fn build_triangles(
+    b: &mut SceneBuilder,
+    models: &[tobj::Model],
+    faces: &[FaceInfo],
+    first_material: u32,
+) -> Result<(), SceneError> {
+    let mut tri = Triangulator::default();
+    let mut out = Triangles::default();
+    let mut corners: Vec<Vec3> = Vec::new();
+    let mut corner_normals: Vec<Vec3> = Vec::new();
+    let (mut degenerate, mut crossing, mut fan) =
+        (Tally::default(), Tally::default(), Tally::default());
+    let mut face_no = 0usize;
+    let mut current_name: Option<&str> = None;
+    b.reserve(faces.len());
+    for model in models {
+        let mesh = &model.mesh;
+        if current_name != Some(model.name.as_str()) {
+            b.begin_object(&model.name);
+            current_name = Some(&model.name);
+        }
+        let material = match mesh.material_id {
+            Some(id) => first_material + id as u32,
+            None => b.default_material(),
+        };
+        let mut offset = 0usize;
+        let n_faces = if mesh.face_arities.is_empty() {
+            mesh.indices.len() / 3
+        } else {
+            mesh.face_arities.len()
+        };
+        for k in 0..n_faces {
+            let arity = mesh.face_arities.get(k).map_or(3, |&a| a as usize);
+            let info = faces.get(face_no).copied();
+            face_no += 1;
+            let line = info.map_or(0, |f| f.line);
+            let range = offset..offset + arity;
+            offset += arity;
+            corners.clear();
+            for &i in mesh.indices.get(range.clone()).unwrap_or(&[]) {
+                corners.push(
+                    vec3_at(&mesh.positions, i)
+                        .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?,
+                );
+            }
+            corner_normals.clear();
+            if info.is_some_and(|f| f.has_normals) && !mesh.normals.is_empty() {
+                for &i in mesh.normal_indices.get(range).unwrap_or(&[]) {
+                    corner_normals.extend(vec3_at(&mesh.normals, i));
+                }
+            }
+            let outcome = tri.triangulate(&corners, &mut out);
+            match outcome {
+                Outcome::Clean => {}
+                Outcome::Degenerate => degenerate.add(line),
+                Outcome::SelfIntersecting => crossing.add(line),
+                Outcome::FanFallback => fan.add(line),
+            }
+            let polygon_normal = polygon_normal(&corners);
+            let point = |i: u32| {
+                corners
+                    .get(i as usize)
+                    .copied()
+                    .or_else(|| out.extra.get(i as usize - corners.len()).copied())
+            };
+            let normal = |i: u32| {
+                corner_normals
+                    .get(i as usize)
+                    .copied()
+                    .unwrap_or(polygon_normal)
+            };
+            let with_normals = corner_normals.len() == corners.len();
+            for t in &out.tris {
+                let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) else {
+                    continue;
+                };
+                let n = with_normals.then(|| t.map(normal));
+                b.push([p0, p1, p2], n, material);
+            }
+        }
+    }
+    debug_assert_eq!(
+        face_no,
+        faces.len(),
+        "tobj's faces do not match the f records"
+    );
+    degenerate.report(
+        b,
+        "faces with fewer than three distinct corners or no area skipped",
+    );
+    crossing.report(
+        b,
+        "self-intersecting faces triangulated by the non-zero winding rule",
+    );
+    fan.report(
+        b,
+        "faces the triangulator could not handle were fan-triangulated",
+    );
+    Ok(())
+}
+
+fn vec3_at(data: &[f32], i: u32) -> Option<Vec3> {
+    let i = i as usize * 3;
+    data.get(i..i + 3).map(Vec3::from_slice)
+}
+
+/// Newell normal of the corners: the shading normal of points the
+/// triangulator adds where a face crosses itself.
+fn polygon_normal(corners: &[Vec3]) -> Vec3 {
+    let n = corners.len();
+    (0..n)
+        .map(|i| corners[i].cross(corners[(i + 1) % n]))
+        .sum::<Vec3>()
+        .normalize_or_zero()
+}
