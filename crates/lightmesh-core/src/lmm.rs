@@ -20,6 +20,14 @@ thread_local! {
     static CANDIDATES: RefCell<Vec<LatticeIndex>> = const { RefCell::new(Vec::new()) };
 }
 
+/// The local visibility filter, with what it needs.
+#[derive(Debug)]
+enum Filter {
+    None,
+    Ot,
+    Ct(Box<CtSupport>),
+}
+
 /// What `ct` needs besides the light mesh: which triangles are open, and
 /// range grids to decide per light point whether parity can be trusted.
 #[derive(Debug)]
@@ -44,7 +52,7 @@ pub struct LmmVisibility<'a> {
     lights: Vec<Vec3>,
     params: LmmParams,
     mesh: LightMesh,
-    ct: Option<CtSupport>,
+    filter: Filter,
 }
 
 impl<'a> LmmVisibility<'a> {
@@ -79,14 +87,22 @@ impl<'a> LmmVisibility<'a> {
             points = lattice.points_total()
         )
         .entered();
-        let ct = (params.local_vis == LocalVisibility::Ct)
-            .then(|| ct_support(tris.as_slice(), open_prims, &lattice, bounds));
+        let filter = match params.local_vis {
+            LocalVisibility::None => Filter::None,
+            LocalVisibility::Ot => Filter::Ot,
+            LocalVisibility::Ct => Filter::Ct(Box::new(ct_support(
+                tris.as_slice(),
+                open_prims,
+                &lattice,
+                bounds,
+            ))),
+        };
         Ok(LmmVisibility {
             accel,
             mesh: LightMesh::new(lattice, lights.len()),
             lights,
             params,
-            ct,
+            filter,
         })
     }
 
@@ -106,7 +122,7 @@ impl<'a> LmmVisibility<'a> {
     /// Light mesh figures, exact once rendering has finished.
     pub fn stats(&self) -> LightMeshStats {
         let mut s = self.mesh.stats();
-        if let Some(ct) = &self.ct {
+        if let Filter::Ct(ct) = &self.filter {
             s.ct_grid_bytes = (ct.open.memory_bytes() + ct.closed.memory_bytes()) as u64;
         }
         s
@@ -157,10 +173,10 @@ impl<'a> LmmVisibility<'a> {
             }
             return;
         }
-        let inv = 1.0 / m as f32;
+        let m = m as f32;
         for (v, &light) in out.iter_mut().zip(lights) {
             *v = if sp.n.dot(light - sp.p) > 0.0 {
-                *v * inv
+                *v / m
             } else {
                 0.0
             };
@@ -177,9 +193,13 @@ impl<'a> LmmVisibility<'a> {
         origin: Vec3,
         c: &mut Counters,
     ) -> bool {
-        match (self.params.local_vis, &self.ct) {
-            (LocalVisibility::None, _) => true,
-            (LocalVisibility::Ct, Some(ct)) => {
+        match &self.filter {
+            Filter::None => true,
+            Filter::Ot => {
+                c.short_rays += 1;
+                !blocked_from(self.accel, origin, x)
+            }
+            Filter::Ct(ct) => {
                 let flags = self.ensure_class(ct, slot, x, origin, c);
                 if flags & (OPEN_NEAR | SURFACE_NEAR) == 0 {
                     return flags & INSIDE == 0;
@@ -189,12 +209,6 @@ impl<'a> LmmVisibility<'a> {
                 } else {
                     c.surface_fallbacks += 1;
                 }
-                c.short_rays += 1;
-                !blocked_from(self.accel, origin, x)
-            }
-            // `new` builds the ct support exactly when the mode is ct, so
-            // this arm only serves ot.
-            (LocalVisibility::Ot | LocalVisibility::Ct, _) => {
                 c.short_rays += 1;
                 !blocked_from(self.accel, origin, x)
             }
