@@ -6,9 +6,12 @@ use std::path::Path;
 
 use crate::{Scene, SceneError};
 
+mod accessor;
 mod builder;
+mod gltf_scene;
 mod mtl;
 mod obj;
+mod scene_file;
 mod triangulate;
 
 /// Loads a scene file, choosing the loader by extension.
@@ -20,6 +23,8 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("obj") => obj::load(path),
+        Some("gltf" | "glb") => gltf_scene::load(path),
+        Some("toml") => scene_file::load(path),
         _ => Err(SceneError::UnknownFormat {
             path: path.to_path_buf(),
         }),

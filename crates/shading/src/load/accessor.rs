@@ -1,0 +1,221 @@
+//! Reading glTF accessors with every byte range checked.
+//!
+//! The gltf crate's reader slices buffers and unwraps sparse values on the
+//! assumption that the file is consistent, and a panic in the release
+//! build aborts. These readers check the buffer view against its buffer,
+//! the accessor's elements against its view, and sparse indices against
+//! the accessor's count, and apply sparse substitution themselves.
+
+use glam::Vec3;
+use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
+
+/// What is wrong with an accessor; the message names it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct AccessorError(String);
+
+impl std::fmt::Display for AccessorError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+fn fail<T>(acc: &gltf::Accessor, message: impl std::fmt::Display) -> Result<T, AccessorError> {
+    Err(AccessorError(format!(
+        "accessor {}: {message}",
+        acc.index()
+    )))
+}
+
+/// A float VEC3 accessor (positions, normals).
+pub(crate) fn read_vec3(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+) -> Result<Vec<Vec3>, AccessorError> {
+    if acc.data_type() != DataType::F32 || acc.dimensions() != Dimensions::Vec3 {
+        return fail(
+            acc,
+            format!(
+                "expected float VEC3, found {:?} {:?}",
+                acc.data_type(),
+                acc.dimensions()
+            ),
+        );
+    }
+    read(acc, buffers, 12, |b| {
+        let f = |k: usize| f32::from_le_bytes([b[k], b[k + 1], b[k + 2], b[k + 3]]);
+        Vec3::new(f(0), f(4), f(8))
+    })
+}
+
+/// An unsigned SCALAR accessor (vertex indices).
+pub(crate) fn read_indices(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+) -> Result<Vec<u32>, AccessorError> {
+    if acc.dimensions() != Dimensions::Scalar {
+        return fail(
+            acc,
+            format!("indices must be SCALAR, found {:?}", acc.dimensions()),
+        );
+    }
+    match acc.data_type() {
+        DataType::U8 => read(acc, buffers, 1, |b| u32::from(b[0])),
+        DataType::U16 => read(acc, buffers, 2, |b| {
+            u32::from(u16::from_le_bytes([b[0], b[1]]))
+        }),
+        DataType::U32 => read(acc, buffers, 4, |b| {
+            u32::from_le_bytes([b[0], b[1], b[2], b[3]])
+        }),
+        other => fail(
+            acc,
+            format!("indices must be unsigned integers, found {other:?}"),
+        ),
+    }
+}
+
+/// The bytes of a buffer view.
+fn view_bytes<'a>(
+    acc: &gltf::Accessor,
+    view: &gltf::buffer::View,
+    buffers: &[&'a [u8]],
+) -> Result<&'a [u8], AccessorError> {
+    let buffer = view.buffer().index();
+    let Some(data) = buffers.get(buffer) else {
+        return fail(acc, format!("buffer {buffer} is missing"));
+    };
+    let (start, len) = (view.offset(), view.length());
+    match start.checked_add(len).and_then(|end| data.get(start..end)) {
+        Some(bytes) => Ok(bytes),
+        None => fail(
+            acc,
+            format!(
+                "bufferView {} (bytes {start}..{}) lies outside buffer {buffer} ({} bytes)",
+                view.index(),
+                start.saturating_add(len),
+                data.len()
+            ),
+        ),
+    }
+}
+
+/// Byte offset of element `i` of `count`, checked against `len`: the last
+/// element must end inside the view.
+fn check_span(
+    acc: &gltf::Accessor,
+    what: &str,
+    offset: usize,
+    stride: usize,
+    elem: usize,
+    count: usize,
+    len: usize,
+) -> Result<(), AccessorError> {
+    if count == 0 {
+        return Ok(());
+    }
+    let end = (count - 1)
+        .checked_mul(stride)
+        .and_then(|x| x.checked_add(offset))
+        .and_then(|x| x.checked_add(elem));
+    match end {
+        Some(end) if end <= len => Ok(()),
+        _ => fail(
+            acc,
+            format!("{what}: {count} elements of {elem} bytes (stride {stride}) from byte {offset} overrun its {len}-byte bufferView"),
+        ),
+    }
+}
+
+/// Elements an accessor without a bufferView may have.
+const MAX_VIEWLESS_COUNT: usize = 1 << 24;
+
+fn read<T: Copy>(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+    elem: usize,
+    decode: impl Fn(&[u8]) -> T,
+) -> Result<Vec<T>, AccessorError> {
+    let count = acc.count();
+    let mut out = match acc.view() {
+        Some(view) => {
+            let bytes = view_bytes(acc, &view, buffers)?;
+            let stride = view.stride().unwrap_or(elem);
+            if stride < elem {
+                return fail(
+                    acc,
+                    format!("byteStride {stride} is smaller than an element ({elem} bytes)"),
+                );
+            }
+            check_span(acc, "data", acc.offset(), stride, elem, count, bytes.len())?;
+            (0..count)
+                .map(|i| decode(&bytes[acc.offset() + i * stride..][..elem]))
+                .collect()
+        }
+        // No view: all zeros, unless sparse values replace some. The count
+        // is then backed by no bytes at all, so cap it before allocating.
+        None if count > MAX_VIEWLESS_COUNT => {
+            return fail(
+                acc,
+                format!("{count} elements without a bufferView is implausibly many"),
+            );
+        }
+        None => vec![decode(&[0u8; 16][..elem]); count],
+    };
+    if let Some(sparse) = acc.sparse() {
+        apply_sparse(acc, &sparse, buffers, elem, &decode, &mut out)?;
+    }
+    Ok(out)
+}
+
+fn apply_sparse<T>(
+    acc: &gltf::Accessor,
+    sparse: &gltf::accessor::sparse::Sparse,
+    buffers: &[&[u8]],
+    elem: usize,
+    decode: &impl Fn(&[u8]) -> T,
+    out: &mut [T],
+) -> Result<(), AccessorError> {
+    let n = sparse.count();
+    let indices = sparse.indices();
+    let index_size = match indices.index_type() {
+        IndexType::U8 => 1,
+        IndexType::U16 => 2,
+        IndexType::U32 => 4,
+    };
+    let index_bytes = view_bytes(acc, &indices.view(), buffers)?;
+    check_span(
+        acc,
+        "sparse indices",
+        indices.offset(),
+        index_size,
+        index_size,
+        n,
+        index_bytes.len(),
+    )?;
+    let values = sparse.values();
+    let value_bytes = view_bytes(acc, &values.view(), buffers)?;
+    check_span(
+        acc,
+        "sparse values",
+        values.offset(),
+        elem,
+        elem,
+        n,
+        value_bytes.len(),
+    )?;
+    for k in 0..n {
+        let b = &index_bytes[indices.offset() + k * index_size..][..index_size];
+        let i = match index_size {
+            1 => usize::from(b[0]),
+            2 => usize::from(u16::from_le_bytes([b[0], b[1]])),
+            _ => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+        };
+        let Some(slot) = out.get_mut(i) else {
+            return fail(
+                acc,
+                format!("sparse index {i} is out of range ({} elements)", out.len()),
+            );
+        };
+        *slot = decode(&value_bytes[values.offset() + k * elem..][..elem]);
+    }
+    Ok(())
+}

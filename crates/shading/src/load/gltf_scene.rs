@@ -1,0 +1,647 @@
+//! glTF 2.0 (`.gltf` with external or embedded buffers, and `.glb`).
+//!
+//! The gltf crate parses and validates the JSON and loads the buffers
+//! (images are never decoded: textures are ignored). Everything the crate
+//! trusts is checked here before use, because a panic would abort the
+//! renderer: the GLB container layout, required extensions, buffer files,
+//! every accessor's byte range (read by [`super::accessor`]), every vertex
+//! index, finite positions, and cycles in the node graph.
+//!
+//! The scene is the default one (`scene`), else scene 0. Each node that
+//! references a mesh adds that mesh's triangles transformed to world space
+//! as one object, so a mesh used by two nodes appears twice.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use glam::{Mat3, Mat4, Vec3};
+use gltf::khr_lights_punctual::Kind;
+use gltf::mesh::{Mode, Semantic};
+
+use super::accessor::{read_indices, read_vec3, AccessorError};
+use super::builder::SceneBuilder;
+use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
+
+/// Extensions a file may require: we implement the first; the second only
+/// changes texture coordinates, and textures are ignored anyway.
+const SUPPORTED_REQUIRED: &[&str] = &["KHR_lights_punctual", "KHR_texture_transform"];
+
+/// Node instances visited before the walk gives up: a node graph that
+/// shares subtrees can grow exponentially.
+const MAX_NODE_VISITS: usize = 1 << 20;
+
+pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
+    let _span = tracing::info_span!("load_gltf", path = %path.display()).entered();
+    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut b = SceneBuilder::new(path);
+    let is_glb = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    if is_glb || bytes.starts_with(b"glTF") {
+        check_glb(&bytes).map_err(|m| b.invalid(m))?;
+    }
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes)
+        .map_err(|e| b.invalid(format!("not valid glTF: {e}")))?;
+    check_required_extensions(&document).map_err(|m| b.invalid(m))?;
+    let document =
+        gltf::Document::from_json(document.into_json()).map_err(|e| b.invalid(e.to_string()))?;
+    let dir = path.parent().unwrap_or(Path::new(""));
+    check_buffer_files(&document, dir).map_err(|m| b.invalid(m))?;
+    let buffers = gltf::import_buffers(&document, Some(dir), blob)
+        .map_err(|e| b.invalid(format!("cannot load buffers: {e}")))?;
+    let buffers: Vec<&[u8]> = buffers.iter().map(|d| d.0.as_slice()).collect();
+
+    let Some(scene) = document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+    else {
+        b.warn("the file has no scene: nothing to render");
+        return b.finish();
+    };
+    let mut walk = Walk {
+        b: &mut b,
+        buffers: &buffers,
+        materials: HashMap::new(),
+        notes: Notes::default(),
+    };
+    walk.scene(&document, &scene)?;
+    let notes = std::mem::take(&mut walk.notes);
+    notes.report(&mut b);
+    warn_textures(&mut b, &document);
+    b.finish()
+}
+
+/// Checks the GLB container (header, chunk headers, lengths) so that no
+/// truncated or inconsistent file reaches the gltf crate.
+fn check_glb(bytes: &[u8]) -> Result<(), String> {
+    let word = |at: usize| -> Option<u32> {
+        let b = bytes.get(at..at + 4)?;
+        Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    if bytes.len() < 12 {
+        return Err(format!(
+            "truncated GLB: {} bytes, the header alone needs 12",
+            bytes.len()
+        ));
+    }
+    if &bytes[..4] != b"glTF" {
+        return Err("not a GLB file: the magic number is not `glTF`".to_string());
+    }
+    let version = word(4).unwrap_or(0);
+    if version != 2 {
+        return Err(format!("unsupported GLB version {version} (expected 2)"));
+    }
+    let length = word(8).unwrap_or(0) as usize;
+    if length != bytes.len() {
+        let what = if length > bytes.len() {
+            "truncated GLB"
+        } else {
+            "inconsistent GLB"
+        };
+        return Err(format!(
+            "{what}: the header says {length} bytes, the file has {}",
+            bytes.len()
+        ));
+    }
+    let mut at = 12;
+    let mut chunk = 0;
+    while at < bytes.len() {
+        let (Some(len), Some(kind)) = (word(at), word(at + 4)) else {
+            return Err(format!(
+                "truncated GLB: chunk {chunk} header at byte {at} is incomplete"
+            ));
+        };
+        let len = len as usize;
+        if len % 4 != 0 {
+            return Err(format!(
+                "GLB chunk {chunk} length {len} is not a multiple of 4"
+            ));
+        }
+        let remaining = bytes.len() - (at + 8);
+        if len > remaining {
+            return Err(format!(
+                "truncated GLB: chunk {chunk} claims {len} bytes, {remaining} remain in the file"
+            ));
+        }
+        if chunk == 0 && kind != u32::from_le_bytes(*b"JSON") {
+            return Err("GLB: the first chunk is not the JSON chunk".to_string());
+        }
+        at += 8 + len;
+        chunk += 1;
+    }
+    if chunk == 0 {
+        return Err("truncated GLB: no JSON chunk".to_string());
+    }
+    Ok(())
+}
+
+fn check_required_extensions(doc: &gltf::Document) -> Result<(), String> {
+    let unsupported: Vec<&str> = doc
+        .extensions_required()
+        .filter(|e| !SUPPORTED_REQUIRED.contains(e))
+        .collect();
+    if unsupported.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "requires unsupported glTF extension(s): {} (supported: {})",
+            unsupported.join(", "),
+            SUPPORTED_REQUIRED.join(", ")
+        ))
+    }
+}
+
+/// Checks that each external buffer file exists, so the error names it
+/// (the gltf crate reports only the OS error), and that its URI decodes
+/// (the gltf crate panics on a percent-encoding that is not UTF-8).
+fn check_buffer_files(doc: &gltf::Document, dir: &Path) -> Result<(), String> {
+    for buffer in doc.buffers() {
+        let gltf::buffer::Source::Uri(uri) = buffer.source() else {
+            continue;
+        };
+        if uri.contains(':') {
+            continue;
+        }
+        let i = buffer.index();
+        let decoded = percent_decode(uri)
+            .ok_or_else(|| format!("buffer {i}: URI `{uri}` is not valid UTF-8 once decoded"))?;
+        let file = dir.join(&decoded);
+        std::fs::metadata(&file)
+            .map_err(|e| format!("buffer {i}: cannot read `{}`: {e}", file.display()))?;
+    }
+    Ok(())
+}
+
+/// Decodes `%XX` escapes; malformed escapes stay as they are. `None` when
+/// the result is not UTF-8.
+fn percent_decode(s: &str) -> Option<String> {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = bytes
+            .get(i + 1..i + 3)
+            .and_then(|h| std::str::from_utf8(h).ok())
+            .and_then(|h| u8::from_str_radix(h, 16).ok());
+        match (bytes[i], hex) {
+            (b'%', Some(v)) => {
+                out.push(v);
+                i += 3;
+            }
+            (c, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+/// Counts of things skipped or approximated, reported once per file.
+#[derive(Debug, Default)]
+struct Notes {
+    skipped_modes: Vec<(&'static str, usize)>,
+    spot_lights: usize,
+    directional_lights: usize,
+    extra_cameras: usize,
+    orthographic: usize,
+    bad_normals: Vec<String>,
+    no_positions: usize,
+}
+
+impl Notes {
+    fn skip_mode(&mut self, mode: &'static str) {
+        match self.skipped_modes.iter_mut().find(|(m, _)| *m == mode) {
+            Some((_, n)) => *n += 1,
+            None => self.skipped_modes.push((mode, 1)),
+        }
+    }
+
+    fn report(self, b: &mut SceneBuilder) {
+        for (mode, n) in self.skipped_modes {
+            b.warn(format!(
+                "{n} {mode} primitives skipped: only triangles are surfaces"
+            ));
+        }
+        if self.spot_lights > 0 {
+            b.warn(format!(
+                "{} spot lights treated as point lights (cone ignored)",
+                self.spot_lights
+            ));
+        }
+        if self.directional_lights > 0 {
+            b.warn(format!(
+                "{} directional lights skipped: only point lights are supported",
+                self.directional_lights
+            ));
+        }
+        if self.orthographic > 0 {
+            b.warn(format!(
+                "{} orthographic cameras ignored",
+                self.orthographic
+            ));
+        }
+        if self.extra_cameras > 0 {
+            b.warn(format!(
+                "{} more cameras ignored: the first in the scene graph is used",
+                self.extra_cameras
+            ));
+        }
+        for w in self.bad_normals {
+            b.warn(w);
+        }
+        if self.no_positions > 0 {
+            b.warn(format!(
+                "{} primitives without POSITION skipped",
+                self.no_positions
+            ));
+        }
+    }
+}
+
+struct Walk<'s, 'b> {
+    b: &'s mut SceneBuilder,
+    buffers: &'s [&'b [u8]],
+    /// glTF material index -> scene material index.
+    materials: HashMap<usize, u32>,
+    notes: Notes,
+}
+
+enum Step<'a> {
+    Enter(gltf::Node<'a>, Mat4),
+    Leave(usize),
+}
+
+impl Walk<'_, '_> {
+    /// Depth-first over the scene's node trees, accumulating transforms.
+    /// An explicit stack keeps deep hierarchies off the call stack; the
+    /// nodes on the current path detect cycles, which the gltf crate
+    /// accepts.
+    fn scene(&mut self, doc: &gltf::Document, scene: &gltf::Scene) -> Result<(), SceneError> {
+        let mut on_path = vec![false; doc.nodes().len()];
+        let mut stack: Vec<Step> = scene
+            .nodes()
+            .map(|n| Step::Enter(n, Mat4::IDENTITY))
+            .collect();
+        // Popped from the end: reversed, so nodes are visited in file order.
+        stack.reverse();
+        let mut visits = 0usize;
+        while let Some(step) = stack.pop() {
+            let (node, parent) = match step {
+                Step::Leave(i) => {
+                    on_path[i] = false;
+                    continue;
+                }
+                Step::Enter(node, parent) => (node, parent),
+            };
+            let i = node.index();
+            if on_path[i] {
+                return Err(self.b.invalid(format!(
+                    "node {i} is its own ancestor: the node graph has a cycle"
+                )));
+            }
+            visits += 1;
+            if visits > MAX_NODE_VISITS {
+                return Err(self.b.invalid(format!(
+                    "the node graph expands to more than {MAX_NODE_VISITS} node instances"
+                )));
+            }
+            let local = Mat4::from_cols_array_2d(&node.transform().matrix());
+            if !local.is_finite() {
+                return Err(self
+                    .b
+                    .invalid(format!("node {i} has a non-finite transform")));
+            }
+            let world = parent * local;
+            self.node(&node, &world)?;
+            on_path[i] = true;
+            stack.push(Step::Leave(i));
+            let first_child = stack.len();
+            stack.extend(node.children().map(|c| Step::Enter(c, world)));
+            stack[first_child..].reverse();
+        }
+        Ok(())
+    }
+
+    fn node(&mut self, node: &gltf::Node, world: &Mat4) -> Result<(), SceneError> {
+        if let Some(camera) = node.camera() {
+            self.camera(&camera, world);
+        }
+        if let Some(light) = node.light() {
+            self.light(&light, node, world);
+        }
+        let Some(mesh) = node.mesh() else {
+            return Ok(());
+        };
+        let name = node
+            .name()
+            .or(mesh.name())
+            .map_or_else(|| format!("node {}", node.index()), str::to_string);
+        self.b.begin_object(&name);
+        let linear = Mat3::from_mat4(*world);
+        let det = linear.determinant();
+        // Normals transform by the inverse transpose; a singular transform
+        // flattens the mesh, and the builder drops its zero-area triangles.
+        let normal_matrix = if det != 0.0 {
+            linear.inverse().transpose()
+        } else {
+            Mat3::IDENTITY
+        };
+        let xf = Xform {
+            world: *world,
+            normal_matrix,
+            flip: det < 0.0,
+        };
+        for prim in mesh.primitives() {
+            self.primitive(&prim, mesh.index(), &xf)?;
+        }
+        Ok(())
+    }
+
+    fn camera(&mut self, camera: &gltf::Camera, world: &Mat4) {
+        let gltf::camera::Projection::Perspective(p) = camera.projection() else {
+            self.notes.orthographic += 1;
+            return;
+        };
+        if self.b.camera.is_some() {
+            self.notes.extra_cameras += 1;
+            return;
+        }
+        let eye = world.transform_point3(Vec3::ZERO);
+        let forward = world.transform_vector3(Vec3::NEG_Z).normalize_or_zero();
+        let up = world.transform_vector3(Vec3::Y).normalize_or_zero();
+        let vfov_deg = p.yfov().to_degrees();
+        if forward == Vec3::ZERO || up == Vec3::ZERO || !(vfov_deg > 0.0 && vfov_deg < 180.0) {
+            self.b.warn(format!(
+                "camera {} has a degenerate view: ignored",
+                camera.index()
+            ));
+            return;
+        }
+        self.b.camera = Some(CameraSpec {
+            eye,
+            target: eye + forward,
+            up,
+            vfov_deg,
+        });
+    }
+
+    /// KHR_lights_punctual intensity is in candela for point and spot
+    /// lights; ours is radiant intensity per channel, so it is taken as
+    /// `color * intensity` (docs/scene-format.md).
+    fn light(&mut self, light: &gltf::khr_lights_punctual::Light, node: &gltf::Node, world: &Mat4) {
+        match light.kind() {
+            Kind::Directional => {
+                self.notes.directional_lights += 1;
+                return;
+            }
+            Kind::Spot { .. } => self.notes.spot_lights += 1,
+            Kind::Point => {}
+        }
+        let name = light
+            .name()
+            .or(node.name())
+            .map_or_else(|| format!("light {}", light.index()), str::to_string);
+        let intensity = Vec3::from(light.color()).max(Vec3::ZERO) * light.intensity().max(0.0);
+        self.b.lights.push(PointLight {
+            name,
+            position: world.transform_point3(Vec3::ZERO),
+            intensity,
+        });
+    }
+
+    fn primitive(
+        &mut self,
+        prim: &gltf::Primitive,
+        mesh: usize,
+        xf: &Xform,
+    ) -> Result<(), SceneError> {
+        let what = |attr: &str| format!("mesh {mesh} primitive {} {attr}", prim.index());
+        let mode = prim.mode();
+        let skipped = match mode {
+            Mode::Points => Some("POINTS"),
+            Mode::Lines => Some("LINES"),
+            Mode::LineLoop => Some("LINE_LOOP"),
+            Mode::LineStrip => Some("LINE_STRIP"),
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan => None,
+        };
+        if let Some(name) = skipped {
+            self.notes.skip_mode(name);
+            return Ok(());
+        }
+        let Some(pos_acc) = prim.get(&Semantic::Positions) else {
+            self.notes.no_positions += 1;
+            return Ok(());
+        };
+        let err = |b: &SceneBuilder, attr: &str, e: AccessorError| {
+            b.invalid(format!("{}: {e}", what(attr)))
+        };
+        let positions =
+            read_vec3(&pos_acc, self.buffers).map_err(|e| err(self.b, "POSITION", e))?;
+        if let Some(k) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(self.b.invalid(format!(
+                "{}: vertex {k} is not finite ({:?})",
+                what("POSITION"),
+                positions[k]
+            )));
+        }
+        let indices = match prim.indices() {
+            Some(acc) => {
+                let idx =
+                    read_indices(&acc, self.buffers).map_err(|e| err(self.b, "indices", e))?;
+                if let Some(k) = idx.iter().position(|&i| i as usize >= positions.len()) {
+                    return Err(self.b.invalid(format!(
+                        "{}: index {} at position {k} is out of range ({} vertices)",
+                        what("indices"),
+                        idx[k],
+                        positions.len()
+                    )));
+                }
+                idx
+            }
+            None => (0..positions.len() as u32).collect(),
+        };
+        let normals = self.normals(prim, positions.len(), &what("NORMAL"));
+        let material = self.material(prim);
+        for t in assemble(mode, &indices) {
+            let mut p = t.map(|i| xf.world.transform_point3(positions[i as usize]));
+            let mut n = normals
+                .as_ref()
+                .map(|ns| t.map(|i| xf.normal_matrix * ns[i as usize]));
+            if xf.flip {
+                p.swap(1, 2);
+                if let Some(n) = n.as_mut() {
+                    n.swap(1, 2);
+                }
+            }
+            self.b.push(p, n, material);
+        }
+        Ok(())
+    }
+
+    /// The primitive's normals, or `None` (geometric normals) when absent
+    /// or unusable: a zero, non-finite or unreadable normal drops them all.
+    fn normals(
+        &mut self,
+        prim: &gltf::Primitive,
+        n_vertices: usize,
+        what: &str,
+    ) -> Option<Vec<Vec3>> {
+        let acc = prim.get(&Semantic::Normals)?;
+        let problem = match read_vec3(&acc, self.buffers) {
+            Err(e) => e.to_string(),
+            Ok(ns) if ns.len() != n_vertices => {
+                format!("{} normals for {n_vertices} vertices", ns.len())
+            }
+            Ok(ns) => match ns
+                .iter()
+                .filter(|n| !(n.is_finite() && n.length_squared() > 0.0))
+                .count()
+            {
+                0 => return Some(ns),
+                bad => format!("{bad} of {} normals are zero or not finite", ns.len()),
+            },
+        };
+        self.notes
+            .bad_normals
+            .push(format!("{what}: {problem}: geometric normals used"));
+        None
+    }
+
+    fn material(&mut self, prim: &gltf::Primitive) -> u32 {
+        let m = prim.material();
+        let Some(i) = m.index() else {
+            return self.b.default_material();
+        };
+        if let Some(&id) = self.materials.get(&i) {
+            return id;
+        }
+        let id = self.b.add_material(pbr_to_material(&m, i));
+        self.materials.insert(i, id);
+        id
+    }
+}
+
+struct Xform {
+    world: Mat4,
+    normal_matrix: Mat3,
+    flip: bool,
+}
+
+/// Vertex index triples of a triangle primitive (glTF 2.0 section 3.7.2.1).
+fn assemble(mode: Mode, idx: &[u32]) -> Vec<[u32; 3]> {
+    match mode {
+        Mode::TriangleStrip => (0..idx.len().saturating_sub(2))
+            .map(|i| {
+                if i % 2 == 0 {
+                    [idx[i], idx[i + 1], idx[i + 2]]
+                } else {
+                    [idx[i + 1], idx[i], idx[i + 2]]
+                }
+            })
+            .collect(),
+        Mode::TriangleFan => (1..idx.len().saturating_sub(1))
+            .map(|i| [idx[i], idx[i + 1], idx[0]])
+            .collect(),
+        _ => idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+    }
+}
+
+/// Metallic-roughness to formula (1), as documented in
+/// docs/scene-format.md: metals lose their diffuse part and tint their
+/// highlight; the highlight's exponent is the Blinn-Phong equivalent of the
+/// GGX roughness (2/alpha^2 - 2 with alpha = roughness^2); only smooth
+/// metals get a mirror term.
+fn pbr_to_material(m: &gltf::Material, index: usize) -> Material {
+    let pbr = m.pbr_metallic_roughness();
+    let [r, g, b, _] = pbr.base_color_factor();
+    let base = Vec3::new(r, g, b).clamp(Vec3::ZERO, Vec3::ONE);
+    let metal = pbr.metallic_factor().clamp(0.0, 1.0);
+    let rough = pbr.roughness_factor().clamp(0.0, 1.0);
+    let alpha2 = rough.powi(4);
+    let shininess = if alpha2 > 0.0 {
+        2.0 / alpha2 - 2.0
+    } else {
+        f32::MAX
+    };
+    Material {
+        name: m
+            .name()
+            .map_or_else(|| format!("material {index}"), str::to_string),
+        kd: base * (1.0 - metal),
+        ks: Vec3::splat(0.04).lerp(base, metal),
+        shininess: shininess.clamp(1.0, 10_000.0),
+        kr: base * metal * (1.0 - rough) * (1.0 - rough),
+    }
+}
+
+fn warn_textures(b: &mut SceneBuilder, doc: &gltf::Document) {
+    let textured = doc
+        .materials()
+        .filter(|m| {
+            let pbr = m.pbr_metallic_roughness();
+            pbr.base_color_texture().is_some()
+                || pbr.metallic_roughness_texture().is_some()
+                || m.normal_texture().is_some()
+                || m.occlusion_texture().is_some()
+                || m.emissive_texture().is_some()
+        })
+        .count();
+    if textured > 0 {
+        b.warn(format!(
+            "{textured} materials have textures: textures are ignored, factors used"
+        ));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strips_and_fans_follow_the_specification() {
+        let idx = [0, 1, 2, 3, 4];
+        assert_eq!(
+            assemble(Mode::TriangleStrip, &idx),
+            vec![[0, 1, 2], [2, 1, 3], [2, 3, 4]]
+        );
+        assert_eq!(
+            assemble(Mode::TriangleFan, &idx),
+            vec![[1, 2, 0], [2, 3, 0], [3, 4, 0]]
+        );
+        assert_eq!(assemble(Mode::Triangles, &idx), vec![[0, 1, 2]]);
+        assert!(assemble(Mode::TriangleStrip, &idx[..2]).is_empty());
+    }
+
+    fn err_of(r: Result<(), String>) -> String {
+        r.err().unwrap_or_default()
+    }
+
+    #[test]
+    fn glb_container_errors_are_caught() {
+        let mut glb = b"glTF".to_vec();
+        glb.extend(2u32.to_le_bytes());
+        glb.extend(28u32.to_le_bytes());
+        glb.extend(8u32.to_le_bytes());
+        glb.extend(b"JSON");
+        glb.extend(b"{}      ");
+        assert_eq!(check_glb(&glb), Ok(()));
+        assert!(err_of(check_glb(&glb[..27])).contains("truncated"));
+        assert!(err_of(check_glb(&glb[..5])).contains("truncated"));
+        let mut bad = glb.clone();
+        bad[12] = 9;
+        assert!(err_of(check_glb(&bad)).contains("multiple of 4"));
+        bad[12] = 12;
+        assert!(err_of(check_glb(&bad)).contains("claims 12 bytes"));
+    }
+
+    #[test]
+    fn percent_decoding() {
+        assert_eq!(percent_decode("a%20b.bin").as_deref(), Some("a b.bin"));
+        assert_eq!(percent_decode("100%").as_deref(), Some("100%"));
+        assert_eq!(percent_decode("%FF"), None);
+    }
+}
