@@ -121,29 +121,30 @@ impl Lattice {
     {
         let start = ray.org + outer.enter * ray.dir;
         let idx = self.clamp_index(start);
-        let mut axes = [
-            Axis::new(self, ray, 0, idx[0]),
-            Axis::new(self, ray, 1, idx[1]),
-            Axis::new(self, ray, 2, idx[2]),
-        ];
-        let stride = [
-            1,
-            self.res[0] as isize,
-            (self.res[0] * self.res[1]) as isize,
-        ];
+        // Three named axes rather than an array indexed by the stepping
+        // axis, so that the state stays in registers.
+        let mut ax = Axis::new(self, ray, 0, idx[0]);
+        let mut ay = Axis::new(self, ray, 1, idx[1]);
+        let mut az = Axis::new(self, ray, 2, idx[2]);
+        let (sy, sz) = (self.res[0] as isize, (self.res[0] * self.res[1]) as isize);
         let mut cell = self.linear(idx[0], idx[1], idx[2]) as isize;
-        let mut span = Span {
-            enter: outer.enter,
-            exit: outer.exit,
-            lo: outer.lo,
-            hi: outer.hi,
-        };
+        let mut span = outer;
         loop {
-            let k = nearest_axis(&axes);
-            let t_next = axes[k].t_next;
+            let k = if ax.t_next <= ay.t_next && ax.t_next <= az.t_next {
+                0
+            } else if ay.t_next <= az.t_next {
+                1
+            } else {
+                2
+            };
+            let (t_next, can_step) = match k {
+                0 => (ax.t_next, ax.can_step()),
+                1 => (ay.t_next, ay.can_step()),
+                _ => (az.t_next, az.can_step()),
+            };
             // NaN-safe: a NaN exit ends the walk.
             let before_exit = t_next < outer.exit;
-            let last = !before_exit || !axes[k].can_step();
+            let last = !before_exit || !can_step;
             if last {
                 span.exit = outer.exit;
                 span.hi = outer.hi;
@@ -155,8 +156,11 @@ impl Lattice {
             if last {
                 return ControlFlow::Continue(());
             }
-            cell += axes[k].step as isize * stride[k];
-            axes[k].advance();
+            match k {
+                0 => cell += ax.advance(),
+                1 => cell += ay.advance() * sy,
+                _ => cell += az.advance() * sz,
+            }
             // Rounding can put a boundary behind the one before it; the
             // running maximum keeps the spans ordered and contiguous.
             let t = span.hi.max(span.lo);
@@ -173,9 +177,12 @@ struct Axis {
     idx: u32,
     /// -1, 0 (the ray does not move along this axis) or +1.
     step: i32,
+    /// The index the walk cannot step beyond on this axis.
+    last_idx: u32,
+    /// 1 when moving up (the next face is the cell's upper one), else 0.
+    face: u32,
     /// t at which the ray leaves the current cell along this axis.
     t_next: f32,
-    res: u32,
     min: f32,
     cell: f32,
     org: f32,
@@ -186,40 +193,43 @@ impl Axis {
     #[inline]
     fn new(l: &Lattice, ray: &RayData, k: usize, idx: u32) -> Self {
         let inv = ray.inv[k];
-        let step = if inv > 0.0 {
-            1
+        let (step, last_idx, face) = if inv > 0.0 {
+            (1, l.res[k] - 1, 1)
         } else if inv < 0.0 {
-            -1
+            (-1, 0, 0)
         } else {
-            0
+            (0, idx, 0)
         };
         let mut a = Axis {
             idx,
             step,
+            last_idx,
+            face,
             t_next: f32::INFINITY,
-            res: l.res[k],
             min: l.min[k],
             cell: l.cell[k],
             org: ray.org[k],
             inv,
         };
-        a.update_t();
+        if step != 0 {
+            a.update_t();
+        }
         a
     }
 
     #[inline]
     fn can_step(&self) -> bool {
-        match self.step {
-            1 => self.idx + 1 < self.res,
-            -1 => self.idx > 0,
-            _ => false,
-        }
+        self.idx != self.last_idx
     }
 
+    /// Moves to the next cell; returns the index change (-1 or +1). Only
+    /// called on an axis that moves: the others have an infinite `t_next`
+    /// and are never the nearest unless all are, which ends the walk.
     #[inline]
-    fn advance(&mut self) {
+    fn advance(&mut self) -> isize {
         self.idx = self.idx.wrapping_add_signed(self.step);
         self.update_t();
+        self.step as isize
     }
 
     /// Boundaries are recomputed from the cell index each time, not
@@ -227,26 +237,8 @@ impl Axis {
     /// computed exactly as [`Lattice::cell_box`] computes cell faces.
     #[inline]
     fn update_t(&mut self) {
-        let face = match self.step {
-            1 => self.idx + 1,
-            -1 => self.idx,
-            _ => return,
-        };
-        let plane = self.min + face as f32 * self.cell;
+        let plane = self.min + (self.idx + self.face) as f32 * self.cell;
         self.t_next = (plane - self.org) * self.inv;
-    }
-}
-
-/// The axis whose boundary comes first; ties go to the lower axis.
-#[inline]
-fn nearest_axis(a: &[Axis; 3]) -> usize {
-    let (x, y, z) = (a[0].t_next, a[1].t_next, a[2].t_next);
-    if x <= y && x <= z {
-        0
-    } else if y <= z {
-        1
-    } else {
-        2
     }
 }
 

@@ -19,19 +19,17 @@ pub(crate) trait CellVisitor {
 /// still in its slot when met again.
 const MAILBOX_SLOTS: usize = 16;
 
-/// Remembers the last primitives tested by a query (and their hit t, NaN for
-/// a miss) so that a triangle spanning many cells is intersected once.
+/// Remembers the last primitives tested by a query so that a triangle
+/// spanning many cells is intersected once.
 #[derive(Clone, Copy, Debug)]
 struct Mailbox {
     prim: [u32; MAILBOX_SLOTS],
-    t: [f32; MAILBOX_SLOTS],
 }
 
 impl Mailbox {
     fn new() -> Self {
         Mailbox {
             prim: [u32::MAX; MAILBOX_SLOTS],
-            t: [f32::NAN; MAILBOX_SLOTS],
         }
     }
 
@@ -43,9 +41,25 @@ impl Mailbox {
         *slot = p;
         hit
     }
+}
 
-    /// The hit t of `p` (NaN: no hit), computing and caching it when `p` is
-    /// not in the mailbox.
+/// A mailbox that also keeps each tested primitive's hit t (NaN: no hit),
+/// for `crossings`, which may need a triangle's t again in a later cell.
+#[derive(Clone, Copy, Debug)]
+struct HitMailbox {
+    prim: [u32; MAILBOX_SLOTS],
+    t: [f32; MAILBOX_SLOTS],
+}
+
+impl HitMailbox {
+    fn new() -> Self {
+        HitMailbox {
+            prim: [u32::MAX; MAILBOX_SLOTS],
+            t: [f32::NAN; MAILBOX_SLOTS],
+        }
+    }
+
+    /// The hit t of `p`, computing and caching it when `p` is not cached.
     #[inline]
     fn t_of(&mut self, p: u32, test: impl FnOnce() -> f32) -> f32 {
         let i = p as usize % MAILBOX_SLOTS;
@@ -172,7 +186,7 @@ pub(crate) struct Crossings<'a, 'v> {
     t_min: f32,
     t_max: f32,
     visit: &'v mut dyn FnMut(u32, f32),
-    mailbox: Mailbox,
+    mailbox: HitMailbox,
 }
 
 impl std::fmt::Debug for Crossings<'_, '_> {
@@ -198,7 +212,7 @@ impl<'a, 'v> Crossings<'a, 'v> {
             t_min,
             t_max,
             visit,
-            mailbox: Mailbox::new(),
+            mailbox: HitMailbox::new(),
         }
     }
 }
