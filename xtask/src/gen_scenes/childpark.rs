@@ -113,9 +113,9 @@ pub fn build() -> SceneModel {
     add_trees(&mut s, &mut rng, &mut free);
 
     s.camera = CameraDef {
-        eye: Vec3::new(6.0, 11.0, 24.0),
-        target: Vec3::new(0.0, 0.5, -1.0),
-        vfov_deg: 50.0,
+        eye: Vec3::new(5.0, 8.0, 17.5),
+        target: Vec3::new(0.0, 0.8, -2.0),
+        vfov_deg: 55.0,
     };
     s.ambient = Vec3::splat(0.12);
     s.lights = vec![

@@ -134,7 +134,7 @@ pub fn build() -> SceneModel {
             add_tree(&mut s, &mut rng, k, at, scale);
         }
     }
-    for k in 0..48 {
+    for k in 0..44 {
         let scale = rng.gen_range(0.8..1.2);
         let reach = 0.95 * scale;
         if let Some(at) = free.place(&mut rng, lo, hi, reach, |_| true) {
@@ -143,8 +143,8 @@ pub fn build() -> SceneModel {
     }
 
     s.camera = CameraDef {
-        eye: Vec3::new(9.0, 13.0, 29.0),
-        target: Vec3::new(0.0, 0.5, -1.5),
+        eye: Vec3::new(8.0, 11.0, 25.0),
+        target: Vec3::new(0.0, 0.5, -2.0),
         vfov_deg: 48.0,
     };
     s.ambient = Vec3::splat(0.12);
@@ -353,21 +353,22 @@ fn add_tree(s: &mut SceneModel, rng: &mut Pcg64, k: usize, at: Vec2, scale: f32)
     s.add(format!("tree_{k}_leaves"), material, leaves);
 }
 
-/// A small woody core floating inside a ball of leaves above the lawn.
+/// A dense dark-green core (the shaded inner foliage) floating inside a
+/// ball of leaves above the lawn.
 fn add_bush(s: &mut SceneModel, rng: &mut Pcg64, k: usize, at: Vec2, scale: f32) {
     let radii = Vec3::new(0.8, 0.6, 0.8) * scale;
     let centre = Vec3::new(at.x, 0.62 * scale, at.y);
-    let core_r = 0.25 * scale;
+    let core_r = 0.3 * scale;
     s.add(
         format!("bush_{k}_core"),
-        "bark",
+        "hedge",
         icosphere(core_r, 1).translated(centre),
     );
     let leaf = &SMALL_LEAF;
     let clear = leaf.half.max_element() + 0.01;
     let mut taken = SpacedPoints::new(leaf.spacing());
     let mut leaves = Mesh::default();
-    for p in crown_points(rng, centre, radii, 150, &[1.0, 0.7]) {
+    for p in crown_points(rng, centre, radii, 230, &[1.0, 0.72]) {
         if p.y > clear && p.distance(centre) > core_r + clear && taken.try_insert(p) {
             leaves.append(leaf.at(rng, p));
         }

@@ -130,18 +130,19 @@ pub fn build() -> SceneModel {
         vfov_deg: 42.0,
     };
     s.ambient = Vec3::splat(0.12);
-    // A warm key light low enough to shine under the eave, so the posts
-    // and walls throw shadows across the floor, and a cooler fill.
+    // A warm key light from the left, low enough to shine under the eave,
+    // so posts and walls throw shadows across the floor and the lawn
+    // towards the right; a cooler, weaker fill from near the camera.
     s.lights = vec![
         Light {
             name: "key".into(),
-            position: Vec3::new(-6.5, 5.5, 4.0),
+            position: Vec3::new(-6.5, 5.0, -2.0),
             intensity: Vec3::new(1.0, 0.95, 0.85),
         },
         Light {
             name: "fill".into(),
-            position: Vec3::new(5.5, 6.5, -4.5),
-            intensity: Vec3::new(0.45, 0.5, 0.6),
+            position: Vec3::new(4.5, 7.0, 6.5),
+            intensity: Vec3::new(0.3, 0.33, 0.4),
         },
     ];
     let samples = ground_samples(Vec2::ZERO, Vec2::new(4.5, 5.0), 9);
