@@ -29,14 +29,19 @@ pub(crate) const MAX_REFERENCES: usize = 1 << 28;
 
 /// The grid's box (the triangles' bounds grown by the epsilon, so that every
 /// triangle lies strictly inside) and the epsilon.
-pub(crate) fn grid_bounds(tris: &Triangles) -> (Aabb, f32) {
+pub(crate) fn grid_bounds(tris: &Triangles) -> Result<(Aabb, f32), AccelError> {
     let b = tris.bounds();
     if b.is_empty() {
-        return (Aabb::new(Vec3::ZERO, Vec3::ONE), EPS_FLOOR);
+        return Ok((Aabb::new(Vec3::ZERO, Vec3::ONE), EPS_FLOOR));
     }
     let magnitude = b.min.abs().max(b.max.abs()).max_element();
     let eps = (EPS_EXTENT * b.extent().max_element() + EPS_MAGNITUDE * magnitude).max(EPS_FLOOR);
-    (b.padded(eps), eps)
+    let padded = b.padded(eps);
+    // Coordinates near f32::MAX overflow the extent; no cell size exists.
+    if !padded.extent().is_finite() {
+        return Err(AccelError::BoundsOverflow);
+    }
+    Ok((padded, eps))
 }
 
 /// Rejects input a grid cannot be built from.

@@ -9,7 +9,15 @@
 //!
 //! The grids cost roughly in proportion to the length of the segment they
 //! walk (3D-DDA with early exit), which is what the Light Meshes Method needs
-//! for its many short local-visibility rays.
+//! for its many short local-visibility rays. They store their cells in flat
+//! CSR arrays, put a triangle in every cell it overlaps (exact triangle-box
+//! test against cells grown by a small epsilon, so rounding never drops
+//! one), and give brute force's answers exactly; `validate()` checks a built
+//! grid's invariants and reports a [`GridDefect`].
+//!
+//! Exactness holds for ray origins within about a hundred scene sizes of
+//! the scene: farther away, the rounding of the triangle test itself exceeds
+//! the cell epsilon.
 //!
 //! Architecture invariant: this crate knows triangles and rays only; it knows
 //! nothing of lights, materials, light meshes or file formats.

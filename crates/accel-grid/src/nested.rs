@@ -55,7 +55,7 @@ impl NestedGrid {
     /// first level, `config.max_prims_per_cell` the subdivision threshold.
     pub fn new(tris: Triangles, config: &AccelConfig) -> Result<Self, AccelError> {
         check_input(&tris, config.resolution)?;
-        let (bounds, eps) = grid_bounds(&tris);
+        let (bounds, eps) = grid_bounds(&tris)?;
         let scene_extent = bounds.extent().max_element();
         let res = match config.resolution {
             Some(r) => r,

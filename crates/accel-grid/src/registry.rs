@@ -67,6 +67,8 @@ pub enum AccelError {
         "the grid would store more than {limit} triangle references; use a coarser resolution"
     )]
     TooManyReferences { limit: usize },
+    #[error("the scene's coordinates are too large for a grid (its extent overflows f32)")]
+    BoundsOverflow,
 }
 
 /// The one selection point: builds the accelerator of `kind` over `tris`.

@@ -31,7 +31,7 @@ impl UniformGrid {
     /// (about three cells per triangle, cells as cubic as the box allows).
     pub fn new(tris: Triangles, config: &AccelConfig) -> Result<Self, AccelError> {
         check_input(&tris, config.resolution)?;
-        let (bounds, eps) = grid_bounds(&tris);
+        let (bounds, eps) = grid_bounds(&tris)?;
         let res = match config.resolution {
             Some(r) => r,
             None => auto_resolution(
@@ -323,6 +323,11 @@ mod tests {
             UniformGrid::new(soup(1, 3, 0.1), &config).err(),
             Some(AccelError::TooManyCells { .. })
         ));
+        let huge = Triangles::new(vec![[Vec3::splat(-3e38), Vec3::X, Vec3::splat(3e38)]]);
+        assert_eq!(
+            UniformGrid::new(huge, &AccelConfig::default()).err(),
+            Some(AccelError::BoundsOverflow)
+        );
     }
 
     proptest! {
