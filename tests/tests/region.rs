@@ -22,15 +22,30 @@ fn render(region: Option<Region>) -> Frame {
     job.region = region;
     let prepared = prepare_scene(box_over_ground((37, 29)), &job).expect("prepare");
     let vis = make_visibility(job.method, &prepared).expect("visibility");
-    render_prepared(&prepared, vis.as_ref(), &Quiet).0
+    render_prepared(&prepared, &vis, &Quiet).0
 }
 
 /// Uneven parts that do not line up with the 16-pixel tiles.
 fn parts() -> Vec<Region> {
     vec![
-        Region { x0: 0, y0: 0, x1: 37, y1: 5 },
-        Region { x0: 0, y0: 5, x1: 20, y1: 29 },
-        Region { x0: 20, y0: 5, x1: 37, y1: 29 },
+        Region {
+            x0: 0,
+            y0: 0,
+            x1: 37,
+            y1: 5,
+        },
+        Region {
+            x0: 0,
+            y0: 5,
+            x1: 20,
+            y1: 29,
+        },
+        Region {
+            x0: 20,
+            y0: 5,
+            x1: 37,
+            y1: 29,
+        },
     ]
 }
 
@@ -60,7 +75,13 @@ fn write_part(dir: &std::path::Path, i: usize, r: Region) -> PathBuf {
     let frame = render(Some(r));
     let path = dir.join(format!("part{i}.png"));
     write_frame(&frame, Aov::Color, &path).expect("write part");
-    PartInfo { region: r, full_width: 37, full_height: 29 }.write(&path).expect("sidecar");
+    PartInfo {
+        region: r,
+        full_width: 37,
+        full_height: 29,
+    }
+    .write(&path)
+    .expect("sidecar");
     path
 }
 
@@ -69,10 +90,17 @@ fn assembled_png_equals_the_full_png() {
     let dir = temp_dir("assemble");
     let full_path = dir.join("full.png");
     write_frame(&render(None), Aov::Color, &full_path).expect("write full");
-    let part_paths: Vec<PathBuf> = parts().into_iter().enumerate().map(|(i, r)| write_part(&dir, i, r)).collect();
+    let part_paths: Vec<PathBuf> = parts()
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| write_part(&dir, i, r))
+        .collect();
     let out = dir.join("assembled.png");
     assemble(&part_paths, &out).expect("assemble");
-    assert_eq!(read_image(&out).expect("read"), read_image(&full_path).expect("read"));
+    assert_eq!(
+        read_image(&out).expect("read"),
+        read_image(&full_path).expect("read")
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -86,7 +114,10 @@ fn overlapping_or_missing_parts_are_errors() {
     let missing = assemble(&[a.clone(), b.clone()], &out).expect_err("a part is missing");
     assert!(missing.to_string().contains("not covered"), "{missing}");
     let twice = assemble(&[a.clone(), b, a], &out).expect_err("a part is given twice");
-    assert!(twice.to_string().contains("covered by two parts"), "{twice}");
+    assert!(
+        twice.to_string().contains("covered by two parts"),
+        "{twice}"
+    );
     let no_sidecar = dir.join("lonely.png");
     std::fs::copy(dir.join("part0.png"), &no_sidecar).expect("copy");
     let err = assemble(&[no_sidecar], &out).expect_err("no sidecar");

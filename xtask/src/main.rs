@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench_rays;
 mod flamegraph;
 mod gen_scenes;
 mod gen_templates;
@@ -23,6 +24,8 @@ enum Task {
     GenScenes(gen_scenes::Args),
     /// Write the interpolation-sphere template files.
     GenTemplates(gen_templates::Args),
+    /// Ray throughput of every accelerator, build times, RT render times.
+    BenchRays(bench_rays::Args),
     /// Render with tracing spans and draw them as a flamegraph SVG.
     Flamegraph(flamegraph::Args),
 }
@@ -33,6 +36,7 @@ fn main() -> ExitCode {
         Task::GenScenes(a) => gen_scenes::run(a),
         Task::GenTemplates(a) => gen_templates::run(a),
         Task::Flamegraph(a) => flamegraph::run(a),
+        Task::BenchRays(a) => bench_rays::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

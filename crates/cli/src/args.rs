@@ -2,6 +2,7 @@ use std::path::PathBuf;
 
 use accel_grid::{AccelConfig, AccelKind};
 use clap::{Args, Parser, Subcommand};
+use lightmesh_core::{LmmParams, LocalVisibility};
 use shading::effects::{EffectsOverride, ShadowMode};
 use shading::output::Aov;
 use shading::pipeline::{Method, RenderJob};
@@ -102,9 +103,25 @@ pub struct RenderArgs {
     /// Maximum mirror-reflection depth.
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// Visibility method.
+    /// Visibility method: rt (hard shadows, one shadow ray per light) or
+    /// lmm (soft shadows by the Light Meshes Method, formula (2)).
     #[arg(long, value_enum, default_value_t = MethodArg::Rt)]
     pub method: MethodArg,
+    /// LMM: light points along the scene's X extent (the paper's CC); the
+    /// mesh step is h = extent_x / CC. 100 to 400 are typical.
+    #[arg(long, default_value_t = 100)]
+    pub cc: u32,
+    /// LMM: interpolation-sphere radius in mesh steps (the paper's kI):
+    /// r = kI * h. Larger is softer and slower; 1.1 to 3 are typical.
+    #[arg(long, default_value_t = 2.0)]
+    pub ki: f32,
+    /// LMM: local visibility of light points from the shaded point. none: no
+    /// test (light leaks through thin walls); ot: a short ray per light
+    /// point per shaded point (the original method, exact); ct: each light
+    /// point's inside-an-object bit, found once by crossing parity (fast;
+    /// falls back to ot near open geometry).
+    #[arg(long, value_enum, default_value_t = LocalVisArg::Ct)]
+    pub local_vis: LocalVisArg,
     /// Ray-casting accelerator: brute (reference), grid (uniform) or nested
     /// (the paper's two-level grid).
     #[arg(long, default_value = "nested", value_parser = parse_accel)]
@@ -148,6 +165,15 @@ impl Cli {
 pub enum MethodArg {
     /// Ray tracing with hard shadows.
     Rt,
+    /// The Light Meshes Method: soft shadows from point lights.
+    Lmm,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum LocalVisArg {
+    None,
+    Ct,
+    Ot,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -168,8 +194,18 @@ impl RenderArgs {
         job.height = self.height;
         job.spp = self.spp;
         job.max_depth = self.max_depth;
+        let local_vis = match self.local_vis {
+            LocalVisArg::None => LocalVisibility::None,
+            LocalVisArg::Ct => LocalVisibility::Ct,
+            LocalVisArg::Ot => LocalVisibility::Ot,
+        };
         job.method = match self.method {
             MethodArg::Rt => Method::Rt,
+            MethodArg::Lmm => Method::Lmm(LmmParams {
+                cc: self.cc,
+                ki: self.ki,
+                local_vis,
+            }),
         };
         job.accel = self.accel;
         job.region = self.region;

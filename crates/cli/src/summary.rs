@@ -61,9 +61,35 @@ pub fn print(r: &RenderReport) {
         c.reflection_rays,
         (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays) as f64 / render_s / 1e6
     );
+    if v.short_rays + v.parity_segments + v.sets > 0 {
+        println!(
+            "lmm      short rays {}  parity segments {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  mean set size {:.2}",
+            v.short_rays,
+            v.parity_segments,
+            v.empty_set_fallbacks,
+            v.open_fallbacks,
+            v.surface_fallbacks,
+            mean_set(v)
+        );
+    }
+    if let Some(m) = &r.light_mesh {
+        println!(
+            "mesh     light points {} total, {} initialised ({:.3} %), {} classified; {:.1} MiB in {} bricks",
+            m.points_total,
+            m.points_initialised,
+            100.0 * m.points_initialised as f64 / m.points_total.max(1) as f64,
+            m.points_classified,
+            (m.memory_bytes + m.ct_grid_bytes) as f64 / (1 << 20) as f64,
+            m.bricks_allocated
+        );
+    }
     if let Some(m) = r.peak_memory_bytes {
         println!("memory   peak {:.1} MiB", m as f64 / (1 << 20) as f64);
     }
+}
+
+fn mean_set(v: &lightmesh_core::Counters) -> f64 {
+    v.set_size_sum as f64 / v.sets.max(1) as f64
 }
 
 pub fn json(r: &RenderReport) -> Value {
@@ -109,6 +135,17 @@ pub fn json(r: &RenderReport) -> Value {
         "plan": r.plan,
         "empty_set_fallbacks": v.empty_set_fallbacks,
         "open_fallbacks": v.open_fallbacks,
+        "surface_fallbacks": v.surface_fallbacks,
+        "mean_set_size": mean_set(v),
+        "sets": v.sets,
+        "light_mesh": r.light_mesh.map(|m| json!({
+            "points_total": m.points_total,
+            "points_initialised": m.points_initialised,
+            "points_classified": m.points_classified,
+            "bricks_allocated": m.bricks_allocated,
+            "memory_bytes": m.memory_bytes,
+            "ct_grid_bytes": m.ct_grid_bytes,
+        })),
         "threads": r.threads,
         "peak_memory_bytes": r.peak_memory_bytes,
     })

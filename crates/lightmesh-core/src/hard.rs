@@ -15,6 +15,11 @@ impl<'a> HardShadows<'a> {
     pub fn new(accel: &'a dyn Accelerator, lights: Vec<Vec3>) -> Self {
         HardShadows { accel, lights }
     }
+
+    /// The position of light `i`.
+    pub fn light(&self, i: usize) -> Vec3 {
+        self.lights[i]
+    }
 }
 
 /// Whether the segment from surface point `p` (normal `n`, facing the side

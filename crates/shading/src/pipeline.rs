@@ -7,7 +7,10 @@ use std::time::{Duration, Instant};
 
 use accel_grid::{build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator};
 use geometry::{Camera, CameraError, Vec3};
-use lightmesh_core::{HardShadows, Visibility};
+use lightmesh_core::{
+    Counters, HardShadows, LightMeshStats, LmmError, LmmParams, LmmVisibility, ShadePoint,
+    Visibility,
+};
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
 use crate::output::{write_frame, Aov, OutputError, PartInfo};
@@ -19,12 +22,15 @@ use crate::{load_scene, Scene, SceneError};
 pub enum Method {
     /// Hard shadows by one shadow ray per light (the paper's RT).
     Rt,
+    /// Soft shadows by the Light Meshes Method, formula (2).
+    Lmm(LmmParams),
 }
 
 impl Method {
     pub fn name(&self) -> &'static str {
         match self {
             Method::Rt => "rt",
+            Method::Lmm(_) => "lmm",
         }
     }
 
@@ -32,6 +38,7 @@ impl Method {
     pub fn is_soft(&self) -> bool {
         match self {
             Method::Rt => false,
+            Method::Lmm(_) => true,
         }
     }
 }
@@ -92,6 +99,12 @@ pub enum PipelineError {
     },
     #[error("{0}")]
     Settings(String),
+    #[error("{path}: {source}")]
+    Lmm {
+        path: PathBuf,
+        #[source]
+        source: LmmError,
+    },
     #[error(transparent)]
     Output(#[from] OutputError),
 }
@@ -125,6 +138,8 @@ pub struct RenderReport {
     pub accel: AccelStats,
     pub times: StageTimes,
     pub counters: RenderCounters,
+    /// The light mesh's figures, for LMM renders.
+    pub light_mesh: Option<LightMeshStats>,
     pub threads: usize,
     pub peak_memory_bytes: Option<u64>,
 }
@@ -257,49 +272,127 @@ fn make_camera(scene: &Scene, path: &Path) -> Result<Camera, PipelineError> {
 }
 
 /// Builds the visibility the plan asks for: soft lights go to the method's
-/// soft-shadow visibility, hard lights to shadow rays.
+/// soft-shadow visibility, hard lights to shadow rays, and lights the plan
+/// proved unoccluded on an object cost nothing there.
 pub fn make_visibility<'a>(
     method: Method,
     prepared: &'a Prepared,
-) -> Result<Box<dyn Visibility + 'a>, PipelineError> {
-    let lights: Vec<Vec3> = prepared.scene.lights.iter().map(|l| l.position).collect();
-    let hard = HardShadows::new(prepared.accel.as_ref(), lights);
+) -> Result<RoutedVisibility<'a>, PipelineError> {
+    let scene = &prepared.scene;
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    let accel = prepared.accel.as_ref();
     let soft_lights = prepared.plan.soft_lights();
-    let soft: Option<Box<dyn Visibility + 'a>> = match method {
-        Method::Rt => None,
+    let soft = match method {
+        Method::Lmm(params) if prepared.plan.light_mesh => {
+            let positions = soft_lights.iter().map(|&i| lights[i]).collect();
+            let open_prims = scene
+                .object_of
+                .iter()
+                .map(|&o| !scene.objects[o as usize].closed.is_closed())
+                .collect();
+            let lmm = LmmVisibility::new(accel, positions, scene.bounds(), params, open_prims)
+                .map_err(|source| PipelineError::Lmm {
+                    path: scene.source.clone(),
+                    source,
+                })?;
+            Some(lmm)
+        }
+        _ => None,
     };
-    let mut soft_index = vec![None; prepared.scene.lights.len()];
+    let mut soft_index = vec![None; lights.len()];
     if soft.is_some() {
         for (j, &i) in soft_lights.iter().enumerate() {
             soft_index[i] = Some(j);
         }
     }
-    Ok(Box::new(RoutedVisibility {
-        hard,
+    let n_soft = soft_lights.len();
+    Ok(RoutedVisibility {
+        hard: HardShadows::new(accel, lights),
         soft,
         soft_index,
-    }))
+        n_soft,
+        object_of: &scene.object_of,
+        plan: &prepared.plan,
+    })
 }
+
+/// Lights handled with a stack buffer; more lights take a heap buffer per
+/// shaded point (a rare, slower path).
+const STACK_LIGHTS: usize = 32;
 
 /// Sends each light to the visibility its shadow mode needs.
 #[derive(Debug)]
-struct RoutedVisibility<'a> {
+pub struct RoutedVisibility<'a> {
     hard: HardShadows<'a>,
-    soft: Option<Box<dyn Visibility + 'a>>,
+    soft: Option<LmmVisibility<'a>>,
     /// Per scene light: its index among the soft visibility's lights.
     soft_index: Vec<Option<usize>>,
+    n_soft: usize,
+    object_of: &'a [u32],
+    plan: &'a EffectsPlan,
+}
+
+impl RoutedVisibility<'_> {
+    /// The light mesh's figures, when the render used one.
+    pub fn light_mesh_stats(&self) -> Option<LightMeshStats> {
+        self.soft.as_ref().map(|s| s.stats())
+    }
+
+    /// Whether light `i` needs a visibility test on the object `sp` lies on.
+    fn needs_test(&self, sp: &ShadePoint, i: usize) -> bool {
+        let object = self.object_of[sp.prim as usize] as usize;
+        self.plan.shadows[i] != ShadowMode::None && self.plan.may_be_shadowed[object][i]
+    }
+
+    fn in_front(&self, sp: &ShadePoint, i: usize) -> bool {
+        sp.n.dot(self.hard.light(i) - sp.p) > 0.0
+    }
 }
 
 impl Visibility for RoutedVisibility<'_> {
-    fn visibility(
-        &self,
-        sp: &lightmesh_core::ShadePoint,
-        light: usize,
-        counters: &mut lightmesh_core::Counters,
-    ) -> f32 {
+    fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
+        if !self.needs_test(sp, light) {
+            return 1.0;
+        }
         match (&self.soft, self.soft_index[light]) {
             (Some(soft), Some(j)) => soft.visibility(sp, j, counters),
             _ => self.hard.visibility(sp, light, counters),
+        }
+    }
+
+    /// One interpolation set for all soft lights of the point, one shadow
+    /// ray per hard light in front of it, nothing for the rest.
+    fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        let mut soft_needed = false;
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = 1.0;
+            if !self.needs_test(sp, i) {
+                continue;
+            }
+            match self.soft_index.get(i).copied().flatten() {
+                Some(_) if self.soft.is_some() => soft_needed = true,
+                _ if self.in_front(sp, i) => *v = self.hard.visibility(sp, i, counters),
+                _ => *v = 0.0,
+            }
+        }
+        let Some(soft) = self.soft.as_ref().filter(|_| soft_needed) else {
+            return;
+        };
+        let mut stack = [0.0f32; STACK_LIGHTS];
+        let mut heap = Vec::new();
+        let buf = if self.n_soft <= STACK_LIGHTS {
+            &mut stack[..self.n_soft]
+        } else {
+            heap.resize(self.n_soft, 0.0);
+            &mut heap[..]
+        };
+        soft.visibility_all(sp, buf, counters);
+        for (i, v) in out.iter_mut().enumerate() {
+            if let Some(j) = self.soft_index[i] {
+                if self.needs_test(sp, i) {
+                    *v = buf[j];
+                }
+            }
         }
     }
 
@@ -346,8 +439,9 @@ pub fn run(
     let vis = make_visibility(job.method, &prepared)?;
     let setup = t.elapsed();
     let t = Instant::now();
-    let (frame, counters) = render_prepared(&prepared, vis.as_ref(), progress);
+    let (frame, counters) = render_prepared(&prepared, &vis, progress);
     let render = t.elapsed();
+    let light_mesh = vis.light_mesh_stats();
     drop(vis);
     let t = Instant::now();
     if let Some(out) = &job.out {
@@ -385,6 +479,7 @@ pub fn run(
         accel: prepared.accel.stats(),
         times: prepared.times,
         counters,
+        light_mesh,
         threads: rayon::current_num_threads(),
         peak_memory_bytes: peak_memory_bytes(),
     };

@@ -13,6 +13,9 @@ use crate::Scene;
 /// Side of the square tiles the image is cut into for parallel rendering.
 const TILE: u32 = 16;
 
+/// Lights whose visibility fits in a stack buffer per shaded point.
+const STACK_LIGHTS: usize = 32;
+
 /// What the integrator needs beyond the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
@@ -230,25 +233,33 @@ impl Integrator<'_> {
         };
 
         let mut l = scene.ambient * mat.kd;
+        let n_lights = scene.lights.len();
+        let mut stack = [0.0f32; STACK_LIGHTS];
+        let mut heap = Vec::new();
+        let vis = if n_lights <= STACK_LIGHTS {
+            &mut stack[..n_lights]
+        } else {
+            // Scenes with very many lights take one allocation per point.
+            heap.resize(n_lights, 0.0);
+            &mut heap[..]
+        };
+        self.vis.visibility_all(&sp, vis, &mut c.visibility);
+        let object = scene.object_of[hit.prim as usize] as usize;
         let mut vis_total = 0.0;
         for (i, light) in scene.lights.iter().enumerate() {
             let to_light = light.position - p;
             let d2 = to_light.length_squared();
             let wi = to_light / d2.sqrt();
-            // No shadow work for a light behind the (geometric) surface.
+            // Lights behind the (geometric) surface contribute nothing; the
+            // visibility did no shadow work for them either.
             if !(ng.dot(wi) > 0.0) {
                 c.lights_culled += 1;
                 continue;
             }
-            let object = scene.object_of[hit.prim as usize] as usize;
-            let v = if self.plan.shadows[i] == ShadowMode::None
-                || !self.plan.may_be_shadowed[object][i]
-            {
+            if self.plan.shadows[i] == ShadowMode::None || !self.plan.may_be_shadowed[object][i] {
                 c.lights_unoccludable += 1;
-                1.0
-            } else {
-                self.vis.visibility(&sp, i, &mut c.visibility)
-            };
+            }
+            let v = vis[i];
             vis_total += v;
             if v <= 0.0 {
                 continue;

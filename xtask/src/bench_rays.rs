@@ -1,0 +1,221 @@
+//! `cargo xtask bench-rays SCENE`: ray throughput of every accelerator on
+//! one scene (primary rays from the scene's camera, shadow rays from their
+//! hits to every light), build times, and the RT render time at the given
+//! sizes. Medians of several runs, all in one process so the ratios are
+//! measured under the same machine load.
+//!
+//! `--dump DIR` also writes the triangles and the rays as little-endian f32
+//! files for `bench/embree_side_by_side.py`, which times Intel Embree on
+//! exactly the same rays.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator};
+use anyhow::Context;
+use geometry::{offset_ray_origin, Ray, Vec3};
+use rayon::prelude::*;
+use shading::pipeline::{make_visibility, prepare, render_prepared, Method, Progress, RenderJob};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scene file (the child-park-like scene: `cargo xtask gen-scenes`).
+    #[arg(default_value = "scenes/generated/childpark.toml")]
+    pub scene: PathBuf,
+    /// Image side for the ray sets.
+    #[arg(long, default_value_t = 512)]
+    pub size: u32,
+    /// Runs per measurement; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    /// Image sides for the RT render times.
+    #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+    pub render_sizes: Vec<u32>,
+    /// Brute force casts only this many rays of each kind (it is slow).
+    #[arg(long, default_value_t = 2048)]
+    pub brute_rays: usize,
+    /// Write triangles and rays here for the Embree side-by-side script.
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
+}
+
+struct RaySet {
+    primary: Vec<Ray>,
+    /// Shadow segments: origin and end point (t in (0, 1)).
+    shadow: Vec<Ray>,
+}
+
+#[derive(Debug, Default)]
+struct NoProgress;
+
+impl Progress for NoProgress {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut job = RenderJob::new(&args.scene);
+    job.width = Some(args.size);
+    job.height = Some(args.size);
+    job.accel = AccelKind::Nested;
+    let prepared = prepare(&job).with_context(|| format!("{}", args.scene.display()))?;
+    let scene = &prepared.scene;
+    let rays = ray_set(&prepared.camera, prepared.accel.as_ref(), scene);
+    println!(
+        "scene {}: {} triangles, {} lights; {} primary rays, {} shadow rays; {} threads",
+        args.scene.display(),
+        scene.triangles.len(),
+        scene.lights.len(),
+        rays.primary.len(),
+        rays.shadow.len(),
+        rayon::current_num_threads()
+    );
+    if let Some(dir) = &args.dump {
+        dump(dir, scene.triangles.as_slice(), &rays)?;
+    }
+    println!("| accel | build (ms) | primary (Mrays/s) | shadow (Mrays/s) |");
+    println!("|---|---:|---:|---:|");
+    for kind in AccelKind::ALL {
+        let mut builds = Vec::new();
+        let mut accel = None;
+        for _ in 0..args.runs {
+            let t = Instant::now();
+            accel = Some(build_accelerator(
+                kind,
+                scene.triangles.clone(),
+                &AccelConfig::default(),
+            )?);
+            builds.push(t.elapsed());
+        }
+        let accel = accel.context("no run")?;
+        let n = if kind == AccelKind::Brute {
+            args.brute_rays
+        } else {
+            usize::MAX
+        };
+        let primary = &rays.primary[..rays.primary.len().min(n)];
+        let shadow = &rays.shadow[..rays.shadow.len().min(n)];
+        let tp = median(args.runs, || cast_primary(accel.as_ref(), primary));
+        let ts = median(args.runs, || cast_shadow(accel.as_ref(), shadow));
+        println!(
+            "| {} | {:.1} | {:.2} | {:.2} |",
+            kind.name(),
+            ms(median_of(builds)),
+            primary.len() as f64 / tp.as_secs_f64() / 1e6,
+            shadow.len() as f64 / ts.as_secs_f64() / 1e6,
+        );
+    }
+    println!();
+    println!("| RT render | time (s), nested, median of {} |", args.runs);
+    println!("|---|---:|");
+    for &size in &args.render_sizes {
+        let mut job = job.clone();
+        job.width = Some(size);
+        job.height = Some(size);
+        job.method = Method::Rt;
+        let p = prepare(&job)?;
+        let t = median(args.runs, || {
+            let vis = make_visibility(Method::Rt, &p).expect("rt visibility");
+            let start = Instant::now();
+            render_prepared(&p, &vis, &NoProgress);
+            start.elapsed()
+        });
+        println!("| {size}x{size} | {:.3} |", t.as_secs_f64());
+    }
+    Ok(())
+}
+
+fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::Scene) -> RaySet {
+    let (w, h) = (camera.width(), camera.height());
+    let primary: Vec<Ray> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)))
+        .collect();
+    let shadow = primary
+        .par_iter()
+        .flat_map_iter(|ray| {
+            let hit = accel.intersect(ray, 0.0, f32::INFINITY);
+            let mut out = Vec::new();
+            if let Some(hit) = hit {
+                let p = ray.at(hit.t);
+                let mut n = accel
+                    .triangles()
+                    .geometric_normal(hit.prim)
+                    .normalize_or_zero();
+                if n.dot(ray.dir) > 0.0 {
+                    n = -n;
+                }
+                for l in &scene.lights {
+                    if n.dot(l.position - p) > 0.0 {
+                        out.push(Ray::segment(offset_ray_origin(p, n), l.position));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    RaySet { primary, shadow }
+}
+
+fn cast_primary(accel: &dyn Accelerator, rays: &[Ray]) -> Duration {
+    let t = Instant::now();
+    let hits: usize = rays
+        .par_iter()
+        .with_min_len(256)
+        .filter(|r| accel.intersect(r, 0.0, f32::INFINITY).is_some())
+        .count();
+    std::hint::black_box(hits);
+    t.elapsed()
+}
+
+fn cast_shadow(accel: &dyn Accelerator, rays: &[Ray]) -> Duration {
+    let t = Instant::now();
+    let blocked: usize = rays
+        .par_iter()
+        .with_min_len(256)
+        .filter(|r| accel.occluded(r, 0.0, 1.0 - 1e-5))
+        .count();
+    std::hint::black_box(blocked);
+    t.elapsed()
+}
+
+fn median(runs: usize, mut f: impl FnMut() -> Duration) -> Duration {
+    median_of((0..runs.max(1)).map(|_| f()).collect())
+}
+
+fn median_of(mut v: Vec<Duration>) -> Duration {
+    v.sort();
+    v[v.len() / 2]
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// `triangles.f32` (9 floats each), `primary.f32` and `shadow.f32` (origin
+/// and direction, 6 floats each; shadow rays hit only for t in (0, 1)).
+fn dump(dir: &Path, tris: &[[Vec3; 3]], rays: &RaySet) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+    let write = |name: &str, floats: &mut dyn Iterator<Item = f32>| -> anyhow::Result<()> {
+        let path = dir.join(name);
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(&path).with_context(|| format!("{}", path.display()))?,
+        );
+        for x in floats {
+            f.write_all(&x.to_le_bytes())?;
+        }
+        Ok(())
+    };
+    write(
+        "triangles.f32",
+        &mut tris
+            .iter()
+            .flat_map(|t| t.iter().flat_map(|v| v.to_array())),
+    )?;
+    let ray_floats = |r: &Ray| [r.origin.to_array(), r.dir.to_array()].concat();
+    write("primary.f32", &mut rays.primary.iter().flat_map(ray_floats))?;
+    write("shadow.f32", &mut rays.shadow.iter().flat_map(ray_floats))?;
+    println!("dumped triangles and rays to {}", dir.display());
+    Ok(())
+}
