@@ -4,8 +4,12 @@
 //!
 //! `cargo run --release -p lightmesh-core --example lmm_memory -- CC KI MODE W H BOXES`
 //! (defaults: 1600 2 ct 1024 600 19000). Prints the light-mesh statistics
-//! and the process's peak resident memory (Linux `VmHWM`).
+//! and the process's peak resident memory (Linux `VmHWM`). `LMM_THREADS`
+//! sets the thread count; the printed digests of the visibility image and
+//! of the stored light-point states must not depend on it.
 
+use std::collections::hash_map::DefaultHasher;
+use std::hash::{Hash, Hasher};
 use std::time::Instant;
 
 use accel_grid::{build_accelerator, AccelConfig, AccelKind};
@@ -111,9 +115,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         h,
     )?;
 
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let threads = match std::env::var("LMM_THREADS") {
+        Ok(v) => v.parse()?,
+        Err(_) => std::thread::available_parallelism().map_or(2, |n| n.get()),
+    };
     let t = Instant::now();
     let mut total = Counters::default();
+    let mut image = vec![Vec::new(); h as usize];
     std::thread::scope(|s| {
         let workers: Vec<_> = (0..threads)
             .map(|k| {
@@ -121,7 +129,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 s.spawn(move || {
                     let mut c = Counters::default();
                     let mut out = [0.0f32; 2];
+                    let mut rows = Vec::new();
                     for y in (k as u32..h).step_by(threads) {
+                        let mut row = vec![[f32::NAN; 2]; w as usize];
                         for x in 0..w {
                             let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
                             let Some(hit) = accel.intersect(&ray, 0.0, f32::INFINITY) else {
@@ -131,21 +141,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             if n.dot(ray.dir) > 0.0 {
                                 n = -n;
                             }
+                            // From barycentrics, not ray.at(t): the offset origin
+                            // assumes an error relative to the vertices, while
+                            // origin + t * dir errs relative to the ray length
+                            // and can land inside the object.
+                            let [a, b, cc] = *accel.triangles().get(hit.prim);
+                            let p = (1.0 - hit.u - hit.v) * a + hit.u * b + hit.v * cc;
                             let sp = ShadePoint {
-                                p: ray.at(hit.t),
+                                p,
                                 n,
                                 prim: hit.prim,
                             };
                             vis.visibility_all(&sp, &mut out, &mut c);
+                            row[x as usize] = out;
                         }
+                        rows.push((y, row));
                     }
-                    c
+                    (c, rows)
                 })
             })
             .collect();
         for wk in workers {
-            if let Ok(c) = wk.join() {
+            if let Ok((c, rows)) = wk.join() {
                 total += c;
+                for (y, row) in rows {
+                    image[y as usize] = row;
+                }
             }
         }
     });
@@ -155,11 +176,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("{st:?}");
     println!("{total:?}");
     println!(
-        "light mesh {:.1} MiB, {:.1} bytes per initialised point; mean set {:.1}; peak RSS {:.0} MiB",
+        "light mesh {:.1} MiB, {:.1} bytes per initialised point; mean set {:.1}; peak RSS {:.0} MiB (before the digests)",
         st.memory_bytes as f64 / (1 << 20) as f64,
         st.memory_bytes as f64 / st.points_initialised.max(1) as f64,
         total.set_size_sum as f64 / total.sets.max(1) as f64,
         peak_rss_mib()
+    );
+    // Digests of the visibility image (pixel order) and of the stored
+    // states: equal for any LMM_THREADS if the results are deterministic.
+    let mut hasher = DefaultHasher::new();
+    for v in image.iter().flatten().flatten() {
+        v.to_bits().hash(&mut hasher);
+    }
+    let image_digest = hasher.finish();
+    let mut hasher = DefaultHasher::new();
+    vis.mesh().snapshot().hash(&mut hasher);
+    println!(
+        "digests: image {image_digest:016x} states {:016x}",
+        hasher.finish()
     );
     Ok(())
 }

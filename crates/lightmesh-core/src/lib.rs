@@ -32,7 +32,12 @@ use geometry::Vec3;
 /// A surface point being shaded.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ShadePoint {
-    /// The hit position on the surface.
+    /// The hit position on the surface, computed from the hit's
+    /// barycentric coordinates. (`ray.at(t)` errs in proportion to the ray's
+    /// length and can land behind the surface, beyond what the origin
+    /// offset corrects: shadow acne for RT, and for LMM's `ct` a shaded
+    /// point inside an object, whose parity test then misclassifies light
+    /// points depending on which thread got there first.)
     pub p: Vec3,
     /// Unit geometric normal, turned to face the side the eye ray came from.
     pub n: Vec3,
