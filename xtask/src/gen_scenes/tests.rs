@@ -344,3 +344,32 @@ fn no_two_shells_interpenetrate() {
         );
     }
 }
+
+#[test]
+fn generated_files_load_with_the_renderers_loader() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for s in scenes() {
+        write_scene(&s, dir.path()).expect("write");
+        for v in &s.variants {
+            let path = dir.path().join(format!("{}.toml", v.stem));
+            let loaded = shading::load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(loaded.triangles.len(), s.triangle_count(), "{}", v.stem);
+            assert_eq!(loaded.objects.len(), s.objects.len(), "{}", v.stem);
+            assert!(
+                loaded.all_closed(),
+                "{}: the loader finds an open object",
+                v.stem
+            );
+            assert_eq!(loaded.lights.len(), v.lights.len(), "{}", v.stem);
+            assert!(loaded.camera.is_some(), "{}", v.stem);
+            assert_eq!(loaded.warnings, Vec::<String>::new(), "{}", v.stem);
+            // The one mirroring material of each scene reflects, the rest do not.
+            let mirrors = loaded
+                .materials
+                .iter()
+                .filter(|m| m.kr != Vec3::ZERO)
+                .count();
+            assert_eq!(mirrors, 1, "{}", v.stem);
+        }
+    }
+}
