@@ -292,10 +292,13 @@ fn ct_support(
     let open = TriangleBuckets::new(tris, |t| open_prims[t]);
     let closed = TriangleBuckets::new(tris, |t| !open_prims[t]);
     let (h, r) = (lattice.h(), lattice.r());
-    let magnitude = if bounds.is_empty() {
+    // Triangles may reach far beyond the box the lattice covers, and the
+    // rounding of a crossing grows with the triangle's size.
+    let all = Aabb::from_points(tris.iter().flatten().copied()).union(bounds);
+    let magnitude = if all.is_empty() {
         0.0
     } else {
-        bounds.min.abs().max(bounds.max.abs()).max_element() + bounds.extent().max_element()
+        all.min.abs().max(all.max.abs()).max_element() + all.extent().max_element()
     };
     // The segment from the offset origin may be a hair longer than r: by
     // ulps far from 0, by up to sqrt(3) / 65536 near it (the absolute step
