@@ -1,5 +1,199 @@
+//! `lmm-cli compare`: error metrics of an image against a reference, over
+//! the whole image and inside the reference's penumbrae (docs/metrics.md).
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde_json::json;
+use shading::metrics::{self, Metrics, Plane};
+use shading::output::{self, Aov, Image};
+use shading::render::{Frame, Region};
+
 use crate::args::CompareArgs;
 
-pub fn run(_args: &CompareArgs) -> anyhow::Result<()> {
-    anyhow::bail!("lmm-cli compare is not implemented yet")
+/// The penumbra region and the metrics inside it.
+struct Penumbra {
+    pixels: usize,
+    fraction: f64,
+    metrics: Option<Metrics>,
+}
+
+pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
+    let (lo, hi) = (args.penumbra_lo, args.penumbra_hi);
+    anyhow::ensure!(
+        lo.is_finite() && hi.is_finite() && lo < hi,
+        "--penumbra-lo {lo} must be below --penumbra-hi {hi}"
+    );
+    let image = output::read_image(&args.image)?;
+    let reference = output::read_image(&args.reference)?;
+    same_size(&image, &args.image, &reference, &args.reference)?;
+    let (w, h) = (image.width as usize, image.height as usize);
+    let a = metrics::rgb_values(&image.pixels);
+    let b = metrics::rgb_values(&reference.pixels);
+    let (pa, pb) = (Plane::rgb(w, h, &a)?, Plane::rgb(w, h, &b)?);
+    let whole = metrics::compare(&pa, &pb)?;
+    let penumbra = match &args.reference_visibility {
+        Some(path) => {
+            let vis = output::read_image(path)?;
+            same_size(&vis, path, &reference, &args.reference)?;
+            // The visibility AOV is grey: every channel holds the same value.
+            let v: Vec<f32> = vis.pixels.iter().map(|p| p.x).collect();
+            let mask = metrics::penumbra_mask(&v, lo, hi);
+            let pixels = mask.iter().filter(|&&m| m).count();
+            Some(Penumbra {
+                pixels,
+                fraction: pixels as f64 / mask.len() as f64,
+                metrics: metrics::compare_masked(&pa, &pb, &mask)?,
+            })
+        }
+        None => None,
+    };
+    // The top colour is the largest error, so the whole range is visible;
+    // identical images get scale 1 (all black).
+    let scale = if whole.max_abs > 0.0 {
+        whole.max_abs as f32
+    } else {
+        1.0
+    };
+    if let Some(path) = &args.heatmap {
+        let map = metrics::error_heatmap(&pa, &pb, scale)?;
+        write_heatmap(&map, image.width, image.height, path)?;
+    }
+    if args.json {
+        print_json(args, &image, &whole, penumbra.as_ref(), scale)?;
+    } else {
+        print_table(args, &image, &whole, penumbra.as_ref(), scale);
+    }
+    Ok(())
+}
+
+fn same_size(a: &Image, a_path: &Path, b: &Image, b_path: &Path) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (a.width, a.height) == (b.width, b.height),
+        "size mismatch: {} is {}x{} but {} is {}x{}",
+        a_path.display(),
+        a.width,
+        a.height,
+        b_path.display(),
+        b.width,
+        b.height
+    );
+    Ok(())
+}
+
+/// Writes sRGB bytes through `write_frame`, which takes linear values:
+/// decoding each byte to linear and re-encoding it is exact (shading's
+/// sRGB round-trip test), so the file holds the heat map's bytes.
+fn write_heatmap(map: &[[u8; 3]], width: u32, height: u32, path: &Path) -> anyhow::Result<()> {
+    let pixels = map
+        .iter()
+        .map(|c| glam::Vec3::from_array(c.map(output::srgb8_to_linear)))
+        .collect::<Vec<_>>();
+    let frame = Frame {
+        width,
+        height,
+        region: Region::full(width, height),
+        full_width: width,
+        full_height: height,
+        visibility: vec![0.0; pixels.len()],
+        pixels,
+    };
+    output::write_frame(&frame, Aov::Color, path)
+        .with_context(|| format!("writing the heat map {}", path.display()))
+}
+
+fn print_json(
+    args: &CompareArgs,
+    image: &Image,
+    whole: &Metrics,
+    penumbra: Option<&Penumbra>,
+    scale: f32,
+) -> anyhow::Result<()> {
+    let penumbra = match (penumbra, &args.reference_visibility) {
+        (Some(p), Some(path)) => json!({
+            "visibility": path,
+            "lo": args.penumbra_lo,
+            "hi": args.penumbra_hi,
+            "pixels": p.pixels,
+            "fraction": p.fraction,
+            "metrics": p.metrics,
+        }),
+        _ => serde_json::Value::Null,
+    };
+    let heatmap = match &args.heatmap {
+        Some(path) => json!({"path": path, "scale": scale, "colormap": "inferno"}),
+        None => serde_json::Value::Null,
+    };
+    let v = json!({
+        "image": args.image,
+        "reference": args.reference,
+        "width": image.width,
+        "height": image.height,
+        "psnr_peak": metrics::PSNR_PEAK,
+        "whole": whole,
+        "penumbra": penumbra,
+        "heatmap": heatmap,
+    });
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(())
+}
+
+fn print_table(
+    args: &CompareArgs,
+    image: &Image,
+    whole: &Metrics,
+    penumbra: Option<&Penumbra>,
+    scale: f32,
+) {
+    println!("image      {}", args.image.display());
+    println!(
+        "reference  {} ({}x{})",
+        args.reference.display(),
+        image.width,
+        image.height
+    );
+    let mut columns: Vec<(&str, Option<&Metrics>)> = vec![("whole", Some(whole))];
+    if let (Some(p), Some(path)) = (penumbra, &args.reference_visibility) {
+        println!(
+            "penumbra   {:.2}% of pixels ({} of {}): {} < visibility < {} in {}",
+            100.0 * p.fraction,
+            p.pixels,
+            whole.pixels,
+            args.penumbra_lo,
+            args.penumbra_hi,
+            path.display()
+        );
+        columns.push(("penumbra", p.metrics.as_ref()));
+    }
+    let titles: Vec<String> = columns.iter().map(|(t, _)| format!("{t:>10}")).collect();
+    println!("{:<10} {}", "", titles.join(" "));
+    let row = |name: &str, f: &dyn Fn(&Metrics) -> String| {
+        let cells: Vec<String> = columns
+            .iter()
+            .map(|(_, m)| format!("{:>10}", m.map_or("-".into(), f)))
+            .collect();
+        println!("{name:<10} {}", cells.join(" "));
+    };
+    row("RMSE", &|m| format!("{:.6}", m.rmse));
+    row("PSNR dB", &|m| format_psnr(m.psnr_db));
+    row("max", &|m| format!("{:.6}", m.max_abs));
+    row("p99", &|m| format!("{:.6}", m.p99_abs));
+    row("mean", &|m| format!("{:.6}", m.mean_abs));
+    row("SSIM", &|m| {
+        m.ssim.map_or("-".into(), |s| format!("{s:.4}"))
+    });
+    if let Some(path) = &args.heatmap {
+        println!(
+            "heat map   {}: inferno, black = 0 to pale yellow = {scale:.6} (the largest error)",
+            path.display()
+        );
+    }
+}
+
+fn format_psnr(db: f64) -> String {
+    if db.is_infinite() {
+        "inf".into()
+    } else {
+        format!("{db:.2}")
+    }
 }

@@ -1,0 +1,200 @@
+//! `lmm-cli compare` end to end: EXR files in, numbers out (JSON and table),
+//! a heat map PNG, and errors that name the files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use glam::Vec3;
+use shading::output::{linear_to_srgb8, read_image, write_frame, Aov};
+use shading::render::{Frame, Region};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lightmesh-compare-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn write_exr(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
+    let n = pixels.len();
+    let frame = Frame {
+        width,
+        height,
+        region: Region::full(width, height),
+        full_width: width,
+        full_height: height,
+        pixels,
+        visibility: vec![0.0; n],
+    };
+    write_frame(&frame, Aov::Color, path).expect("write");
+}
+
+fn lmm(args: &[&Path]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lmm-cli"));
+    cmd.arg("compare").args(args);
+    cmd.output().expect("run lmm-cli")
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A 32x24 soft shadow edge (visibility ramp over 8 columns) and its hard
+/// version, as grey colour images.
+fn soft_and_hard() -> (u32, u32, Vec<Vec3>, Vec<Vec3>) {
+    let (w, h) = (32u32, 24u32);
+    let soft = |x: u32| ((x as f32 - 12.0 + 0.5) / 8.0).clamp(0.0, 1.0);
+    let hard = |x: u32| if x >= 16 { 1.0 } else { 0.0 };
+    let n = w * h;
+    let s = (0..n).map(|k| Vec3::splat(soft(k % w))).collect();
+    let d = (0..n).map(|k| Vec3::splat(hard(k % w))).collect();
+    (w, h, s, d)
+}
+
+#[test]
+fn json_reports_whole_and_penumbra_metrics_and_writes_the_heat_map() {
+    let dir = temp_dir("json");
+    let (w, h, soft, hard) = soft_and_hard();
+    let (img, reference, heat) = (
+        dir.join("hard.exr"),
+        dir.join("soft.exr"),
+        dir.join("heat.png"),
+    );
+    write_exr(&img, w, h, hard.clone());
+    write_exr(&reference, w, h, soft.clone());
+    let out = lmm(&[
+        &img,
+        &reference,
+        Path::new("--reference-visibility"),
+        &reference,
+        Path::new("--heatmap"),
+        &heat,
+        Path::new("--json"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("JSON");
+
+    // Independent sums over the pixels (all three channels are equal).
+    let err: Vec<f64> = hard
+        .iter()
+        .zip(&soft)
+        .map(|(a, b)| f64::from((a.x - b.x).abs()))
+        .collect();
+    let whole_rmse = (err.iter().map(|e| e * e).sum::<f64>() / err.len() as f64).sqrt();
+    let in_penumbra: Vec<f64> = soft
+        .iter()
+        .zip(&err)
+        .filter(|(s, _)| 0.02 < s.x && s.x < 0.98)
+        .map(|(_, e)| *e)
+        .collect();
+    let pen_rmse =
+        (in_penumbra.iter().map(|e| e * e).sum::<f64>() / in_penumbra.len() as f64).sqrt();
+    let max = err.iter().copied().fold(0.0, f64::max);
+
+    let num = |p: &str| v.pointer(p).and_then(|x| x.as_f64()).expect(p);
+    assert!((num("/whole/rmse") - whole_rmse).abs() < 1e-9);
+    assert!((num("/penumbra/metrics/rmse") - pen_rmse).abs() < 1e-9);
+    assert_eq!(num("/penumbra/pixels") as usize, in_penumbra.len());
+    assert!((num("/penumbra/fraction") - 8.0 / 32.0).abs() < 1e-12);
+    assert_eq!(num("/whole/max_abs"), max);
+    assert_eq!(num("/heatmap/scale"), max);
+    assert_eq!(num("/psnr_peak"), 1.0);
+    assert!(num("/penumbra/metrics/psnr_db") < num("/whole/psnr_db"));
+    assert!(v.pointer("/whole/ssim").is_some_and(|s| s.is_f64()));
+
+    // The heat map: the size of the images, the top colour where the error
+    // is largest, the bottom colour where there is none.
+    let map = read_image(&heat).expect("heat map");
+    assert_eq!((map.width, map.height), (w, h));
+    let bytes = |k: usize| map.pixels[k].to_array().map(linear_to_srgb8);
+    let worst = err.iter().position(|&e| e == max).expect("max");
+    let exact = err.iter().position(|&e| e == 0.0).expect("zero");
+    assert_eq!(bytes(worst), [252, 255, 164]);
+    assert_eq!(bytes(exact), [0, 0, 4]);
+}
+
+#[test]
+fn identical_images_have_infinite_psnr_in_table_and_null_in_json() {
+    let dir = temp_dir("identical");
+    let (w, h, soft, _) = soft_and_hard();
+    let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
+    write_exr(&a, w, h, soft.clone());
+    write_exr(&b, w, h, soft);
+    let out = lmm(&[&a, &b]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = stdout(&out);
+    let psnr = table
+        .lines()
+        .find(|l| l.starts_with("PSNR"))
+        .expect("PSNR row");
+    assert!(psnr.contains("inf"), "{table}");
+    assert!(
+        !table.contains("penumbra"),
+        "no visibility, no penumbra column"
+    );
+    let out = lmm(&[&a, &b, Path::new("--json")]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("JSON");
+    assert!(v["whole"]["psnr_db"].is_null());
+    assert_eq!(v["whole"]["rmse"], 0.0);
+    assert!(v["penumbra"].is_null());
+}
+
+#[test]
+fn table_has_a_penumbra_column_and_dashes_when_it_is_empty() {
+    let dir = temp_dir("table");
+    let (w, h, soft, hard) = soft_and_hard();
+    let (img, reference) = (dir.join("hard.exr"), dir.join("soft.exr"));
+    write_exr(&img, w, h, hard.clone());
+    write_exr(&reference, w, h, soft);
+    let out = lmm(&[
+        &img,
+        &reference,
+        Path::new("--reference-visibility"),
+        &reference,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = stdout(&out);
+    assert!(table.contains("25.00% of pixels (192 of 768)"), "{table}");
+    // A fully lit or fully shadowed visibility buffer has no penumbra.
+    let vis = dir.join("hard-vis.exr");
+    write_exr(&vis, w, h, hard);
+    let out = lmm(&[&img, &reference, Path::new("--reference-visibility"), &vis]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = stdout(&out);
+    let rmse = table
+        .lines()
+        .find(|l| l.starts_with("RMSE"))
+        .expect("RMSE row");
+    assert!(rmse.trim_end().ends_with('-'), "{table}");
+}
+
+#[test]
+fn size_mismatch_names_both_files_and_sizes() {
+    let dir = temp_dir("mismatch");
+    let (a, b) = (dir.join("small.exr"), dir.join("big.exr"));
+    write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
+    write_exr(&b, 5, 3, vec![Vec3::ZERO; 15]);
+    let out = lmm(&[&a, &b]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("small.exr is 4x3"), "{err}");
+    assert!(err.contains("big.exr is 5x3"), "{err}");
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let dir = temp_dir("missing");
+    let a = dir.join("a.exr");
+    write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
+    let missing = dir.join("no-such-image.exr");
+    let out = lmm(&[&a, &missing]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("no-such-image.exr"),
+        "{}",
+        stderr(&out)
+    );
+}

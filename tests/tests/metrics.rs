@@ -1,0 +1,153 @@
+//! Error metrics through the image files the renderer writes: EXR round
+//! trips exactly, so the numbers must equal hand-computed ones; and the
+//! penumbra region exposes a hard shadow that the whole-image PSNR hides.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use shading::metrics::{self, Plane};
+use shading::output::{read_image, write_frame, Aov};
+use shading::render::{Frame, Region};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lightmesh-metrics-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn frame(width: u32, height: u32, pixels: Vec<Vec3>, visibility: Vec<f32>) -> Frame {
+    Frame {
+        width,
+        height,
+        region: Region::full(width, height),
+        full_width: width,
+        full_height: height,
+        pixels,
+        visibility,
+    }
+}
+
+fn write_rgb(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
+    let n = pixels.len();
+    write_frame(
+        &frame(width, height, pixels, vec![0.0; n]),
+        Aov::Color,
+        path,
+    )
+    .expect("write");
+}
+
+fn write_visibility(path: &Path, width: u32, height: u32, visibility: Vec<f32>) {
+    let n = visibility.len();
+    write_frame(
+        &frame(width, height, vec![Vec3::ZERO; n], visibility),
+        Aov::Visibility,
+        path,
+    )
+    .expect("write");
+}
+
+/// Grey values of a visibility image read back (all channels are equal).
+fn grey_of(path: &Path) -> (usize, usize, Vec<f32>) {
+    let img = read_image(path).expect("read");
+    for p in &img.pixels {
+        assert!(p.x == p.y && p.y == p.z, "visibility is grey");
+    }
+    let v = img.pixels.iter().map(|p| p.x).collect();
+    (img.width as usize, img.height as usize, v)
+}
+
+#[test]
+fn exr_round_trip_gives_hand_computed_metrics() {
+    let dir = temp_dir("round-trip");
+    let (w, h) = (4u32, 4u32);
+    let reference: Vec<Vec3> = (0..16).map(|k| Vec3::splat(k as f32 / 16.0)).collect();
+    let mut image = reference.clone();
+    // Two channel errors, both exact in binary: +0.5 in red, -0.25 in blue.
+    image[5].x += 0.5;
+    image[10].z -= 0.25;
+    let (a_path, b_path) = (dir.join("a.exr"), dir.join("b.exr"));
+    write_rgb(&a_path, w, h, image.clone());
+    write_rgb(&b_path, w, h, reference.clone());
+    let a = read_image(&a_path).expect("read a");
+    let b = read_image(&b_path).expect("read b");
+    assert_eq!(a.pixels, image, "EXR round trip is exact");
+    assert_eq!(b.pixels, reference);
+    let (av, bv) = (
+        metrics::rgb_values(&a.pixels),
+        metrics::rgb_values(&b.pixels),
+    );
+    let m = metrics::compare(
+        &Plane::rgb(4, 4, &av).expect("plane"),
+        &Plane::rgb(4, 4, &bv).expect("plane"),
+    )
+    .expect("metrics");
+    // 16 pixels x 3 channels = 48 samples, two of them wrong.
+    let samples = 48.0f64;
+    let rmse = ((0.5f64 * 0.5 + 0.25 * 0.25) / samples).sqrt();
+    assert!((m.rmse - rmse).abs() < 1e-12, "{} vs {rmse}", m.rmse);
+    assert!((m.psnr_db - (-20.0 * rmse.log10())).abs() < 1e-9);
+    assert!((m.mean_abs - 0.75 / samples).abs() < 1e-12);
+    assert_eq!(m.max_abs, 0.5);
+    // Nearest rank ceil(0.99 * 48) = 48: the largest error.
+    assert_eq!(m.p99_abs, 0.5);
+    assert_eq!(m.pixels, 16);
+    assert_eq!(m.ssim, None, "4x4 is smaller than the 11x11 SSIM window");
+}
+
+#[test]
+fn hard_shadow_passes_whole_image_psnr_but_fails_in_the_penumbra() {
+    let dir = temp_dir("penumbra");
+    let (w, h) = (256usize, 256usize);
+    // Soft reference: visibility rises linearly over the 8 columns 124..132
+    // (pixel centres at (i + 0.5) / 8); the hard shadow steps at column 128.
+    let soft = |x: usize| ((x as f32 - 124.0 + 0.5) / 8.0).clamp(0.0, 1.0);
+    let hard = |x: usize| if x >= 128 { 1.0 } else { 0.0 };
+    let reference: Vec<f32> = (0..w * h).map(|k| soft(k % w)).collect();
+    let image: Vec<f32> = (0..w * h).map(|k| hard(k % w)).collect();
+    let (ref_path, img_path) = (dir.join("soft.exr"), dir.join("hard.exr"));
+    write_visibility(&ref_path, w as u32, h as u32, reference);
+    write_visibility(&img_path, w as u32, h as u32, image);
+    let (_, _, reference) = grey_of(&ref_path);
+    let (_, _, image) = grey_of(&img_path);
+
+    let mask = metrics::penumbra_mask(&reference, 0.02, 0.98);
+    assert_eq!(
+        mask.iter().filter(|&&m| m).count(),
+        8 * h,
+        "the ramp columns"
+    );
+    let (a, b) = (
+        Plane::grey(w, h, &image).expect("plane"),
+        Plane::grey(w, h, &reference).expect("plane"),
+    );
+    let whole = metrics::compare(&a, &b).expect("whole");
+    let penumbra = metrics::compare_masked(&a, &b, &mask)
+        .expect("penumbra")
+        .expect("a non-empty mask");
+
+    // Errors per ramp column: 1/16, 3/16, 5/16, 7/16, each twice.
+    let sum_sq: f64 = [1.0f64, 3.0, 5.0, 7.0]
+        .iter()
+        .map(|e| 2.0 * (e / 16.0).powi(2))
+        .sum();
+    let whole_mse = sum_sq * h as f64 / (w * h) as f64;
+    let penumbra_mse = sum_sq / 8.0;
+    assert!((whole.rmse - whole_mse.sqrt()).abs() < 1e-12);
+    assert!((penumbra.rmse - penumbra_mse.sqrt()).abs() < 1e-12);
+    assert!((whole.psnr_db - 10.0 * (1.0 / whole_mse).log10()).abs() < 1e-9);
+    assert!((penumbra.psnr_db - 10.0 * (1.0 / penumbra_mse).log10()).abs() < 1e-9);
+    assert_eq!(penumbra.max_abs, 7.0 / 16.0);
+    assert_eq!(penumbra.pixels, 8 * h);
+    assert!(
+        penumbra.psnr_db < whole.psnr_db - 10.0,
+        "penumbra {:.2} dB vs whole {:.2} dB",
+        penumbra.psnr_db,
+        whole.psnr_db
+    );
+    let (ws, ps) = (whole.ssim.expect("ssim"), penumbra.ssim.expect("ssim"));
+    assert!(
+        ps < ws,
+        "SSIM inside the penumbra {ps} below the whole {ws}"
+    );
+}
