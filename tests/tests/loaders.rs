@@ -529,3 +529,328 @@ fn obj_details_objects_materials_and_warnings() {
     let dup = load_shared(&root, "obj/edge_cases/issue-319-002.obj");
     assert!(dup.warnings.is_empty(), "{:?}", dup.warnings);
 }
+
+/// A fresh directory for one test's generated files.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("lightmesh-loaders-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        TempDir(dir)
+    }
+
+    fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, contents).expect("write");
+        p
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn unit_normal(t: &[Vec3; 3]) -> Vec3 {
+    (t[1] - t[0]).cross(t[2] - t[0]).normalize()
+}
+
+fn close(a: Vec3, b: Vec3) -> bool {
+    (a - b).abs().max_element() < 1e-5
+}
+
+/// One triangle mesh used by three nodes of the default scene (scene 1):
+/// under a translated parent with TRS scale, with a mirroring matrix, and
+/// none in scene 0; plus a camera, point, spot and directional lights.
+fn write_node_graph_gltf(tmp: &TempDir) -> PathBuf {
+    let mut bin = Vec::new();
+    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        bin.extend(c.to_le_bytes());
+    }
+    for i in [0u32, 1, 2] {
+        bin.extend(i.to_le_bytes());
+    }
+    tmp.write("graph.bin", &bin);
+    let json = r#"{
+  "asset": {"version": "2.0"},
+  "extensionsUsed": ["KHR_lights_punctual"],
+  "extensions": {"KHR_lights_punctual": {"lights": [
+    {"type": "point", "color": [1.0, 0.5, 0.25], "intensity": 8.0},
+    {"type": "spot", "intensity": 2.0, "spot": {}},
+    {"type": "directional", "intensity": 3.0}
+  ]}},
+  "buffers": [{"uri": "graph.bin", "byteLength": 48}],
+  "bufferViews": [
+    {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+    {"buffer": 0, "byteOffset": 36, "byteLength": 12}
+  ],
+  "accessors": [
+    {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+    {"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}
+  ],
+  "meshes": [{"name": "tri", "primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+  "cameras": [{"type": "perspective", "perspective": {"yfov": 0.5, "znear": 0.1}}],
+  "nodes": [
+    {"name": "parent", "translation": [10, 0, 0], "children": [1]},
+    {"name": "scaled", "scale": [2, 2, 2], "mesh": 0},
+    {"name": "mirrored", "matrix": [-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 5, 1], "mesh": 0},
+    {"name": "cam", "translation": [0, 0, 10], "rotation": [0, 0.70710678, 0, 0.70710678], "camera": 0},
+    {"name": "lamp", "translation": [1, 2, 3], "extensions": {"KHR_lights_punctual": {"light": 0}}},
+    {"name": "cone", "translation": [0, 5, 0], "extensions": {"KHR_lights_punctual": {"light": 1}}},
+    {"name": "sun", "extensions": {"KHR_lights_punctual": {"light": 2}}},
+    {"name": "elsewhere", "translation": [100, 100, 100], "mesh": 0}
+  ],
+  "scenes": [{"nodes": [7]}, {"nodes": [0, 2, 3, 4, 5, 6]}],
+  "scene": 1
+}"#;
+    tmp.write("graph.gltf", json)
+}
+
+#[test]
+fn gltf_node_graph_transforms_instances_camera_and_lights() {
+    let tmp = TempDir::new("graph");
+    let s = load_scene(&write_node_graph_gltf(&tmp)).expect("loads");
+    check_invariants(&s);
+    let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["scaled", "mirrored"],
+        "default scene 1, one object per node instance"
+    );
+    let t = s.triangles.as_slice();
+    assert_eq!(t.len(), 2);
+    // Parent translation after the child's scale.
+    assert!(close(t[0][0], Vec3::new(10.0, 0.0, 0.0)) && close(t[0][1], Vec3::new(12.0, 0.0, 0.0)));
+    assert!(close(t[0][2], Vec3::new(10.0, 2.0, 0.0)));
+    // The mirror keeps the vertices' places but reverses the winding, so
+    // the face still points along +z like the source triangle.
+    for p in [
+        Vec3::new(0.0, 0.0, 5.0),
+        Vec3::new(-1.0, 0.0, 5.0),
+        Vec3::new(0.0, 1.0, 5.0),
+    ] {
+        assert!(
+            t[1].iter().any(|&q| close(p, q)),
+            "{p:?} missing from {:?}",
+            t[1]
+        );
+    }
+    assert!(close(unit_normal(&t[0]), Vec3::Z) && close(unit_normal(&t[1]), Vec3::Z));
+
+    // Camera: node origin, looking down its -Z (turned 90 degrees about +Y).
+    let cam = s.camera.expect("camera");
+    assert!(close(cam.eye, Vec3::new(0.0, 0.0, 10.0)));
+    assert!(close((cam.target - cam.eye).normalize(), Vec3::NEG_X));
+    assert!(close(cam.up, Vec3::Y));
+    assert!((cam.vfov_deg - 0.5f32.to_degrees()).abs() < 1e-4);
+
+    // Point light: color * intensity; spot as point; directional skipped.
+    assert_eq!(s.lights.len(), 2);
+    assert!(close(s.lights[0].position, Vec3::new(1.0, 2.0, 3.0)));
+    assert!(close(s.lights[0].intensity, Vec3::new(8.0, 4.0, 2.0)));
+    assert!(close(s.lights[1].position, Vec3::new(0.0, 5.0, 0.0)));
+    assert!(close(s.lights[1].intensity, Vec3::splat(2.0)));
+    assert!(
+        has_warning(&s, "1 spot lights treated as point lights"),
+        "{:?}",
+        s.warnings
+    );
+    assert!(
+        has_warning(&s, "1 directional lights skipped"),
+        "{:?}",
+        s.warnings
+    );
+
+    // Through a scene file: the mesh's camera and lights move with it,
+    // unless the scene file has its own.
+    let p = tmp.write(
+        "use.toml",
+        "[[mesh]]\nfile = \"graph.gltf\"\ntranslate = [0, 0, 1]\n",
+    );
+    let s = load_scene(&p).expect("loads");
+    assert!(close(
+        s.camera.expect("camera").eye,
+        Vec3::new(0.0, 0.0, 11.0)
+    ));
+    assert!(close(s.lights[0].position, Vec3::new(1.0, 2.0, 4.0)));
+    assert!(
+        s.warnings.iter().all(|w| w.starts_with("graph.gltf: ")),
+        "{:?}",
+        s.warnings
+    );
+    let p = tmp.write(
+        "own.toml",
+        "[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\n[[light]]\nposition = [9, 9, 9]\nintensity = 1\n\
+         [[mesh]]\nfile = \"graph.gltf\"\n",
+    );
+    let s = load_scene(&p).expect("loads");
+    assert!(close(
+        s.camera.expect("camera").eye,
+        Vec3::new(0.0, 0.0, -3.0)
+    ));
+    assert_eq!(s.lights.len(), 1);
+    assert!(close(s.lights[0].position, Vec3::splat(9.0)));
+}
+
+const CUBE_OBJ: &str = "mtllib cube.mtl\no cube\nusemtl m1\n\
+    v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\n\
+    f 5 8 7 6\nf 1 2 3 4\nf 4 3 7 8\nf 2 1 5 6\nf 3 2 6 7\nf 1 4 8 5\n";
+
+fn object<'a>(s: &'a Scene, name: &str) -> &'a shading::Object {
+    s.objects
+        .iter()
+        .find(|o| o.name == name)
+        .unwrap_or_else(|| panic!("no object {name}"))
+}
+
+fn object_bounds(s: &Scene, name: &str) -> (Vec3, Vec3) {
+    let o = object(s, name);
+    let pts = s.triangles.as_slice()[o.triangles.start as usize..o.triangles.end as usize]
+        .iter()
+        .flatten();
+    pts.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| {
+        (lo.min(p), hi.max(p))
+    })
+}
+
+#[test]
+fn scene_file_places_meshes_and_applies_materials_and_settings() {
+    let tmp = TempDir::new("toml");
+    tmp.write("cube.obj", CUBE_OBJ);
+    tmp.write("cube.mtl", "newmtl m1\nKd 1 1 1\nKs 0.5 0.5 0.5\nNs 20\n");
+    let p = tmp.write(
+        "scene.toml",
+        r#"
+ambient = 0.25
+
+[render]
+width = 64
+height = 32
+spp = 2
+max_depth = 2
+background = [0.1, 0.2, 0.3]
+
+[camera]
+eye = [0, 0, 10]
+target = [0, 0, 0]
+
+[[light]]
+position = [0, 5, 0]
+intensity = [1, 2, 3]
+
+[[mesh]]
+file = "cube.obj"
+name = "a"
+scale = [2, 1, 1]
+rotate = [0, 90, 0]
+translate = [10, 0, 0]
+
+[[mesh]]
+file = "cube.obj"
+name = "b"
+scale = [-1, 1, 1]
+material = "gold"
+
+[[mesh]]
+file = "cube.obj"
+rotate = { axis = [0, 0, 1], angle = 90 }
+translate = [0, -5, 0]
+
+[[material]]
+name = "m1"
+kd = [0.1, 0.2, 0.3]
+
+[[material]]
+name = "gold"
+kd = [0.8, 0.6, 0.2]
+kr = 0.5
+"#,
+    );
+    let s = load_scene(&p).expect("loads");
+    check_invariants(&s);
+    // Scale, then rotate (+90 degrees about Y maps x to -z), then translate.
+    let (lo, hi) = object_bounds(&s, "a");
+    assert!(
+        close(lo, Vec3::new(10.0, 0.0, -2.0)) && close(hi, Vec3::new(11.0, 1.0, 0.0)),
+        "{lo} {hi}"
+    );
+    let (lo, hi) = object_bounds(&s, "b");
+    assert!(
+        close(lo, Vec3::new(-1.0, 0.0, 0.0)) && close(hi, Vec3::new(0.0, 1.0, 1.0)),
+        "{lo} {hi}"
+    );
+    // +90 degrees about Z maps x to y and y to -x.
+    let (lo, hi) = object_bounds(&s, "cube");
+    assert!(
+        close(lo, Vec3::new(-1.0, -5.0, 0.0)) && close(hi, Vec3::new(0.0, -4.0, 1.0)),
+        "{lo} {hi}"
+    );
+    // Every placement keeps the cube closed and facing outwards, the mirror
+    // included.
+    for o in &s.objects {
+        assert!(o.closed.is_closed(), "{}: {:?}", o.name, o.closed);
+        let tris = &s.triangles.as_slice()[o.triangles.start as usize..o.triangles.end as usize];
+        let centre = tris.iter().flatten().copied().sum::<Vec3>() / (tris.len() * 3) as f32;
+        for t in tris {
+            let c = (t[0] + t[1] + t[2]) / 3.0;
+            assert!(
+                unit_normal(t).dot(c - centre) > 0.0,
+                "{}: inward triangle {t:?}",
+                o.name
+            );
+        }
+    }
+    let mat_of = |name: &str| {
+        &s.materials[s.material_of[object(&s, name).triangles.start as usize] as usize]
+    };
+    let m1 = mat_of("a");
+    assert_eq!(
+        (m1.name.as_str(), m1.kd, m1.ks, m1.shininess),
+        ("m1", Vec3::new(0.1, 0.2, 0.3), Vec3::splat(0.5), 20.0)
+    );
+    let gold = mat_of("b");
+    assert_eq!(
+        (gold.name.as_str(), gold.kd, gold.ks, gold.kr),
+        (
+            "gold",
+            Vec3::new(0.8, 0.6, 0.2),
+            Vec3::ZERO,
+            Vec3::splat(0.5)
+        )
+    );
+    assert_eq!(mat_of("cube").name, "m1");
+
+    assert_eq!(
+        (
+            s.settings.width,
+            s.settings.height,
+            s.settings.spp,
+            s.settings.max_depth
+        ),
+        (64, 32, 2, 2)
+    );
+    assert_eq!(s.settings.background, Vec3::new(0.1, 0.2, 0.3));
+    assert_eq!(s.ambient, Vec3::splat(0.25));
+    assert_eq!(s.lights[0].intensity, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(s.camera.expect("camera").eye, Vec3::new(0.0, 0.0, 10.0));
+}
+
+#[test]
+fn shipped_scene_files_load() {
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    for name in ["cornell.toml", "spot.toml", "box/Box.glb"] {
+        let s = load_scene(&scenes.join(name)).unwrap_or_else(|e| panic!("{e}"));
+        check_invariants(&s);
+        assert!(!s.triangles.is_empty(), "{name}");
+    }
+    let cornell = load_scene(&scenes.join("cornell.toml")).expect("loads");
+    assert_eq!(cornell.triangles.len(), 36);
+    assert_eq!(cornell.lights.len(), 2);
+    let spot = load_scene(&scenes.join("spot.toml")).expect("loads");
+    assert!(spot.all_closed(), "the cow and its ground slab are solids");
+    assert!(spot.bounds().min.y > -0.1 - 1e-4);
+}
