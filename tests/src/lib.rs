@@ -52,7 +52,12 @@ impl Part {
 
 /// A scene from parts (each its own object and material, closedness
 /// checked as the loaders do), point lights and a camera.
-pub fn scene(parts: Vec<Part>, lights: &[(Vec3, Vec3)], camera: CameraSpec, size: (u32, u32)) -> Scene {
+pub fn scene(
+    parts: Vec<Part>,
+    lights: &[(Vec3, Vec3)],
+    camera: CameraSpec,
+    size: (u32, u32),
+) -> Scene {
     let mut tris = Vec::new();
     let mut material_of = Vec::new();
     let mut object_of = Vec::new();
@@ -103,8 +108,14 @@ pub fn scene(parts: Vec<Part>, lights: &[(Vec3, Vec3)], camera: CameraSpec, size
 pub fn box_over_ground(size: (u32, u32)) -> Scene {
     scene(
         vec![
-            Part::new("ground", box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0))),
-            Part::new("occluder", box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0))),
+            Part::new(
+                "ground",
+                box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0)),
+            ),
+            Part::new(
+                "occluder",
+                box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0)),
+            ),
         ],
         &[(Vec3::new(0.5, 4.0, 0.3), Vec3::splat(16.0))],
         CameraSpec {

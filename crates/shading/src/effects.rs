@@ -282,7 +282,7 @@ fn is_convex(tris: &[[Vec3; 3]]) -> bool {
     tris.iter().all(|t| {
         let n = (t[1] - t[0]).cross(t[2] - t[0]);
         let len = n.length();
-        if !(len > 0.0) {
+        if len.is_nan() || len <= 0.0 {
             return true;
         }
         let n = n / len;

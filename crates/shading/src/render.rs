@@ -212,7 +212,12 @@ impl Integrator<'_> {
 
     fn shade(&self, ray: &Ray, hit: &Hit, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
         let scene = self.scene;
-        let p = ray.at(hit.t);
+        // The point from barycentrics, not ray.at(t): its error is relative
+        // to its own coordinates, which is what the origin offset of
+        // secondary rays assumes (ray.at(t) errs relative to the ray length
+        // and can land behind the surface: shadow acne, wrong parity).
+        let [v0, v1, v2] = *self.accel.triangles().get(hit.prim);
+        let p = (1.0 - hit.u - hit.v) * v0 + hit.u * v1 + hit.v * v2;
         let ng_raw = self.accel.triangles().geometric_normal(hit.prim);
         let len = ng_raw.length();
         if !(len > 0.0 && len.is_finite()) {
@@ -252,7 +257,7 @@ impl Integrator<'_> {
             let wi = to_light / d2.sqrt();
             // Lights behind the (geometric) surface contribute nothing; the
             // visibility did no shadow work for them either.
-            if !(ng.dot(wi) > 0.0) {
+            if ng.dot(wi).is_nan() || ng.dot(wi) <= 0.0 {
                 c.lights_culled += 1;
                 continue;
             }

@@ -1,0 +1,173 @@
+//! LMM through the whole renderer: `ct` against the exact `ot`, thread
+//! determinism, and open geometry under `ct`.
+
+use geometry::Vec3;
+use lightmesh_core::{LmmParams, LocalVisibility};
+use lightmesh_tests::{box_mesh, quad, scene, Part};
+use shading::output::linear_to_srgb8;
+use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob};
+use shading::render::{Frame, RenderCounters};
+use shading::{CameraSpec, Scene};
+
+#[derive(Debug)]
+struct Quiet;
+
+impl Progress for Quiet {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+fn render(scene: Scene, method: Method) -> (Frame, RenderCounters) {
+    let mut job = RenderJob::new("lmm-test-scene");
+    job.method = method;
+    let prepared = prepare_scene(scene, &job).expect("prepare");
+    let vis = make_visibility(method, &prepared).expect("visibility");
+    render_prepared(&prepared, &vis, &Quiet)
+}
+
+fn lmm(cc: u32, ki: f32, local_vis: LocalVisibility) -> Method {
+    Method::Lmm(LmmParams { cc, ki, local_vis })
+}
+
+fn camera() -> CameraSpec {
+    CameraSpec {
+        eye: Vec3::new(0.0, 7.0, 9.0),
+        target: Vec3::new(0.0, 0.5, 0.0),
+        up: Vec3::Y,
+        vfov_deg: 50.0,
+    }
+}
+
+/// Closed convex boxes floating apart, far more than 2r from each other and
+/// from the ground, over a ground slab: no segment shorter than r from a
+/// surface point to a light point outside every object crosses a surface.
+fn convex_apart() -> Scene {
+    let b = |x: f32, z: f32| box_mesh(Vec3::new(x - 0.6, 1.5, z - 0.6), Vec3::new(x + 0.6, 2.4, z + 0.6));
+    scene(
+        vec![
+            Part::new("ground", box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0))),
+            Part::new("a", b(-2.5, 0.0)),
+            Part::new("b", b(2.5, -1.0)),
+            Part::new("c", b(0.0, 2.5)),
+        ],
+        &[
+            (Vec3::new(1.0, 6.0, 1.0), Vec3::splat(30.0)),
+            (Vec3::new(-3.0, 5.0, -2.0), Vec3::splat(20.0)),
+        ],
+        camera(),
+        (64, 48),
+    )
+}
+
+#[test]
+fn ct_equals_ot_pixel_for_pixel_on_convex_objects_apart() {
+    // h = 12 / 60 = 0.2, r = 2h = 0.4: the boxes are 0.9 apart vertically
+    // from the ground's top and several units from each other.
+    let (ct, ct_counts) = render(convex_apart(), lmm(60, 2.0, LocalVisibility::Ct));
+    let (ot, ot_counts) = render(convex_apart(), lmm(60, 2.0, LocalVisibility::Ot));
+    assert!(ct_counts.visibility.parity_segments > 0);
+    assert_eq!(ct_counts.visibility.short_rays, 0, "closed solids only: no ot fallback");
+    assert_eq!(ct_counts.visibility.open_fallbacks, 0);
+    assert!(ot_counts.visibility.short_rays > 0);
+    let mut soft = 0;
+    for (k, (a, b)) in ct.pixels.iter().zip(&ot.pixels).enumerate() {
+        for c in 0..3 {
+            let (x, y) = (linear_to_srgb8(a[c]), linear_to_srgb8(b[c]));
+            assert!(x.abs_diff(y) <= 1, "pixel {k} channel {c}: ct {x}, ot {y}");
+        }
+        let v = ct.visibility[k];
+        if v > 0.0 && v < 2.0 && v.fract() != 0.0 {
+            soft += 1;
+        }
+    }
+    assert!(soft > 10, "the scene must have penumbra pixels for the test to mean anything");
+}
+
+#[test]
+fn lmm_image_is_bit_identical_for_one_and_two_threads() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+        pool.install(|| {
+            let mut s = convex_apart();
+            // Walls close to the boxes: ct's classification races between
+            // threads that reach the same light points from different P.
+            s = with_wall(s);
+            render(s, lmm(60, 2.0, LocalVisibility::Ct))
+        })
+    };
+    let (one, c1) = run(1);
+    let (two, c2) = run(2);
+    assert_eq!(one.pixels.len(), two.pixels.len());
+    for (k, (a, b)) in one.pixels.iter().zip(&two.pixels).enumerate() {
+        assert_eq!(a.to_array().map(f32::to_bits), b.to_array().map(f32::to_bits), "pixel {k}");
+    }
+    assert_eq!(one.visibility, two.visibility);
+    assert_eq!(c1.visibility.sets, c2.visibility.sets);
+}
+
+fn with_wall(mut s: Scene) -> Scene {
+    let wall = quad(
+        Vec3::new(-1.0, 0.0, -3.0),
+        Vec3::new(-1.0, 0.0, 3.0),
+        Vec3::new(-1.0, 3.0, 3.0),
+        Vec3::new(-1.0, 3.0, -3.0),
+    );
+    let mut tris = s.triangles.as_slice().to_vec();
+    let start = tris.len() as u32;
+    tris.extend(wall.iter().copied());
+    s.triangles = geometry::Triangles::new(tris);
+    s.material_of.extend([0, 0]);
+    s.object_of.extend([s.objects.len() as u32; 2]);
+    s.objects.push(shading::Object {
+        name: "wall".into(),
+        triangles: start..start + 2,
+        closed: geometry::check_closed(&wall),
+    });
+    s
+}
+
+/// A single-sided vertical quad (open geometry) between a light and the
+/// ground: under `ct` no light leaks through to the ground behind it, which
+/// `none` does; the open-geometry fallback is taken.
+#[test]
+fn open_wall_does_not_leak_under_ct() {
+    let make = || {
+        scene(
+            vec![
+                Part::new("ground", box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0))),
+                Part::new(
+                    "wall",
+                    quad(
+                        Vec3::new(0.0, 0.0, -6.0),
+                        Vec3::new(0.0, 0.0, 6.0),
+                        Vec3::new(0.0, 4.0, 6.0),
+                        Vec3::new(0.0, 4.0, -6.0),
+                    ),
+                ),
+            ],
+            &[(Vec3::new(3.0, 3.0, 0.0), Vec3::splat(20.0))],
+            CameraSpec {
+                eye: Vec3::new(-8.0, 8.0, 0.5),
+                target: Vec3::new(-1.0, 0.0, 0.0),
+                up: Vec3::Y,
+                vfov_deg: 40.0,
+            },
+            (48, 48),
+        )
+    };
+    let (ct, counts) = render(make(), lmm(40, 2.0, LocalVisibility::Ct));
+    let (ot, _) = render(make(), lmm(40, 2.0, LocalVisibility::Ot));
+    let (none, _) = render(make(), lmm(40, 2.0, LocalVisibility::None));
+    let (rt, _) = render(make(), Method::Rt);
+    assert!(counts.visibility.open_fallbacks > 0, "{counts:?}");
+    // Pixels that RT sees in full shadow behind the wall.
+    let shadowed: Vec<usize> = (0..rt.visibility.len()).filter(|&k| rt.visibility[k] == 0.0).collect();
+    assert!(shadowed.len() > 100);
+    let leak = |f: &Frame| shadowed.iter().filter(|&&k| f.visibility[k] > 0.0).count();
+    assert_eq!(leak(&ct), leak(&ot), "ct must filter like the exact ot near the wall");
+    assert!(leak(&none) > leak(&ct) + 10, "none should leak: {} vs {}", leak(&none), leak(&ct));
+    for &k in &shadowed {
+        assert!((ct.visibility[k] - ot.visibility[k]).abs() < 1e-6, "pixel {k}");
+    }
+}
