@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench_lmm;
 mod bench_rays;
 mod flamegraph;
 mod gen_scenes;
@@ -24,6 +25,8 @@ enum Task {
     GenScenes(gen_scenes::Args),
     /// Write the interpolation-sphere template files.
     GenTemplates(gen_templates::Args),
+    /// The paper's Tables 3 and 4: LMM none/ct/ot against RT.
+    BenchLmm(bench_lmm::Args),
     /// Ray throughput of every accelerator, build times, RT render times.
     BenchRays(bench_rays::Args),
     /// Render with tracing spans and draw them as a flamegraph SVG.
@@ -37,6 +40,7 @@ fn main() -> ExitCode {
         Task::GenTemplates(a) => gen_templates::run(a),
         Task::Flamegraph(a) => flamegraph::run(a),
         Task::BenchRays(a) => bench_rays::run(a),
+        Task::BenchLmm(a) => bench_lmm::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,144 @@
+//! `cargo xtask bench-lmm`: the paper's Tables 3 and 4 on our scenes.
+//! Render time of LMM with each local-visibility mode (`none`, `ct`, `ot`)
+//! against RT, over CC, kI and image size; medians of several runs, every
+//! configuration measured in one process so the ratios share the machine's
+//! load. Prints a markdown table (and writes it with `--out`).
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use lightmesh_core::{Counters, LmmParams, LocalVisibility};
+use shading::pipeline::{make_visibility, prepare, render_prepared, Method, Progress, RenderJob};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scene files (2 lights each, as in the paper's Tables 3 and 4).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "scenes/paper/gazebo.toml,scenes/generated/childpark_2l.toml"
+    )]
+    pub scenes: Vec<PathBuf>,
+    #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+    pub sizes: Vec<u32>,
+    #[arg(long, value_delimiter = ',', default_value = "100,200,400")]
+    pub cc: Vec<u32>,
+    #[arg(long, value_delimiter = ',', default_value = "1.1,2,3")]
+    pub ki: Vec<f32>,
+    /// Runs per configuration; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    /// Write the markdown here as well as printing it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug)]
+struct NoProgress;
+
+impl Progress for NoProgress {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+struct Run {
+    time: Duration,
+    counters: Counters,
+    initialised: u64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut md = String::new();
+    writeln!(
+        md,
+        "Produced by `cargo xtask bench-lmm{}` on {} threads; times are the median of {} runs of the render stage (seconds).\n",
+        if args.runs == 3 { String::new() } else { format!(" --runs {}", args.runs) },
+        rayon::current_num_threads(),
+        args.runs
+    )?;
+    for scene in &args.scenes {
+        for &size in &args.sizes {
+            bench_scene(&args, scene, size, &mut md)?;
+        }
+    }
+    print!("{md}");
+    if let Some(out) = &args.out {
+        std::fs::write(out, &md).with_context(|| format!("{}", out.display()))?;
+    }
+    Ok(())
+}
+
+fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyhow::Result<()> {
+    let mut job = RenderJob::new(scene);
+    job.width = Some(size);
+    job.height = Some(size);
+    let rt = measure(args.runs, &job, Method::Rt)?;
+    writeln!(
+        md,
+        "### {} at {size}x{size}\n\nRT: {:.3} s ({} shadow rays).\n",
+        scene.display(),
+        rt.time.as_secs_f64(),
+        rt.counters.shadow_rays
+    )?;
+    writeln!(
+        md,
+        "| CC | kI | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
+    )?;
+    writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+    for &cc in &args.cc {
+        for &ki in &args.ki {
+            let lmm = |mode| -> anyhow::Result<Run> {
+                let params = LmmParams::new(cc, ki, mode)?;
+                measure(args.runs, &job, Method::Lmm(params))
+            };
+            let none = lmm(LocalVisibility::None)?;
+            let ct = lmm(LocalVisibility::Ct)?;
+            let ot = lmm(LocalVisibility::Ot)?;
+            let s = |r: &Run| r.time.as_secs_f64();
+            writeln!(
+                md,
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
+                s(&none),
+                s(&ct),
+                s(&ot),
+                s(&ct) / s(&none),
+                s(&ot) / s(&ct),
+                s(&ct) / s(&rt),
+                ct.initialised,
+                ot.counters.short_rays,
+                ct.counters.parity_segments,
+                ct.counters.set_size_sum as f64 / ct.counters.sets.max(1) as f64,
+            )?;
+            eprintln!("{} {size} cc {cc} ki {ki}: done", scene.display());
+        }
+    }
+    writeln!(md)?;
+    Ok(())
+}
+
+/// Median render time of `runs` renders, each with a fresh light mesh (the
+/// mesh is lazily filled during the render, so reusing it would hide cost).
+fn measure(runs: usize, job: &RenderJob, method: Method) -> anyhow::Result<Run> {
+    let mut job = job.clone();
+    job.method = method;
+    let prepared = prepare(&job).with_context(|| format!("{}", job.scene.display()))?;
+    let mut samples = Vec::new();
+    for _ in 0..runs.max(1) {
+        let vis = make_visibility(method, &prepared)?;
+        let t = Instant::now();
+        let (_, counters) = render_prepared(&prepared, &vis, &NoProgress);
+        let time = t.elapsed();
+        let initialised = vis.light_mesh_stats().map_or(0, |s| s.points_initialised);
+        samples.push(Run {
+            time,
+            counters: counters.visibility,
+            initialised,
+        });
+    }
+    samples.sort_by_key(|r| r.time);
+    let mid = samples.len() / 2;
+    Ok(samples.swap_remove(mid))
+}
