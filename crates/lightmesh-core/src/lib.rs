@@ -13,16 +13,20 @@
 //! Architecture invariant: this crate knows lights only as positions and
 //! knows nothing of materials, colours, images or file formats.
 
+mod area;
 mod buckets;
 mod hard;
 mod lattice;
+mod limit;
 mod lmm;
 mod mesh;
 mod params;
 pub mod reference;
 
+pub use area::AreaLightMc;
 pub use hard::{segment_blocked, HardShadows};
 pub use lattice::{Lattice, LatticeIndex};
+pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};
 pub use lmm::LmmVisibility;
 pub use mesh::{LightMesh, LightMeshStats, LocalClass, PointState};
 pub use params::{LmmError, LmmParams, LocalVisibility, MAX_KI};
