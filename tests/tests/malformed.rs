@@ -379,6 +379,22 @@ fn awkward_obj_faces_load_with_warnings() {
         s.materials[s.material_of[0] as usize].kd,
         glam::Vec3::new(0.5, 0.25, 0.125)
     );
+    // Two libraries on one mtllib line, and comments after records.
+    tmp.write(
+        "other.mtl",
+        "newmtl n # the second library\nKd 0.25 # grey\n",
+    );
+    let p = tmp.write(
+        "two_libs.obj",
+        format!(
+            "mtllib broken.mtl other.mtl # two files\nusemtl n\n{TRIANGLE_OBJ}f 1 2 3 # one face\n"
+        ),
+    );
+    let s = assert_loads(&p, 1, &[]);
+    assert_eq!(
+        s.materials[s.material_of[0] as usize].kd,
+        glam::Vec3::splat(0.25)
+    );
 }
 
 /// A glTF with one triangle mesh whose positions and indices are given,
@@ -529,6 +545,18 @@ fn scene_file_errors_name_the_key() {
         (
             "[[mesh]]\nfile = \"notes.txt\"\n",
             &["mesh[0].file `notes.txt` must be an .obj, .gltf or .glb file"],
+        ),
+        (
+            "[[mesh]]\nfile = \"tri.obj\"\nrotate = [1, 2]\n",
+            &["rotate", "three angles in degrees"],
+        ),
+        (
+            "[[mesh]]\nfile = \"tri.obj\"\nscale = \"big\"\n",
+            &["scale", "one number, or three numbers"],
+        ),
+        (
+            "ambient = [1, 2]\n",
+            &["ambient", "one number (grey), or three numbers"],
         ),
     ];
     for (i, (body, needles)) in cases.iter().enumerate() {

@@ -79,10 +79,20 @@ struct Counts {
     vn: usize,
 }
 
+/// Numbered lines without their comments, trimmed. A `#` starts a comment
+/// at the start of a line or after white space, so `1.#IND` stays a (bad)
+/// number rather than becoming `1.`.
 fn records(text: &str) -> impl Iterator<Item = (u32, &str)> {
     text.lines()
         .enumerate()
-        .map(|(i, l)| (i as u32 + 1, l.trim()))
+        .map(|(i, l)| (i as u32 + 1, strip_comment(l).trim()))
+}
+
+fn strip_comment(line: &str) -> &str {
+    let bytes = line.as_bytes();
+    let cut = (0..bytes.len())
+        .find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));
+    cut.map_or(line, |i| &line[..i])
 }
 
 fn keyword(line: &str) -> &str {
@@ -327,7 +337,25 @@ struct MaterialLibs {
 }
 
 impl MaterialLibs {
+    /// Loads the library tobj names. `mtllib a.mtl b.mtl` names two
+    /// libraries, which tobj passes on as one name; it is split at white
+    /// space unless a file has the whole name.
     fn load(&self, name: &Path) -> tobj::MTLLoadResult {
+        let whole = name.to_string_lossy();
+        if self.dir.join(name).is_file() || !whole.contains(char::is_whitespace) {
+            return self.load_one(name);
+        }
+        let (mut names, mut map) = (Vec::new(), Vec::new());
+        for part in whole.split_whitespace() {
+            let (n, m) = self.load_one(Path::new(part))?;
+            let offset = names.len();
+            map.extend(m.into_iter().map(|(k, i)| (k, i + offset)));
+            names.extend(n);
+        }
+        Ok((names, map.into_iter().collect()))
+    }
+
+    fn load_one(&self, name: &Path) -> tobj::MTLLoadResult {
         let path = self.dir.join(name);
         let text = match std::fs::read(&path) {
             Ok(bytes) => String::from_utf8_lossy(&bytes).into_owned(),

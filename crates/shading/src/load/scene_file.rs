@@ -50,7 +50,10 @@ struct MeshEntry {
 
 /// Degrees about the fixed X, then Y, then Z axes, or an axis and an angle.
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "three angles in degrees [x, y, z], or { axis = [x, y, z], angle = degrees }"
+)]
 enum Rotate {
     Euler([f32; 3]),
     AxisAngle(AxisAngle),
@@ -64,7 +67,7 @@ struct AxisAngle {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "one number, or three numbers [x, y, z]")]
 enum Scale {
     Uniform(f32),
     PerAxis([f32; 3]),
@@ -72,7 +75,7 @@ enum Scale {
 
 /// An RGB triple, or one number for grey.
 #[derive(Clone, Copy, Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "one number (grey), or three numbers [r, g, b]")]
 enum Colour {
     Grey(f32),
     Rgb([f32; 3]),
