@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
 use crate::hard::blocked_from;
-use crate::{Counters, Lattice, LmmError, LmmParams, LocalVisibility, ShadePoint, Visibility};
+use crate::{Counters, Lattice, LmmError, ShadePoint, Visibility, MAX_KI};
 
 /// Largest accepted sample count per shaded point (per light for
 /// [`crate::AreaLightMc`]). Counts are accumulated in `f32` slots of the
@@ -62,7 +62,7 @@ impl<'a> LmmLimit<'a> {
         ki: f32,
         samples: u32,
     ) -> Result<Self, ReferenceError> {
-        LmmParams::new(cc, ki, LocalVisibility::Ot)?;
+        check_cc_ki(cc, ki)?;
         check_lights(&lights)?;
         let strata = Strata::new(samples)?;
         let r = Lattice::new(bounds, cc, ki)?.r();
@@ -175,6 +175,18 @@ fn exact(accel: &dyn Accelerator, sp: &ShadePoint, light: Vec3, counters: &mut C
     } else {
         1.0
     }
+}
+
+/// LMM's own bounds on CC and kI (not `LmmParams::validate`, which also
+/// checks template settings the limit has no use for).
+fn check_cc_ki(cc: u32, ki: f32) -> Result<(), LmmError> {
+    if cc == 0 {
+        return Err(LmmError::BadCc(cc));
+    }
+    if !(ki > 0.0 && ki <= MAX_KI) {
+        return Err(LmmError::BadKi(ki));
+    }
+    Ok(())
 }
 
 pub(crate) fn check_lights(lights: &[Vec3]) -> Result<(), ReferenceError> {

@@ -1,0 +1,271 @@
+//! `AreaLightMc`: the unoccluded fraction of a sphere light's cone.
+
+use geometry::Vec3;
+use lightmesh_core::{AreaLightMc, Counters, HardShadows, ReferenceError, ShadePoint, Visibility};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+use crate::common::*;
+
+/// The solid-angle fraction of the cone (unit `axis`, half-angle `alpha`)
+/// on the side m . d > 0 of the plane through its apex with unit normal
+/// `m`. Uniform solid angle is uniform in cos theta about the axis; at each
+/// theta the circle of directions is cut where cos phi = -tan(beta) / tan(theta),
+/// beta the axis' elevation over the plane, and Simpson's rule integrates
+/// the cut fraction over cos theta.
+fn cone_fraction_above(axis: Vec3, alpha: f64, m: Vec3) -> f64 {
+    let sin_b = f64::from(axis.dot(m)).clamp(-1.0, 1.0);
+    let cos_b = (1.0 - sin_b * sin_b).sqrt();
+    let ring = |c: f64| {
+        let s = (1.0 - c * c).max(0.0).sqrt();
+        if s * cos_b < 1e-12 {
+            return if c * sin_b > 0.0 { 1.0 } else { 0.0 };
+        }
+        let x = -c * sin_b / (s * cos_b);
+        if x <= -1.0 {
+            1.0
+        } else if x >= 1.0 {
+            0.0
+        } else {
+            x.acos() / std::f64::consts::PI
+        }
+    };
+    let lo = alpha.cos();
+    simpson(ring, lo, 1.0, 20_000) / (1.0 - lo)
+}
+
+/// The edge scene's sphere light, entirely above the slab (y >= 2.5).
+const R: f32 = 0.5;
+
+/// The unoccluded fraction of the sphere around `EDGE_LIGHT` from ground
+/// point `p` of the edge scene: the cone cut by the plane through P and the
+/// slab's edge.
+fn edge_fraction(p: Vec3) -> f64 {
+    let to = EDGE_LIGHT - p;
+    let alpha = f64::from(R / to.length()).asin();
+    cone_fraction_above(to.normalize(), alpha, Vec3::new(1.0, p.x, 0.0).normalize())
+}
+
+/// Ground points across the penumbra (about x in [-0.8, -0.2]).
+fn penumbra_probes(n: usize, seed: u64) -> Vec<ShadePoint> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            sp(
+                Vec3::new(rng.gen_range(-0.85..-0.15), 0.0, rng.gen_range(-0.5..0.5)),
+                UP,
+            )
+        })
+        .collect()
+}
+
+fn rms_error(vis: &AreaLightMc<'_>, probes: &[ShadePoint]) -> f64 {
+    let mut c = Counters::default();
+    let errors: Vec<f64> = probes
+        .iter()
+        .map(|s| f64::from(all(vis, s, 1, &mut c)[0]) - edge_fraction(s.p))
+        .collect();
+    rms(&errors)
+}
+
+#[test]
+fn zero_radius_is_hard_shadows_bit_for_bit() {
+    let accel = box_scene();
+    let lights = box_lights();
+    let area = AreaLightMc::new(&accel, lights.clone(), 0.0, 16).expect("valid");
+    let hard = HardShadows::new(&accel, lights.clone());
+    assert_eq!(area.name(), "mc-area");
+    let (mut ca, mut ch) = (Counters::default(), Counters::default());
+    for s in box_probes(300, 11) {
+        assert_eq!(
+            all(&area, &s, lights.len(), &mut ca),
+            all(&hard, &s, lights.len(), &mut ch),
+            "{:?}",
+            s.p
+        );
+        for i in 0..lights.len() {
+            assert_eq!(
+                area.visibility(&s, i, &mut ca),
+                hard.visibility(&s, i, &mut ch)
+            );
+        }
+    }
+    assert_eq!(ca, ch, "one shadow ray per light, as RT");
+}
+
+#[test]
+fn a_tiny_sphere_is_hard_shadows_away_from_the_edge() {
+    let accel = edge_scene();
+    let area = AreaLightMc::new(&accel, vec![EDGE_LIGHT], 1e-4, 16).expect("valid");
+    let mut rng = Pcg64::seed_from_u64(12);
+    let mut c = Counters::default();
+    let mut tested = 0;
+    for _ in 0..400 {
+        let s = sp(
+            Vec3::new(rng.gen_range(-1.5..0.5), 0.0, rng.gen_range(-1.0..1.0)),
+            UP,
+        );
+        // The penumbra of a 1e-4 sphere is about 1e-4 wide around x = -0.5.
+        if (s.p.x + 0.5).abs() < 1e-3 {
+            continue;
+        }
+        tested += 1;
+        assert_eq!(
+            all(&area, &s, 1, &mut c)[0],
+            rt(&accel, &s, EDGE_LIGHT),
+            "{:?}",
+            s.p
+        );
+    }
+    assert!(tested > 390);
+}
+
+#[test]
+fn the_cone_quadrature_is_right_where_the_answer_is_known() {
+    let axis = Vec3::new(0.3, 0.4, -0.2).normalize();
+    // A plane through the axis halves the cone (up to the rule's error at
+    // the axis, where the cut fraction jumps); a plane clear of the cone
+    // keeps all or nothing of it.
+    let through = axis.cross(Vec3::X).normalize();
+    assert!((cone_fraction_above(axis, 0.3, through) - 0.5).abs() < 1e-4);
+    assert!((cone_fraction_above(axis, 0.3, axis) - 1.0).abs() < 1e-12);
+    assert!(cone_fraction_above(axis, 0.3, -axis).abs() < 1e-12);
+    // A thin cone: the cut disk's segment area, with tilt b the plane's
+    // offset from the axis in units of the cone's radius.
+    let alpha = 1e-3f64;
+    for b in [-0.8f64, -0.3, 0.0, 0.5] {
+        let m = (through + axis * (b * alpha) as f32).normalize();
+        // m . d > 0 on the disk of radius alpha: x > -b alpha (x along m).
+        let want = ((-b).acos() - (-b) * (1.0 - b * b).sqrt()) / std::f64::consts::PI;
+        let got = cone_fraction_above(axis, alpha, m);
+        assert!((got - want).abs() < 1e-3, "b {b}: {got} vs {want}");
+    }
+}
+
+#[test]
+fn a_sphere_behind_a_straight_edge_matches_the_cone_quadrature() {
+    let accel = edge_scene();
+    let n = 1024;
+    let area = AreaLightMc::new(&accel, vec![EDGE_LIGHT], R, n).expect("valid");
+    let tol = 3.0 * 0.5 / f64::from(n).sqrt();
+    let mut c = Counters::default();
+    let probes = penumbra_probes(40, 13);
+    let mut partial = 0;
+    for s in &probes {
+        let want = edge_fraction(s.p);
+        let got = f64::from(all(&area, s, 1, &mut c)[0]);
+        assert!((got - want).abs() < tol, "{:?}: {got} vs {want}", s.p);
+        partial += usize::from(want > 0.05 && want < 0.95);
+    }
+    assert!(partial > 20, "probes missed the penumbra");
+    assert_eq!(c.shadow_rays, 40 * u64::from(n));
+}
+
+#[test]
+fn area_noise_falls_with_the_sample_count() {
+    let accel = edge_scene();
+    let probes = penumbra_probes(60, 14);
+    let counts = [16u32, 64, 256, 1024, 4096];
+    let errors: Vec<f64> = counts
+        .iter()
+        .map(|&n| {
+            let area = AreaLightMc::new(&accel, vec![EDGE_LIGHT], R, n).expect("valid");
+            rms_error(&area, &probes)
+        })
+        .collect();
+    eprintln!("mc-area convergence (RMS error vs the cone quadrature, R = {R}):");
+    for (&n, &e) in counts.iter().zip(&errors) {
+        eprintln!(
+            "  N {n:5}  {e:.5} (x sqrt(N) {:.3})",
+            e * f64::from(n).sqrt()
+        );
+    }
+    for w in errors.windows(2) {
+        assert!(
+            w[1] < w[0],
+            "RMS error did not fall from N to 4N: {errors:?}"
+        );
+    }
+    for (&e, &n) in errors.iter().zip(&counts) {
+        assert!(e < 0.5 / f64::from(n).sqrt(), "{errors:?}");
+    }
+}
+
+#[test]
+fn samples_below_the_horizon_count_as_blocked() {
+    // Nothing in the scene but far away; the sphere's centre slightly above
+    // P's tangent plane, so the plane cuts its cone.
+    let accel = accel(&[(Vec3::splat(50.0), Vec3::splat(51.0))]);
+    let s = sp(Vec3::ZERO, UP);
+    let mut c = Counters::default();
+    for y in [0.05f32, 0.2, 0.4] {
+        let light = Vec3::new(2.0, y, 0.5);
+        let area = AreaLightMc::new(&accel, vec![light], 0.5, 4096).expect("valid");
+        let to = light - s.p;
+        let want = cone_fraction_above(to.normalize(), f64::from(0.5 / to.length()).asin(), UP);
+        let got = f64::from(area.visibility(&s, 0, &mut c));
+        assert!((got - want).abs() < 0.01, "y {y}: {got} vs {want}");
+        assert!(want < 0.99);
+    }
+}
+
+#[test]
+fn a_point_inside_a_light_sphere_is_fully_lit() {
+    let accel = box_scene();
+    // Inside the sphere around a light that the floating box hides.
+    let light = Vec3::new(0.5, 0.4, 0.6);
+    let area = AreaLightMc::new(&accel, vec![light], 0.3, 64).expect("valid");
+    let s = sp(Vec3::new(0.5, 0.2, 0.6), UP);
+    let mut c = Counters::default();
+    assert_eq!(all(&area, &s, 1, &mut c), [1.0]);
+    assert_eq!(c.shadow_rays, 0);
+}
+
+#[test]
+fn values_are_deterministic_whatever_the_order() {
+    let accel = box_scene();
+    let lights = box_lights();
+    let area = AreaLightMc::new(&accel, lights.clone(), 0.3, 10).expect("valid");
+    let probes = box_probes(80, 15);
+    let mut c = Counters::default();
+    let forward: Vec<Vec<f32>> = probes
+        .iter()
+        .map(|s| all(&area, s, lights.len(), &mut c))
+        .collect();
+    // Backwards, one light at a time, lights in reverse.
+    for (s, want) in probes.iter().zip(&forward).rev() {
+        for i in (0..lights.len()).rev() {
+            let v = if s.n.dot(lights[i] - s.p) > 0.0 {
+                area.visibility(s, i, &mut c)
+            } else {
+                0.0
+            };
+            assert_eq!(v, want[i], "{:?} light {i}", s.p);
+        }
+    }
+    // Some probes are in penumbrae, so the test can see a seed change.
+    assert!(forward.iter().flatten().any(|&v| v > 0.0 && v < 1.0));
+}
+
+#[test]
+fn bad_parameters_are_rejected() {
+    let accel = box_scene();
+    let l = box_lights();
+    let new = |lights: Vec<Vec3>, r, n| AreaLightMc::new(&accel, lights, r, n).err();
+    assert_eq!(new(l.clone(), 0.1, 0), Some(ReferenceError::BadSamples(0)));
+    assert_eq!(
+        new(l.clone(), -0.1, 4),
+        Some(ReferenceError::BadRadius(-0.1))
+    );
+    assert!(matches!(
+        new(l.clone(), f32::NAN, 4),
+        Some(ReferenceError::BadRadius(_))
+    ));
+    assert_eq!(
+        new(l.clone(), f32::INFINITY, 4),
+        Some(ReferenceError::BadRadius(f32::INFINITY))
+    );
+    let mut bad = l;
+    bad[2].x = f32::NAN;
+    assert_eq!(new(bad, 0.1, 4), Some(ReferenceError::NonFiniteLight(2)));
+}
