@@ -455,12 +455,7 @@ fn build_triangles(
     faces: &[FaceInfo],
     first_material: u32,
 ) -> Result<(), SceneError> {
-    let mut tri = Triangulator::default();
-    let mut out = Triangles::default();
-    let mut corners: Vec<Vec3> = Vec::new();
-    let mut corner_normals: Vec<Vec3> = Vec::new();
-    let (mut degenerate, mut crossing, mut fan) =
-        (Tally::default(), Tally::default(), Tally::default());
+    let mut emit = FaceEmitter::default();
     let mut face_no = 0usize;
     let mut current_name: Option<&str> = None;
     b.reserve(faces.len());
@@ -474,60 +469,19 @@ fn build_triangles(
             Some(id) => first_material + id as u32,
             None => b.default_material(),
         };
-        let mut offset = 0usize;
+        // tobj leaves `face_arities` empty when every face is a triangle.
         let n_faces = if mesh.face_arities.is_empty() {
             mesh.indices.len() / 3
         } else {
             mesh.face_arities.len()
         };
+        let mut offset = 0usize;
         for k in 0..n_faces {
             let arity = mesh.face_arities.get(k).map_or(3, |&a| a as usize);
             let info = faces.get(face_no).copied();
             face_no += 1;
-            let line = info.map_or(0, |f| f.line);
-            let range = offset..offset + arity;
+            emit.face(b, mesh, offset..offset + arity, info, material)?;
             offset += arity;
-            corners.clear();
-            for &i in mesh.indices.get(range.clone()).unwrap_or(&[]) {
-                corners.push(
-                    vec3_at(&mesh.positions, i)
-                        .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?,
-                );
-            }
-            corner_normals.clear();
-            if info.is_some_and(|f| f.has_normals) && !mesh.normals.is_empty() {
-                for &i in mesh.normal_indices.get(range).unwrap_or(&[]) {
-                    corner_normals.extend(vec3_at(&mesh.normals, i));
-                }
-            }
-            let outcome = tri.triangulate(&corners, &mut out);
-            match outcome {
-                Outcome::Clean => {}
-                Outcome::Degenerate => degenerate.add(line),
-                Outcome::SelfIntersecting => crossing.add(line),
-                Outcome::FanFallback => fan.add(line),
-            }
-            let polygon_normal = polygon_normal(&corners);
-            let point = |i: u32| {
-                corners
-                    .get(i as usize)
-                    .copied()
-                    .or_else(|| out.extra.get(i as usize - corners.len()).copied())
-            };
-            let normal = |i: u32| {
-                corner_normals
-                    .get(i as usize)
-                    .copied()
-                    .unwrap_or(polygon_normal)
-            };
-            let with_normals = corner_normals.len() == corners.len();
-            for t in &out.tris {
-                let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) else {
-                    continue;
-                };
-                let n = with_normals.then(|| t.map(normal));
-                b.push([p0, p1, p2], n, material);
-            }
         }
     }
     debug_assert_eq!(
@@ -535,19 +489,89 @@ fn build_triangles(
         faces.len(),
         "tobj's faces do not match the f records"
     );
-    degenerate.report(
-        b,
-        "faces with fewer than three distinct corners or no area skipped",
-    );
-    crossing.report(
-        b,
-        "self-intersecting faces triangulated by the non-zero winding rule",
-    );
-    fan.report(
-        b,
-        "faces the triangulator could not handle were fan-triangulated",
-    );
+    emit.report(b);
     Ok(())
+}
+
+/// Triangulates faces into the builder, reusing its buffers, and counts
+/// the faces that needed care.
+#[derive(Debug, Default)]
+struct FaceEmitter {
+    triangulator: Triangulator,
+    out: Triangles,
+    corners: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    degenerate: Tally,
+    crossing: Tally,
+    fan: Tally,
+}
+
+impl FaceEmitter {
+    /// Adds the face whose corners are `mesh.indices[range]`.
+    fn face(
+        &mut self,
+        b: &mut SceneBuilder,
+        mesh: &tobj::Mesh,
+        range: std::ops::Range<usize>,
+        info: Option<FaceInfo>,
+        material: u32,
+    ) -> Result<(), SceneError> {
+        self.corners.clear();
+        for &i in mesh.indices.get(range.clone()).unwrap_or(&[]) {
+            let p = vec3_at(&mesh.positions, i)
+                .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?;
+            self.corners.push(p);
+        }
+        self.normals.clear();
+        if info.is_some_and(|f| f.has_normals) && !mesh.normals.is_empty() {
+            for &i in mesh.normal_indices.get(range).unwrap_or(&[]) {
+                self.normals.extend(vec3_at(&mesh.normals, i));
+            }
+        }
+        let line = info.map_or(0, |f| f.line);
+        match self.triangulator.triangulate(&self.corners, &mut self.out) {
+            Outcome::Clean => {}
+            Outcome::Degenerate => self.degenerate.add(line),
+            Outcome::SelfIntersecting => self.crossing.add(line),
+            Outcome::FanFallback => self.fan.add(line),
+        }
+        let (corners, extra) = (&self.corners, &self.out.extra);
+        let point = |i: u32| {
+            corners
+                .get(i as usize)
+                .or_else(|| extra.get(i as usize - corners.len()))
+                .copied()
+        };
+        // Points added where a face crosses itself get the face's normal.
+        let face_normal = if extra.is_empty() {
+            Vec3::ZERO
+        } else {
+            polygon_normal(corners)
+        };
+        let normal = |i: u32| self.normals.get(i as usize).copied().unwrap_or(face_normal);
+        let with_normals = !corners.is_empty() && self.normals.len() == corners.len();
+        for t in &self.out.tris {
+            if let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) {
+                b.push([p0, p1, p2], with_normals.then(|| t.map(normal)), material);
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&self, b: &mut SceneBuilder) {
+        self.degenerate.report(
+            b,
+            "faces with fewer than three distinct corners or no area skipped",
+        );
+        self.crossing.report(
+            b,
+            "self-intersecting faces triangulated by the non-zero winding rule",
+        );
+        self.fan.report(
+            b,
+            "faces the triangulator could not handle were fan-triangulated",
+        );
+    }
 }
 
 fn vec3_at(data: &[f32], i: u32) -> Option<Vec3> {
