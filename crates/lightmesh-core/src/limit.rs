@@ -209,21 +209,36 @@ pub(crate) fn ball_point(p: Vec3, n: Vec3, t: Vec3, b: Vec3, r: f32, u: [f32; 3]
     p + rho * (cos * n + sin * (cp * t + sp * b))
 }
 
-/// Jittered stratification of [0, 1)^D for N samples: a grid of
-/// d_0 x ... x d_{D-1} <= N cells as close to a cube as integers allow (the
-/// last axis gets the largest count), one jittered sample per cell, then the
-/// remaining N - cells samples uniform over the whole square or cube.
+/// Jittered stratification of [0, 1)^D for any sample count N: the N
+/// samples are split into successive grids, each of d_0 x ... x d_{D-1}
+/// cells as close to a cube as integers allow (the last axis gets the
+/// largest count), one jittered sample per cell. The first grid takes as
+/// many samples as fit, the next as many of the rest, and so on (1024 in 3D
+/// is 10 x 10 x 10, then 2 x 3 x 4), so no sample is left unstratified.
 ///
-/// Every sample has the same weight 1/N: a cell's sample has the cell's mean
-/// as its expectation, the cells tile the domain, and a uniform sample has
-/// the domain's mean, so the sum stays unbiased for any N. The remainder is
-/// small (below 2 sqrt(N) in 2D), so the variance is that of the grid.
+/// Every sample has the same weight 1/N: each grid tiles the domain, so the
+/// sum over one grid has the domain's mean as its expectation, and the sum
+/// over all grids stays unbiased. What one grid leaves of n samples is
+/// below n^(2/3) (sqrt(n) in 2D), so a few grids cover any N up to
+/// [`MAX_SAMPLES`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Strata<const D: usize> {
-    dims: [u32; D],
-    cells: u32,
+    grids: [Grid<D>; MAX_GRIDS],
+    used: usize,
     n: u32,
 }
+
+/// One grid of [`Strata`]: `dims` cells per axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Grid<const D: usize> {
+    dims: [u32; D],
+    cells: u32,
+}
+
+/// Enough grids for N <= 2^24 (about 9 in 3D, 6 in 2D). The last slot is
+/// never reached; if it were, its samples would be uniform (one 1 x 1 cell
+/// sampled repeatedly), still unbiased.
+const MAX_GRIDS: usize = 16;
 
 /// Just below 1: keeps a jittered coordinate in [0, 1) after rounding.
 const BELOW_ONE: f32 = 1.0 - f32::EPSILON / 2.0;
@@ -233,37 +248,69 @@ impl<const D: usize> Strata<D> {
         if n == 0 || n > MAX_SAMPLES {
             return Err(ReferenceError::BadSamples(n));
         }
-        let mut dims = [1u32; D];
+        let empty = Grid {
+            dims: [1; D],
+            cells: 0,
+        };
+        let mut grids = [empty; MAX_GRIDS];
+        let mut used = 0;
         let mut left = n;
-        for (k, d) in dims.iter_mut().enumerate() {
-            *d = int_root(left, (D - k) as u32);
-            left /= *d;
+        while left > 0 {
+            let grid = if used + 1 == MAX_GRIDS {
+                Grid {
+                    dims: [1; D],
+                    cells: left,
+                }
+            } else {
+                Grid::largest_within(left)
+            };
+            left -= grid.cells;
+            grids[used] = grid;
+            used += 1;
         }
-        let cells = dims.iter().product();
-        Ok(Strata { dims, cells, n })
+        Ok(Strata { grids, used, n })
     }
 
     pub(crate) fn samples(&self) -> u32 {
         self.n
     }
 
-    /// Sample `k` (0 <= k < N): cells in x-fastest order, then uniform ones.
+    /// Sample `k` (0 <= k < N): grid after grid, cells in x-fastest order.
     #[inline]
     pub(crate) fn sample(&self, k: u32, rng: &mut impl Rng) -> [f32; D] {
+        let mut k = k;
+        let mut grid = &self.grids[0];
+        for g in &self.grids[..self.used] {
+            grid = g;
+            if k < g.cells {
+                break;
+            }
+            k -= g.cells;
+        }
+        let mut rest = k;
         let mut u = [0.0f32; D];
-        if k < self.cells {
-            let mut rest = k;
-            for (x, &d) in u.iter_mut().zip(&self.dims) {
-                let cell = rest % d;
-                rest /= d;
-                *x = ((cell as f32 + rng.gen::<f32>()) / d as f32).min(BELOW_ONE);
-            }
-        } else {
-            for x in &mut u {
-                *x = rng.gen::<f32>();
-            }
+        for (x, &d) in u.iter_mut().zip(&grid.dims) {
+            let cell = rest % d;
+            rest /= d;
+            *x = ((cell as f32 + rng.gen::<f32>()) / d as f32).min(BELOW_ONE);
         }
         u
+    }
+}
+
+impl<const D: usize> Grid<D> {
+    /// The near-cubic grid with the most cells, at most `n` (n >= 1).
+    fn largest_within(n: u32) -> Self {
+        let mut dims = [1u32; D];
+        let mut left = n;
+        for (k, d) in dims.iter_mut().enumerate() {
+            *d = int_root(left, (D - k) as u32);
+            left /= *d;
+        }
+        Grid {
+            dims,
+            cells: dims.iter().product(),
+        }
     }
 }
 
@@ -304,43 +351,87 @@ pub(crate) fn point_seed(p: Vec3, salt: u64) -> u64 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn strata_tile_the_cube_and_keep_the_remainder_small() {
-        for n in [1u32, 2, 7, 8, 27, 63, 64, 100, 256, 1000, 1024, 4097] {
-            let s = Strata::<3>::new(n).expect("valid count");
-            assert!(s.cells <= n && s.dims.iter().product::<u32>() == s.cells);
-            let c = f64::from(n).cbrt();
-            // Each axis is within one of the cube root, so the grid misses
-            // at most about 3 n^(2/3) samples.
-            assert!(
-                f64::from(n - s.cells) <= 3.0 * c * c + 1.0,
-                "n {n}: {:?}",
-                s.dims
-            );
-            let mut hits = vec![0u32; s.cells as usize];
-            let mut rng = Pcg32::seed_from_u64(u64::from(n));
-            for k in 0..n {
-                let u = s.sample(k, &mut rng);
-                assert!(u.iter().all(|x| (0.0..1.0).contains(x)), "{u:?}");
-                if k < s.cells {
-                    let [i, j, l] = [0, 1, 2].map(|a| (u[a] * s.dims[a] as f32) as u32);
-                    hits[(i + s.dims[0] * (j + s.dims[1] * l)) as usize] += 1;
+    /// Sample `k`'s grid and the flat index of its cell there.
+    fn cell_of<const D: usize>(s: &Strata<D>, k: u32, u: [f32; D]) -> (usize, u32) {
+        let mut k = k;
+        for (i, g) in s.grids[..s.used].iter().enumerate() {
+            if k < g.cells {
+                let mut flat = 0;
+                for a in (0..D).rev() {
+                    flat = flat * g.dims[a] + (u[a] * g.dims[a] as f32) as u32;
                 }
+                return (i, flat);
             }
-            assert!(
-                hits.iter().all(|&h| h == 1),
-                "n {n}: a cell missed or hit twice"
-            );
+            k -= g.cells;
         }
+        unreachable!("sample index beyond the grids")
+    }
+
+    fn check_tiling<const D: usize>(n: u32) {
+        let s = Strata::<D>::new(n).expect("valid count");
+        assert_eq!(s.grids[..s.used].iter().map(|g| g.cells).sum::<u32>(), n);
+        for g in &s.grids[..s.used] {
+            assert_eq!(g.dims.iter().product::<u32>(), g.cells, "n {n}: {g:?}");
+        }
+        let mut hits: Vec<Vec<u32>> = s.grids[..s.used]
+            .iter()
+            .map(|g| vec![0; g.cells as usize])
+            .collect();
+        let mut rng = Pcg32::seed_from_u64(u64::from(n));
+        for k in 0..n {
+            let u = s.sample(k, &mut rng);
+            assert!(u.iter().all(|x| (0.0..1.0).contains(x)), "{u:?}");
+            let (g, cell) = cell_of(&s, k, u);
+            hits[g][cell as usize] += 1;
+        }
+        assert!(
+            hits.iter().flatten().all(|&h| h == 1),
+            "n {n}: a cell missed or hit twice"
+        );
+    }
+
+    #[test]
+    fn every_grid_of_the_strata_is_sampled_once_per_cell() {
+        for n in [
+            1u32, 2, 3, 7, 8, 10, 27, 63, 64, 100, 256, 1000, 1021, 1024, 4097,
+        ] {
+            check_tiling::<2>(n);
+            check_tiling::<3>(n);
+        }
+    }
+
+    #[test]
+    fn a_few_grids_cover_every_count() {
+        let worst = |n| {
+            (
+                Strata::<3>::new(n).expect("valid").used,
+                Strata::<2>::new(n).expect("valid").used,
+            )
+        };
+        let mut most = (0, 0);
+        for n in (1..20_000).chain([MAX_SAMPLES - 1, MAX_SAMPLES]) {
+            let (a, b) = worst(n);
+            most = (most.0.max(a), most.1.max(b));
+        }
+        assert!(most.0 < MAX_GRIDS && most.1 < MAX_GRIDS, "{most:?}");
+        let s = Strata::<3>::new(1024).expect("valid");
+        assert_eq!(
+            s.grids[..s.used].iter().map(|g| g.dims).collect::<Vec<_>>(),
+            [[10, 10, 10], [2, 3, 4]]
+        );
     }
 
     #[test]
     fn square_counts_give_a_square_grid() {
         for m in [1u32, 2, 5, 16, 64] {
             let s = Strata::<2>::new(m * m).expect("valid count");
-            assert_eq!(s.dims, [m, m]);
+            assert_eq!((s.used, s.grids[0].dims), (1, [m, m]));
         }
-        assert_eq!(Strata::<2>::new(10).expect("valid").dims, [3, 3]);
+        let s = Strata::<2>::new(10).expect("valid");
+        assert_eq!(
+            s.grids[..s.used].iter().map(|g| g.dims).collect::<Vec<_>>(),
+            [[3, 3], [1, 1]]
+        );
     }
 
     #[test]

@@ -34,15 +34,15 @@ fn cone_fraction_above(axis: Vec3, alpha: f64, m: Vec3) -> f64 {
     simpson(ring, lo, 1.0, 20_000) / (1.0 - lo)
 }
 
-/// The edge scene's sphere light, entirely above the slab (y >= 2.5).
+/// The edge scene's sphere light radius for single-setting tests.
 const R: f32 = 0.5;
 
-/// The unoccluded fraction of the sphere around `EDGE_LIGHT` from ground
-/// point `p` of the edge scene: the cone cut by the plane through P and the
-/// slab's edge.
-fn edge_fraction(p: Vec3) -> f64 {
+/// The unoccluded fraction of the sphere of `radius` around `EDGE_LIGHT`
+/// (entirely above the slab for radius < 1.99) from ground point `p` of the
+/// edge scene: the cone cut by the plane through P and the slab's edge.
+fn edge_fraction(p: Vec3, radius: f32) -> f64 {
     let to = EDGE_LIGHT - p;
-    let alpha = f64::from(R / to.length()).asin();
+    let alpha = f64::from(radius / to.length()).asin();
     cone_fraction_above(to.normalize(), alpha, Vec3::new(1.0, p.x, 0.0).normalize())
 }
 
@@ -63,7 +63,7 @@ fn rms_error(vis: &AreaLightMc<'_>, probes: &[ShadePoint]) -> f64 {
     let mut c = Counters::default();
     let errors: Vec<f64> = probes
         .iter()
-        .map(|s| f64::from(all(vis, s, 1, &mut c)[0]) - edge_fraction(s.p))
+        .map(|s| f64::from(all(vis, s, 1, &mut c)[0]) - edge_fraction(s.p, vis.radius()))
         .collect();
     rms(&errors)
 }
@@ -152,7 +152,7 @@ fn a_sphere_behind_a_straight_edge_matches_the_cone_quadrature() {
     let probes = penumbra_probes(40, 13);
     let mut partial = 0;
     for s in &probes {
-        let want = edge_fraction(s.p);
+        let want = edge_fraction(s.p, R);
         let got = f64::from(all(&area, s, 1, &mut c)[0]);
         assert!((got - want).abs() < tol, "{:?}: {got} vs {want}", s.p);
         partial += usize::from(want > 0.05 && want < 0.95);
@@ -164,30 +164,33 @@ fn a_sphere_behind_a_straight_edge_matches_the_cone_quadrature() {
 #[test]
 fn area_noise_falls_with_the_sample_count() {
     let accel = edge_scene();
-    let probes = penumbra_probes(60, 14);
+    let probes = penumbra_probes(120, 14);
     let counts = [16u32, 64, 256, 1024, 4096];
-    let errors: Vec<f64> = counts
-        .iter()
-        .map(|&n| {
-            let area = AreaLightMc::new(&accel, vec![EDGE_LIGHT], R, n).expect("valid");
-            rms_error(&area, &probes)
+    let columns: Vec<(String, Vec<f64>)> = [0.25f32, 0.5, 1.0]
+        .into_iter()
+        .map(|radius| {
+            let errors = counts
+                .iter()
+                .map(|&n| {
+                    let area =
+                        AreaLightMc::new(&accel, vec![EDGE_LIGHT], radius, n).expect("valid");
+                    rms_error(&area, &probes)
+                })
+                .collect();
+            (format!("edge, R = {radius}"), errors)
         })
         .collect();
-    eprintln!("mc-area convergence (RMS error vs the cone quadrature, R = {R}):");
-    for (&n, &e) in counts.iter().zip(&errors) {
-        eprintln!(
-            "  N {n:5}  {e:.5} (x sqrt(N) {:.3})",
-            e * f64::from(n).sqrt()
-        );
-    }
-    for w in errors.windows(2) {
-        assert!(
-            w[1] < w[0],
-            "RMS error did not fall from N to 4N: {errors:?}"
-        );
-    }
-    for (&e, &n) in errors.iter().zip(&counts) {
-        assert!(e < 0.5 / f64::from(n).sqrt(), "{errors:?}");
+    print_table("mc-area", &counts, &columns);
+    for (name, errs) in &columns {
+        for w in errs.windows(2) {
+            assert!(
+                w[1] < w[0],
+                "{name}: RMS error did not fall from N to 4N: {errs:?}"
+            );
+        }
+        for (&e, &n) in errs.iter().zip(&counts) {
+            assert!(e < 0.5 / f64::from(n).sqrt(), "{name}: {errs:?}");
+        }
     }
 }
 

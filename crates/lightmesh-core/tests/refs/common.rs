@@ -121,3 +121,22 @@ pub fn simpson(f: impl Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
     }
     sum * dx / 3.0
 }
+
+/// Prints RMS errors per sample count as a Markdown table, with the ratio
+/// err(N / 4) / err(N) (2 for plain Monte Carlo).
+pub fn print_table(what: &str, counts: &[u32], columns: &[(String, Vec<f64>)]) {
+    eprintln!("{what}: RMS error, and in parentheses err(N/4) / err(N)");
+    let head: Vec<&str> = columns.iter().map(|(name, _)| name.as_str()).collect();
+    eprintln!("| N | {} |", head.join(" | "));
+    eprintln!("|---|{}", "---|".repeat(columns.len()));
+    for (k, n) in counts.iter().enumerate() {
+        let cells: Vec<String> = columns
+            .iter()
+            .map(|(_, e)| match k {
+                0 => format!("{:.5}", e[0]),
+                _ => format!("{:.5} ({:.2})", e[k], e[k - 1] / e[k]),
+            })
+            .collect();
+        eprintln!("| {n} | {} |", cells.join(" | "));
+    }
+}

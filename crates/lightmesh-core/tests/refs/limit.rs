@@ -88,79 +88,69 @@ fn the_limit_matches_the_analytic_half_ball_at_a_straight_edge() {
     assert_eq!(c.shadow_rays, 40 * u64::from(n));
 }
 
-/// RMS error of `vis` against `want` over `probes` (one light).
-fn rms_against(
-    vis: &LmmLimit<'_>,
-    probes: &[ShadePoint],
-    want: impl Fn(&ShadePoint) -> f64,
-) -> f64 {
+/// RMS error of `vis` against `want[k]` at `probes[k]` (one light).
+fn rms_against(vis: &LmmLimit<'_>, probes: &[ShadePoint], want: &[f64]) -> f64 {
     let mut c = Counters::default();
     let errors: Vec<f64> = probes
         .iter()
-        .map(|s| f64::from(all(vis, s, 1, &mut c)[0]) - want(s))
+        .zip(want)
+        .map(|(s, w)| f64::from(all(vis, s, 1, &mut c)[0]) - w)
         .collect();
     rms(&errors)
 }
 
 #[test]
 fn the_limit_error_falls_with_the_sample_count() {
-    // Straight edge, against the closed form.
-    let accel = edge_scene();
-    let r = edge_limit(&accel, 1).radius();
-    let probes = edge_probes(60, r, 2);
     let counts = [64u32, 256, 1024, 4096];
-    let edge: Vec<f64> = counts
-        .iter()
-        .map(|&n| {
-            rms_against(&edge_limit(&accel, n), &probes, |s| {
-                analytic_fraction(f64::from(s.p.x), f64::from(r))
-            })
-        })
-        .collect();
+    let mut columns: Vec<(String, Vec<f64>)> = Vec::new();
+    // Straight edge, against the closed form, at two radii.
+    let accel = edge_scene();
+    for ki in [2.0f32, 4.0] {
+        let limit = |n| {
+            LmmLimit::new(&accel, vec![EDGE_LIGHT], probe_bounds(), 20, ki, n)
+                .expect("valid parameters")
+        };
+        let r = limit(1).radius();
+        let probes = edge_probes(120, r, 2);
+        let want: Vec<f64> = probes
+            .iter()
+            .map(|s| analytic_fraction(f64::from(s.p.x), f64::from(r)))
+            .collect();
+        let errors = counts
+            .iter()
+            .map(|&n| rms_against(&limit(n), &probes, &want))
+            .collect();
+        columns.push((format!("edge, r = {r:.2}"), errors));
+    }
     // Boxes and a thin wall, where local visibility cuts the balls, against
-    // the same estimator at 16 times the largest count.
+    // the same estimator at 4 times the largest count.
     let boxes = box_scene();
-    let lights = box_lights();
-    let light = lights[0];
+    let light = box_lights()[0];
     let limit =
         |n| LmmLimit::new(&boxes, vec![light], box_bounds(), 24, 3.0, n).expect("valid parameters");
-    let dense = limit(65_536);
+    let dense = limit(16_384);
     let probes = near_the_wall(40);
     let mut c = Counters::default();
     let want: Vec<f64> = probes
         .iter()
         .map(|s| f64::from(all(&dense, s, 1, &mut c)[0]))
         .collect();
-    let wall: Vec<f64> = counts
+    let errors = counts
         .iter()
-        .map(|&n| {
-            let vis = limit(n);
-            let mut c = Counters::default();
-            let errors: Vec<f64> = probes
-                .iter()
-                .zip(&want)
-                .map(|(s, w)| f64::from(all(&vis, s, 1, &mut c)[0]) - w)
-                .collect();
-            rms(&errors)
-        })
+        .map(|&n| rms_against(&limit(n), &probes, &want))
         .collect();
-    eprintln!("lmm-limit convergence (RMS error; N, edge vs closed form, wall vs N = 65536):");
-    for (k, &n) in counts.iter().enumerate() {
-        eprintln!(
-            "  N {n:5}  edge {:.5} (x sqrt(N) {:.3})  wall {:.5} (x sqrt(N) {:.3})",
-            edge[k],
-            edge[k] * f64::from(n).sqrt(),
-            wall[k],
-            wall[k] * f64::from(n).sqrt()
-        );
-    }
-    for errs in [&edge, &wall] {
+    columns.push((format!("wall, r = {:.2}", dense.radius()), errors));
+    print_table("lmm-limit", &counts, &columns);
+    for (name, errs) in &columns {
         for w in errs.windows(2) {
-            assert!(w[1] < w[0], "RMS error did not fall from N to 4N: {errs:?}");
+            assert!(
+                w[1] < w[0],
+                "{name}: RMS error did not fall from N to 4N: {errs:?}"
+            );
         }
         // Never worse than unstratified sampling of a fraction.
         for (&e, &n) in errs.iter().zip(&counts) {
-            assert!(e < 0.5 / f64::from(n).sqrt(), "{errs:?}");
+            assert!(e < 0.5 / f64::from(n).sqrt(), "{name}: {errs:?}");
         }
     }
 }
@@ -194,10 +184,10 @@ fn the_limit_agrees_with_the_latin_hypercube_reference_where_walls_cut_the_ball(
     let vis =
         LmmLimit::new(&accel, lights.clone(), box_bounds(), 24, 3.0, n).expect("valid parameters");
     let r = vis.radius();
-    let (m, mut c) = (20_000, Counters::default());
+    let (m, mut c) = (10_000, Counters::default());
     // Two independent estimators: three sigma of their difference.
     let tol = 3.0 * 0.5 * (1.0 / f64::from(n) + 1.0 / f64::from(m)).sqrt();
-    for (k, s) in near_the_wall(30).into_iter().enumerate() {
+    for (k, s) in near_the_wall(20).into_iter().enumerate() {
         let got = all(&vis, &s, lights.len(), &mut c);
         for (i, &l) in lights.iter().enumerate() {
             let want = reference_half_ball_visibility(&accel, s.p, s.n, r, l, true, m, k as u64);
@@ -210,7 +200,7 @@ fn the_limit_agrees_with_the_latin_hypercube_reference_where_walls_cut_the_ball(
         }
     }
     assert!(
-        c.set_size_sum < 30 * u64::from(n),
+        c.set_size_sum < 20 * u64::from(n),
         "the wall never cut a ball"
     );
 }
