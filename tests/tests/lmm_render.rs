@@ -76,8 +76,10 @@ fn ct_equals_ot_pixel_for_pixel_on_convex_objects_apart() {
             let (x, y) = (linear_to_srgb8(a[c]), linear_to_srgb8(b[c]));
             assert!(x.abs_diff(y) <= 1, "pixel {k} channel {c}: ct {x}, ot {y}");
         }
-        let v = ct.visibility[k];
-        if v > 0.0 && v < 2.0 && v.fract() != 0.0 {
+        // The AOV is the mean over the two lights: a hard-shadow pixel is a
+        // multiple of 1/2, a penumbra pixel is not.
+        let v = 2.0 * ct.visibility[k];
+        if v.fract() != 0.0 {
             soft += 1;
         }
     }

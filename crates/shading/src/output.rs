@@ -212,7 +212,7 @@ pub fn assemble(parts: &[PathBuf], out: &Path) -> Result<(), OutputError> {
 pub enum Aov {
     /// The shaded image.
     Color,
-    /// The visibility factor summed over lights, as grey.
+    /// The visibility factor averaged over lights, as grey in [0, 1].
     Visibility,
 }
 

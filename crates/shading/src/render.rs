@@ -71,7 +71,8 @@ pub struct Frame {
     pub full_width: u32,
     pub full_height: u32,
     pub pixels: Vec<Vec3>,
-    /// Per pixel, the visibility factor summed over lights at the first hit
+    /// Per pixel, the visibility factor averaged over all lights (a light
+    /// behind the surface counts as 0) at the first hit
     /// (the average over samples), for the `visibility` AOV.
     pub visibility: Vec<f32>,
 }
@@ -202,7 +203,7 @@ impl Integrator<'_> {
         (sum / spp as f32, vis_sum / spp as f32)
     }
 
-    /// Radiance along `ray`, and the summed light visibility at its hit.
+    /// Radiance along `ray`, and the light visibility averaged over lights at its hit.
     fn trace(&self, ray: &Ray, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
         let Some(hit) = self.accel.intersect(ray, 0.0, f32::INFINITY) else {
             return (self.options.background, 0.0);
@@ -290,7 +291,7 @@ impl Integrator<'_> {
             l += mat.kr * self.trace(&r, depth + 1, c).0;
         }
         debug_assert!(l.is_finite(), "non-finite radiance at {p:?}");
-        (l, vis_total)
+        (l, vis_total / n_lights.max(1) as f32)
     }
 }
 
