@@ -79,6 +79,7 @@ impl<'a> LmmLimit<'a> {
         self.r
     }
 
+    /// Samples per shaded point.
     pub fn samples(&self) -> u32 {
         self.strata.samples()
     }
@@ -201,7 +202,7 @@ pub(crate) fn check_lights(lights: &[Vec3]) -> Result<(), ReferenceError> {
 /// rho^3 is uniform (u[0]), cos theta is uniform (u[1]: Archimedes' map is
 /// area-preserving on the hemisphere), and so is phi (u[2]), so equal strata
 /// of `u` are equal-volume cells of the half-ball.
-pub(crate) fn ball_point(p: Vec3, n: Vec3, t: Vec3, b: Vec3, r: f32, u: [f32; 3]) -> Vec3 {
+fn ball_point(p: Vec3, n: Vec3, t: Vec3, b: Vec3, r: f32, u: [f32; 3]) -> Vec3 {
     let rho = r * u[0].cbrt();
     let cos = u[1];
     let sin = (1.0 - cos * cos).max(0.0).sqrt();
