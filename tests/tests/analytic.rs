@@ -132,3 +132,49 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
     assert!(counters.lights_culled > 0);
     assert!(frame.pixels.iter().all(|p| *p == Vec3::ZERO));
 }
+
+/// A wall on the plane x = 0 in a scene 550 units wide, lit from the front
+/// with nothing in between: every pixel on the wall is fully lit. Self-hits
+/// of shadow rays (acne) would darken some; the origin offset must follow
+/// the coordinates' magnitude on every axis, not ulp(0) on the x axis.
+#[test]
+fn a_wall_at_zero_in_a_large_scene_has_no_shadow_acne() {
+    use lightmesh_tests::{quad, scene, Part};
+    use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Progress, RenderJob};
+
+    #[derive(Debug)]
+    struct Quiet;
+    impl Progress for Quiet {
+        fn start(&self, _: u64) {}
+        fn advance(&self, _: u64) {}
+        fn finish(&self) {}
+    }
+    for offset in [0.0f32, 1e4] {
+        let o = Vec3::new(0.0, offset, offset);
+        let wall = quad(
+            o + Vec3::new(0.0, 0.0, 0.0),
+            o + Vec3::new(0.0, 550.0, 0.0),
+            o + Vec3::new(0.0, 550.0, 550.0),
+            o + Vec3::new(0.0, 0.0, 550.0),
+        );
+        let s = scene(
+            vec![Part::new("wall", wall)],
+            &[(o + Vec3::new(300.0, 520.0, 250.0), Vec3::splat(1e5))],
+            shading::CameraSpec {
+                eye: o + Vec3::new(900.0, 275.0, 275.0),
+                target: o + Vec3::new(0.0, 275.0, 275.0),
+                up: Vec3::Y,
+                vfov_deg: 30.0,
+            },
+            (96, 96),
+        );
+        let mut job = RenderJob::new("wall-at-zero");
+        job.effects.no_occluder_proof = true;
+        let prepared = prepare_scene(s, &job).expect("prepare");
+        let vis = make_visibility(job.method, &prepared).expect("visibility");
+        let (frame, counters) = render_prepared(&prepared, &vis, &Quiet);
+        assert!(counters.visibility.shadow_rays > 5000, "{counters:?}");
+        let dark = frame.visibility.iter().filter(|&&v| v < 1.0).count();
+        assert_eq!(dark, 0, "offset {offset}: {dark} pixels with shadow acne");
+    }
+}

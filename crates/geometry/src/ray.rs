@@ -27,44 +27,30 @@ impl Ray {
     }
 }
 
-// Constants from Waechter and Binder, "A Fast and Robust Method for Avoiding
-// Self-Intersection", Ray Tracing Gems (2019), ch. 6.
-const ORIGIN: f32 = 1.0 / 32.0;
-const FLOAT_SCALE: f32 = 1.0 / 65536.0;
-const INT_SCALE: f32 = 256.0;
+// After Waechter and Binder, "A Fast and Robust Method for Avoiding
+// Self-Intersection", Ray Tracing Gems (2019), ch. 6: 256 ulps of the
+// coordinate magnitude away from 0, a fixed 2^-16 near it.
+const REL: f32 = 256.0 * f32::EPSILON / 2.0;
+const ABS: f32 = 1.0 / 65536.0;
+
+/// The largest distance [`offset_ray_origin`] moves a point whose
+/// coordinates are at most `magnitude` in absolute value.
+pub fn ray_offset_bound(magnitude: f32) -> f32 {
+    (REL * magnitude).max(ABS)
+}
 
 /// Moves a surface point `p` off the surface along the geometric normal `n`
-/// (pointing to the side the new ray leaves towards) by an amount that grows
-/// with the magnitude of `p`'s coordinates, so that secondary rays do not hit
-/// the surface they start on, at any scene scale and offset.
+/// (unit, pointing to the side the new ray leaves towards) by an amount that
+/// grows with the magnitude of `p`'s coordinates, so that secondary rays do
+/// not hit the surface they start on, at any scene scale and offset.
 ///
-/// Works on the integer representation of the floats: a fixed number of ulps
-/// away from the origin, and a small absolute offset close to it where ulps
-/// become too small.
+/// Unlike the per-axis offset of Waechter and Binder, the step follows the
+/// largest coordinate of `p` on every axis: the intersection's rounding
+/// error on one axis grows with the other axes' magnitudes too (the shear of
+/// the watertight test mixes them), so a wall at x = 0 in a scene 500 units
+/// wide needs an offset of the order of ulp(500), not of ulp(0).
 pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
-    let of_i = [
-        (INT_SCALE * n.x) as i32,
-        (INT_SCALE * n.y) as i32,
-        (INT_SCALE * n.z) as i32,
-    ];
-    let pa = p.to_array();
-    let na = n.to_array();
-    let mut out = [0.0f32; 3];
-    for k in 0..3 {
-        let bits = pa[k].to_bits() as i32;
-        let moved = if pa[k] < 0.0 {
-            bits.wrapping_sub(of_i[k])
-        } else {
-            bits.wrapping_add(of_i[k])
-        };
-        let p_i = f32::from_bits(moved as u32);
-        out[k] = if pa[k].abs() < ORIGIN {
-            pa[k] + FLOAT_SCALE * na[k]
-        } else {
-            p_i
-        };
-    }
-    Vec3::from_array(out)
+    p + n * ray_offset_bound(p.abs().max_element())
 }
 
 #[cfg(test)]
@@ -82,6 +68,11 @@ mod tests {
             // The move is tiny relative to the coordinate.
             assert!((q.y - p.y).abs() <= 1e-3 * p.y.abs().max(1.0));
         }
+        // A plane at y = 0 far from the origin on the other axes moves by
+        // the other axes' magnitude, not by ulp(0).
+        let q = offset_ray_origin(Vec3::new(500.0, 0.0, 500.0), n);
+        assert!(q.y >= 256.0 * f32::EPSILON / 2.0 * 500.0);
+        assert!(q.y <= ray_offset_bound(500.0));
         let q = offset_ray_origin(Vec3::ZERO, -n);
         assert!(q.y < 0.0);
     }
