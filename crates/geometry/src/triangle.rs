@@ -61,9 +61,14 @@ pub struct TriHit {
 /// The vertices are sheared into a frame where the ray runs along +z from the
 /// origin; the 2D edge functions there decide the hit. Two choices go beyond
 /// the paper:
-/// - the edge functions are always evaluated in f64, where the products of
-///   the f32 sheared coordinates are exact, so their signs are exact and a
-///   shared edge gives exactly opposite values in its two triangles;
+/// - the edge functions are first evaluated in f32, as in the paper: rounding
+///   is monotone, so a nonzero f32 value has the sign of the exact one, and
+///   two nonzero values of opposite signs prove a miss. Only when no such
+///   proof exists (a candidate hit, or a zero or NaN value) are they
+///   recomputed in f64, where the products of the f32 sheared coordinates
+///   are exact, so their signs are exact and a shared edge gives exactly
+///   opposite values in its two triangles; t and the barycentrics always
+///   come from the f64 values;
 /// - an edge function that is exactly zero (the ray passes through an edge or
 ///   a vertex) is resolved by a half-open rule: the point counts as inside iff
 ///   moving it by a fixed infinitesimal offset moves it inside. So a ray
@@ -73,12 +78,47 @@ pub struct TriHit {
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
     org: Vec3,
-    kx: usize,
-    ky: usize,
-    kz: usize,
+    /// Which of the six axis permutations `(kx, ky, kz)` the ray uses; the
+    /// test is compiled once per permutation so that no coordinate is
+    /// selected by a run-time index.
+    axes: Axes,
     sx: f32,
     sy: f32,
     sz: f32,
+}
+
+/// `(kx, ky, kz)`: kz is the dominant axis of the direction, and kx, ky are
+/// swapped when it points down kz so that projected windings are kept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Axes {
+    Yzx,
+    Zyx,
+    Zxy,
+    Xzy,
+    Xyz,
+    Yxz,
+}
+
+impl Axes {
+    fn indices(self) -> (usize, usize, usize) {
+        match self {
+            Axes::Yzx => (1, 2, 0),
+            Axes::Zyx => (2, 1, 0),
+            Axes::Zxy => (2, 0, 1),
+            Axes::Xzy => (0, 2, 1),
+            Axes::Xyz => (0, 1, 2),
+            Axes::Yxz => (1, 0, 2),
+        }
+    }
+}
+
+/// A vertex in the ray's sheared frame: f32 2D position and the f32 depth
+/// `sz * v[kz]` (not yet divided out).
+#[derive(Clone, Copy, Debug)]
+struct Sheared {
+    x: f32,
+    y: f32,
+    z: f32,
 }
 
 impl WatertightRay {
@@ -92,18 +132,21 @@ impl WatertightRay {
         } else {
             2
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        // Swapping keeps the winding of the projected triangles.
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
+        let down = d[kz] < 0.0;
+        // Swapping kx and ky keeps the winding of the projected triangles.
+        let axes = match (kz, down) {
+            (0, false) => Axes::Yzx,
+            (0, true) => Axes::Zyx,
+            (1, false) => Axes::Zxy,
+            (1, true) => Axes::Xzy,
+            (_, false) => Axes::Xyz,
+            (_, true) => Axes::Yxz,
+        };
+        let (kx, ky, kz) = axes.indices();
         let dz = d[kz];
         WatertightRay {
             org: ray.origin,
-            kx,
-            ky,
-            kz,
+            axes,
             sx: d[kx] / dz,
             sy: d[ky] / dz,
             sz: 1.0 / dz,
@@ -117,52 +160,82 @@ impl WatertightRay {
         if !self.sz.is_finite() {
             return None;
         }
-        let a = tri[0] - self.org;
-        let b = tri[1] - self.org;
-        let c = tri[2] - self.org;
-        let (kx, ky, kz) = (self.kx, self.ky, self.kz);
-        let pa = DVec2::new(
-            (a[kx] - self.sx * a[kz]) as f64,
-            (a[ky] - self.sy * a[kz]) as f64,
-        );
-        let pb = DVec2::new(
-            (b[kx] - self.sx * b[kz]) as f64,
-            (b[ky] - self.sy * b[kz]) as f64,
-        );
-        let pc = DVec2::new(
-            (c[kx] - self.sx * c[kz]) as f64,
-            (c[ky] - self.sy * c[kz]) as f64,
-        );
-        let u = pc.x * pb.y - pc.y * pb.x;
-        let v = pa.x * pc.y - pa.y * pc.x;
-        let w = pb.x * pa.y - pb.y * pa.x;
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return None;
+        match self.axes {
+            Axes::Yzx => self.test::<1, 2, 0>(tri, t_min, t_max),
+            Axes::Zyx => self.test::<2, 1, 0>(tri, t_min, t_max),
+            Axes::Zxy => self.test::<2, 0, 1>(tri, t_min, t_max),
+            Axes::Xzy => self.test::<0, 2, 1>(tri, t_min, t_max),
+            Axes::Xyz => self.test::<0, 1, 2>(tri, t_min, t_max),
+            Axes::Yxz => self.test::<1, 0, 2>(tri, t_min, t_max),
         }
-        let det = u + v + w;
-        if det == 0.0 {
-            return None;
-        }
-        // Edge order: u belongs to b->c, v to c->a, w to a->b.
-        if (u == 0.0 && !owns_edge(pb, pc, det))
-            || (v == 0.0 && !owns_edge(pc, pa, det))
-            || (w == 0.0 && !owns_edge(pa, pb, det))
-        {
-            return None;
-        }
-        let az = (self.sz * a[kz]) as f64;
-        let bz = (self.sz * b[kz]) as f64;
-        let cz = (self.sz * c[kz]) as f64;
-        let t = ((u * az + v * bz + w * cz) / det) as f32;
-        if !(t > t_min && t < t_max) {
-            return None;
-        }
-        Some(TriHit {
-            t,
-            u: (v / det) as f32,
-            v: (w / det) as f32,
-        })
     }
+
+    #[inline(always)]
+    fn shear<const KX: usize, const KY: usize, const KZ: usize>(&self, v: Vec3) -> Sheared {
+        let a = v - self.org;
+        Sheared {
+            x: a[KX] - self.sx * a[KZ],
+            y: a[KY] - self.sy * a[KZ],
+            z: self.sz * a[KZ],
+        }
+    }
+
+    #[inline(always)]
+    fn test<const KX: usize, const KY: usize, const KZ: usize>(
+        &self,
+        tri: &[Vec3; 3],
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<TriHit> {
+        let a = self.shear::<KX, KY, KZ>(tri[0]);
+        let b = self.shear::<KX, KY, KZ>(tri[1]);
+        let c = self.shear::<KX, KY, KZ>(tri[2]);
+        let u = c.x * b.y - c.y * b.x;
+        let v = a.x * c.y - a.y * c.x;
+        let w = b.x * a.y - b.y * a.x;
+        // Non-short-circuit operators: the signs are data, not branches.
+        if (u < 0.0 || v < 0.0 || w < 0.0) & (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        exact_hit(a, b, c, t_min, t_max)
+    }
+}
+
+/// The decision and the hit from f64 edge functions, exact for the f32
+/// sheared coordinates.
+// Out of line: it is inlined into six copies of `test`, each inlined
+// into the grids' loops, and runs only on a candidate hit.
+#[inline(never)]
+fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Option<TriHit> {
+    let pa = DVec2::new(a.x as f64, a.y as f64);
+    let pb = DVec2::new(b.x as f64, b.y as f64);
+    let pc = DVec2::new(c.x as f64, c.y as f64);
+    let u = pc.x * pb.y - pc.y * pb.x;
+    let v = pa.x * pc.y - pa.y * pc.x;
+    let w = pb.x * pa.y - pb.y * pa.x;
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return None;
+    }
+    // Edge order: u belongs to b->c, v to c->a, w to a->b.
+    if (u == 0.0 && !owns_edge(pb, pc, det))
+        || (v == 0.0 && !owns_edge(pc, pa, det))
+        || (w == 0.0 && !owns_edge(pa, pb, det))
+    {
+        return None;
+    }
+    let t = ((u * a.z as f64 + v * b.z as f64 + w * c.z as f64) / det) as f32;
+    if !(t > t_min && t < t_max) {
+        return None;
+    }
+    Some(TriHit {
+        t,
+        u: (v / det) as f32,
+        v: (w / det) as f32,
+    })
 }
 
 /// Half-open rule for a point lying exactly on the edge `p -> q` (winding
@@ -253,6 +326,91 @@ mod tests {
         assert!((h.t - 2.0).abs() < 1e-6);
         assert!((h.u - 0.25).abs() < 1e-6 && (h.v - 0.5).abs() < 1e-6);
         assert!(WatertightRay::new(&ray).intersect(&tri, 0.0, 1.5).is_none());
+    }
+
+    /// The test as it was before the f32 fast path: every edge function in
+    /// f64, with the same tie rule. The fast path must never change a result.
+    fn reference(ray: &Ray, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
+        let d = ray.dir;
+        let m = d.abs();
+        let kz = if m.x >= m.y && m.x >= m.z {
+            0
+        } else if m.y >= m.z {
+            1
+        } else {
+            2
+        };
+        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+        if !sz.is_finite() {
+            return None;
+        }
+        let rel = tri.map(|v| v - ray.origin);
+        let p = rel.map(|a| DVec2::new((a[kx] - sx * a[kz]) as f64, (a[ky] - sy * a[kz]) as f64));
+        let z = rel.map(|a| (sz * a[kz]) as f64);
+        let e = [
+            p[2].x * p[1].y - p[2].y * p[1].x,
+            p[0].x * p[2].y - p[0].y * p[2].x,
+            p[1].x * p[0].y - p[1].y * p[0].x,
+        ];
+        if e.iter().any(|&x| x < 0.0) && e.iter().any(|&x| x > 0.0) {
+            return None;
+        }
+        let det = e[0] + e[1] + e[2];
+        if det == 0.0 {
+            return None;
+        }
+        for (k, (from, to)) in [(1, 2), (2, 0), (0, 1)].into_iter().enumerate() {
+            if e[k] == 0.0 && !owns_edge(p[from], p[to], det) {
+                return None;
+            }
+        }
+        let t = ((e[0] * z[0] + e[1] * z[1] + e[2] * z[2]) / det) as f32;
+        (t > t_min && t < t_max).then(|| TriHit {
+            t,
+            u: (e[1] / det) as f32,
+            v: (e[2] / det) as f32,
+        })
+    }
+
+    #[test]
+    fn f32_edge_functions_give_the_f64_results() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64::seed_from_u64(7);
+        let mut hits = 0;
+        for i in 0..60_000 {
+            // Coordinates on a coarse lattice far from the origin make f32
+            // products round to equal values, and rays aimed at vertices and
+            // edge points make exact zeros: both must take the exact path.
+            let scale = [1.0, 1e-3, 1e4][i % 3];
+            let offset = Vec3::splat([0.0, 1e3, -7e4][i % 3]);
+            let mut q = || {
+                let v = Vec3::new(
+                    r.gen_range(-8..8) as f32,
+                    r.gen_range(-8..8) as f32,
+                    r.gen_range(-8..8) as f32,
+                );
+                offset + scale * v
+            };
+            let tri = [q(), q(), q()];
+            let origin = q() + Vec3::splat(scale * 0.5 * (i % 2) as f32);
+            let target = match i % 4 {
+                0 => tri[i % 3],
+                1 => 0.5 * (tri[0] + tri[1]),
+                2 => (tri[0] + tri[1] + tri[2]) / 3.0,
+                _ => q(),
+            };
+            let ray = Ray::new(origin, target - origin);
+            let got = WatertightRay::new(&ray).intersect(&tri, 0.0, f32::INFINITY);
+            let want = reference(&ray, &tri, 0.0, f32::INFINITY);
+            assert_eq!(got, want, "case {i}: tri {tri:?} ray {ray:?}");
+            hits += usize::from(got.is_some());
+        }
+        // Both answers occur often enough for the comparison to mean something.
+        assert!((5_000..55_000).contains(&hits), "{hits} hits");
     }
 
     #[test]
