@@ -90,6 +90,7 @@ pub fn scene(
                 name: format!("light{i}"),
                 position,
                 intensity,
+                shadow: shading::effects::ShadowMode::Auto,
             })
             .collect(),
         camera: Some(camera),

@@ -35,6 +35,7 @@ fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3)
             name: "key".into(),
             position: light,
             intensity,
+            shadow: shading::effects::ShadowMode::Auto,
         }],
         camera: None,
         ambient,

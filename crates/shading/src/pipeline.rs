@@ -189,7 +189,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         },
     )?;
     times.build = t.elapsed();
-    let requested = vec![ShadowMode::Auto; scene.lights.len()];
+    let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
     let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
     let full = Region::full(scene.settings.width, scene.settings.height);
     let region = job.region.unwrap_or(full);
@@ -333,6 +333,15 @@ pub struct RoutedVisibility<'a> {
 }
 
 impl RoutedVisibility<'_> {
+    /// How many lights the soft-shadow visibility handles (0 without one).
+    pub fn soft_light_count(&self) -> usize {
+        if self.soft.is_some() {
+            self.n_soft
+        } else {
+            0
+        }
+    }
+
     /// The light mesh's figures, when the render used one.
     pub fn light_mesh_stats(&self) -> Option<LightMeshStats> {
         self.soft.as_ref().map(|s| s.stats())

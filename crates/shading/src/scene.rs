@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use geometry::{Aabb, ClosedReport, Triangles, Vec3};
 
+use crate::effects::ShadowMode;
+
 /// A surface material in the terms of the paper's formula (1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
@@ -47,6 +49,9 @@ pub struct PointLight {
     pub name: String,
     pub position: Vec3,
     pub intensity: Vec3,
+    /// How this light's shadows are made (`auto`: as the render method
+    /// makes them).
+    pub shadow: ShadowMode,
 }
 
 /// Where the camera is. The image size comes from [`RenderSettings`].
@@ -158,6 +163,7 @@ impl Scene {
             name: "default key light".to_string(),
             position,
             intensity: Vec3::splat(d2),
+            shadow: ShadowMode::Auto,
         }
     }
 }

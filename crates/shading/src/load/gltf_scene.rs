@@ -410,6 +410,7 @@ impl Walk<'_, '_> {
             name,
             position: world.transform_point3(Vec3::ZERO),
             intensity,
+            shadow: crate::effects::ShadowMode::Auto,
         });
     }
 

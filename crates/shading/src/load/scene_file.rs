@@ -15,6 +15,7 @@ use glam::{Mat3, Mat4, Quat, Vec3};
 use serde::Deserialize;
 
 use super::builder::{SceneBuilder, DEFAULT_AMBIENT};
+use crate::effects::ShadowMode;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
 
 /// Largest image side a scene file may ask for.
@@ -115,6 +116,9 @@ struct LightEntry {
     name: Option<String>,
     position: [f32; 3],
     intensity: Colour,
+    /// "auto" (default), "soft", "hard" or "none".
+    #[serde(default)]
+    shadow: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -233,6 +237,7 @@ fn validate(file: &SceneFile) -> Result<(), String> {
     for (i, l) in file.light.iter().enumerate() {
         finite3(&format!("light[{i}].position"), l.position)?;
         colour(&format!("light[{i}].intensity"), l.intensity)?;
+        shadow_mode(i, l)?;
     }
     for (i, m) in file.material.iter().enumerate() {
         validate_material(i, m)?;
@@ -541,6 +546,17 @@ fn light(i: usize, l: &LightEntry) -> PointLight {
         name: l.name.clone().unwrap_or_else(|| format!("light {i}")),
         position: Vec3::from(l.position),
         intensity: l.intensity.vec(),
+        // Checked by `validate`.
+        shadow: shadow_mode(i, l).unwrap_or_default(),
+    }
+}
+
+fn shadow_mode(i: usize, l: &LightEntry) -> Result<ShadowMode, String> {
+    match &l.shadow {
+        None => Ok(ShadowMode::Auto),
+        Some(s) => s
+            .parse::<ShadowMode>()
+            .map_err(|e| format!("light[{i}].shadow: {e}")),
     }
 }
 

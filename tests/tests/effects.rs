@@ -1,0 +1,128 @@
+//! The effects plan: work is done only for the effects a scene calls for,
+//! proved with the render counters.
+
+use geometry::Vec3;
+use lightmesh_core::{LmmParams, LocalVisibility};
+use lightmesh_tests::{box_mesh, box_over_ground, scene, Part};
+use shading::effects::ShadowMode;
+use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob};
+use shading::render::{Frame, RenderCounters};
+use shading::{CameraSpec, Scene};
+
+#[derive(Debug)]
+struct Quiet;
+
+impl Progress for Quiet {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+struct Rendered {
+    frame: Frame,
+    counters: RenderCounters,
+    soft_lights: usize,
+    points_initialised: Option<u64>,
+}
+
+fn render(scene: Scene, method: Method) -> Rendered {
+    let mut job = RenderJob::new("effects-test");
+    job.method = method;
+    let prepared = prepare_scene(scene, &job).expect("prepare");
+    let vis = make_visibility(method, &prepared).expect("visibility");
+    let (frame, counters) = render_prepared(&prepared, &vis, &Quiet);
+    Rendered {
+        frame,
+        counters,
+        soft_lights: vis.soft_light_count(),
+        points_initialised: vis.light_mesh_stats().map(|s| s.points_initialised),
+    }
+}
+
+fn lmm() -> Method {
+    Method::Lmm(LmmParams {
+        cc: 40,
+        ki: 2.0,
+        local_vis: LocalVisibility::Ct,
+        ..LmmParams::default()
+    })
+}
+
+#[test]
+fn a_diffuse_scene_casts_no_reflection_ray_and_a_mirror_turns_them_on() {
+    let diffuse = render(box_over_ground((32, 32)), Method::Rt);
+    assert_eq!(diffuse.counters.reflection_rays, 0);
+    let mut s = box_over_ground((32, 32));
+    s.materials[0].kr = Vec3::splat(0.5);
+    let mirror = render(s, Method::Rt);
+    assert!(mirror.counters.reflection_rays > 100, "{:?}", mirror.counters);
+}
+
+/// One closed convex object and one light: it cannot shadow its own lit
+/// side and nothing else exists, so no shadow ray is cast and the light
+/// mesh is not even built.
+#[test]
+fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
+    let one_box = || {
+        scene(
+            vec![Part::new("box", box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0)))],
+            &[(Vec3::new(2.0, 4.0, 3.0), Vec3::splat(20.0))],
+            CameraSpec {
+                eye: Vec3::new(3.0, 3.0, 5.0),
+                target: Vec3::ZERO,
+                up: Vec3::Y,
+                vfov_deg: 45.0,
+            },
+            (32, 32),
+        )
+    };
+    for method in [Method::Rt, lmm()] {
+        let r = render(one_box(), method);
+        assert_eq!(r.counters.visibility.shadow_rays, 0, "{}", method.name());
+        assert_eq!(r.points_initialised.unwrap_or(0), 0, "{}", method.name());
+        assert!(r.counters.lights_unoccludable > 0);
+    }
+    // Without the proof the same scene costs shadow rays: the test above
+    // measures the plan, not an empty image.
+    let mut job = RenderJob::new("effects-test");
+    job.effects.no_occluder_proof = true;
+    let prepared = prepare_scene(one_box(), &job).expect("prepare");
+    let vis = make_visibility(job.method, &prepared).expect("visibility");
+    let (_, counters) = render_prepared(&prepared, &vis, &Quiet);
+    assert!(counters.visibility.shadow_rays > 0);
+}
+
+fn two_lights(modes: [ShadowMode; 2]) -> Scene {
+    let mut s = box_over_ground((32, 32));
+    s.lights.push(shading::PointLight {
+        name: "second".into(),
+        position: Vec3::new(-2.0, 3.5, 1.0),
+        intensity: Vec3::splat(10.0),
+        shadow: ShadowMode::Auto,
+    });
+    for (l, m) in s.lights.iter_mut().zip(modes) {
+        l.shadow = m;
+    }
+    s
+}
+
+/// Soft shadows from one light and hard from the other: the light mesh
+/// holds the soft light only, and the hard light is exactly RT's.
+#[test]
+fn per_light_shadow_modes_are_honoured() {
+    let mixed = render(two_lights([ShadowMode::Soft, ShadowMode::Hard]), lmm());
+    assert_eq!(mixed.soft_lights, 1);
+    assert!(mixed.points_initialised.unwrap_or(0) > 0);
+
+    // With the soft light silenced (no shadows), LMM's image is RT's.
+    let lmm_hard = render(two_lights([ShadowMode::None, ShadowMode::Hard]), lmm());
+    let rt_hard = render(two_lights([ShadowMode::None, ShadowMode::Hard]), Method::Rt);
+    assert_eq!(lmm_hard.soft_lights, 0);
+    assert_eq!(lmm_hard.points_initialised, None, "no light mesh without a soft light");
+    assert_eq!(lmm_hard.frame.pixels, rt_hard.frame.pixels);
+
+    // A light without shadows costs no shadow ray at all.
+    let none = render(two_lights([ShadowMode::None, ShadowMode::None]), Method::Rt);
+    assert_eq!(none.counters.visibility.shadow_rays, 0);
+    assert!(rt_hard.counters.visibility.shadow_rays > 0);
+}
