@@ -92,7 +92,9 @@ impl Lattice {
     #[inline]
     pub fn clamp_index(&self, p: Vec3) -> [u32; 3] {
         let f = (p - self.min) * self.inv_cell;
-        let one = |v: f32, r: u32| (v.floor() as i64).clamp(0, r as i64 - 1) as u32;
+        // Truncation is the floor for the non-negative values kept (and
+        // needs no libm call); NaN becomes 0 like a negative value.
+        let one = |v: f32, r: u32| (v.max(0.0) as u32).min(r - 1);
         [
             one(f.x, self.res[0]),
             one(f.y, self.res[1]),

@@ -9,13 +9,20 @@ use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
 use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
 
-/// Cells per triangle of the automatic first level: coarser than the
-/// uniform grid, since dense cells get their own subgrid. Two measured
-/// 10-12 % faster than one on the bench scenes (cells up to the threshold
-/// are never subdivided, so a coarser level tests more triangles).
-const NESTED_DENSITY: f64 = 2.0;
+/// Cells per triangle of the automatic first level: much coarser than the
+/// uniform grid, since dense cells get their own subgrid, so that a ray
+/// crosses empty space in few steps. On the child-park scene (27k
+/// triangles, primary and shadow rays) 0.05 to 0.1 measured fastest, 1.5x
+/// the speed of 2.0 (0.1 with threshold 8: 5.6 / 4.8 Mrays/s; 2.0 with the
+/// paper's 63: 3.6 / 3.0).
+const NESTED_DENSITY: f64 = 0.1;
 /// The paper's critical number of primitives per first-level cell.
-pub const DEFAULT_MAX_PRIMS_PER_CELL: u32 = 63;
+pub const PAPER_MAX_PRIMS_PER_CELL: u32 = 63;
+/// Our default threshold: with the coarse first level, subdividing cells
+/// of more than 8 triangles measured 25 % faster than the paper's 63 (4 to
+/// 8 is a plateau); the paper's value stays available through
+/// [`AccelConfig::max_prims_per_cell`].
+pub const DEFAULT_MAX_PRIMS_PER_CELL: u32 = 8;
 /// Marks a first-level cell without a subgrid.
 const NO_SUBGRID: u32 = u32::MAX;
 
@@ -27,10 +34,10 @@ struct SubGrid {
     base: u32,
 }
 
-/// The paper's two-level grid: a uniform first level (about two cells per
-/// triangle) whose cells
-/// holding more than `max_prims_per_cell` triangles are each cut into a
-/// subgrid of about one cell per triangle (cbrt(n) per axis).
+/// The paper's two-level grid: a coarse uniform first level (about one cell
+/// per ten triangles) whose cells holding more than `max_prims_per_cell`
+/// triangles are each cut into a subgrid of about one cell per triangle
+/// (cbrt(n) per axis).
 ///
 /// All subgrids live in shared flat arrays; a first-level cell either lists
 /// its triangles or names its subgrid.

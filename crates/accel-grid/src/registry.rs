@@ -49,7 +49,8 @@ pub struct AccelConfig {
     /// First-level resolution per axis.
     pub resolution: Option<[u32; 3]>,
     /// Nested grid: a first-level cell holding more primitives than this is
-    /// subdivided (the paper used 63).
+    /// subdivided (default [`crate::DEFAULT_MAX_PRIMS_PER_CELL`]; the paper
+    /// used [`crate::PAPER_MAX_PRIMS_PER_CELL`]).
     pub max_prims_per_cell: Option<u32>,
 }
 
