@@ -19,19 +19,37 @@ fn main() -> ExitCode {
     let guard = match init_logging(&args) {
         Ok(g) => g,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             return ExitCode::from(1);
         }
     };
     let code = match run(args) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::from(1)
         }
     };
     drop(guard);
     code
+}
+
+/// The error and its causes, each cause shown only when the message before
+/// it does not already include it (library errors often embed their
+/// source's text next to the file name).
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 /// Keeps a trace file's writer alive until the process ends; dropping it

@@ -1,0 +1,224 @@
+//! `lmm-cli` end to end as a user runs it: a shipped scene renders to a PNG
+//! with a summary, errors name the file and exit 1, usage errors exit 2,
+//! `--json` is machine-readable, region parts assemble, `info` describes.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn lmm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lmm-cli"))
+        .current_dir(workspace())
+        .args(args)
+        .output()
+        .expect("run lmm-cli")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lightmesh-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn the_cornell_box_renders_with_a_summary() {
+    let dir = temp("render");
+    let out = dir.join("cornell.png");
+    let o = lmm(&[
+        "render",
+        "scenes/cornell.toml",
+        "--width",
+        "48",
+        "--height",
+        "48",
+        "--spp",
+        "1",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = text(&o.stdout);
+    for key in ["wrote", "triangles", "accel", "time", "rays", "plan"] {
+        assert!(s.contains(key), "summary lacks '{key}':\n{s}");
+    }
+    let img = shading::output::read_image(&out).expect("png written");
+    assert_eq!((img.width, img.height), (48, 48));
+    assert!(
+        img.pixels.iter().any(|p| p.x > 0.05),
+        "the image is not black"
+    );
+}
+
+#[test]
+fn lmm_json_summary_has_the_light_mesh_figures() {
+    let dir = temp("json");
+    let out = dir.join("g.png");
+    let o = lmm(&[
+        "render",
+        "scenes/paper/gazebo.toml",
+        "--width",
+        "40",
+        "--height",
+        "40",
+        "--method",
+        "lmm",
+        "--cc",
+        "50",
+        "--ki",
+        "2",
+        "--local-vis",
+        "ct",
+        "--json",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+    assert_eq!(v["method"], "lmm");
+    let mesh = &v["light_mesh"];
+    let total = mesh["points_total"].as_u64().expect("points_total");
+    let init = mesh["points_initialised"]
+        .as_u64()
+        .expect("points_initialised");
+    assert!(init > 0 && init < total, "{mesh}");
+    assert_eq!(
+        v["open_fallbacks"], 0,
+        "the gazebo is made of closed solids"
+    );
+    assert!(v["rays"]["parity_segments"].as_u64().expect("parity") > 0);
+}
+
+#[test]
+fn a_missing_scene_is_an_error_naming_it() {
+    let o = lmm(&["render", "scenes/no-such-scene.toml", "--out", "/dev/null"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = text(&o.stderr);
+    assert!(e.contains("no-such-scene.toml"), "{e}");
+}
+
+#[test]
+fn usage_errors_exit_with_code_two() {
+    for args in [
+        &["render", "scenes/cornell.toml", "--accel", "octree"][..],
+        &["render", "scenes/cornell.toml", "--region", "5,5,2,9"][..],
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--effects",
+            "shadows=fuzzy",
+        ][..],
+        &["render"][..],
+    ] {
+        let o = lmm(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o.stderr));
+    }
+}
+
+#[test]
+fn impossible_parameters_are_errors_not_panics() {
+    for args in [
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--method",
+            "lmm",
+            "--cc",
+            "0",
+            "--out",
+            "/dev/null",
+        ][..],
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--method",
+            "lmm",
+            "--ki",
+            "0",
+            "--out",
+            "/dev/null",
+        ][..],
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--width",
+            "0",
+            "--out",
+            "/dev/null",
+        ][..],
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--spp",
+            "0",
+            "--out",
+            "/dev/null",
+        ][..],
+        &[
+            "render",
+            "scenes/cornell.toml",
+            "--region",
+            "0,0,9999,10",
+            "--out",
+            "/dev/null",
+        ][..],
+    ] {
+        let o = lmm(args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o.stderr));
+        let e = text(&o.stderr);
+        assert!(e.contains("error: "), "{args:?}: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+    }
+}
+
+#[test]
+fn region_parts_assemble_into_the_full_render() {
+    let dir = temp("parts");
+    let p = |n: &str| dir.join(n).to_str().expect("utf8").to_string();
+    let base = [
+        "render",
+        "scenes/paper/gazebo.toml",
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "-q",
+    ];
+    let run = |extra: &[&str]| {
+        let mut a: Vec<&str> = base.to_vec();
+        a.extend_from_slice(extra);
+        let o = lmm(&a);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+    };
+    let (full, top, bottom, joined) = (
+        p("full.png"),
+        p("top.png"),
+        p("bottom.png"),
+        p("joined.png"),
+    );
+    run(&["--out", &full]);
+    run(&["--region", "0,0,40,13", "--out", &top]);
+    run(&["--region", "0,13,40,30", "--out", &bottom]);
+    let o = lmm(&["assemble", &top, &bottom, "--out", &joined]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let read = |f: &str| shading::output::read_image(Path::new(f)).expect("read");
+    assert_eq!(read(&joined), read(&full));
+}
+
+#[test]
+fn info_lists_objects_closedness_and_the_plan() {
+    let o = lmm(&["info", "scenes/paper/gazebo.toml", "--json"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let objects = v["objects"].as_array().expect("objects");
+    assert!(!objects.is_empty());
+    assert!(objects.iter().all(|o| o["closed"] == true));
+    assert!(v["suggested_cc"].as_u64().expect("cc") >= 1);
+    assert!(!v["plan"].as_array().expect("plan").is_empty());
+}
