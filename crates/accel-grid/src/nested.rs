@@ -1,10 +1,12 @@
+use std::ops::ControlFlow;
+
 use geometry::{Aabb, Ray, Triangles, WatertightRay};
 
 use crate::cells::{
     check_cell_count, check_input, for_cells_that_must_hold, grid_bounds, CellRef, Cells,
     GridDefect,
 };
-use crate::lattice::{auto_resolution, Lattice, RayData};
+use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
 use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
@@ -25,6 +27,8 @@ pub const PAPER_MAX_PRIMS_PER_CELL: u32 = 63;
 pub const DEFAULT_MAX_PRIMS_PER_CELL: u32 = 8;
 /// Marks a first-level cell without a subgrid.
 const NO_SUBGRID: u32 = u32::MAX;
+/// First word of the walk descriptor of a cell that has a subgrid.
+const SUBGRID: u32 = u32::MAX;
 
 /// One subgrid: a lattice over a first-level cell's box, whose cells are
 /// `base ..` in the shared subgrid cell arrays.
@@ -55,6 +59,10 @@ pub struct NestedGrid {
     subs: Vec<SubGrid>,
     /// The cells of every subgrid, one after the other.
     sub_cells: Cells,
+    /// Per first-level cell, what the walk needs from one load: the range
+    /// `[begin, end)` of the cell's triangles in `top_cells.prims` (empty
+    /// when equal), or `[SUBGRID, s]` for a cell with subgrid `s`.
+    walk_desc: Vec<[u32; 2]>,
 }
 
 impl NestedGrid {
@@ -132,6 +140,7 @@ impl NestedGrid {
             }
         }
         top_cells.retain_cells(|c| sub_of[c] == NO_SUBGRID);
+        let walk_desc = walk_descriptors(&top_cells, &sub_of);
         Ok(NestedGrid {
             tris,
             bounds,
@@ -142,6 +151,7 @@ impl NestedGrid {
             sub_of,
             subs,
             sub_cells,
+            walk_desc,
         })
     }
 
@@ -188,6 +198,15 @@ impl NestedGrid {
         self.top_cells.check_offsets(self.top.cell_count())?;
         self.top_cells
             .check_contents(0, tris, &self.top, self.eps, None)?;
+        let want = walk_descriptors(&self.top_cells, &self.sub_of);
+        if let Some(c) = (0..want.len()).find(|&c| self.walk_desc.get(c) != Some(&want[c])) {
+            return Err(GridDefect::BadSubgrid {
+                at: CellRef {
+                    subgrid: None,
+                    cell: c as u32,
+                },
+            });
+        }
         let total: usize = self.subs.iter().map(|s| s.lattice.cell_count()).sum();
         self.sub_cells.check_offsets(total)?;
         let mut next_base = 0;
@@ -249,18 +268,46 @@ impl NestedGrid {
         };
         let rd = RayData::new(ray);
         let _ = self.top.walk(&rd, span, |c, s| {
-            let prims = self.top_cells.get(c);
-            if !prims.is_empty() {
-                return v.visit(prims, s);
+            let [begin, end] = self.walk_desc[c];
+            if begin == end {
+                return ControlFlow::Continue(());
             }
-            match self.subgrid_of(c) {
-                None => std::ops::ControlFlow::Continue(()),
-                Some(sub) => sub.lattice.walk(&rd, *s, |sc, ss| {
-                    v.visit(self.sub_cells.get(sub.base as usize + sc), ss)
-                }),
+            if begin != SUBGRID {
+                return v.visit(&self.top_cells.prims[begin as usize..end as usize], s);
             }
+            self.walk_subgrid(end, &rd, s, v)
         });
     }
+
+    /// Out of line so that the first level's walk keeps its state in
+    /// registers; a ray enters about one subgrid.
+    #[inline(never)]
+    fn walk_subgrid<V: CellVisitor>(
+        &self,
+        s: u32,
+        rd: &RayData,
+        span: &Span,
+        v: &mut V,
+    ) -> ControlFlow<()> {
+        let sub = &self.subs[s as usize];
+        sub.lattice.walk(rd, *span, |sc, ss| {
+            v.visit(self.sub_cells.get(sub.base as usize + sc), ss)
+        })
+    }
+}
+
+fn walk_descriptors(top_cells: &Cells, sub_of: &[u32]) -> Vec<[u32; 2]> {
+    sub_of
+        .iter()
+        .enumerate()
+        .map(|(c, &s)| {
+            if s == NO_SUBGRID {
+                [top_cells.offsets[c], top_cells.offsets[c + 1]]
+            } else {
+                [SUBGRID, s]
+            }
+        })
+        .collect()
 }
 
 fn holds(cell: &[u32], prim: u32, at: CellRef) -> Result<(), GridDefect> {
@@ -311,6 +358,7 @@ impl Accelerator for NestedGrid {
             memory_bytes: self.top_cells.memory_bytes()
                 + self.sub_cells.memory_bytes()
                 + self.sub_of.capacity() * std::mem::size_of::<u32>()
+                + self.walk_desc.capacity() * std::mem::size_of::<[u32; 2]>()
                 + self.subs.capacity() * std::mem::size_of::<SubGrid>()
                 + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>(),
         }
@@ -414,6 +462,19 @@ mod tests {
         let s = g.stats();
         assert_eq!(s.cells, 1 + g.subs[0].lattice.cell_count());
         assert_eq!(s.references, g.sub_cells.prims.len());
+    }
+
+    #[test]
+    fn validate_finds_a_walk_descriptor_out_of_step() {
+        let mut g = grid(soup(13, 300, 0.1), Some([2, 2, 2]), Some(10));
+        let c = (0..g.walk_desc.len())
+            .find(|&c| g.walk_desc[c][0] == SUBGRID)
+            .expect("a subdivided cell");
+        g.walk_desc[c] = [0, 0];
+        assert!(matches!(
+            g.validate(),
+            Err(GridDefect::BadSubgrid { at }) if at.cell == c as u32
+        ));
     }
 
     #[test]

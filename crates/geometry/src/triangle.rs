@@ -155,7 +155,7 @@ impl WatertightRay {
 
     /// The hit with `t_min < t < t_max`, if any. A ray with zero direction
     /// never hits.
-    #[inline]
+    #[inline(always)]
     pub fn intersect(&self, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
         if !self.sz.is_finite() {
             return None;
@@ -197,8 +197,24 @@ impl WatertightRay {
         if (u < 0.0 || v < 0.0 || w < 0.0) & (u > 0.0 || v > 0.0 || w > 0.0) {
             return None;
         }
-        exact_hit(a, b, c, t_min, t_max)
+        // The barycentrics are divided out here, inlined, so that a caller
+        // that only asks whether there is a hit does not pay for them.
+        exact_hit(a, b, c, t_min, t_max).map(|h| TriHit {
+            t: h.t,
+            u: (h.v / h.det) as f32,
+            v: (h.w / h.det) as f32,
+        })
     }
+}
+
+/// A hit from [`exact_hit`]: t, and the edge functions of vertices 1 and 2
+/// with their sum `det`, for the barycentrics.
+#[derive(Clone, Copy, Debug)]
+struct ExactHit {
+    t: f32,
+    v: f64,
+    w: f64,
+    det: f64,
 }
 
 /// The decision and the hit from f64 edge functions, exact for the f32
@@ -206,7 +222,7 @@ impl WatertightRay {
 // Out of line: it is inlined into six copies of `test`, each inlined
 // into the grids' loops, and runs only on a candidate hit.
 #[inline(never)]
-fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Option<TriHit> {
+fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Option<ExactHit> {
     let pa = DVec2::new(a.x as f64, a.y as f64);
     let pb = DVec2::new(b.x as f64, b.y as f64);
     let pc = DVec2::new(c.x as f64, c.y as f64);
@@ -231,11 +247,7 @@ fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Opti
     if !(t > t_min && t < t_max) {
         return None;
     }
-    Some(TriHit {
-        t,
-        u: (v / det) as f32,
-        v: (w / det) as f32,
-    })
+    Some(ExactHit { t, v, w, det })
 }
 
 /// Half-open rule for a point lying exactly on the edge `p -> q` (winding
