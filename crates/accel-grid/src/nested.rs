@@ -1,6 +1,6 @@
 use std::ops::ControlFlow;
 
-use geometry::{Aabb, Ray, Triangles, WatertightRay};
+use geometry::{Aabb, PackedTriangle, Ray, Triangles, WatertightRay};
 
 use crate::cells::{
     check_cell_count, check_input, for_cells_that_must_hold, grid_bounds, CellRef, Cells,
@@ -48,6 +48,8 @@ struct SubGrid {
 #[derive(Debug)]
 pub struct NestedGrid {
     tris: Triangles,
+    /// `tris` in the layout of the vectorised ray-triangle test.
+    packed: Vec<PackedTriangle>,
     bounds: Aabb,
     eps: f32,
     max_prims: u32,
@@ -142,6 +144,7 @@ impl NestedGrid {
         top_cells.retain_cells(|c| sub_of[c] == NO_SUBGRID);
         let walk_desc = walk_descriptors(&top_cells, &sub_of);
         Ok(NestedGrid {
+            packed: tris.packed(),
             tris,
             bounds,
             eps,
@@ -324,25 +327,19 @@ impl Accelerator for NestedGrid {
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut q = Nearest::new(WatertightRay::new(ray), self.tris.as_slice(), t_min, t_max);
+        let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
         self.walk(ray, t_min, t_max, &mut q);
         q.best
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        let mut q = AnyHit::new(WatertightRay::new(ray), self.tris.as_slice(), t_min, t_max);
+        let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
         self.walk(ray, t_min, t_max, &mut q);
         q.found
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
-        let mut q = Crossings::new(
-            WatertightRay::new(ray),
-            self.tris.as_slice(),
-            t_min,
-            t_max,
-            visit,
-        );
+        let mut q = Crossings::new(WatertightRay::new(ray), &self.packed, t_min, t_max, visit);
         self.walk(ray, t_min, t_max, &mut q);
     }
 
@@ -360,7 +357,8 @@ impl Accelerator for NestedGrid {
                 + self.sub_of.capacity() * std::mem::size_of::<u32>()
                 + self.walk_desc.capacity() * std::mem::size_of::<[u32; 2]>()
                 + self.subs.capacity() * std::mem::size_of::<SubGrid>()
-                + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>(),
+                + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>()
+                + self.packed.capacity() * std::mem::size_of::<PackedTriangle>(),
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use std::ops::ControlFlow;
 
-use geometry::{Vec3, WatertightRay};
+use geometry::{PackedTriangle, WatertightRay};
 
 use crate::lattice::Span;
 use crate::Hit;
@@ -77,7 +77,7 @@ impl HitMailbox {
 #[derive(Debug)]
 pub(crate) struct Nearest<'a> {
     w: WatertightRay,
-    tris: &'a [[Vec3; 3]],
+    tris: &'a [PackedTriangle],
     t_min: f32,
     t_max: f32,
     pub best: Option<Hit>,
@@ -85,7 +85,7 @@ pub(crate) struct Nearest<'a> {
 }
 
 impl<'a> Nearest<'a> {
-    pub fn new(w: WatertightRay, tris: &'a [[Vec3; 3]], t_min: f32, t_max: f32) -> Self {
+    pub fn new(w: WatertightRay, tris: &'a [PackedTriangle], t_min: f32, t_max: f32) -> Self {
         Nearest {
             w,
             tris,
@@ -108,7 +108,7 @@ impl CellVisitor for Nearest<'_> {
             // smaller id must still win, as it does in brute force.
             let Some(h) = self
                 .w
-                .intersect(&self.tris[p as usize], self.t_min, self.t_max)
+                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max)
             else {
                 continue;
             };
@@ -138,7 +138,7 @@ impl CellVisitor for Nearest<'_> {
 #[derive(Debug)]
 pub(crate) struct AnyHit<'a> {
     w: WatertightRay,
-    tris: &'a [[Vec3; 3]],
+    tris: &'a [PackedTriangle],
     t_min: f32,
     t_max: f32,
     pub found: bool,
@@ -146,7 +146,7 @@ pub(crate) struct AnyHit<'a> {
 }
 
 impl<'a> AnyHit<'a> {
-    pub fn new(w: WatertightRay, tris: &'a [[Vec3; 3]], t_min: f32, t_max: f32) -> Self {
+    pub fn new(w: WatertightRay, tris: &'a [PackedTriangle], t_min: f32, t_max: f32) -> Self {
         AnyHit {
             w,
             tris,
@@ -167,7 +167,7 @@ impl CellVisitor for AnyHit<'_> {
             }
             if self
                 .w
-                .intersect(&self.tris[p as usize], self.t_min, self.t_max)
+                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max)
                 .is_some()
             {
                 self.found = true;
@@ -182,7 +182,7 @@ impl CellVisitor for AnyHit<'_> {
 /// (the spans of a walk partition the t-range exactly).
 pub(crate) struct Crossings<'a, 'v> {
     w: WatertightRay,
-    tris: &'a [[Vec3; 3]],
+    tris: &'a [PackedTriangle],
     t_min: f32,
     t_max: f32,
     visit: &'v mut dyn FnMut(u32, f32),
@@ -201,7 +201,7 @@ impl std::fmt::Debug for Crossings<'_, '_> {
 impl<'a, 'v> Crossings<'a, 'v> {
     pub fn new(
         w: WatertightRay,
-        tris: &'a [[Vec3; 3]],
+        tris: &'a [PackedTriangle],
         t_min: f32,
         t_max: f32,
         visit: &'v mut dyn FnMut(u32, f32),
@@ -223,7 +223,8 @@ impl CellVisitor for Crossings<'_, '_> {
         for &p in prims {
             let (w, tri, t_min, t_max) = (&self.w, &self.tris[p as usize], self.t_min, self.t_max);
             let t = self.mailbox.t_of(p, || {
-                w.intersect(tri, t_min, t_max).map_or(f32::NAN, |h| h.t)
+                w.intersect_packed(tri, t_min, t_max)
+                    .map_or(f32::NAN, |h| h.t)
             });
             if t >= span.lo && t < span.hi {
                 (self.visit)(p, t);

@@ -1,4 +1,4 @@
-use geometry::{Aabb, Ray, Triangles, WatertightRay};
+use geometry::{Aabb, PackedTriangle, Ray, Triangles, WatertightRay};
 
 use crate::cells::{
     check_cell_count, check_input, for_cells_that_must_hold, grid_bounds, CellRef, Cells,
@@ -20,6 +20,8 @@ pub(crate) const MAX_AUTO_AXIS: u32 = 512;
 #[derive(Debug)]
 pub struct UniformGrid {
     tris: Triangles,
+    /// `tris` in the layout of the vectorised ray-triangle test.
+    packed: Vec<PackedTriangle>,
     bounds: Aabb,
     eps: f32,
     lattice: Lattice,
@@ -46,6 +48,7 @@ impl UniformGrid {
         let lattice = Lattice::new(bounds, res);
         let cells = Cells::build(tris.as_slice(), 0..tris.len() as u32, &lattice, eps)?;
         Ok(UniformGrid {
+            packed: tris.packed(),
             tris,
             bounds,
             eps,
@@ -128,25 +131,19 @@ impl Accelerator for UniformGrid {
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut q = Nearest::new(WatertightRay::new(ray), self.tris.as_slice(), t_min, t_max);
+        let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
         self.walk(ray, t_min, t_max, &mut q);
         q.best
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        let mut q = AnyHit::new(WatertightRay::new(ray), self.tris.as_slice(), t_min, t_max);
+        let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
         self.walk(ray, t_min, t_max, &mut q);
         q.found
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
-        let mut q = Crossings::new(
-            WatertightRay::new(ray),
-            self.tris.as_slice(),
-            t_min,
-            t_max,
-            visit,
-        );
+        let mut q = Crossings::new(WatertightRay::new(ray), &self.packed, t_min, t_max, visit);
         self.walk(ray, t_min, t_max, &mut q);
     }
 
@@ -159,7 +156,8 @@ impl Accelerator for UniformGrid {
             subgrids: 0,
             references: self.cells.prims.len(),
             memory_bytes: self.cells.memory_bytes()
-                + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>(),
+                + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>()
+                + self.packed.capacity() * std::mem::size_of::<PackedTriangle>(),
         }
     }
 }

@@ -21,4 +21,4 @@ pub use camera::{Camera, CameraError};
 pub use glam::Vec3;
 pub use ray::{offset_ray_origin, ray_offset_bound, Ray};
 pub use topology::{check_closed, ClosedReport};
-pub use triangle::{TriHit, Triangles, WatertightRay};
+pub use triangle::{PackedTriangle, TriHit, Triangles, WatertightRay};

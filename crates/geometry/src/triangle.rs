@@ -1,4 +1,4 @@
-use glam::{DVec2, Vec3};
+use glam::{DVec2, Vec3, Vec4, Vec4Swizzles};
 
 use crate::{Aabb, Ray};
 
@@ -55,6 +55,31 @@ pub struct TriHit {
     pub v: f32,
 }
 
+/// A triangle laid out for [`WatertightRay::intersect_packed`]: lane i of
+/// `axis[k]` is coordinate k of vertex i (lane 3 is zero), so that one SIMD
+/// operation handles a coordinate of all three vertices, and the ray picks
+/// its axes by indexing memory rather than registers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PackedTriangle {
+    axis: [Vec4; 3],
+}
+
+impl PackedTriangle {
+    pub fn new(tri: &[Vec3; 3]) -> Self {
+        let [a, b, c] = *tri;
+        PackedTriangle {
+            axis: [0, 1, 2].map(|k| Vec4::new(a[k], b[k], c[k], 0.0)),
+        }
+    }
+}
+
+impl Triangles {
+    /// Every triangle in the layout of the vectorised test, in id order.
+    pub fn packed(&self) -> Vec<PackedTriangle> {
+        self.verts.iter().map(PackedTriangle::new).collect()
+    }
+}
+
 /// A ray prepared for the watertight test of Woop, Benthin and Wald,
 /// "Watertight Ray/Triangle Intersection", JCGT 2(1), 2013.
 ///
@@ -77,39 +102,15 @@ pub struct TriHit {
 ///   crossing parity right for LMM's inside test.
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
-    org: Vec3,
-    /// Which of the six axis permutations `(kx, ky, kz)` the ray uses; the
-    /// test is compiled once per permutation so that no coordinate is
-    /// selected by a run-time index.
-    axes: Axes,
+    /// `(kx, ky, kz)`: kz is the dominant axis of the direction, and kx, ky
+    /// are swapped when it points down kz so that projected windings are
+    /// kept.
+    k: [usize; 3],
+    /// The origin's coordinates on `k`.
+    org_k: [f32; 3],
     sx: f32,
     sy: f32,
     sz: f32,
-}
-
-/// `(kx, ky, kz)`: kz is the dominant axis of the direction, and kx, ky are
-/// swapped when it points down kz so that projected windings are kept.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Axes {
-    Yzx,
-    Zyx,
-    Zxy,
-    Xzy,
-    Xyz,
-    Yxz,
-}
-
-impl Axes {
-    fn indices(self) -> (usize, usize, usize) {
-        match self {
-            Axes::Yzx => (1, 2, 0),
-            Axes::Zyx => (2, 1, 0),
-            Axes::Zxy => (2, 0, 1),
-            Axes::Xzy => (0, 2, 1),
-            Axes::Xyz => (0, 1, 2),
-            Axes::Yxz => (1, 0, 2),
-        }
-    }
 }
 
 /// A vertex in the ray's sheared frame: f32 2D position and the f32 depth
@@ -132,21 +133,17 @@ impl WatertightRay {
         } else {
             2
         };
-        let down = d[kz] < 0.0;
-        // Swapping kx and ky keeps the winding of the projected triangles.
-        let axes = match (kz, down) {
-            (0, false) => Axes::Yzx,
-            (0, true) => Axes::Zyx,
-            (1, false) => Axes::Zxy,
-            (1, true) => Axes::Xzy,
-            (_, false) => Axes::Xyz,
-            (_, true) => Axes::Yxz,
-        };
-        let (kx, ky, kz) = axes.indices();
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        // Swapping keeps the winding of the projected triangles.
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
         let dz = d[kz];
+        let org = ray.origin;
         WatertightRay {
-            org: ray.origin,
-            axes,
+            k: [kx, ky, kz],
+            org_k: [org[kx], org[ky], org[kz]],
             sx: d[kx] / dz,
             sy: d[ky] / dz,
             sz: 1.0 / dz,
@@ -155,55 +152,40 @@ impl WatertightRay {
 
     /// The hit with `t_min < t < t_max`, if any. A ray with zero direction
     /// never hits.
-    #[inline(always)]
+    #[inline]
     pub fn intersect(&self, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
+        self.intersect_packed(&PackedTriangle::new(tri), t_min, t_max)
+    }
+
+    /// [`Self::intersect`] on a triangle already in the packed layout: what
+    /// the accelerators call, with each triangle packed once.
+    #[inline(always)]
+    pub fn intersect_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> Option<TriHit> {
         if !self.sz.is_finite() {
             return None;
         }
-        match self.axes {
-            Axes::Yzx => self.test::<1, 2, 0>(tri, t_min, t_max),
-            Axes::Zyx => self.test::<2, 1, 0>(tri, t_min, t_max),
-            Axes::Zxy => self.test::<2, 0, 1>(tri, t_min, t_max),
-            Axes::Xzy => self.test::<0, 2, 1>(tri, t_min, t_max),
-            Axes::Xyz => self.test::<0, 1, 2>(tri, t_min, t_max),
-            Axes::Yxz => self.test::<1, 0, 2>(tri, t_min, t_max),
-        }
-    }
-
-    #[inline(always)]
-    fn shear<const KX: usize, const KY: usize, const KZ: usize>(&self, v: Vec3) -> Sheared {
-        let a = v - self.org;
-        Sheared {
-            x: a[KX] - self.sx * a[KZ],
-            y: a[KY] - self.sy * a[KZ],
-            z: self.sz * a[KZ],
-        }
-    }
-
-    #[inline(always)]
-    fn test<const KX: usize, const KY: usize, const KZ: usize>(
-        &self,
-        tri: &[Vec3; 3],
-        t_min: f32,
-        t_max: f32,
-    ) -> Option<TriHit> {
-        let a = self.shear::<KX, KY, KZ>(tri[0]);
-        let b = self.shear::<KX, KY, KZ>(tri[1]);
-        let c = self.shear::<KX, KY, KZ>(tri[2]);
-        let u = c.x * b.y - c.y * b.x;
-        let v = a.x * c.y - a.y * c.x;
-        let w = b.x * a.y - b.y * a.x;
-        // Non-short-circuit operators: the signs are data, not branches.
-        if (u < 0.0 || v < 0.0 || w < 0.0) & (u > 0.0 || v > 0.0 || w > 0.0) {
+        let [kx, ky, kz] = self.k;
+        let ax = tri.axis[kx] - Vec4::splat(self.org_k[0]);
+        let ay = tri.axis[ky] - Vec4::splat(self.org_k[1]);
+        let az = tri.axis[kz] - Vec4::splat(self.org_k[2]);
+        let px = ax - Vec4::splat(self.sx) * az;
+        let py = ay - Vec4::splat(self.sy) * az;
+        // Lane i: the edge function of the edge opposite vertex i, from
+        // vertices i + 1 and i + 2: (u, v, w, 0).
+        let e = px.zxyw() * py.yzxw() - py.zxyw() * px.yzxw();
+        let neg = e.cmplt(Vec4::ZERO).bitmask() & 0b111;
+        let pos = e.cmpgt(Vec4::ZERO).bitmask() & 0b111;
+        if neg != 0 && pos != 0 {
             return None;
         }
+        let vertex = |i: usize| Sheared {
+            x: px[i],
+            y: py[i],
+            z: self.sz * az[i],
+        };
         // The barycentrics are divided out here, inlined, so that a caller
         // that only asks whether there is a hit does not pay for them.
-        exact_hit(a, b, c, t_min, t_max).map(|h| TriHit {
-            t: h.t,
-            u: (h.v / h.det) as f32,
-            v: (h.w / h.det) as f32,
-        })
+        exact_hit(vertex(0), vertex(1), vertex(2), t_min, t_max).map(ExactHit::tri_hit)
     }
 }
 
@@ -217,10 +199,21 @@ struct ExactHit {
     det: f64,
 }
 
+impl ExactHit {
+    #[inline(always)]
+    fn tri_hit(self) -> TriHit {
+        TriHit {
+            t: self.t,
+            u: (self.v / self.det) as f32,
+            v: (self.w / self.det) as f32,
+        }
+    }
+}
+
 /// The decision and the hit from f64 edge functions, exact for the f32
 /// sheared coordinates.
-// Out of line: it is inlined into six copies of `test`, each inlined
-// into the grids' loops, and runs only on a candidate hit.
+// Out of line: it runs only on a candidate hit, and inlined it would
+// crowd the grids' loops.
 #[inline(never)]
 fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Option<ExactHit> {
     let pa = DVec2::new(a.x as f64, a.y as f64);
@@ -416,7 +409,8 @@ mod tests {
                 _ => q(),
             };
             let ray = Ray::new(origin, target - origin);
-            let got = WatertightRay::new(&ray).intersect(&tri, 0.0, f32::INFINITY);
+            let w = WatertightRay::new(&ray);
+            let got = w.intersect(&tri, 0.0, f32::INFINITY);
             let want = reference(&ray, &tri, 0.0, f32::INFINITY);
             assert_eq!(got, want, "case {i}: tri {tri:?} ray {ray:?}");
             hits += usize::from(got.is_some());
