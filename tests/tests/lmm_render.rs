@@ -5,7 +5,9 @@ use geometry::Vec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, quad, scene, Part};
 use shading::output::linear_to_srgb8;
-use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob};
+use shading::pipeline::{
+    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+};
 use shading::render::{Frame, RenderCounters};
 use shading::{CameraSpec, Scene};
 
@@ -27,7 +29,13 @@ fn render(scene: Scene, method: Method) -> (Frame, RenderCounters) {
 }
 
 fn lmm(cc: u32, ki: f32, local_vis: LocalVisibility) -> Method {
-    Method::Lmm(LmmParams { cc, ki, local_vis })
+    Method::Lmm(LmmParams {
+        cc,
+        ki,
+        local_vis,
+        templates: false,
+        ..LmmParams::default()
+    })
 }
 
 fn camera() -> CameraSpec {
@@ -43,10 +51,18 @@ fn camera() -> CameraSpec {
 /// from the ground, over a ground slab: no segment shorter than r from a
 /// surface point to a light point outside every object crosses a surface.
 fn convex_apart() -> Scene {
-    let b = |x: f32, z: f32| box_mesh(Vec3::new(x - 0.6, 1.5, z - 0.6), Vec3::new(x + 0.6, 2.4, z + 0.6));
+    let b = |x: f32, z: f32| {
+        box_mesh(
+            Vec3::new(x - 0.6, 1.5, z - 0.6),
+            Vec3::new(x + 0.6, 2.4, z + 0.6),
+        )
+    };
     scene(
         vec![
-            Part::new("ground", box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0))),
+            Part::new(
+                "ground",
+                box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0)),
+            ),
             Part::new("a", b(-2.5, 0.0)),
             Part::new("b", b(2.5, -1.0)),
             Part::new("c", b(0.0, 2.5)),
@@ -67,7 +83,10 @@ fn ct_equals_ot_pixel_for_pixel_on_convex_objects_apart() {
     let (ct, ct_counts) = render(convex_apart(), lmm(60, 2.0, LocalVisibility::Ct));
     let (ot, ot_counts) = render(convex_apart(), lmm(60, 2.0, LocalVisibility::Ot));
     assert!(ct_counts.visibility.parity_segments > 0);
-    assert_eq!(ct_counts.visibility.short_rays, 0, "closed solids only: no ot fallback");
+    assert_eq!(
+        ct_counts.visibility.short_rays, 0,
+        "closed solids only: no ot fallback"
+    );
     assert_eq!(ct_counts.visibility.open_fallbacks, 0);
     assert!(ot_counts.visibility.short_rays > 0);
     let mut soft = 0;
@@ -83,13 +102,19 @@ fn ct_equals_ot_pixel_for_pixel_on_convex_objects_apart() {
             soft += 1;
         }
     }
-    assert!(soft > 10, "the scene must have penumbra pixels for the test to mean anything");
+    assert!(
+        soft > 10,
+        "the scene must have penumbra pixels for the test to mean anything"
+    );
 }
 
 #[test]
 fn lmm_image_is_bit_identical_for_one_and_two_threads() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
         pool.install(|| {
             let mut s = convex_apart();
             // Walls close to the boxes: ct's classification races between
@@ -102,7 +127,11 @@ fn lmm_image_is_bit_identical_for_one_and_two_threads() {
     let (two, c2) = run(2);
     assert_eq!(one.pixels.len(), two.pixels.len());
     for (k, (a, b)) in one.pixels.iter().zip(&two.pixels).enumerate() {
-        assert_eq!(a.to_array().map(f32::to_bits), b.to_array().map(f32::to_bits), "pixel {k}");
+        assert_eq!(
+            a.to_array().map(f32::to_bits),
+            b.to_array().map(f32::to_bits),
+            "pixel {k}"
+        );
     }
     assert_eq!(one.visibility, two.visibility);
     assert_eq!(c1.visibility.sets, c2.visibility.sets);
@@ -137,7 +166,10 @@ fn open_wall_does_not_leak_under_ct() {
     let make = || {
         scene(
             vec![
-                Part::new("ground", box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0))),
+                Part::new(
+                    "ground",
+                    box_mesh(Vec3::new(-6.0, -0.3, -6.0), Vec3::new(6.0, 0.0, 6.0)),
+                ),
                 Part::new(
                     "wall",
                     quad(
@@ -164,12 +196,26 @@ fn open_wall_does_not_leak_under_ct() {
     let (rt, _) = render(make(), Method::Rt);
     assert!(counts.visibility.open_fallbacks > 0, "{counts:?}");
     // Pixels that RT sees in full shadow behind the wall.
-    let shadowed: Vec<usize> = (0..rt.visibility.len()).filter(|&k| rt.visibility[k] == 0.0).collect();
+    let shadowed: Vec<usize> = (0..rt.visibility.len())
+        .filter(|&k| rt.visibility[k] == 0.0)
+        .collect();
     assert!(shadowed.len() > 100);
     let leak = |f: &Frame| shadowed.iter().filter(|&&k| f.visibility[k] > 0.0).count();
-    assert_eq!(leak(&ct), leak(&ot), "ct must filter like the exact ot near the wall");
-    assert!(leak(&none) > leak(&ct) + 10, "none should leak: {} vs {}", leak(&none), leak(&ct));
+    assert_eq!(
+        leak(&ct),
+        leak(&ot),
+        "ct must filter like the exact ot near the wall"
+    );
+    assert!(
+        leak(&none) > leak(&ct) + 10,
+        "none should leak: {} vs {}",
+        leak(&none),
+        leak(&ct)
+    );
     for &k in &shadowed {
-        assert!((ct.visibility[k] - ot.visibility[k]).abs() < 1e-6, "pixel {k}");
+        assert!(
+            (ct.visibility[k] - ot.visibility[k]).abs() < 1e-6,
+            "pixel {k}"
+        );
     }
 }

@@ -2,7 +2,8 @@ use std::path::PathBuf;
 
 use accel_grid::{AccelConfig, AccelKind};
 use clap::{Args, Parser, Subcommand};
-use lightmesh_core::{LmmParams, LocalVisibility};
+use lightmesh_core::templates::DEFAULT_TEMPLATES_DIR;
+use lightmesh_core::{LmmParams, LocalVisibility, DEFAULT_NS};
 use shading::effects::{EffectsOverride, ShadowMode};
 use shading::output::Aov;
 use shading::pipeline::{Method, RenderJob};
@@ -122,6 +123,36 @@ pub struct RenderArgs {
     /// falls back to ot near open geometry).
     #[arg(long, value_enum, default_value_t = LocalVisArg::Ct)]
     pub local_vis: LocalVisArg,
+    /// LMM: interpolation-sphere templates (the paper's acceleration T). on:
+    /// the shaded point P is snapped to the nearest point of a subgrid of
+    /// step h/ns and its sphere of kI*h is read as a list of light-point
+    /// offsets from a precomputed template; off: a loop over the cube
+    /// around the sphere with a distance test per light point (exact P).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    pub templates: OnOff,
+    /// LMM with templates: subgrid divisions per mesh-cell edge (the paper's
+    /// ns, 1 to 64). Snapping moves P by at most 0.87 h/ns; the template has
+    /// ns^3 entries of about 4.2 kI^3 offsets each.
+    #[arg(long, default_value_t = DEFAULT_NS)]
+    pub ns: u32,
+    /// LMM with templates and --local-vis ot: test the short rays to the
+    /// template's boundary light points first; if all are visible, accept
+    /// the interior light points of the sphere untested (the paper's
+    /// acceleration B). Exact for occluders large against the mesh step
+    /// h = extent_x / CC; a primitive smaller than h inside the sphere can
+    /// be missed. No effect with none or ct.
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    pub boundary_first: OnOff,
+    /// With --boundary-first: also test first the light points next to the
+    /// flat face that the surface's half-space cuts off the sphere (low
+    /// obstacles lying on the surface are seen there).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    pub boundary_cut: OnOff,
+    /// Directory of template files (lmm-template-ns{ns}-ki{kI}.bin),
+    /// relative to the working directory. A missing file is generated and
+    /// written there (and announced); a corrupt one is an error.
+    #[arg(long, value_name = "DIR", default_value = DEFAULT_TEMPLATES_DIR)]
+    pub templates_dir: PathBuf,
     /// Ray-casting accelerator: brute (reference), grid (uniform) or nested
     /// (the paper's two-level grid).
     #[arg(long, default_value = "nested", value_parser = parse_accel)]
@@ -176,6 +207,18 @@ pub enum LocalVisArg {
     Ot,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+impl OnOff {
+    fn on(self) -> bool {
+        self == OnOff::On
+    }
+}
+
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum AovArg {
     Color,
@@ -205,8 +248,13 @@ impl RenderArgs {
                 cc: self.cc,
                 ki: self.ki,
                 local_vis,
+                templates: self.templates.on(),
+                ns: self.ns,
+                boundary_first: self.boundary_first.on(),
+                boundary_cut: self.boundary_cut.on(),
             }),
         };
+        job.templates_dir = self.templates_dir.clone();
         job.accel = self.accel;
         job.region = self.region;
         job.effects = self.effects.unwrap_or_default();

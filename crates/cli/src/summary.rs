@@ -1,5 +1,6 @@
 use std::time::Duration;
 
+use lightmesh_core::templates::Origin;
 use serde_json::{json, Value};
 use shading::pipeline::RenderReport;
 
@@ -72,6 +73,19 @@ pub fn print(r: &RenderReport) {
             mean_set(v)
         );
     }
+    if let Some(origin) = &r.template {
+        let (how, path) = match origin {
+            Origin::Loaded { path } => ("loaded", path),
+            Origin::Generated { written } => ("generated", written),
+        };
+        println!(
+            "template {how} {}; boundary-first shortcuts {} (of {} sets), tests saved {}",
+            path.display(),
+            v.bf_shortcuts,
+            v.sets,
+            v.bf_tests_saved
+        );
+    }
     if let Some(m) = &r.light_mesh {
         println!(
             "mesh     light points {} total, {} initialised ({:.3} %), {} classified; {:.1} MiB in {} bricks",
@@ -138,6 +152,12 @@ pub fn json(r: &RenderReport) -> Value {
         "surface_fallbacks": v.surface_fallbacks,
         "mean_set_size": mean_set(v),
         "sets": v.sets,
+        "bf_shortcuts": v.bf_shortcuts,
+        "bf_tests_saved": v.bf_tests_saved,
+        "template": r.template.as_ref().map(|o| match o {
+            Origin::Loaded { path } => json!({ "file": path, "generated": false }),
+            Origin::Generated { written } => json!({ "file": written, "generated": true }),
+        }),
         "light_mesh": r.light_mesh.map(|m| json!({
             "points_total": m.points_total,
             "points_initialised": m.points_initialised,

@@ -99,7 +99,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let lights = vec![Vec3::new(30.0, 80.0, 10.0), Vec3::new(-60.0, 50.0, -40.0)];
     let params = LmmParams::new(cc, ki, mode)?;
-    let vis = LmmVisibility::new(accel.as_ref(), lights, bounds, params, vec![false; n_tris])?;
+    let template = params.generate_template()?;
+    let vis = LmmVisibility::new(
+        accel.as_ref(),
+        lights,
+        bounds,
+        params,
+        vec![false; n_tris],
+        template,
+    )?;
     println!(
         "lattice {:?}, h = {:.4}, r = {:.4}",
         vis.lattice().dims(),

@@ -29,7 +29,8 @@ const MAX_AXIS_POINTS: u64 = 1 << 21;
 ///
 /// The lattice covers the scene box padded by `r + h` (plus the shift) on
 /// every side, so the whole interpolation sphere of every point of the
-/// scene box lies inside it, with one spare layer.
+/// scene box lies inside it, with one spare layer, and so does the reach
+/// of every template placed at such a point (see `docs/templates.md`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lattice {
     origin: Vec3,
@@ -130,8 +131,8 @@ impl Lattice {
     /// Replaces `out` with the indices of the light points strictly inside
     /// the sphere of radius r around `p`, in lattice order.
     ///
-    /// This is the paper's triple loop over the cube around the sphere;
-    /// templates (issue 4) are meant to replace exactly this function.
+    /// This is the paper's triple loop over the cube around the sphere,
+    /// used with templates off; templates replace exactly this function.
     pub(crate) fn sphere_candidates(&self, p: Vec3, out: &mut Vec<LatticeIndex>) {
         out.clear();
         let r2 = self.r * self.r;

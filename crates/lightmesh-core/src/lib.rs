@@ -6,7 +6,8 @@
 //! [`Counters`] (per-thread ray and event counts, summed at the end),
 //! [`HardShadows`], one shadow ray per light per point, and
 //! [`LmmVisibility`], formula (2) over a lazily computed, sparse [`LightMesh`]
-//! with the local visibility modes of [`LocalVisibility`]. The
+//! with the local visibility modes of [`LocalVisibility`] and the
+//! template accelerations of `docs/templates.md` ([`templates`]). The
 //! [`reference`] module holds LMM's continuous limit for error measurement.
 //! `docs/lmm.md` describes the method as implemented.
 //!
@@ -29,7 +30,10 @@ pub use lattice::{Lattice, LatticeIndex};
 pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};
 pub use lmm::LmmVisibility;
 pub use mesh::{LightMesh, LightMeshStats, LocalClass, PointState};
-pub use params::{LmmError, LmmParams, LocalVisibility, MAX_KI};
+pub use params::{LmmError, LmmParams, LocalVisibility, DEFAULT_NS, MAX_KI};
+/// The template crate, re-exported so that renderers reach the template
+/// types (and `load_or_generate`) through the crate that uses them.
+pub use templates_gen as templates;
 
 use geometry::Vec3;
 
@@ -71,6 +75,12 @@ pub struct Counters {
     /// and how many sets were formed (one per shaded point, empty included).
     pub set_size_sum: u64,
     pub sets: u64,
+    /// Boundary-first: local visibility tests not made because every
+    /// boundary point of the set was visible (interior points accepted).
+    pub bf_tests_saved: u64,
+    /// Boundary-first: sets in which interior points were accepted
+    /// untested.
+    pub bf_shortcuts: u64,
 }
 
 impl std::ops::AddAssign for Counters {
@@ -83,6 +93,8 @@ impl std::ops::AddAssign for Counters {
         self.surface_fallbacks += o.surface_fallbacks;
         self.set_size_sum += o.set_size_sum;
         self.sets += o.sets;
+        self.bf_tests_saved += o.bf_tests_saved;
+        self.bf_shortcuts += o.bf_shortcuts;
     }
 }
 

@@ -2,9 +2,11 @@
 //! three local visibility modes.
 
 use std::cell::RefCell;
+use std::sync::Arc;
 
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, Aabb, Ray, Vec3};
+use geometry::{offset_ray_origin, ray_offset_bound, Aabb, Ray, Vec3};
+use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
 use crate::hard::{blocked_from, SEGMENT_END};
@@ -41,6 +43,67 @@ struct CtSupport {
     surface_eps: f32,
 }
 
+/// A loaded template and its offset reach.
+#[derive(Debug)]
+struct Templates {
+    template: Arc<Template>,
+    /// Every offset component lies in `lo..=hi` (`Params::offset_bounds`).
+    lo: i64,
+    hi: i64,
+}
+
+/// A template set placed at a shaded point's snapped cell.
+struct Placed<'t> {
+    base: [i64; 3],
+    set: SubgridSet<'t>,
+    /// The lattice's size, when the template's reach crosses its edge and
+    /// each index must be checked (never for a point of the scene box: the
+    /// lattice is padded for it).
+    clip: Option<[i64; 3]>,
+}
+
+impl Templates {
+    /// Snaps `p` to its nearest subgrid point and fetches that point's set.
+    #[inline]
+    fn place(&self, lattice: &Lattice, p: Vec3) -> Option<Placed<'_>> {
+        let o = lattice.origin();
+        let h = f64::from(lattice.h());
+        let q = [0, 1, 2].map(|k| (f64::from(p[k]) - f64::from(o[k])) / h);
+        let snap = self.template.snap(q)?;
+        let set = self.template.set_at(&snap)?;
+        let dims = lattice.dims().map(i64::from);
+        let inside =
+            (0..3).all(|k| snap.base[k] + self.lo >= 0 && snap.base[k] + self.hi < dims[k]);
+        Some(Placed {
+            base: snap.base,
+            set,
+            clip: (!inside).then_some(dims),
+        })
+    }
+}
+
+impl Placed<'_> {
+    /// The lattice index at offset `d`, or `None` outside the lattice.
+    #[inline]
+    fn index(&self, d: [i8; 3]) -> Option<LatticeIndex> {
+        let i = [0, 1, 2].map(|k| self.base[k] + i64::from(d[k]));
+        if let Some(dims) = self.clip {
+            if (0..3).any(|k| i[k] < 0 || i[k] >= dims[k]) {
+                return None;
+            }
+        }
+        Some(i.map(|v| v as u32))
+    }
+}
+
+/// The running sums of formula (2) for lights `first .. first + out.len()`.
+struct Sums<'o> {
+    first: usize,
+    out: &'o mut [f32],
+    /// Light points in the set so far.
+    m: u32,
+}
+
 /// V(L_i, P) by the Light Meshes Method.
 ///
 /// Light points are computed lazily and shared by all threads; the result
@@ -53,20 +116,29 @@ pub struct LmmVisibility<'a> {
     params: LmmParams,
     mesh: LightMesh,
     filter: Filter,
+    templates: Option<Templates>,
 }
 
 impl<'a> LmmVisibility<'a> {
     /// The light mesh over `bounds` (the scene box) for `lights`.
     /// `open_prims[t]` says triangle `t` of `accel` belongs to an object that
     /// is not closed; only `ct` uses it, but its length is checked always.
+    /// `template` is required when `params.templates` is on and must have
+    /// the parameters' (ns, kI); it is ignored otherwise.
     pub fn new(
         accel: &'a dyn Accelerator,
         lights: Vec<Vec3>,
         bounds: Aabb,
         params: LmmParams,
         open_prims: Vec<bool>,
+        template: Option<Arc<Template>>,
     ) -> Result<Self, LmmError> {
         params.validate()?;
+        let templates = if params.templates {
+            Some(checked_template(&params, template)?)
+        } else {
+            None
+        };
         if let Some(i) = lights.iter().position(|l| !l.is_finite()) {
             return Err(LmmError::NonFiniteLight(i));
         }
@@ -83,6 +155,9 @@ impl<'a> LmmVisibility<'a> {
             cc = params.cc,
             ki = params.ki,
             local_vis = params.local_vis.name(),
+            templates = params.templates,
+            ns = params.ns,
+            boundary_first = params.boundary_first_active(),
             dims = ?lattice.dims(),
             points = lattice.points_total()
         )
@@ -103,6 +178,7 @@ impl<'a> LmmVisibility<'a> {
             lights,
             params,
             filter,
+            templates,
         })
     }
 
@@ -130,32 +206,20 @@ impl<'a> LmmVisibility<'a> {
 
     /// Formula (2) for lights `first .. first + out.len()`, written to
     /// `out`. Lights behind the surface get 0.
-    fn interpolate(
-        &self,
-        sp: &ShadePoint,
-        candidates: &mut Vec<LatticeIndex>,
-        first: usize,
-        out: &mut [f32],
-        c: &mut Counters,
-    ) {
+    fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
         out.fill(0.0);
-        let lattice = self.mesh.lattice();
-        lattice.sphere_candidates(sp.p, candidates);
         let origin = offset_ray_origin(sp.p, sp.n);
-        let mut m = 0u32;
-        for &idx in candidates.iter() {
-            let x = lattice.point(idx);
-            if sp.n.dot(x - sp.p) < 0.0 {
-                continue;
-            }
-            let slot = self.mesh.slot(idx);
-            if !self.locally_visible(slot, x, origin, c) {
-                continue;
-            }
-            let flags = self.ensure_visibility(slot, x, c);
-            slot.accumulate(flags, first, out);
-            m += 1;
+        let mut sums = Sums { first, out, m: 0 };
+        match &self.templates {
+            Some(t) => self.gather_template(t, sp, origin, &mut sums, c),
+            None => self.with_candidates(|cands| {
+                self.mesh.lattice().sphere_candidates(sp.p, cands);
+                for &idx in cands.iter() {
+                    self.consider(idx, sp, origin, &mut sums, c);
+                }
+            }),
         }
+        let Sums { out, m, .. } = sums;
         c.sets += 1;
         c.set_size_sum += u64::from(m);
         let lights = &self.lights[first..first + out.len()];
@@ -180,6 +244,136 @@ impl<'a> LmmVisibility<'a> {
             } else {
                 0.0
             };
+        }
+    }
+
+    /// Candidate `idx` of the sphere joins the set if it is in front of
+    /// the surface and passes the local visibility filter.
+    #[inline]
+    fn consider(
+        &self,
+        idx: LatticeIndex,
+        sp: &ShadePoint,
+        origin: Vec3,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        let x = self.mesh.lattice().point(idx);
+        if sp.n.dot(x - sp.p) < 0.0 {
+            return;
+        }
+        self.filter_and_add(idx, x, origin, sums, c);
+    }
+
+    /// Adds light point `idx` at `x` (in front of the surface) to the set
+    /// if the local filter lets it through; returns whether it did.
+    #[inline]
+    fn filter_and_add(
+        &self,
+        idx: LatticeIndex,
+        x: Vec3,
+        origin: Vec3,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) -> bool {
+        let slot = self.mesh.slot(idx);
+        if !self.locally_visible(slot, x, origin, c) {
+            return false;
+        }
+        self.add(slot, x, sums, c);
+        true
+    }
+
+    #[inline]
+    fn add(&self, slot: PointSlot<'_>, x: Vec3, sums: &mut Sums<'_>, c: &mut Counters) {
+        let flags = self.ensure_visibility(slot, x, c);
+        slot.accumulate(flags, sums.first, sums.out);
+        sums.m += 1;
+    }
+
+    /// The set read from the template (acceleration T): P snapped to its
+    /// nearest subgrid point, candidates at integer offsets from the
+    /// snapped cell, no distance test.
+    fn gather_template(
+        &self,
+        t: &Templates,
+        sp: &ShadePoint,
+        origin: Vec3,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        // Only a non-finite or absurdly distant P has no subgrid point;
+        // its set is empty, as on the direct path.
+        let Some(placed) = t.place(self.mesh.lattice(), sp.p) else {
+            return;
+        };
+        if self.params.boundary_first_active() {
+            self.gather_boundary_first(&placed, sp, origin, sums, c);
+            return;
+        }
+        for &d in placed.set.all() {
+            if let Some(idx) = placed.index(d) {
+                self.consider(idx, sp, origin, sums, c);
+            }
+        }
+    }
+
+    /// Acceleration B: the boundary points (and, with `boundary_cut`, the
+    /// interior points next to the half-space cut) are tested first; if
+    /// every one in front of the surface is visible, the rest of the
+    /// interior is accepted without a test.
+    fn gather_boundary_first(
+        &self,
+        placed: &Placed<'_>,
+        sp: &ShadePoint,
+        origin: Vec3,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        let lattice = self.mesh.lattice();
+        // n . (x - P) < h max|n_k| exactly when an axis neighbour of x
+        // fails the half-space test (docs/templates.md); 0 turns the cut
+        // layer off, as t < 0 is culled anyway.
+        let cut = if self.params.boundary_cut {
+            lattice.h() * sp.n.abs().max_element()
+        } else {
+            0.0
+        };
+        let front = |d: [i8; 3]| {
+            let idx = placed.index(d)?;
+            let x = lattice.point(idx);
+            let t = sp.n.dot(x - sp.p);
+            (t >= 0.0).then_some((idx, x, t))
+        };
+        let mut all_visible = true;
+        for &d in placed.set.boundary() {
+            if let Some((idx, x, _)) = front(d) {
+                all_visible &= self.filter_and_add(idx, x, origin, sums, c);
+            }
+        }
+        let interior = placed.set.interior();
+        if cut > 0.0 {
+            for &d in interior {
+                if let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t < cut) {
+                    all_visible &= self.filter_and_add(idx, x, origin, sums, c);
+                }
+            }
+        }
+        let mut accepted = 0u64;
+        for &d in interior {
+            let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t >= cut) else {
+                continue;
+            };
+            if all_visible {
+                self.add(self.mesh.slot(idx), x, sums, c);
+                accepted += 1;
+            } else {
+                self.filter_and_add(idx, x, origin, sums, c);
+            }
+        }
+        if all_visible && accepted > 0 {
+            c.bf_shortcuts += 1;
+            c.bf_tests_saved += accepted;
         }
     }
 
@@ -282,6 +476,32 @@ impl<'a> LmmVisibility<'a> {
     }
 }
 
+fn checked_template(
+    params: &LmmParams,
+    template: Option<Arc<Template>>,
+) -> Result<Templates, LmmError> {
+    let want = params.template_params()?;
+    let template = template.ok_or(LmmError::TemplateMissing {
+        ns: params.ns,
+        ki: params.ki,
+    })?;
+    let got = template.params();
+    if got != want {
+        return Err(LmmError::TemplateMismatch {
+            ns: want.ns(),
+            ki: want.ki(),
+            got_ns: got.ns(),
+            got_ki: got.ki(),
+        });
+    }
+    let (lo, hi) = want.offset_bounds();
+    Ok(Templates {
+        template,
+        lo: i64::from(lo),
+        hi: i64::from(hi),
+    })
+}
+
 fn ct_support(
     tris: &[[Vec3; 3]],
     open_prims: Vec<bool>,
@@ -300,10 +520,9 @@ fn ct_support(
     } else {
         all.min.abs().max(all.max.abs()).max_element() + all.extent().max_element()
     };
-    // The segment from the offset origin may be a hair longer than r: by
-    // ulps far from 0, by up to sqrt(3) / 65536 near it (the absolute step
-    // of `offset_ray_origin`).
-    let open_radius = r * (1.0 + 1e-3) + 3e-5;
+    // The segment from the offset origin may be longer than r by the
+    // origin's offset (`geometry::ray_offset_bound`) and a hair of rounding.
+    let open_radius = r * (1.0 + 1e-3) + 2.0 * ray_offset_bound(magnitude);
     // Far above the rounding of a crossing's t near the segment's end
     // (ulps of the coordinates and of triangle sizes up to the scene
     // extent), and above the 1e-5 end gap of `ot`'s short rays, so that
@@ -324,7 +543,7 @@ impl Visibility for LmmVisibility<'_> {
             return 0.0;
         }
         let mut v = [0.0f32];
-        self.with_candidates(|cands| self.interpolate(sp, cands, light, &mut v, counters));
+        self.interpolate(sp, light, &mut v, counters);
         v[0]
     }
 
@@ -334,10 +553,151 @@ impl Visibility for LmmVisibility<'_> {
         let n = out.len().min(self.lights.len());
         let (head, tail) = out.split_at_mut(n);
         tail.fill(0.0);
-        self.with_candidates(|cands| self.interpolate(sp, cands, 0, head, counters));
+        self.interpolate(sp, 0, head, counters);
     }
 
     fn name(&self) -> &'static str {
         "lmm"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    use super::*;
+    use crate::LocalVisibility;
+
+    fn setup(cc: u32, ki: f32, ns: u32) -> (Lattice, Templates) {
+        let bounds = Aabb::new(Vec3::new(-1.0, 0.0, -0.5), Vec3::new(1.0, 0.7, 1.5));
+        let params = LmmParams {
+            ns,
+            ..LmmParams::new(cc, ki, LocalVisibility::Ot).expect("valid")
+        };
+        let lattice = Lattice::new(bounds, cc, ki).expect("valid");
+        let t = checked_template(&params, params.generate_template().expect("valid"))
+            .expect("matching template");
+        (lattice, t)
+    }
+
+    /// The template's candidate indices around `p`, sorted.
+    fn template_set(t: &Templates, l: &Lattice, p: Vec3) -> Vec<LatticeIndex> {
+        let placed = t.place(l, p).expect("finite point");
+        let mut v: Vec<_> = placed
+            .set
+            .all()
+            .iter()
+            .filter_map(|&d| placed.index(d))
+            .collect();
+        v.sort_by_key(|&i| l.linear(i));
+        v
+    }
+
+    /// Whether a light point lies within a relative 1e-4 of the sphere
+    /// around `p` (f32 positions make such ties undecidable).
+    fn near_tie(l: &Lattice, p: Vec3) -> bool {
+        let r2 = f64::from(l.r()).powi(2);
+        let q = (p - l.origin()) / l.h();
+        let reach = l.r() / l.h() + 2.0;
+        let lo = (q - Vec3::splat(reach)).floor();
+        let hi = (q + Vec3::splat(reach)).ceil();
+        let mut tie = false;
+        for k in lo.z as i64..=hi.z as i64 {
+            for j in lo.y as i64..=hi.y as i64 {
+                for i in lo.x as i64..=hi.x as i64 {
+                    let x = l.origin().as_dvec3()
+                        + f64::from(l.h()) * glam::DVec3::new(i as f64, j as f64, k as f64);
+                    let d2 = (x - p.as_dvec3()).length_squared();
+                    tie |= (d2 - r2).abs() < 1e-4 * r2;
+                }
+            }
+        }
+        tie
+    }
+
+    /// At subgrid points the snap moves nothing, so the template set must be
+    /// exactly the light points the direct distance loop finds, including
+    /// near and beyond the lattice's edge where both clip.
+    #[test]
+    fn template_sets_equal_direct_sets_at_subgrid_points() {
+        let mut rng = Pcg64::seed_from_u64(11);
+        for (cc, ki, ns) in [(20, 2.0, 4), (16, 1.1, 8), (24, 3.0, 16), (10, 1.7, 5)] {
+            let (l, t) = setup(cc, ki, ns);
+            let dims = l.dims().map(|d| d as i64);
+            let (mut checked, mut clipped) = (0, 0);
+            for _ in 0..300 {
+                // Subgrid coordinates over the lattice and 3 steps beyond.
+                let g = [0, 1, 2].map(|k| rng.gen_range(-3 * ns as i64..(dims[k] + 3) * ns as i64));
+                let q = Vec3::from_array(g.map(|v| v as f32 / ns as f32));
+                let p = l.origin() + l.h() * q;
+                if near_tie(&l, p) {
+                    continue;
+                }
+                let placed = t.place(&l, p).expect("finite point");
+                let snapped = [0, 1, 2].map(|k| placed.base[k] * ns as i64);
+                assert!(
+                    (0..3).all(|k| (snapped[k] - g[k]).abs() < ns as i64),
+                    "snap moved a subgrid point to another cell"
+                );
+                clipped += usize::from(placed.clip.is_some());
+                let mut direct = Vec::new();
+                l.sphere_candidates(p, &mut direct);
+                direct.sort_by_key(|&i| l.linear(i));
+                assert_eq!(
+                    template_set(&t, &l, p),
+                    direct,
+                    "cc {cc} ki {ki} ns {ns} g {g:?}"
+                );
+                checked += 1;
+            }
+            assert!(
+                checked > 200 && clipped > 10,
+                "{checked} checked, {clipped} clipped"
+            );
+        }
+    }
+
+    /// Every point of the scene box (and a hair outside, as rounding may put
+    /// a hit) has the template's whole reach inside the lattice, so the hot
+    /// loop needs no per-candidate bounds check there.
+    #[test]
+    fn templates_at_scene_box_points_never_leave_the_lattice() {
+        for (cc, ki, ns) in [
+            (20, 2.0, 4),
+            (16, 1.1, 16),
+            (24, 3.0, 16),
+            (7, 0.4, 3),
+            (9, 16.0, 1),
+        ] {
+            let (l, t) = setup(cc, ki, ns);
+            let b = Aabb::new(Vec3::new(-1.0, 0.0, -0.5), Vec3::new(1.0, 0.7, 1.5));
+            let e = 1e-5 * l.h();
+            let mut rng = Pcg64::seed_from_u64(u64::from(cc));
+            for c in 0..2000u32 {
+                // Corners and edges of the box, or random points on it.
+                let pick = |bit: u32, lo: f32, hi: f32, u: f32| match (c / 8) % 3 {
+                    0 if c & bit == 0 => lo - e,
+                    0 => hi + e,
+                    _ if c & bit == 0 => lo + u * (hi - lo),
+                    _ if c & (bit << 3) == 0 => lo - e,
+                    _ => hi + e,
+                };
+                let p = Vec3::new(
+                    pick(1, b.min.x, b.max.x, rng.gen()),
+                    pick(2, b.min.y, b.max.y, rng.gen()),
+                    pick(4, b.min.z, b.max.z, rng.gen()),
+                );
+                let placed = t.place(&l, p).expect("finite point");
+                assert!(placed.clip.is_none(), "cc {cc} ki {ki} ns {ns} at {p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_points_have_no_placement() {
+        let (l, t) = setup(20, 2.0, 4);
+        assert!(t.place(&l, Vec3::new(f32::NAN, 0.0, 0.0)).is_none());
+        assert!(t.place(&l, Vec3::new(0.0, f32::INFINITY, 0.0)).is_none());
     }
 }

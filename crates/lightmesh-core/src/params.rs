@@ -1,5 +1,8 @@
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Arc;
+
+use templates_gen::{ParamError, Params as TemplateParams, Template};
 
 /// Largest accepted kI. A sphere of radius kI * h holds about 4 kI^3 light
 /// points, so beyond this one shaded point would cost tens of thousands of
@@ -53,6 +56,10 @@ impl FromStr for LocalVisibility {
 }
 
 /// Parameters of the Light Meshes Method.
+///
+/// The template itself (for `templates = true`) is passed to
+/// [`crate::LmmVisibility::new`] separately: loading or writing template
+/// files is the caller's business, this crate does no file I/O.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LmmParams {
     /// Light points along the scene's X extent: h = extent_x / cc.
@@ -60,28 +67,59 @@ pub struct LmmParams {
     /// Interpolation radius in mesh steps: r = ki * h.
     pub ki: f32,
     pub local_vis: LocalVisibility,
+    /// Acceleration T (method.md section 3): snap the shaded point to the
+    /// nearest subgrid point and read its interpolation sphere from a
+    /// template instead of looping over the cube around the sphere.
+    pub templates: bool,
+    /// Subgrid divisions per mesh-cell edge (the paper's ns); the snap moves
+    /// P by at most sqrt(3)/2 * h / ns. Used with `templates` only.
+    pub ns: u32,
+    /// Acceleration B (method.md section 4): test the template's boundary
+    /// points first and accept the interior untested when all of them are
+    /// visible. Takes effect only with `templates` and `local_vis = ot`
+    /// (the other modes cast no per-point short rays to save).
+    pub boundary_first: bool,
+    /// With `boundary_first`: also count the points next to the half-space
+    /// cut n . (x - P) >= 0 as boundary (tested first), not only the
+    /// template's outer layer. See `docs/templates.md` for the measurement.
+    pub boundary_cut: bool,
 }
 
+/// Default subgrid divisions per cell edge (docs/templates.md, "Choosing ns").
+pub const DEFAULT_NS: u32 = 16;
+
 impl Default for LmmParams {
-    /// The paper's middle setting: CC = 100, kI = 2, with `ct`.
+    /// The paper's middle setting, CC = 100, kI = 2, with `ct`, and every
+    /// acceleration on: templates at ns = 16 and boundary-first (which only
+    /// acts under `ot`) with the cut layer counted as boundary.
     fn default() -> Self {
         LmmParams {
             cc: 100,
             ki: 2.0,
             local_vis: LocalVisibility::Ct,
+            templates: true,
+            ns: DEFAULT_NS,
+            boundary_first: true,
+            boundary_cut: true,
         }
     }
 }
 
 impl LmmParams {
-    /// Validated parameters.
+    /// Validated parameters; the accelerations keep their defaults.
     pub fn new(cc: u32, ki: f32, local_vis: LocalVisibility) -> Result<Self, LmmError> {
-        let p = LmmParams { cc, ki, local_vis };
+        let p = LmmParams {
+            cc,
+            ki,
+            local_vis,
+            ..LmmParams::default()
+        };
         p.validate()?;
         Ok(p)
     }
 
-    /// `cc >= 1` and `0 < ki <= MAX_KI`.
+    /// `cc >= 1`, `0 < ki <= MAX_KI` and, with templates, a (ns, kI) pair
+    /// that `templates_gen::Params` accepts.
     pub fn validate(&self) -> Result<(), LmmError> {
         if self.cc == 0 {
             return Err(LmmError::BadCc(self.cc));
@@ -89,7 +127,30 @@ impl LmmParams {
         if !(self.ki > 0.0 && self.ki <= MAX_KI) {
             return Err(LmmError::BadKi(self.ki));
         }
+        if self.templates {
+            self.template_params()?;
+        }
         Ok(())
+    }
+
+    /// The template parameters (ns, kI) these parameters call for.
+    pub fn template_params(&self) -> Result<TemplateParams, LmmError> {
+        Ok(TemplateParams::new(self.ns, self.ki)?)
+    }
+
+    /// Generates the template in memory when `templates` is on (`None`
+    /// otherwise), for callers that do not keep template files.
+    pub fn generate_template(&self) -> Result<Option<Arc<Template>>, LmmError> {
+        if !self.templates {
+            return Ok(None);
+        }
+        Ok(Some(Arc::new(Template::generate(self.template_params()?))))
+    }
+
+    /// Whether boundary-first actually runs: it needs the template's
+    /// boundary lists and per-point short rays to save.
+    pub fn boundary_first_active(&self) -> bool {
+        self.boundary_first && self.templates && self.local_vis == LocalVisibility::Ot
     }
 }
 
@@ -114,6 +175,17 @@ pub enum LmmError {
     StepTooSmall { h: f32, magnitude: f32 },
     #[error("a light mesh of {dims:?} points is too large; lower CC")]
     LatticeTooLarge { dims: [u64; 3] },
+    #[error("bad template parameters: {0}")]
+    TemplateParams(#[from] ParamError),
+    #[error("templates are on but no template was given (ns = {ns}, kI = {ki})")]
+    TemplateMissing { ns: u32, ki: f32 },
+    #[error("the template is for ns = {got_ns}, kI = {got_ki}, the parameters ask for ns = {ns}, kI = {ki}")]
+    TemplateMismatch {
+        ns: u32,
+        ki: f32,
+        got_ns: u32,
+        got_ki: f32,
+    },
 }
 
 #[cfg(test)]

@@ -3,10 +3,14 @@
 //! span and is timed for the summary.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use accel_grid::{build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator};
 use geometry::{Camera, CameraError, Vec3};
+use lightmesh_core::templates::{
+    load_or_generate, Origin, Template, TemplateError, DEFAULT_TEMPLATES_DIR,
+};
 use lightmesh_core::{
     Counters, HardShadows, LightMeshStats, LmmError, LmmParams, LmmVisibility, ShadePoint,
     Visibility,
@@ -60,6 +64,10 @@ pub struct RenderJob {
     /// Render only this part of the image (full-image pixel coordinates).
     pub region: Option<Region>,
     pub effects: EffectsOverride,
+    /// Where LMM's interpolation-sphere templates are read from, and
+    /// written to when missing (default `templates/` in the working
+    /// directory).
+    pub templates_dir: PathBuf,
 }
 
 impl RenderJob {
@@ -77,6 +85,7 @@ impl RenderJob {
             accel_config: AccelConfig::default(),
             region: None,
             effects: EffectsOverride::default(),
+            templates_dir: PathBuf::from(DEFAULT_TEMPLATES_DIR),
         }
     }
 }
@@ -107,6 +116,10 @@ pub enum PipelineError {
     },
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// A template file that cannot be read, written or validated (the
+    /// message names it).
+    #[error(transparent)]
+    Template(#[from] TemplateError),
 }
 
 /// Wall time of each stage.
@@ -140,6 +153,9 @@ pub struct RenderReport {
     pub counters: RenderCounters,
     /// The light mesh's figures, for LMM renders.
     pub light_mesh: Option<LightMeshStats>,
+    /// The template file of an LMM render with templates, loaded or
+    /// generated.
+    pub template: Option<Origin>,
     pub threads: usize,
     pub peak_memory_bytes: Option<u64>,
 }
@@ -161,6 +177,15 @@ pub struct Prepared {
     pub plan: EffectsPlan,
     pub notes: Vec<String>,
     pub times: StageTimes,
+    /// The interpolation-sphere template, for LMM with templates on.
+    pub template: Option<LoadedTemplate>,
+}
+
+/// An interpolation-sphere template and the file it came from.
+#[derive(Clone, Debug)]
+pub struct LoadedTemplate {
+    pub template: Arc<Template>,
+    pub origin: Origin,
 }
 
 /// Loads the scene, applies the job's overrides and defaults, and builds
@@ -179,7 +204,7 @@ pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
 pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, PipelineError> {
     let mut times = StageTimes::default();
     apply_overrides(&mut scene, job)?;
-    let notes = complete_scene(&mut scene);
+    let mut notes = complete_scene(&mut scene);
     let camera = make_camera(&scene, &job.scene)?;
     let t = Instant::now();
     let accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config).map_err(
@@ -191,6 +216,9 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     times.build = t.elapsed();
     let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
     let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
+    let t = Instant::now();
+    let template = load_template(job, &plan, &mut notes)?;
+    times.setup = t.elapsed();
     let full = Region::full(scene.settings.width, scene.settings.height);
     let region = job.region.unwrap_or(full);
     if !region.fits(full.x1, full.y1) {
@@ -213,7 +241,51 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         plan,
         notes,
         times,
+        template,
     })
+}
+
+/// The template an LMM render with templates needs (none for other
+/// renders, or when no light gets soft shadows): loaded from
+/// `job.templates_dir`, or generated and written there when the file is
+/// missing, which is announced in `notes`. A corrupt file is an error.
+fn load_template(
+    job: &RenderJob,
+    plan: &EffectsPlan,
+    notes: &mut Vec<String>,
+) -> Result<Option<LoadedTemplate>, PipelineError> {
+    let Method::Lmm(params) = job.method else {
+        return Ok(None);
+    };
+    if !params.templates || !plan.light_mesh {
+        return Ok(None);
+    }
+    let tp = params
+        .template_params()
+        .map_err(|source| PipelineError::Lmm {
+            path: job.scene.clone(),
+            source,
+        })?;
+    let dir = &job.templates_dir;
+    let _span = tracing::info_span!(
+        "load_template",
+        dir = %dir.display(),
+        ns = tp.ns(),
+        ki = tp.ki()
+    )
+    .entered();
+    let (template, origin) = load_or_generate(dir, tp)?;
+    if let Origin::Generated { written } = &origin {
+        tracing::warn!(path = %written.display(), "template file missing: generated and written");
+        notes.push(format!(
+            "template file {} was missing: generated it ({tp}) and wrote it there",
+            written.display()
+        ));
+    }
+    Ok(Some(LoadedTemplate {
+        template: Arc::new(template),
+        origin,
+    }))
 }
 
 /// Fills in what the scene lacks (a camera framing its bounds, a key
@@ -290,7 +362,9 @@ pub fn make_visibility<'a>(
                 .iter()
                 .map(|&o| !scene.objects[o as usize].closed.is_closed())
                 .collect();
-            let lmm = LmmVisibility::new(accel, positions, scene.bounds(), params, open_prims)
+            let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
+            let bounds = scene.bounds();
+            let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
                 .map_err(|source| PipelineError::Lmm {
                     path: scene.source.clone(),
                     source,
@@ -464,7 +538,8 @@ pub fn run(
             info.write(out)?;
         }
     }
-    prepared.times.setup = setup;
+    // Template loading in `prepare` counts as setup too.
+    prepared.times.setup += setup;
     prepared.times.render = render;
     prepared.times.write = t.elapsed();
     let scene = &prepared.scene;
@@ -489,6 +564,7 @@ pub fn run(
         times: prepared.times,
         counters,
         light_mesh,
+        template: prepared.template.as_ref().map(|t| t.origin.clone()),
         threads: rayon::current_num_threads(),
         peak_memory_bytes: peak_memory_bytes(),
     };

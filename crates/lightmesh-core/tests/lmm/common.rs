@@ -79,8 +79,22 @@ pub fn cuboid(min: Vec3, max: Vec3) -> Vec<[Vec3; 3]> {
     cuboid_with(min, max, |v| v)
 }
 
+/// Parameters of the plain method (no templates): the tests written for it
+/// check the method itself; `templates.rs` checks the accelerations.
 pub fn params(cc: u32, ki: f32, mode: LocalVisibility) -> LmmParams {
-    LmmParams::new(cc, ki, mode).expect("valid parameters")
+    LmmParams {
+        templates: false,
+        ..LmmParams::new(cc, ki, mode).expect("valid parameters")
+    }
+}
+
+/// Parameters with templates at `ns`, boundary-first off.
+pub fn params_t(cc: u32, ki: f32, mode: LocalVisibility, ns: u32) -> LmmParams {
+    LmmParams {
+        ns,
+        boundary_first: false,
+        ..LmmParams::new(cc, ki, mode).expect("valid parameters")
+    }
 }
 
 pub fn lmm<'a>(
@@ -90,8 +104,16 @@ pub fn lmm<'a>(
     bounds: Aabb,
     p: LmmParams,
 ) -> LmmVisibility<'a> {
-    LmmVisibility::new(accel, lights.to_vec(), bounds, p, scene.open.clone())
-        .expect("valid light mesh")
+    let template = p.generate_template().expect("valid template parameters");
+    LmmVisibility::new(
+        accel,
+        lights.to_vec(),
+        bounds,
+        p,
+        scene.open.clone(),
+        template,
+    )
+    .expect("valid light mesh")
 }
 
 pub fn sp(p: Vec3, n: Vec3) -> ShadePoint {

@@ -11,3 +11,4 @@ mod leaks;
 mod memory;
 mod numerics;
 mod open_geometry;
+mod templates;

@@ -172,11 +172,19 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     let p = params(10, 2.0, LocalVisibility::Ct);
     let bounds = scene.bounds();
     let short = vec![false; 3];
-    assert!(LmmVisibility::new(&accel, vec![Vec3::Y], bounds, p, short).is_err());
+    assert!(LmmVisibility::new(&accel, vec![Vec3::Y], bounds, p, short, None).is_err());
     let inf_light = vec![Vec3::new(f32::NAN, 1.0, 0.0)];
-    assert!(LmmVisibility::new(&accel, inf_light, bounds, p, scene.open.clone()).is_err());
+    assert!(LmmVisibility::new(&accel, inf_light, bounds, p, scene.open.clone(), None).is_err());
     let bad_bounds = Aabb::new(Vec3::ZERO, Vec3::splat(f32::INFINITY));
-    assert!(LmmVisibility::new(&accel, vec![Vec3::Y], bad_bounds, p, scene.open.clone()).is_err());
+    assert!(LmmVisibility::new(
+        &accel,
+        vec![Vec3::Y],
+        bad_bounds,
+        p,
+        scene.open.clone(),
+        None
+    )
+    .is_err());
     let vis = lmm(&accel, &scene, &[Vec3::new(0.0, 3.0, 0.0)], bounds, p);
     let mut c = Counters::default();
     let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];

@@ -1,0 +1,450 @@
+//! Accelerations T (templates) and B (boundary first): agreement with the
+//! plain method, the cost of snapping, exactness on large occluders, and
+//! the error of the hard case of method.md section 4.
+
+use std::sync::Arc;
+
+use geometry::Vec3;
+use lightmesh_core::templates::{ParamError, Params as TemplateParams, Template};
+use lightmesh_core::{Counters, LmmError, LmmParams, LmmVisibility, LocalVisibility, Visibility};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+use crate::common::*;
+
+/// A box floating over a ground slab: a penumbra on the ground.
+fn floating_box() -> Scene {
+    Scene::default()
+        .closed(cuboid(
+            Vec3::new(-2.0, -0.2, -2.0),
+            Vec3::new(2.0, 0.0, 2.0),
+        ))
+        .closed(cuboid(Vec3::new(-0.5, 1.0, -0.5), Vec3::new(0.5, 1.2, 0.5)))
+}
+
+/// A random point on a random triangle and that triangle's outward normal.
+fn surface_point(tris: &[[Vec3; 3]], rng: &mut Pcg64) -> (Vec3, Vec3) {
+    let t = tris[rng.gen_range(0..tris.len())];
+    let (mut u, mut v) = (rng.gen::<f32>(), rng.gen::<f32>());
+    if u + v > 1.0 {
+        (u, v) = (1.0 - u, 1.0 - v);
+    }
+    let p = t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+    (p, (t[1] - t[0]).cross(t[2] - t[0]).normalize())
+}
+
+/// Ground points around the floating box's shadow edge (x in -1.3..1.3),
+/// and random points on every surface.
+fn penumbra_probes(scene: &Scene, n: usize) -> Vec<(Vec3, Vec3)> {
+    let mut rng = Pcg64::seed_from_u64(5);
+    let mut out: Vec<_> = (0..n)
+        .map(|_| {
+            let p = Vec3::new(rng.gen_range(-1.3..1.3), 0.0, rng.gen_range(-1.3..1.3));
+            (p, UP)
+        })
+        .collect();
+    out.extend((0..n / 4).map(|_| surface_point(&scene.tris, &mut rng)));
+    out
+}
+
+/// Mean and largest |a - b| over the probes, for one light.
+fn differences(a: &dyn Visibility, b: &dyn Visibility, probes: &[(Vec3, Vec3)]) -> (f32, f32) {
+    let mut c = Counters::default();
+    let (mut sum, mut max) = (0.0f32, 0.0f32);
+    for &(p, n) in probes {
+        let s = sp(p, n);
+        let d = (all(a, &s, 1, &mut c)[0] - all(b, &s, 1, &mut c)[0]).abs();
+        sum += d;
+        max = max.max(d);
+    }
+    (sum / probes.len() as f32, max)
+}
+
+/// Snapping moves P by at most 0.87 h / ns, so the template set differs
+/// from the exact one only in a shell that thin at the sphere's surface;
+/// at ns = 16 values stay close to the plain method's, at ns = 1 (P
+/// snapped to a light point) they measurably do not.
+#[test]
+fn templates_agree_with_the_direct_loop_at_fine_ns_and_snapping_shows_at_ns_1() {
+    let scene = floating_box();
+    let accel = scene.accel();
+    let light = [Vec3::new(0.3, 3.0, 0.2)];
+    let probes = penumbra_probes(&scene, 1600);
+    let mode = LocalVisibility::Ct;
+    let make = |p: LmmParams| lmm(&accel, &scene, &light, scene.bounds(), p);
+    // h = 0.1, r = 0.2 (kI = 2), the paper's middle kI.
+    let direct = make(params(40, 2.0, mode));
+    let mut means = Vec::new();
+    for ns in [1, 2, 4, 16] {
+        let (mean, max) = differences(&make(params_t(40, 2.0, mode, ns)), &direct, &probes);
+        eprintln!("templates vs direct: ns {ns}: mean {mean:.5}, max {max:.4}");
+        means.push((ns, mean, max));
+    }
+    let (_, mean16, max16) = means[3];
+    assert!(mean16 < 0.004 && max16 < 0.15, "ns 16: {means:?}");
+    let (_, mean1, _) = means[0];
+    assert!(
+        mean1 > 0.01 && mean1 > 4.0 * mean16,
+        "ns 1 vs 16: {means:?}"
+    );
+    for w in means.windows(2) {
+        assert!(w[1].1 < w[0].1, "error must fall as ns grows: {means:?}");
+    }
+}
+
+/// Away from shadow edges snapping changes nothing: points more than
+/// r + 0.87 h / ns from the penumbra see exactly what RT sees.
+#[test]
+fn templates_are_exact_far_from_shadow_edges() {
+    let scene = floating_box();
+    let accel = scene.accel();
+    let light = Vec3::new(0.0, 3.0, 0.0);
+    let vis = lmm(
+        &accel,
+        &scene,
+        &[light],
+        scene.bounds(),
+        params_t(40, 2.0, LocalVisibility::Ot, 4),
+    );
+    let edge = 0.5 * 3.0 / 1.8;
+    let reach = vis.lattice().r() + 0.87 * vis.lattice().h() / 4.0;
+    let mut c = Counters::default();
+    let mut checked = 0;
+    for k in 0..200 {
+        let x = -1.8 + 3.6 * k as f32 / 199.0;
+        if (x.abs() - edge).abs() <= reach {
+            continue;
+        }
+        let s = sp(Vec3::new(x, 0.0, 0.13), UP);
+        assert_eq!(
+            all(&vis, &s, 1, &mut c)[0],
+            rt(&accel, &s, light),
+            "x = {x}"
+        );
+        checked += 1;
+    }
+    assert!(checked > 100);
+}
+
+/// Ground, a box standing on it, a floating slab and a wall: every
+/// occluder much larger than h, so boundary-first must give `ot`'s values
+/// exactly while skipping most of its short rays.
+fn large_occluders() -> Scene {
+    Scene::default()
+        .closed(cuboid(
+            Vec3::new(-2.0, -0.2, -2.0),
+            Vec3::new(2.0, 0.0, 2.0),
+        ))
+        .closed(cuboid(Vec3::new(0.3, 0.0, -0.6), Vec3::new(1.3, 0.8, 0.6)))
+        .closed(cuboid(
+            Vec3::new(-1.2, 0.9, -0.8),
+            Vec3::new(-0.2, 1.1, 0.4),
+        ))
+        .closed(cuboid(Vec3::new(-1.6, 0.0, 0.9), Vec3::new(1.0, 1.2, 1.2)))
+}
+
+/// Exact on large occluders under both rules. Savings: at kI = 2 the
+/// interior of a half-ball on an axis-aligned face is only its first
+/// layer, which the cut rule tests too, so there it saves nothing
+/// (measured on these probes: 17 % of ot's short rays saved by the plain
+/// rule, 0 by the cut rule; at kI = 3, 30 % and 12 %).
+#[test]
+fn boundary_first_equals_ot_on_large_occluders() {
+    let scene = large_occluders();
+    let accel = scene.accel();
+    let lights = [Vec3::new(0.4, 3.0, -0.3), Vec3::new(-2.2, 1.8, -1.5)];
+    let mut rng = Pcg64::seed_from_u64(8);
+    let probes: Vec<_> = (0..600)
+        .map(|_| surface_point(&scene.tris, &mut rng))
+        .collect();
+    for ki in [2.0, 3.0] {
+        let make = |boundary_first, boundary_cut| {
+            let p = LmmParams {
+                boundary_first,
+                boundary_cut,
+                ..params_t(40, ki, LocalVisibility::Ot, 16)
+            };
+            lmm(&accel, &scene, &lights, scene.bounds(), p)
+        };
+        let ot = make(false, false);
+        for cut in [false, true] {
+            let bf = make(true, cut);
+            let (mut oc, mut bc) = (Counters::default(), Counters::default());
+            let mut partial = 0;
+            for &(p, n) in &probes {
+                let s = sp(p, n);
+                let want = all(&ot, &s, 2, &mut oc);
+                assert_eq!(
+                    all(&bf, &s, 2, &mut bc),
+                    want,
+                    "kI {ki} cut {cut} at {p:?} n {n:?}"
+                );
+                partial += want.iter().filter(|&&v| v > 0.0 && v < 1.0).count();
+            }
+            assert!(partial > 20, "the probes must reach penumbrae");
+            assert_eq!(bc.set_size_sum, oc.set_size_sum);
+            assert_eq!(oc.bf_shortcuts + oc.bf_tests_saved, 0, "off means off");
+            // Every test boundary-first skipped is one ot made.
+            assert_eq!(bc.short_rays + bc.bf_tests_saved, oc.short_rays);
+            let saved = bc.bf_tests_saved as f64 / oc.short_rays as f64;
+            eprintln!(
+                "large occluders, kI {ki} cut {cut}: shortcuts in {} of {} sets, {:.1} % of short rays saved",
+                bc.bf_shortcuts,
+                bc.sets,
+                100.0 * saved
+            );
+            if !(cut && ki == 2.0) {
+                assert!(saved > 0.1, "kI {ki} cut {cut}: {bc:?}");
+            }
+        }
+    }
+}
+
+/// Per probe: |bf - ot|, the fraction k / m of bf's set that ot rejects.
+fn bf_errors(bf: &LmmVisibility<'_>, ot: &LmmVisibility<'_>, probes: &[Vec3]) -> Vec<(f32, f32)> {
+    probes
+        .iter()
+        .map(|&p| {
+            let s = sp(p, UP);
+            let (mut bc, mut oc) = (Counters::default(), Counters::default());
+            let e = (all(bf, &s, 1, &mut bc)[0] - all(ot, &s, 1, &mut oc)[0]).abs();
+            let k = bc.set_size_sum - oc.set_size_sum;
+            (e, k as f32 / bc.set_size_sum.max(1) as f32)
+        })
+        .collect()
+}
+
+/// Ground probes on a 0.02 grid over the disk of radius `reach` around
+/// `centre`.
+fn disk_probes(centre: Vec3, reach: f32) -> Vec<Vec3> {
+    let n = (reach / 0.02) as i32;
+    let mut out = Vec::new();
+    for i in -n..=n {
+        for k in -n..=n {
+            let d = Vec3::new(i as f32 * 0.02, 0.0, k as f32 * 0.02);
+            if d.length() <= reach {
+                out.push(Vec3::new(centre.x, 0.0, centre.z) + d);
+            }
+        }
+    }
+    out
+}
+
+const H: f32 = 0.1;
+
+fn ground() -> Vec<[Vec3; 3]> {
+    cuboid(Vec3::new(-2.0, -0.2, -2.0), Vec3::new(2.0, 0.0, 2.0))
+}
+
+/// The light point nearest the origin at height `layer` (0: the first
+/// layer above the ground, 1: the second) of the mesh that CC = 40 puts
+/// over `ground()`; small objects are later placed around it (they do not
+/// change the scene box, so the lattice stays the same).
+fn light_point(layer: u32) -> Vec3 {
+    let scene = Scene::default().closed(ground());
+    let accel = scene.accel();
+    let vis = lmm(
+        &accel,
+        &scene,
+        &[Vec3::Y],
+        scene.bounds(),
+        params(40, 2.0, LocalVisibility::Ot),
+    );
+    let l = vis.lattice();
+    let q = ((Vec3::ZERO - l.origin()) / l.h()).round();
+    let mut x = l.point([q.x as u32, q.y as u32, q.z as u32]);
+    while x.y < 0.0 {
+        x.y += l.h();
+    }
+    x + Vec3::new(0.0, layer as f32 * l.h(), 0.0)
+}
+
+/// |bf - ot| and k / m per probe within r + 0.05 of `x`, at `ki`, for a
+/// ground with `object` and a light above.
+fn small_object_errors(object: Vec<[Vec3; 3]>, x: Vec3, ki: f32, cut: bool) -> Vec<(f32, f32)> {
+    let scene = Scene::default().closed(ground()).closed(object);
+    let accel = scene.accel();
+    let light = [Vec3::new(0.3, 3.0, 0.2)];
+    let make = |boundary_first| {
+        let p = LmmParams {
+            boundary_first,
+            boundary_cut: cut,
+            ..params_t(40, ki, LocalVisibility::Ot, 16)
+        };
+        lmm(&accel, &scene, &light, scene.bounds(), p)
+    };
+    let (bf, ot) = (make(true), make(false));
+    bf_errors(&bf, &ot, &disk_probes(x, ot.lattice().r() + 0.05))
+}
+
+fn worst_and_mean(errors: &[(f32, f32)]) -> (f32, f32) {
+    let worst = errors.iter().map(|e| e.0).fold(0.0, f32::max);
+    (
+        worst,
+        errors.iter().map(|e| e.0).sum::<f32>() / errors.len() as f32,
+    )
+}
+
+/// The hard case of method.md section 4: a cube of 0.4 h floating around
+/// a light point of the second layer above the ground hides it (and keeps
+/// it dark) while every boundary point of the spheres around stays
+/// visible. At kI = 3 that point is interior and not next to the cut, so
+/// boundary-first accepts it under either rule. With k hidden points
+/// accepted into a set of m,
+/// v_bf - v_ot = (k / m) (mean light visibility of the hidden points - v_ot),
+/// so the error is at most k / m; here k = 1 and m is about 55.
+/// Measured: worst 0.019, mean 0.0024, 128 of 973 probes off.
+#[test]
+fn a_cube_smaller_than_h_fools_boundary_first_within_one_point_of_the_set() {
+    let x = light_point(1);
+    let cube = cuboid(x - Vec3::splat(0.2 * H), x + Vec3::splat(0.2 * H));
+    for cut in [false, true] {
+        let errors = small_object_errors(cube.clone(), x, 3.0, cut);
+        let (worst, mean) = worst_and_mean(&errors);
+        let wrong = errors.iter().filter(|e| e.0 > 0.0).count();
+        eprintln!(
+            "small cube, cut {cut}: worst error {worst:.4}, mean {mean:.5}, {wrong} of {} probes off",
+            errors.len()
+        );
+        for &(e, k_over_m) in &errors {
+            assert!(e <= k_over_m + 1e-6, "error {e} above k/m = {k_over_m}");
+        }
+        assert!(worst > 0.0, "the hard case must actually fool the shortcut");
+        assert!(
+            worst <= 0.02 && mean <= 0.003,
+            "cut {cut}: worst {worst}, mean {mean}"
+        );
+    }
+}
+
+/// A pebble lying on the ground (or a cube floating in the first layer)
+/// holds a light point of the first layer: interior for the template,
+/// but next to the half-space cut. The plain rule accepts it; counting
+/// the cut layer as boundary tests it first and stays exact.
+/// Measured at kI = 2: plain rule worst 0.0625 (pebble), 0.0714 (cube).
+#[test]
+fn the_cut_layer_catches_small_objects_on_the_surface() {
+    let x = light_point(0);
+    let half = Vec3::new(0.2 * H, 0.0, 0.2 * H);
+    let pebble = cuboid(
+        Vec3::new(x.x, 0.0, x.z) - half,
+        x + half + Vec3::new(0.0, 0.3 * H, 0.0),
+    );
+    let cube = cuboid(x - Vec3::splat(0.2 * H), x + Vec3::splat(0.2 * H));
+    for (name, object) in [("pebble", pebble), ("cube", cube)] {
+        for ki in [2.0, 3.0] {
+            let (plain, _) = worst_and_mean(&small_object_errors(object.clone(), x, ki, false));
+            let (cut, _) = worst_and_mean(&small_object_errors(object.clone(), x, ki, true));
+            eprintln!("{name} kI {ki}: worst error plain {plain:.4}, with cut {cut:.4}");
+            assert!(plain > 0.0, "{name} kI {ki}: the plain rule must be fooled");
+            assert_eq!(cut, 0.0, "{name} kI {ki}: the cut layer must catch it");
+        }
+    }
+}
+
+#[test]
+fn boundary_first_only_acts_with_templates_and_ot() {
+    let scene = large_occluders();
+    let accel = scene.accel();
+    let light = [Vec3::new(0.4, 3.0, -0.3)];
+    let mut rng = Pcg64::seed_from_u64(4);
+    let probes: Vec<_> = (0..100)
+        .map(|_| surface_point(&scene.tris, &mut rng))
+        .collect();
+    for (templates, mode) in [
+        (false, LocalVisibility::Ot),
+        (true, LocalVisibility::Ct),
+        (true, LocalVisibility::None),
+    ] {
+        let p = LmmParams {
+            templates,
+            boundary_first: true,
+            ..params_t(40, 2.0, mode, 8)
+        };
+        assert!(!p.boundary_first_active());
+        let vis = lmm(&accel, &scene, &light, scene.bounds(), p);
+        let mut c = Counters::default();
+        for &(p, n) in &probes {
+            all(&vis, &sp(p, n), 1, &mut c);
+        }
+        assert_eq!(
+            (c.bf_shortcuts, c.bf_tests_saved),
+            (0, 0),
+            "{templates} {mode}"
+        );
+    }
+}
+
+#[test]
+fn template_parameters_and_the_template_itself_are_checked() {
+    let scene = floating_box();
+    let accel = scene.accel();
+    let make = |p: LmmParams, t: Option<Arc<Template>>| {
+        LmmVisibility::new(
+            &accel,
+            vec![Vec3::Y],
+            scene.bounds(),
+            p,
+            scene.open.clone(),
+            t,
+        )
+        .map(|_| ())
+    };
+    let p = params_t(40, 2.0, LocalVisibility::Ct, 8);
+    assert_eq!(
+        make(p, None),
+        Err(LmmError::TemplateMissing { ns: 8, ki: 2.0 })
+    );
+    let other = Template::generate(TemplateParams::new(4, 2.0).expect("valid"));
+    assert!(matches!(
+        make(p, Some(Arc::new(other))),
+        Err(LmmError::TemplateMismatch {
+            ns: 8,
+            got_ns: 4,
+            ..
+        })
+    ));
+    for ns in [0, 65] {
+        let bad = LmmParams { ns, ..p };
+        assert_eq!(
+            bad.validate(),
+            Err(LmmError::TemplateParams(ParamError::NsOutOfRange(ns)))
+        );
+        // ns means nothing without templates.
+        let off = LmmParams {
+            templates: false,
+            ..bad
+        };
+        assert_eq!(off.validate(), Ok(()));
+        assert_eq!(make(off, None), Ok(()));
+    }
+    let too_big = LmmParams {
+        ns: 64,
+        ki: 8.0,
+        ..p
+    };
+    assert!(matches!(
+        too_big.validate(),
+        Err(LmmError::TemplateParams(ParamError::TooLarge { .. }))
+    ));
+}
+
+#[test]
+fn non_finite_and_far_points_fall_back_to_exact_rays_with_templates() {
+    let scene = floating_box();
+    let accel = scene.accel();
+    let light = Vec3::new(0.0, 3.0, 0.0);
+    let vis = lmm(
+        &accel,
+        &scene,
+        &[light],
+        scene.bounds(),
+        params_t(40, 2.0, LocalVisibility::Ot, 16),
+    );
+    let mut c = Counters::default();
+    let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];
+    assert!((0.0..=1.0).contains(&v));
+    let far = sp(Vec3::new(1e6, 0.0, 0.0), UP);
+    assert_eq!(all(&vis, &far, 1, &mut c)[0], rt(&accel, &far, light));
+    assert_eq!(c.empty_set_fallbacks, 2);
+}
