@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod accuracy;
 mod bench_lmm;
 mod bench_rays;
 mod flamegraph;
@@ -31,6 +32,8 @@ enum Task {
     BenchRays(bench_rays::Args),
     /// Render with tracing spans and draw them as a flamegraph SVG.
     Flamegraph(flamegraph::Args),
+    /// The time-versus-error study of every LMM approximation.
+    Accuracy(accuracy::Args),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
         Task::Flamegraph(a) => flamegraph::run(a),
         Task::BenchRays(a) => bench_rays::run(a),
         Task::BenchLmm(a) => bench_lmm::run(a),
+        Task::Accuracy(a) => accuracy::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,1 @@
+//! The quick study end to end on the committed gazebo scene.
