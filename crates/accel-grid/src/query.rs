@@ -167,8 +167,7 @@ impl CellVisitor for AnyHit<'_> {
             }
             if self
                 .w
-                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max)
-                .is_some()
+                .hits_packed(&self.tris[p as usize], self.t_min, self.t_max)
             {
                 self.found = true;
                 return ControlFlow::Break(());

@@ -161,6 +161,26 @@ impl WatertightRay {
     /// the accelerators call, with each triangle packed once.
     #[inline(always)]
     pub fn intersect_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> Option<TriHit> {
+        self.test::<false>(tri, t_min, t_max)
+    }
+
+    /// Whether [`Self::intersect_packed`] finds a hit (shadow rays). It
+    /// first tries to prove in f32 that t is out of range, which spares
+    /// the exact test for the triangles a shadow ray meets behind its
+    /// origin; for a nearest-hit query, whose candidates are mostly real
+    /// hits, the attempt costs more than it saves.
+    #[inline(always)]
+    pub fn hits_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> bool {
+        self.test::<true>(tri, t_min, t_max).is_some()
+    }
+
+    #[inline(always)]
+    fn test<const QUICK_T: bool>(
+        &self,
+        tri: &PackedTriangle,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<TriHit> {
         if !self.sz.is_finite() {
             return None;
         }
@@ -172,21 +192,66 @@ impl WatertightRay {
         let py = ay - Vec4::splat(self.sy) * az;
         // Lane i: the edge function of the edge opposite vertex i, from
         // vertices i + 1 and i + 2: (u, v, w, 0).
-        let e = px.zxyw() * py.yzxw() - py.zxyw() * px.yzxw();
+        let (p1, p2) = (px.zxyw() * py.yzxw(), py.zxyw() * px.yzxw());
+        let e = p1 - p2;
         let neg = e.cmplt(Vec4::ZERO).bitmask() & 0b111;
         let pos = e.cmpgt(Vec4::ZERO).bitmask() & 0b111;
         if neg != 0 && pos != 0 {
             return None;
         }
+        let z = Vec4::splat(self.sz) * az;
+        if QUICK_T
+            && neg | pos == 0b111
+            && t_surely_outside(e, p1.abs() + p2.abs(), z, t_min, t_max)
+        {
+            return None;
+        }
         let vertex = |i: usize| Sheared {
             x: px[i],
             y: py[i],
-            z: self.sz * az[i],
+            z: z[i],
         };
         // The barycentrics are divided out here, inlined, so that a caller
         // that only asks whether there is a hit does not pay for them.
         exact_hit(vertex(0), vertex(1), vertex(2), t_min, t_max).map(ExactHit::tri_hit)
     }
+}
+
+/// Whether the t of [`exact_hit`] certainly falls outside `(t_min, t_max)`,
+/// decided in f32 for a triangle whose f32 edge functions `e` (lanes 0 to
+/// 2) are all nonzero, so of one sign. `mag` is the sum of the magnitudes
+/// of the two products in each edge function, which bounds its rounding
+/// error; `z` holds the vertex depths.
+///
+/// With weights `|e_i|`, t lies below `t_min` iff `M = sum |e_i| (z_i -
+/// t_min)` is negative. The f32 value of M is off from the exact one by
+/// less than 2^-22 of the magnitudes summed in `err` (rounding of the edge
+/// functions, the products and the sums); taking 2^-20 of them also covers
+/// the f64 rounding of `exact_hit`'s t, so a true answer is certain and the
+/// exact test is skipped, and a false one proves nothing. Likewise above
+/// `t_max`. A shadow ray meets about two such triangles behind its origin
+/// (the surface it leaves and the far side of the same object).
+#[inline(always)]
+fn t_surely_outside(e: Vec4, mag: Vec4, z: Vec4, t_min: f32, t_max: f32) -> bool {
+    const REL: f32 = 1.0 / 1_048_576.0;
+    let w = e.abs();
+    let weight = w + mag;
+    let sum3 = |v: Vec4| v.x + v.y + v.z;
+    let bound = |t: f32| {
+        let zt = z - Vec4::splat(t);
+        let m = sum3(w * zt);
+        let err = (sum3(weight * zt.abs()) + t.abs() * sum3(w)) * REL + f32::MIN_POSITIVE;
+        (m, err)
+    };
+    let (below, err_below) = bound(t_min);
+    if below + err_below < 0.0 {
+        return true;
+    }
+    if t_max == f32::INFINITY {
+        return false;
+    }
+    let (above, err_above) = bound(t_max);
+    above - err_above > 0.0
 }
 
 /// A hit from [`exact_hit`]: t, and the edge functions of vertices 1 and 2
@@ -417,6 +482,63 @@ mod tests {
         }
         // Both answers occur often enough for the comparison to mean something.
         assert!((5_000..55_000).contains(&hits), "{hits} hits");
+    }
+
+    /// The neighbouring f32 of a finite nonzero `t`, towards +inf when `up`.
+    fn step(t: f32, up: bool) -> f32 {
+        let b = t.to_bits();
+        f32::from_bits(if (t > 0.0) == up { b + 1 } else { b - 1 })
+    }
+
+    #[test]
+    fn shadow_test_range_proof_never_drops_or_adds_a_hit() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64::seed_from_u64(8);
+        let (mut kept, mut dropped) = (0, 0);
+        for i in 0..40_000 {
+            let scale = [1.0, 1e-3, 1e3][i % 3];
+            let offset = Vec3::splat([0.0, 40.0, -2e3][i % 3]);
+            let q = |r: &mut rand_pcg::Pcg64| offset + scale * Vec3::new(r.gen(), r.gen(), r.gen());
+            let tri = [q(&mut r), q(&mut r), q(&mut r)];
+            // As for shadow rays: from a point just off the triangle (on
+            // either side), or from anywhere, towards a random point.
+            let (b1, b2): (f32, f32) = (r.gen_range(0.0..0.5), r.gen_range(0.0..0.5));
+            let on = tri[0] + b1 * (tri[1] - tri[0]) + b2 * (tri[2] - tri[0]);
+            let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize_or_zero();
+            let origin = match i % 3 {
+                0 => on + n * scale * r.gen_range(-1e-5..1e-5),
+                1 => on,
+                _ => q(&mut r),
+            };
+            let ray = Ray::new(origin, q(&mut r) - origin);
+            let w = WatertightRay::new(&ray);
+            let packed = PackedTriangle::new(&tri);
+            let mut ranges = vec![(0.0, 1.0), (0.0, f32::INFINITY), (-1.0, 0.0)];
+            if let Some(h) = reference(&ray, &tri, f32::NEG_INFINITY, f32::INFINITY) {
+                if h.t != 0.0 && h.t.is_finite() {
+                    ranges.extend([
+                        (step(h.t, false), f32::INFINITY),
+                        (h.t, f32::INFINITY),
+                        (f32::NEG_INFINITY, h.t),
+                        (f32::NEG_INFINITY, step(h.t, true)),
+                    ]);
+                }
+            }
+            for (t0, t1) in ranges {
+                let want = reference(&ray, &tri, t0, t1).is_some();
+                let got = w.hits_packed(&packed, t0, t1);
+                assert_eq!(got, want, "case {i} ({t0}, {t1}): tri {tri:?} ray {ray:?}");
+                if want {
+                    kept += 1;
+                } else {
+                    dropped += 1;
+                }
+            }
+        }
+        assert!(
+            kept > 20_000 && dropped > 20_000,
+            "{kept} kept, {dropped} dropped"
+        );
     }
 
     #[test]
