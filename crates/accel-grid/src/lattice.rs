@@ -125,10 +125,14 @@ impl Lattice {
         let idx = self.clamp_index(start);
         // Three named axes rather than an array indexed by the stepping
         // axis, so that the state stays in registers.
-        let mut ax = Axis::new(self, ray, 0, idx[0]);
-        let mut ay = Axis::new(self, ray, 1, idx[1]);
-        let mut az = Axis::new(self, ray, 2, idx[2]);
-        let (sy, sz) = (self.res[0] as isize, (self.res[0] * self.res[1]) as isize);
+        let strides = [
+            1,
+            self.res[0] as isize,
+            (self.res[0] * self.res[1]) as isize,
+        ];
+        let mut ax = Axis::new(self, ray, 0, idx[0], strides[0]);
+        let mut ay = Axis::new(self, ray, 1, idx[1], strides[1]);
+        let mut az = Axis::new(self, ray, 2, idx[2], strides[2]);
         let mut cell = self.linear(idx[0], idx[1], idx[2]) as isize;
         let mut span = outer;
         loop {
@@ -158,89 +162,85 @@ impl Lattice {
             if last {
                 return ControlFlow::Continue(());
             }
-            match k {
-                0 => cell += ax.advance(),
-                1 => cell += ay.advance() * sy,
-                _ => cell += az.advance() * sz,
-            }
+            cell += match k {
+                0 => ax.advance(),
+                1 => ay.advance(),
+                _ => az.advance(),
+            };
             // Rounding can put a boundary behind the one before it; the
             // running maximum keeps the spans ordered and contiguous.
-            let t = span.hi.max(span.lo);
+            let t = if span.hi > span.lo { span.hi } else { span.lo };
             span.enter = t;
             span.lo = t;
         }
     }
 }
 
-/// DDA state along one axis, with the ray's and the lattice's constants for
-/// that axis copied in so that a step touches nothing else.
+/// DDA state along one axis: the next face's t, and the constants that give
+/// the t of any face of this axis, so that a step touches nothing else.
 #[derive(Clone, Copy, Debug)]
 struct Axis {
-    idx: u32,
-    /// -1, 0 (the ray does not move along this axis) or +1.
-    step: i32,
-    /// The index the walk cannot step beyond on this axis.
-    last_idx: u32,
-    /// 1 when moving up (the next face is the cell's upper one), else 0.
-    face: u32,
     /// t at which the ray leaves the current cell along this axis.
     t_next: f32,
-    min: f32,
-    cell: f32,
-    org: f32,
-    inv: f32,
+    /// Index of the face at `t_next`, as an f32 (exact: indices are far
+    /// below 2^24).
+    face: f32,
+    /// -1, 0 (the ray does not move along this axis) or +1.
+    step: f32,
+    /// Face n lies at t = `t0 + n * dt`.
+    t0: f32,
+    dt: f32,
+    /// Steps left before the last index on this axis.
+    left: u32,
+    /// Change of the linear cell index for one step.
+    stride: isize,
 }
 
 impl Axis {
     #[inline]
-    fn new(l: &Lattice, ray: &RayData, k: usize, idx: u32) -> Self {
+    fn new(l: &Lattice, ray: &RayData, k: usize, idx: u32, stride: isize) -> Self {
         let inv = ray.inv[k];
-        let (step, last_idx, face) = if inv > 0.0 {
-            (1, l.res[k] - 1, 1)
+        let (step, left, face) = if inv > 0.0 {
+            (1.0, l.res[k] - 1 - idx, idx + 1)
         } else if inv < 0.0 {
-            (-1, 0, 0)
+            (-1.0, idx, idx)
         } else {
-            (0, idx, 0)
+            (0.0, 0, idx)
         };
+        // Faces are min + n * cell; this form of their t rounds
+        // differently from the cell boxes' faces by a few ulps, far inside
+        // the grid's epsilon.
         let mut a = Axis {
-            idx,
-            step,
-            last_idx,
-            face,
             t_next: f32::INFINITY,
-            min: l.min[k],
-            cell: l.cell[k],
-            org: ray.org[k],
-            inv,
+            face: face as f32,
+            step,
+            t0: (l.min[k] - ray.org[k]) * inv,
+            dt: l.cell[k] * inv,
+            left,
+            stride: step as isize * stride,
         };
-        if step != 0 {
-            a.update_t();
+        if step != 0.0 {
+            a.t_next = a.t0 + a.face * a.dt;
         }
         a
     }
 
     #[inline]
     fn can_step(&self) -> bool {
-        self.idx != self.last_idx
+        self.left != 0
     }
 
-    /// Moves to the next cell; returns the index change (-1 or +1). Only
-    /// called on an axis that moves: the others have an infinite `t_next`
-    /// and are never the nearest unless all are, which ends the walk.
+    /// Moves to the next cell; returns the change of the linear cell index.
+    /// Only called on an axis that moves: the others have an infinite
+    /// `t_next` and are never the nearest unless all are, which ends the
+    /// walk. Boundaries are recomputed from the face index each time, not
+    /// accumulated, so the error does not grow along the walk.
     #[inline]
     fn advance(&mut self) -> isize {
-        self.idx = self.idx.wrapping_add_signed(self.step);
-        self.update_t();
-        self.step as isize
-    }
-
-    /// Boundaries are recomputed from the cell index each time, not
-    /// accumulated, so the error does not grow along the walk; the plane is
-    /// computed exactly as [`Lattice::cell_box`] computes cell faces.
-    #[inline]
-    fn update_t(&mut self) {
-        let plane = self.min + (self.idx + self.face) as f32 * self.cell;
-        self.t_next = (plane - self.org) * self.inv;
+        self.left -= 1;
+        self.face += self.step;
+        self.t_next = self.t0 + self.face * self.dt;
+        self.stride
     }
 }
 
