@@ -46,8 +46,9 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes)
         .map_err(|e| b.invalid(format!("not valid glTF: {e}")))?;
     check_required_extensions(&document).map_err(|m| b.invalid(m))?;
-    let document =
-        gltf::Document::from_json(document.into_json()).map_err(|e| b.invalid(e.to_string()))?;
+    let json = document.into_json();
+    check_attribute_accessors(&json).map_err(|m| b.invalid(m))?;
+    let document = gltf::Document::from_json(json).map_err(|e| b.invalid(e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new(""));
     check_buffer_files(&document, dir).map_err(|m| b.invalid(m))?;
     let buffers = gltf::import_buffers(&document, Some(dir), blob)
@@ -152,6 +153,29 @@ fn check_required_extensions(doc: &gltf::Document) -> Result<(), String> {
             SUPPORTED_REQUIRED.join(", ")
         ))
     }
+}
+
+/// Checks that every primitive attribute names an existing accessor. The
+/// gltf crate's validation (gltf-json 1.4) reads the POSITION accessor
+/// without a bounds check and panics on an index past the accessor list
+/// (found by fuzzing, tests/data/fuzz/position-accessor-out-of-range.gltf),
+/// so the index is refused here, before validation runs.
+fn check_attribute_accessors(root: &gltf::json::Root) -> Result<(), String> {
+    let n = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            for (semantic, index) in &prim.attributes {
+                if index.value() >= n {
+                    return Err(format!(
+                        "meshes[{m}].primitives[{p}].attributes.{}: accessor {} is out of bounds (the file has {n})",
+                        semantic.to_string(),
+                        index.value()
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks that each external buffer file exists, so the error names it
