@@ -104,10 +104,20 @@ pub struct RenderArgs {
     /// Maximum mirror-reflection depth.
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// Visibility method: rt (hard shadows, one shadow ray per light) or
-    /// lmm (soft shadows by the Light Meshes Method, formula (2)).
+    /// Visibility method: rt (hard shadows, one shadow ray per light), lmm
+    /// (soft shadows by the Light Meshes Method, formula (2)), or a
+    /// reference: lmm-limit (LMM's continuous limit at the same CC and kI)
+    /// or mc-area (Monte Carlo spherical area lights of --light-radius).
     #[arg(long, value_enum, default_value_t = MethodArg::Rt)]
     pub method: MethodArg,
+    /// lmm-limit and mc-area: stratified samples per shaded point (per
+    /// light for mc-area). References use 1024 or more.
+    #[arg(long, default_value_t = 256)]
+    pub samples: u32,
+    /// mc-area: radius R of the spherical lights centred at the point
+    /// lights, in scene units (same total power as the point light).
+    #[arg(long, required_if_eq("method", "mc-area"))]
+    pub light_radius: Option<f32>,
     /// LMM: light points along the scene's X extent (the paper's CC); the
     /// mesh step is h = extent_x / CC. 100 to 400 are typical.
     #[arg(long, default_value_t = 100)]
@@ -198,6 +208,10 @@ pub enum MethodArg {
     Rt,
     /// The Light Meshes Method: soft shadows from point lights.
     Lmm,
+    /// LMM's continuous limit (reference for LMM's error).
+    LmmLimit,
+    /// Monte Carlo spherical area lights (what pbrt or Cycles would do).
+    McArea,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -253,6 +267,15 @@ impl RenderArgs {
                 boundary_first: self.boundary_first.on(),
                 boundary_cut: self.boundary_cut.on(),
             }),
+            MethodArg::LmmLimit => Method::LmmLimit {
+                cc: self.cc,
+                ki: self.ki,
+                samples: self.samples,
+            },
+            MethodArg::McArea => Method::McArea {
+                radius: self.light_radius.unwrap_or(0.0),
+                samples: self.samples,
+            },
         };
         job.templates_dir = self.templates_dir.clone();
         job.accel = self.accel;

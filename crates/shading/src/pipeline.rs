@@ -12,8 +12,8 @@ use lightmesh_core::templates::{
     load_or_generate, Origin, Template, TemplateError, DEFAULT_TEMPLATES_DIR,
 };
 use lightmesh_core::{
-    Counters, HardShadows, LightMeshStats, LmmError, LmmParams, LmmVisibility, ShadePoint,
-    Visibility,
+    AreaLightMc, Counters, HardShadows, LightMeshStats, LmmError, LmmLimit, LmmParams,
+    LmmVisibility, ReferenceError, ShadePoint, Visibility,
 };
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
@@ -28,6 +28,14 @@ pub enum Method {
     Rt,
     /// Soft shadows by the Light Meshes Method, formula (2).
     Lmm(LmmParams),
+    /// LMM's continuous limit at the same r = kI * h: the fraction of the
+    /// locally visible front half-ball that sees the light, by `samples`
+    /// stratified samples per shaded point (the reference for LMM's error).
+    LmmLimit { cc: u32, ki: f32, samples: u32 },
+    /// Spherical area lights of `radius` at the point lights, `samples`
+    /// stratified shadow rays per light per shaded point (what a Monte
+    /// Carlo renderer does for soft shadows).
+    McArea { radius: f32, samples: u32 },
 }
 
 impl Method {
@@ -35,15 +43,14 @@ impl Method {
         match self {
             Method::Rt => "rt",
             Method::Lmm(_) => "lmm",
+            Method::LmmLimit { .. } => "lmm-limit",
+            Method::McArea { .. } => "mc-area",
         }
     }
 
     /// Whether the method makes soft shadows (lights in `auto` mode follow).
     pub fn is_soft(&self) -> bool {
-        match self {
-            Method::Rt => false,
-            Method::Lmm(_) => true,
-        }
+        !matches!(self, Method::Rt)
     }
 }
 
@@ -113,6 +120,12 @@ pub enum PipelineError {
         path: PathBuf,
         #[source]
         source: LmmError,
+    },
+    #[error("{path}: {source}")]
+    Reference {
+        path: PathBuf,
+        #[source]
+        source: ReferenceError,
     },
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -354,9 +367,19 @@ pub fn make_visibility<'a>(
     let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     let accel = prepared.accel.as_ref();
     let soft_lights = prepared.plan.soft_lights();
+    let positions: Vec<Vec3> = soft_lights.iter().map(|&i| lights[i]).collect();
+    let err = |source: LmmError| PipelineError::Lmm {
+        path: scene.source.clone(),
+        source,
+    };
+    let reference_err = |source: ReferenceError| PipelineError::Reference {
+        path: scene.source.clone(),
+        source,
+    };
     let soft = match method {
-        Method::Lmm(params) if prepared.plan.light_mesh => {
-            let positions = soft_lights.iter().map(|&i| lights[i]).collect();
+        _ if !prepared.plan.light_mesh => None,
+        Method::Rt => None,
+        Method::Lmm(params) => {
             let open_prims = scene
                 .object_of
                 .iter()
@@ -365,13 +388,16 @@ pub fn make_visibility<'a>(
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
             let bounds = scene.bounds();
             let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
-                .map_err(|source| PipelineError::Lmm {
-                    path: scene.source.clone(),
-                    source,
-                })?;
-            Some(lmm)
+                .map_err(err)?;
+            Some(SoftVisibility::Lmm(lmm))
         }
-        _ => None,
+        Method::LmmLimit { cc, ki, samples } => Some(SoftVisibility::Limit(
+            LmmLimit::new(accel, positions, scene.bounds(), cc, ki, samples)
+                .map_err(reference_err)?,
+        )),
+        Method::McArea { radius, samples } => Some(SoftVisibility::Area(
+            AreaLightMc::new(accel, positions, radius, samples).map_err(reference_err)?,
+        )),
     };
     let mut soft_index = vec![None; lights.len()];
     if soft.is_some() {
@@ -394,11 +420,29 @@ pub fn make_visibility<'a>(
 /// shaded point (a rare, slower path).
 const STACK_LIGHTS: usize = 32;
 
+/// The soft-shadow visibilities, dispatched statically.
+#[derive(Debug)]
+enum SoftVisibility<'a> {
+    Lmm(LmmVisibility<'a>),
+    Limit(LmmLimit<'a>),
+    Area(AreaLightMc<'a>),
+}
+
+impl SoftVisibility<'_> {
+    fn get(&self) -> &dyn Visibility {
+        match self {
+            SoftVisibility::Lmm(v) => v,
+            SoftVisibility::Limit(v) => v,
+            SoftVisibility::Area(v) => v,
+        }
+    }
+}
+
 /// Sends each light to the visibility its shadow mode needs.
 #[derive(Debug)]
 pub struct RoutedVisibility<'a> {
     hard: HardShadows<'a>,
-    soft: Option<LmmVisibility<'a>>,
+    soft: Option<SoftVisibility<'a>>,
     /// Per scene light: its index among the soft visibility's lights.
     soft_index: Vec<Option<usize>>,
     n_soft: usize,
@@ -418,7 +462,10 @@ impl RoutedVisibility<'_> {
 
     /// The light mesh's figures, when the render used one.
     pub fn light_mesh_stats(&self) -> Option<LightMeshStats> {
-        self.soft.as_ref().map(|s| s.stats())
+        match self.soft.as_ref()? {
+            SoftVisibility::Lmm(lmm) => Some(lmm.stats()),
+            SoftVisibility::Limit(_) | SoftVisibility::Area(_) => None,
+        }
     }
 
     /// Whether light `i` needs a visibility test on the object `sp` lies on.
@@ -438,7 +485,7 @@ impl Visibility for RoutedVisibility<'_> {
             return 1.0;
         }
         match (&self.soft, self.soft_index[light]) {
-            (Some(soft), Some(j)) => soft.visibility(sp, j, counters),
+            (Some(soft), Some(j)) => soft.get().visibility(sp, j, counters),
             _ => self.hard.visibility(sp, light, counters),
         }
     }
@@ -469,7 +516,7 @@ impl Visibility for RoutedVisibility<'_> {
             heap.resize(self.n_soft, 0.0);
             &mut heap[..]
         };
-        soft.visibility_all(sp, buf, counters);
+        soft.get().visibility_all(sp, buf, counters);
         for (i, v) in out.iter_mut().enumerate() {
             if let Some(j) = self.soft_index[i] {
                 if self.needs_test(sp, i) {
@@ -480,7 +527,9 @@ impl Visibility for RoutedVisibility<'_> {
     }
 
     fn name(&self) -> &'static str {
-        self.soft.as_ref().map_or(self.hard.name(), |s| s.name())
+        self.soft
+            .as_ref()
+            .map_or(self.hard.name(), |s| s.get().name())
     }
 }
 
