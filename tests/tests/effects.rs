@@ -5,7 +5,9 @@ use geometry::Vec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, box_over_ground, scene, Part};
 use shading::effects::ShadowMode;
-use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob};
+use shading::pipeline::{
+    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+};
 use shading::render::{Frame, RenderCounters};
 use shading::{CameraSpec, Scene};
 
@@ -55,7 +57,11 @@ fn a_diffuse_scene_casts_no_reflection_ray_and_a_mirror_turns_them_on() {
     let mut s = box_over_ground((32, 32));
     s.materials[0].kr = Vec3::splat(0.5);
     let mirror = render(s, Method::Rt);
-    assert!(mirror.counters.reflection_rays > 100, "{:?}", mirror.counters);
+    assert!(
+        mirror.counters.reflection_rays > 100,
+        "{:?}",
+        mirror.counters
+    );
 }
 
 /// One closed convex object and one light: it cannot shadow its own lit
@@ -65,7 +71,10 @@ fn a_diffuse_scene_casts_no_reflection_ray_and_a_mirror_turns_them_on() {
 fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     let one_box = || {
         scene(
-            vec![Part::new("box", box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0)))],
+            vec![Part::new(
+                "box",
+                box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0)),
+            )],
             &[(Vec3::new(2.0, 4.0, 3.0), Vec3::splat(20.0))],
             CameraSpec {
                 eye: Vec3::new(3.0, 3.0, 5.0),
@@ -118,7 +127,10 @@ fn per_light_shadow_modes_are_honoured() {
     let lmm_hard = render(two_lights([ShadowMode::None, ShadowMode::Hard]), lmm());
     let rt_hard = render(two_lights([ShadowMode::None, ShadowMode::Hard]), Method::Rt);
     assert_eq!(lmm_hard.soft_lights, 0);
-    assert_eq!(lmm_hard.points_initialised, None, "no light mesh without a soft light");
+    assert_eq!(
+        lmm_hard.points_initialised, None,
+        "no light mesh without a soft light"
+    );
     assert_eq!(lmm_hard.frame.pixels, rt_hard.frame.pixels);
 
     // A light without shadows costs no shadow ray at all.

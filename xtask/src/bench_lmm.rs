@@ -87,7 +87,10 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
         md,
         "| CC | kI | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
     )?;
-    writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+    writeln!(
+        md,
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )?;
     for &cc in &args.cc {
         for &ki in &args.ki {
             let lmm = |mode| -> anyhow::Result<Run> {
