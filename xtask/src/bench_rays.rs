@@ -100,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let tp = median(args.runs, || cast_primary(accel.as_ref(), primary));
         let ts = median(args.runs, || cast_shadow(accel.as_ref(), shadow));
         println!(
-            "| {} | {:.1} | {:.2} | {:.2} |",
+            "| {} | {:.1} | {:.4} | {:.4} |",
             kind.name(),
             ms(median_of(builds)),
             primary.len() as f64 / tp.as_secs_f64() / 1e6,
