@@ -14,6 +14,71 @@ use crate::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, Sce
 /// enough to see shadowed surfaces, small against a default key light.
 pub(crate) const DEFAULT_AMBIENT: f32 = 0.03;
 
+/// Largest light intensity (per channel) and ambient term a scene may have.
+/// Formula (1) adds I / d^2 * (kd + ks) per light: with I and the
+/// coefficients bounded like this, a pixel stays finite in f32 unless a
+/// light sits within about 1e-8 units of the surface it lights, while
+/// scenes with coordinates up to 1e9 (where I ~ d^2) still fit.
+pub(crate) const MAX_INTENSITY: f32 = 1e20;
+/// Largest diffuse and highlight coefficient.
+pub(crate) const MAX_COEFFICIENT: f32 = 1e3;
+
+/// Checks that the numbers formula (1) multiplies stay finite: light
+/// positions finite; intensities, ambient and material coefficients finite,
+/// non-negative and bounded; mirror reflectance at most 1, because the
+/// reflected radiance is multiplied by it once per bounce (a file with
+/// kr = 2 and 64 bounces would overflow). Found by fuzzing: a glTF light
+/// intensity of 1e39 parses to infinity and made pixels infinite.
+fn check_radiometry(
+    lights: &[PointLight],
+    materials: &[Material],
+    ambient: Vec3,
+) -> Result<(), String> {
+    let within = |v: Vec3, max: f32| {
+        v.is_finite() && v.cmpge(Vec3::ZERO).all() && v.cmple(Vec3::splat(max)).all()
+    };
+    for l in lights {
+        if !l.position.is_finite() {
+            return Err(format!(
+                "light `{}`: position {} is not finite",
+                l.name, l.position
+            ));
+        }
+        if !within(l.intensity, MAX_INTENSITY) {
+            return Err(format!(
+                "light `{}`: intensity {} must be finite, >= 0 and at most {MAX_INTENSITY:e}",
+                l.name, l.intensity
+            ));
+        }
+    }
+    if !within(ambient, MAX_INTENSITY) {
+        return Err(format!(
+            "ambient {ambient} must be finite, >= 0 and at most {MAX_INTENSITY:e}"
+        ));
+    }
+    for m in materials {
+        for (key, v, max) in [
+            ("kd", m.kd, MAX_COEFFICIENT),
+            ("ks", m.ks, MAX_COEFFICIENT),
+            ("kr", m.kr, 1.0),
+        ] {
+            if !within(v, max) {
+                return Err(format!(
+                    "material `{}`: {key} {v} must be finite, >= 0 and at most {max}",
+                    m.name
+                ));
+            }
+        }
+        if !(m.shininess.is_finite() && m.shininess >= 0.0) {
+            return Err(format!(
+                "material `{}`: shininess {} must be finite and >= 0",
+                m.name, m.shininess
+            ));
+        }
+    }
+    Ok(())
+}
+
 #[derive(Debug)]
 pub(crate) struct SceneBuilder {
     source: PathBuf,
@@ -172,8 +237,11 @@ impl SceneBuilder {
         let materials = if self.materials.is_empty() {
             vec![Material::default()]
         } else {
-            self.materials
+            std::mem::take(&mut self.materials)
         };
+        if let Err(message) = check_radiometry(&self.lights, &materials, self.ambient) {
+            return Err(self.invalid(message));
+        }
         debug_assert!(self
             .material_of
             .iter()
