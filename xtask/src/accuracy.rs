@@ -25,7 +25,7 @@ use shading::pipeline::{prepare, Method, RenderJob};
 use shading::render::{Frame, Region};
 
 use data::Row;
-use measure::{errors, measure, visibility_heatmap, How, Measured, RefRender};
+use measure::{errors, measure, visibility_heatmap, Measured, RefRender};
 use study::{config_id, default_params, specs, Kind, Reference, Spec, Study};
 
 #[derive(Debug, clap::Args)]
@@ -156,6 +156,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let started = Instant::now();
+    let load_start = doc::load_average();
     let mut results = Vec::new();
     for scene in &args.scenes {
         results.push(study_scene(&study, scene, &args, &out)?);
@@ -168,6 +169,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         elapsed_s: started.elapsed().as_secs_f64(),
         date: doc::utc_date(std::time::SystemTime::now()),
+        load_start,
+        load_end: doc::load_average(),
     };
     doc::write(&doc_path, &out, &study, &results, &plots, &info)?;
     eprintln!(
@@ -220,11 +223,11 @@ fn command_line(args: &Args) -> String {
     s
 }
 
-/// How a reference is rendered.
-fn reference_method(r: &Reference) -> How {
+/// The `shading::pipeline` method of a reference.
+fn reference_method(r: &Reference) -> Method {
     match *r {
-        Reference::Limit { cc, ki, samples } => How::Limit { cc, ki, samples },
-        Reference::Mc { radius, samples } => How::Mc { radius, samples },
+        Reference::Limit { cc, ki, samples } => Method::LmmLimit { cc, ki, samples },
+        Reference::Mc { radius, samples } => Method::McArea { radius, samples },
     }
 }
 
@@ -366,11 +369,11 @@ fn study_scene(study: &Study, path: &Path, args: &Args, out: &Path) -> anyhow::R
     })
 }
 
-fn method_of(kind: &Kind, mc_radius: f32) -> How {
+fn method_of(kind: &Kind, mc_radius: f32) -> Method {
     match *kind {
-        Kind::Rt => How::Method(Method::Rt),
-        Kind::Lmm(p) => How::Method(Method::Lmm(p)),
-        Kind::Mc { samples } => How::Mc {
+        Kind::Rt => Method::Rt,
+        Kind::Lmm(p) => Method::Lmm(p),
+        Kind::Mc { samples } => Method::McArea {
             radius: mc_radius,
             samples,
         },
@@ -438,7 +441,7 @@ fn calibrate(
         let radius = f * r;
         let m = measure(
             job,
-            How::Mc {
+            Method::McArea {
                 radius,
                 samples: study.calib_samples,
             },

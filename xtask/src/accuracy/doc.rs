@@ -21,6 +21,16 @@ pub struct RunInfo {
     pub threads: usize,
     pub elapsed_s: f64,
     pub date: String,
+    /// `/proc/loadavg`'s 1, 5 and 15 minute averages at the start and end.
+    pub load_start: Option<String>,
+    pub load_end: Option<String>,
+}
+
+/// The load averages, when the system reports them (Linux).
+pub fn load_average() -> Option<String> {
+    let s = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let v: Vec<&str> = s.split_whitespace().take(3).collect();
+    (v.len() == 3).then(|| v.join(" / "))
 }
 
 /// `YYYY-MM-DD` (UTC) of a time (days-from-civil inverse, Howard Hinnant's
@@ -100,6 +110,16 @@ fn header(
          command. The data are in `runs.csv` and `runs.json` beside the images.\n",
         info.command, info.date, info.threads, info.elapsed_s
     )?;
+    if let (Some(a), Some(b)) = (&info.load_start, &info.load_end) {
+        writeln!(
+            md,
+            "Load average (1 / 5 / 15 min) at the start: {a}; at the end: {b}. With more \
+             runnable work than threads, times include waiting for the CPU; each \
+             configuration's fastest and slowest run are in the data (`time_min_s`, \
+             `time_max_s`), and ratios between configurations are more telling than \
+             absolute times.\n"
+        )?;
+    }
     let names: Vec<String> = scenes
         .iter()
         .map(|s| format!("`{}`", s.path.display()))

@@ -5,11 +5,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use lightmesh_core::{AreaLightMc, LightMeshStats, LmmLimit, Visibility};
+use lightmesh_core::LightMeshStats;
 use shading::metrics::{self, compare, compare_masked, penumbra_mask, Metrics, Plane};
 use shading::pipeline::{
     make_visibility, peak_memory_bytes, prepare, render_prepared, Method, Progress, RenderJob,
-    RoutedVisibility,
 };
 use shading::render::{Frame, RenderCounters};
 
@@ -24,15 +23,6 @@ impl Progress for NoProgress {
     fn start(&self, _: u64) {}
     fn advance(&self, _: u64) {}
     fn finish(&self) {}
-}
-
-/// How a run's visibility is computed: a pipeline method, or one of the two
-/// references built directly on the prepared scene.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum How {
-    Method(Method),
-    Limit { cc: u32, ki: f32, samples: u32 },
-    Mc { radius: f32, samples: u32 },
 }
 
 /// What one configuration's renders gave.
@@ -62,29 +52,6 @@ impl Measured {
     }
 }
 
-enum Vis<'a> {
-    Routed(RoutedVisibility<'a>),
-    Limit(LmmLimit<'a>),
-    Mc(AreaLightMc<'a>),
-}
-
-impl Vis<'_> {
-    fn as_dyn(&self) -> &dyn Visibility {
-        match self {
-            Vis::Routed(v) => v,
-            Vis::Limit(v) => v,
-            Vis::Mc(v) => v,
-        }
-    }
-
-    fn light_mesh_stats(&self) -> Option<LightMeshStats> {
-        match self {
-            Vis::Routed(v) => v.light_mesh_stats(),
-            _ => None,
-        }
-    }
-}
-
 struct RunOnce {
     frame: Frame,
     setup: Duration,
@@ -96,41 +63,18 @@ struct RunOnce {
 /// Renders `method` `runs` times (each with a fresh light mesh: the mesh
 /// fills lazily during the render, so reusing it would hide its cost) and
 /// keeps the median run.
-pub fn measure(job: &RenderJob, how: How, runs: usize) -> anyhow::Result<Measured> {
+pub fn measure(job: &RenderJob, method: Method, runs: usize) -> anyhow::Result<Measured> {
     let mut job = job.clone();
-    job.method = match how {
-        How::Method(m) => m,
-        _ => Method::Rt,
-    };
+    job.method = method;
     let prepared = prepare(&job).with_context(|| format!("{}", job.scene.display()))?;
-    let lights: Vec<_> = prepared.scene.lights.iter().map(|l| l.position).collect();
-    let accel = prepared.accel.as_ref();
     let mut all = Vec::new();
     for _ in 0..runs.max(1) {
         let t = Instant::now();
-        let vis = match how {
-            How::Method(method) => Vis::Routed(
-                make_visibility(method, &prepared)
-                    .with_context(|| format!("{}: {method:?}", job.scene.display()))?,
-            ),
-            How::Limit { cc, ki, samples } => {
-                let bounds = prepared.scene.bounds();
-                Vis::Limit(LmmLimit::new(
-                    accel,
-                    lights.clone(),
-                    bounds,
-                    cc,
-                    ki,
-                    samples,
-                )?)
-            }
-            How::Mc { radius, samples } => {
-                Vis::Mc(AreaLightMc::new(accel, lights.clone(), radius, samples)?)
-            }
-        };
+        let vis = make_visibility(method, &prepared)
+            .with_context(|| format!("{}: {method:?}", job.scene.display()))?;
         let setup = t.elapsed();
         let t = Instant::now();
-        let (frame, counters) = render_prepared(&prepared, vis.as_dyn(), &NoProgress);
+        let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
         let render = t.elapsed();
         all.push(RunOnce {
             frame,
