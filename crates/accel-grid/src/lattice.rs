@@ -29,9 +29,12 @@ pub(crate) struct RayData {
     /// zero or subnormal component): the walk never steps along such an axis,
     /// and no `0 * inf` can turn into NaN.
     pub inv: Vec3,
+    /// `1 / dir` as it is, for the box clip.
+    pub inv_raw: Vec3,
 }
 
 impl RayData {
+    #[inline]
     pub fn new(ray: &Ray) -> Self {
         let inv = Vec3::ONE / ray.dir;
         let keep = |v: f32| if v.is_finite() { v } else { 0.0 };
@@ -39,6 +42,7 @@ impl RayData {
             org: ray.origin,
             dir: ray.dir,
             inv: Vec3::new(keep(inv.x), keep(inv.y), keep(inv.z)),
+            inv_raw: inv,
         }
     }
 }

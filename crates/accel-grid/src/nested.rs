@@ -14,17 +14,16 @@ use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
 /// Cells per triangle of the automatic first level: much coarser than the
 /// uniform grid, since dense cells get their own subgrid, so that a ray
 /// crosses empty space in few steps. On the child-park scene (27k
-/// triangles, primary and shadow rays) 0.05 to 0.1 measured fastest, 1.5x
-/// the speed of 2.0 (0.1 with threshold 8: 5.6 / 4.8 Mrays/s; 2.0 with the
-/// paper's 63: 3.6 / 3.0).
+/// triangles, primary and shadow rays) 0.05 to 0.1 measured fastest, about
+/// 1.5x the speed of 2.0; 0.2 and 0.03 are 3-8 % slower.
 const NESTED_DENSITY: f64 = 0.1;
 /// The paper's critical number of primitives per first-level cell.
 pub const PAPER_MAX_PRIMS_PER_CELL: u32 = 63;
 /// Our default threshold: with the coarse first level, subdividing cells
-/// of more than 8 triangles measured 25 % faster than the paper's 63 (4 to
-/// 8 is a plateau); the paper's value stays available through
-/// [`AccelConfig::max_prims_per_cell`].
-pub const DEFAULT_MAX_PRIMS_PER_CELL: u32 = 8;
+/// of more than 16 triangles measured 6 % faster than the paper's 63 on
+/// the child-park rays (8 is 2 % behind 16); the paper's value stays
+/// available through [`AccelConfig::max_prims_per_cell`].
+pub const DEFAULT_MAX_PRIMS_PER_CELL: u32 = 16;
 /// Marks a first-level cell without a subgrid.
 const NO_SUBGRID: u32 = u32::MAX;
 /// First word of the walk descriptor of a cell that has a subgrid.
@@ -266,10 +265,10 @@ impl NestedGrid {
     /// descending into the subgrid of a subdivided cell for that cell's span.
     #[inline]
     fn walk<V: CellVisitor>(&self, ray: &Ray, t_min: f32, t_max: f32, v: &mut V) {
-        let Some(span) = first_span(&self.tris, &self.bounds, ray, t_min, t_max) else {
+        let rd = RayData::new(ray);
+        let Some(span) = first_span(&self.tris, &self.bounds, ray, &rd, t_min, t_max) else {
             return;
         };
-        let rd = RayData::new(ray);
         let _ = self.top.walk(&rd, span, |c, s| {
             let [begin, end] = self.walk_desc[c];
             if begin == end {

@@ -91,10 +91,10 @@ impl UniformGrid {
     /// Walks the cells the ray meets for `t_min < t < t_max`, in order.
     #[inline]
     fn walk<V: CellVisitor>(&self, ray: &Ray, t_min: f32, t_max: f32, v: &mut V) {
-        let Some(span) = first_span(&self.tris, &self.bounds, ray, t_min, t_max) else {
+        let rd = RayData::new(ray);
+        let Some(span) = first_span(&self.tris, &self.bounds, ray, &rd, t_min, t_max) else {
             return;
         };
-        let rd = RayData::new(ray);
         let _ = self
             .lattice
             .walk(&rd, span, |c, s| v.visit(self.cells.get(c), s));
@@ -108,6 +108,7 @@ pub(crate) fn first_span(
     tris: &Triangles,
     bounds: &Aabb,
     ray: &Ray,
+    rd: &RayData,
     t_min: f32,
     t_max: f32,
 ) -> Option<Span> {
@@ -116,7 +117,7 @@ pub(crate) fn first_span(
     if tris.is_empty() || !non_empty || !ray.origin.is_finite() || !ray.dir.is_finite() {
         return None;
     }
-    let (enter, exit) = bounds.clip(ray, t_min, t_max)?;
+    let (enter, exit) = bounds.clip_with_inverse(ray, rd.inv_raw, t_min, t_max)?;
     Some(Span {
         enter,
         exit,

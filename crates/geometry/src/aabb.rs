@@ -79,6 +79,19 @@ impl Aabb {
     /// components (either sign) are handled: the ray is inside the slab for
     /// every t or for none.
     pub fn clip(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+        self.clip_with_inverse(ray, Vec3::ONE / ray.dir, t_min, t_max)
+    }
+
+    /// [`Self::clip`] for a caller that already has `inv_dir`, the
+    /// componentwise `1 / ray.dir`.
+    #[inline]
+    pub fn clip_with_inverse(
+        &self,
+        ray: &Ray,
+        inv_dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<(f32, f32)> {
         let mut t0 = t_min;
         let mut t1 = t_max;
         for k in 0..3 {
@@ -90,7 +103,7 @@ impl Aabb {
                 }
                 continue;
             }
-            let inv = 1.0 / d;
+            let inv = inv_dir[k];
             let (mut a, mut b) = ((self.min[k] - o) * inv, (self.max[k] - o) * inv);
             if a > b {
                 std::mem::swap(&mut a, &mut b);
