@@ -69,9 +69,14 @@ pub fn lmm_t(cc: u32, ki: f32, local_vis: LocalVisibility, ns: u32) -> Method {
 pub struct TempDir(pub std::path::PathBuf);
 
 impl TempDir {
+    /// Unique per call: tests of one binary run in parallel.
     pub fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("lightmesh-robust-{}-{name}", std::process::id()));
+        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!(
+            "lightmesh-robust-{}-{k}-{name}",
+            std::process::id()
+        ));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         TempDir(dir)
