@@ -153,10 +153,12 @@ pub struct RenderArgs {
     /// be missed. No effect with none or ct.
     #[arg(long, value_enum, default_value_t = OnOff::On)]
     pub boundary_first: OnOff,
-    /// With --boundary-first: also test first the light points next to the
-    /// flat face that the surface's half-space cuts off the sphere (low
-    /// obstacles lying on the surface are seen there).
-    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    /// With --boundary-first: also count as boundary (test first) the light
+    /// points next to the flat face that the surface's half-space n.(x-P) >= 0
+    /// cuts off the sphere. Catches small objects lying on the surface, but
+    /// at kI <= 2 that layer is the whole interior of the half-ball, so
+    /// little is saved (docs/templates.md).
+    #[arg(long, value_enum, default_value_t = OnOff::Off)]
     pub boundary_cut: OnOff,
     /// Directory of template files (lmm-template-ns{ns}-ki{kI}.bin),
     /// relative to the working directory. A missing file is generated and

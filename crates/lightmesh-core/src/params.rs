@@ -91,7 +91,9 @@ pub const DEFAULT_NS: u32 = 16;
 impl Default for LmmParams {
     /// The paper's middle setting, CC = 100, kI = 2, with `ct`, and every
     /// acceleration on: templates at ns = 16 and boundary-first (which only
-    /// acts under `ot`) with the cut layer counted as boundary.
+    /// acts under `ot`) with the paper's rule, the template's boundary only
+    /// (measured in `docs/templates.md`: the cut layer removes most of
+    /// its error but also most of its savings).
     fn default() -> Self {
         LmmParams {
             cc: 100,
@@ -100,7 +102,7 @@ impl Default for LmmParams {
             templates: true,
             ns: DEFAULT_NS,
             boundary_first: true,
-            boundary_cut: true,
+            boundary_cut: false,
         }
     }
 }
