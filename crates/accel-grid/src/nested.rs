@@ -293,7 +293,12 @@ impl NestedGrid {
     ) -> ControlFlow<()> {
         let sub = &self.subs[s as usize];
         sub.lattice.walk(rd, *span, |sc, ss| {
-            v.visit(self.sub_cells.get(sub.base as usize + sc), ss)
+            // Most subgrid cells are empty: no call for them.
+            let prims = self.sub_cells.get(sub.base as usize + sc);
+            if prims.is_empty() {
+                return ControlFlow::Continue(());
+            }
+            v.visit(prims, ss)
         })
     }
 }
