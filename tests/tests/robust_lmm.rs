@@ -697,7 +697,6 @@ fn a_light_exactly_on_a_surface_lights_it_edge_on_only() {
 /// A light 1e-20 above a surface point that the centre pixel sees: the
 /// distance squared underflows to a subnormal and I / d^2 overflows.
 #[test]
-#[ignore = "renderer: I / d^2 overflows for a light 1e-20 above a shaded point, see docs/robustness.md"]
 fn a_light_touching_a_surface_gives_finite_pixels() {
     // Ground vertices at the origin; the centre pixel of an odd-sized image
     // looking straight down hits (0, 0, 0) exactly.

@@ -126,13 +126,12 @@ fn scaled_and_translated_scenes_render_the_same_image_without_acne_or_leaks() {
 }
 
 /// A wall 0.8 units high on the ground, lit from a low angle: ground points
-/// behind it are in its shadow, analytically. At an offset of 1e5 the
-/// shadow ray's origin is lifted 1.5e-5 of the largest coordinate (1.5
-/// units) off the ground, above the wall, and the shadow vanishes (a light
-/// leak under low occluders). Checked through `segment_blocked`, the shadow
-/// ray RT and LMM's empty-set fallback both use.
+/// behind it are in its shadow, analytically. The shadow ray's origin is
+/// lifted 8 ulps of the largest coordinate (about 0.05 units at a 1e5
+/// offset); with Waechter and Binder's 256 ulps it was 1.5 units, above the
+/// wall, and the shadow vanished. Checked through `segment_blocked`, the
+/// shadow ray RT and LMM's empty-set fallback both use.
 #[test]
-#[ignore = "geometry: offset_ray_origin lifts shadow rays 1.5 units at a 1e5 offset, over low occluders, see docs/robustness.md"]
 fn low_occluders_keep_their_shadow_at_a_1e5_offset() {
     check_low_wall(Vec3::ZERO);
     check_low_wall(Vec3::splat(1e5));

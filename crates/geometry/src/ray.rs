@@ -28,9 +28,13 @@ impl Ray {
 }
 
 // After Waechter and Binder, "A Fast and Robust Method for Avoiding
-// Self-Intersection", Ray Tracing Gems (2019), ch. 6: 256 ulps of the
-// coordinate magnitude away from 0, a fixed 2^-16 near it.
-const REL: f32 = 256.0 * f32::EPSILON / 2.0;
+// Self-Intersection", Ray Tracing Gems (2019), ch. 6: a number of ulps of
+// the coordinate magnitude away from 0, a fixed 2^-16 near it. They use 256
+// ulps; measured here (tests/tests/analytic.rs, a wall at x = 0 in a
+// 550-unit scene) 1 ulp gives acne and 4 do not, while 16 already lift
+// shadow rays over a 0.8-unit wall at a 1e5 offset
+// (tests/tests/robust_scale.rs): 8 ulps keeps a factor 2 each way.
+const REL: f32 = 8.0 * f32::EPSILON / 2.0;
 const ABS: f32 = 1.0 / 65536.0;
 
 /// The largest distance [`offset_ray_origin`] moves a point whose
@@ -71,7 +75,7 @@ mod tests {
         // A plane at y = 0 far from the origin on the other axes moves by
         // the other axes' magnitude, not by ulp(0).
         let q = offset_ray_origin(Vec3::new(500.0, 0.0, 500.0), n);
-        assert!(q.y >= 256.0 * f32::EPSILON / 2.0 * 500.0);
+        assert!(q.y >= REL * 500.0);
         assert!(q.y <= ray_offset_bound(500.0));
         let q = offset_ray_origin(Vec3::ZERO, -n);
         assert!(q.y < 0.0);

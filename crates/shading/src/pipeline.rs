@@ -113,8 +113,8 @@ pub enum PipelineError {
         #[source]
         source: CameraError,
     },
-    #[error("{0}")]
-    Settings(String),
+    #[error("{path}: {message}")]
+    Settings { path: PathBuf, message: String },
     #[error("{path}: {source}")]
     Lmm {
         path: PathBuf,
@@ -235,10 +235,13 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let full = Region::full(scene.settings.width, scene.settings.height);
     let region = job.region.unwrap_or(full);
     if !region.fits(full.x1, full.y1) {
-        return Err(PipelineError::Settings(format!(
-            "region {},{},{},{} is empty or outside the {}x{} image",
-            region.x0, region.y0, region.x1, region.y1, full.x1, full.y1
-        )));
+        return Err(PipelineError::Settings {
+            path: job.scene.clone(),
+            message: format!(
+                "region {},{},{},{} is empty or outside the {}x{} image",
+                region.x0, region.y0, region.x1, region.y1, full.x1, full.y1
+            ),
+        });
     }
     let options = RenderOptions {
         spp: scene.settings.spp,
@@ -327,15 +330,19 @@ fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineErr
     s.spp = job.spp.unwrap_or(s.spp);
     s.max_depth = job.max_depth.unwrap_or(s.max_depth);
     if s.spp == 0 {
-        return Err(PipelineError::Settings(
-            "samples per pixel must be at least 1".into(),
-        ));
+        return Err(PipelineError::Settings {
+            path: job.scene.clone(),
+            message: "samples per pixel must be at least 1".into(),
+        });
     }
     if s.width > 32768 || s.height > 32768 {
-        return Err(PipelineError::Settings(format!(
-            "image size {}x{} is larger than 32768 on a side",
-            s.width, s.height
-        )));
+        return Err(PipelineError::Settings {
+            path: job.scene.clone(),
+            message: format!(
+                "image size {}x{} is larger than 32768 on a side",
+                s.width, s.height
+            ),
+        });
     }
     Ok(())
 }

@@ -265,6 +265,14 @@ impl Integrator<'_> {
             if self.plan.shadows[i] == ShadowMode::None || !self.plan.may_be_shadowed[object][i] {
                 c.lights_unoccludable += 1;
             }
+            // A light (almost) on the surface: I / d^2 overflows. The point
+            // is a singularity of the point-light model; it gets no light
+            // rather than an infinite pixel.
+            let irradiance = light.intensity / d2;
+            if !irradiance.is_finite() {
+                c.lights_culled += 1;
+                continue;
+            }
             let v = vis[i];
             vis_total += v;
             if v <= 0.0 {
@@ -277,7 +285,7 @@ impl Integrator<'_> {
             } else {
                 ns.dot(half).max(0.0).powf(mat.shininess)
             };
-            l += v * light.intensity / d2 * (mat.kd * cos + mat.ks * spec);
+            l += v * irradiance * (mat.kd * cos + mat.ks * spec);
         }
         if depth < self.options.max_depth && mat.kr != Vec3::ZERO {
             let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
