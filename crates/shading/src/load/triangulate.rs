@@ -151,15 +151,15 @@ impl Triangulator {
                 .iter()
                 .map(|&i| plane.project(corners[i as usize])),
         );
-        let Some((cdt, crossed)) = build_cdt(&self.ring, &self.flat) else {
+        let Some(built) = build_cdt(&self.ring, &self.flat) else {
             fan(&self.ring, out);
             return Outcome::FanFallback;
         };
-        self.keep_wound_faces(&cdt, corners.len() as u32, plane, out);
+        self.keep_wound_faces(&built, corners.len() as u32, plane, out);
         if out.tris.is_empty() {
             return Outcome::Degenerate;
         }
-        if crossed {
+        if built.crossed {
             Outcome::SelfIntersecting
         } else {
             Outcome::Clean
@@ -171,7 +171,18 @@ impl Triangulator {
     /// regions the polygon winds around (reversed where it winds
     /// clockwise). Regions reachable from the outside without crossing the
     /// boundary need no test: their winding number is zero.
-    fn keep_wound_faces(&mut self, cdt: &Cdt, n_corners: u32, plane: &Plane, out: &mut Triangles) {
+    ///
+    /// When the boundary is incomplete (a piece could not be made a
+    /// constraint), a region may hold several winding numbers, so each
+    /// triangle is tested at its own centroid instead.
+    fn keep_wound_faces(
+        &mut self,
+        built: &Built,
+        n_corners: u32,
+        plane: &Plane,
+        out: &mut Triangles,
+    ) {
+        let cdt = &built.cdt;
         self.seen.clear();
         self.seen.resize(cdt.num_all_faces(), false);
         let mut extra_of: Vec<(FixedVertexHandle, u32)> = Vec::new();
@@ -179,10 +190,16 @@ impl Triangulator {
             if self.seen[seed.fix().index()] {
                 continue;
             }
-            let (members, touches_outside) = self.flood_region(cdt, seed);
-            if touches_outside {
-                continue;
-            }
+            let members = if built.complete {
+                let (members, touches_outside) = self.flood_region(cdt, seed);
+                if touches_outside {
+                    continue;
+                }
+                members
+            } else {
+                self.seen[seed.fix().index()] = true;
+                vec![seed.fix()]
+            };
             let w = winding_number(&self.flat, centroid(&seed));
             if w == 0 {
                 continue;
@@ -324,10 +341,33 @@ fn quad_diagonal_start(corners: &[Vec3], ring: &[u32], plane: &Plane) -> Option<
     }
 }
 
-/// Builds the CDT of the ring's plane points with its edges as constraints.
-/// Returns it and whether some edges crossed (and were split), or `None`
-/// when spade rejects a coordinate.
-fn build_cdt(ring: &[u32], flat: &[DVec2]) -> Option<(Cdt, bool)> {
+/// The CDT of the ring's plane points with its edges as constraints, and
+/// how the boundary was handled.
+struct Built {
+    cdt: Cdt,
+    /// Some edges crossed and were split at their crossing points.
+    crossed: bool,
+    /// Every boundary piece is a constraint edge. When rounding leaves a
+    /// piece that still crosses a constraint, it is left out, and regions
+    /// bounded by constraints no longer have one winding number each.
+    complete: bool,
+}
+
+/// Rings with more corners than this are not searched for crossings
+/// (quadratic in the corners); a crossing left in them makes the boundary
+/// incomplete, which is handled, only slower.
+const MAX_CROSSING_SEARCH: usize = 4096;
+
+/// Builds the CDT of the ring's plane points with its edges as constraints,
+/// or `None` when spade rejects a coordinate.
+///
+/// Crossing edges are split here, at crossing points computed in f64, and
+/// only pieces that `can_add_constraint` accepts are added. Spade's own
+/// `add_constraint_and_split` was used before; it panics on an internal
+/// assertion for some nearly degenerate crossings (found by fuzzing,
+/// tests/data/fuzz/spade-split-assertion.obj), and a panic aborts the
+/// renderer.
+fn build_cdt(ring: &[u32], flat: &[DVec2]) -> Option<Built> {
     let mut cdt = Cdt::new();
     let mut handles = Vec::with_capacity(ring.len());
     for (&corner, q) in ring.iter().zip(flat) {
@@ -337,20 +377,81 @@ fn build_cdt(ring: &[u32], flat: &[DVec2]) -> Option<(Cdt, bool)> {
         };
         handles.push(cdt.insert(v).ok()?);
     }
-    let mut crossed = false;
-    for i in 0..handles.len() {
-        let (a, b) = (handles[i], handles[(i + 1) % handles.len()]);
-        if a == b || cdt.exists_constraint(a, b) {
-            continue;
+    let splits = edge_crossings(flat);
+    let crossed = splits.iter().any(|s| !s.is_empty());
+    let mut complete = true;
+    let mut chain = Vec::new();
+    for (i, cuts) in splits.iter().enumerate() {
+        chain.clear();
+        chain.push(handles[i]);
+        for &(_, q) in cuts {
+            chain.push(vertex_at(&mut cdt, q)?);
         }
-        if cdt.can_add_constraint(a, b) {
-            cdt.add_constraint(a, b);
-        } else {
-            crossed = true;
-            cdt.add_constraint_and_split(a, b, |pos| PlaneVertex { pos, corner: NEW });
+        chain.push(handles[(i + 1) % handles.len()]);
+        for w in chain.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if a == b || cdt.exists_constraint(a, b) {
+                continue;
+            }
+            if cdt.can_add_constraint(a, b) {
+                cdt.add_constraint(a, b);
+            } else {
+                complete = false;
+            }
         }
     }
-    Some((cdt, crossed))
+    Some(Built {
+        cdt,
+        crossed: crossed || !complete,
+        complete,
+    })
+}
+
+/// The CDT vertex at `q`: an existing one there, or a new one (a point
+/// where two edges cross).
+fn vertex_at(cdt: &mut Cdt, q: DVec2) -> Option<FixedVertexHandle> {
+    let pos = Point2::new(q.x, q.y);
+    if let spade::PositionInTriangulation::OnVertex(v) = cdt.locate(pos) {
+        return Some(v);
+    }
+    cdt.insert(PlaneVertex { pos, corner: NEW }).ok()
+}
+
+/// Per ring edge, the points where other edges cross it properly (both
+/// edges strictly on both sides of each other), ordered along the edge,
+/// with their parameter along it.
+fn edge_crossings(flat: &[DVec2]) -> Vec<Vec<(f64, DVec2)>> {
+    let n = flat.len();
+    let mut cuts: Vec<Vec<(f64, DVec2)>> = vec![Vec::new(); n];
+    if !(4..=MAX_CROSSING_SEARCH).contains(&n) {
+        return cuts;
+    }
+    let edge = |i: usize| (flat[i], flat[(i + 1) % n]);
+    for i in 0..n {
+        let (a, b) = edge(i);
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue;
+            }
+            let (c, d) = edge(j);
+            let (d1, d2) = ((b - a).perp_dot(c - a), (b - a).perp_dot(d - a));
+            let (d3, d4) = ((d - c).perp_dot(a - c), (d - c).perp_dot(b - c));
+            if !(d1 * d2 < 0.0 && d3 * d4 < 0.0) {
+                continue;
+            }
+            let t = d3 / (d3 - d4);
+            let u = d1 / (d1 - d2);
+            let q = a + t * (b - a);
+            if q.is_finite() {
+                cuts[i].push((t, q));
+                cuts[j].push((u, q));
+            }
+        }
+    }
+    for c in &mut cuts {
+        c.sort_by(|x, y| x.0.total_cmp(&y.0));
+    }
+    cuts
 }
 
 fn centroid(face: &Face<'_>) -> DVec2 {
