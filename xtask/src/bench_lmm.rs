@@ -1,6 +1,8 @@
-//! `cargo xtask bench-lmm`: the paper's Tables 3 and 4 on our scenes.
-//! Render time of LMM with each local-visibility mode (`none`, `ct`, `ot`)
-//! against RT, over CC, kI and image size; medians of several runs, every
+//! `cargo xtask bench-lmm`: the paper's Tables 3 and 4 on our scenes
+//! (`--table 34`: render time of LMM with each local-visibility mode,
+//! `none`, `ct`, `ot`, against RT, over CC, kI and image size) and its
+//! Tables 1 and 2 (`--table 12`: the nested grid alone, + templates,
+//! + boundary-first, against RT). Medians of several runs, every
 //! configuration measured in one process so the ratios share the machine's
 //! load. Prints a markdown table (and writes it with `--out`).
 
@@ -33,6 +35,11 @@ pub struct Args {
     /// Write the markdown here as well as printing it.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Which of the paper's tables: 34 (local visibility) or 12
+    /// (templates and boundary-first). Table 12 defaults to the child park
+    /// with 4 lights and the garden, CC 100 and 200, kI 1.2, 2 and 3.
+    #[arg(long, default_value_t = 34)]
+    pub table: u32,
 }
 
 #[derive(Debug)]
@@ -61,7 +68,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     for scene in &args.scenes {
         for &size in &args.sizes {
-            bench_scene(&args, scene, size, &mut md)?;
+            match args.table {
+                12 => bench_templates(&args, scene, size, &mut md)?,
+                _ => bench_scene(&args, scene, size, &mut md)?,
+            }
         }
     }
     print!("{md}");
@@ -114,6 +124,63 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
                 ot.counters.short_rays,
                 ct.counters.parity_segments,
                 ct.counters.set_size_sum as f64 / ct.counters.sets.max(1) as f64,
+            )?;
+            eprintln!("{} {size} cc {cc} ki {ki}: done", scene.display());
+        }
+    }
+    writeln!(md)?;
+    Ok(())
+}
+
+/// Tables 1 and 2: Grid (the nested grid, no templates, `ot` as in the
+/// paper), +T (templates), +B (templates and boundary-first), and RT.
+fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyhow::Result<()> {
+    let mut job = RenderJob::new(scene);
+    job.width = Some(size);
+    job.height = Some(size);
+    let rt = measure(args.runs, &job, Method::Rt)?;
+    writeln!(
+        md,
+        "### {} at {size}x{size} (ot; ns = {})\n\nRT: {:.3} s.\n",
+        scene.display(),
+        LmmParams::default().ns,
+        rt.time.as_secs_f64()
+    )?;
+    writeln!(md, "| CC | kI | Grid (s) | +T (s) | +B (s) | T saves | B saves more | +B/RT | short rays Grid | short rays +B | B shortcuts |")?;
+    writeln!(
+        md,
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )?;
+    for &cc in &args.cc {
+        for &ki in &args.ki {
+            let run = |templates: bool, boundary_first: bool| -> anyhow::Result<Run> {
+                let params = LmmParams {
+                    cc,
+                    ki,
+                    local_vis: LocalVisibility::Ot,
+                    templates,
+                    boundary_first,
+                    ..LmmParams::default()
+                };
+                params.validate()?;
+                measure(args.runs, &job, Method::Lmm(params))
+            };
+            let grid = run(false, false)?;
+            let t = run(true, false)?;
+            let b = run(true, true)?;
+            let s = |r: &Run| r.time.as_secs_f64();
+            writeln!(
+                md,
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.0} % | {:.0} % | {:.2} | {} | {} | {} |",
+                s(&grid),
+                s(&t),
+                s(&b),
+                100.0 * (1.0 - s(&t) / s(&grid)),
+                100.0 * (s(&t) - s(&b)) / s(&grid),
+                s(&b) / s(&rt),
+                grid.counters.short_rays,
+                b.counters.short_rays,
+                b.counters.bf_shortcuts,
             )?;
             eprintln!("{} {size} cc {cc} ki {ki}: done", scene.display());
         }
