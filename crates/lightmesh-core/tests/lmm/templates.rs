@@ -292,7 +292,7 @@ fn worst_and_mean(errors: &[(f32, f32)]) -> (f32, f32) {
 /// boundary-first accepts it under either rule. With k hidden points
 /// accepted into a set of m,
 /// v_bf - v_ot = (k / m) (mean light visibility of the hidden points - v_ot),
-/// so the error is at most k / m; here k = 1 and m is about 55.
+/// so the error is at most k / m; here k = 1 and m is about 53.
 /// Measured: worst 0.019, mean 0.0024, 128 of 973 probes off.
 #[test]
 fn a_cube_smaller_than_h_fools_boundary_first_within_one_point_of_the_set() {
