@@ -12,7 +12,7 @@
 //! with finite pixels.
 //!
 //! `LIGHTMESH_FUZZ_CASES` sets the number of cases per target (default
-//! 200); docs/robustness.md records the long runs. Inputs that once failed
+//! 500); docs/robustness.md records the long runs. Inputs that once failed
 //! live in `tests/data/fuzz/` and are replayed by
 //! `regression_inputs_load_or_fail_cleanly`.
 
@@ -44,7 +44,7 @@ fn cases() -> u32 {
     std::env::var("LIGHTMESH_FUZZ_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(200)
+        .unwrap_or(500)
 }
 
 fn workspace() -> PathBuf {
@@ -87,6 +87,9 @@ impl TempDir {
         if let Some(dir) = p.parent() {
             std::fs::create_dir_all(dir).expect("dir");
         }
+        // A new file each time: overwriting in place makes ext4 flush the
+        // truncated file, about 2 ms a case.
+        let _ = std::fs::remove_file(&p);
         std::fs::write(&p, contents).expect("write");
         p
     }
@@ -817,6 +820,7 @@ fn fuzz_glb() {
             } else {
                 apply(&ops, seeds[seed.index(seeds.len())].1.clone())
             };
+            let _ = std::fs::remove_file(&path);
             std::fs::write(&path, bytes).expect("write");
             check_load(&path, &templates, tally)
         },

@@ -82,8 +82,11 @@ impl TempDir {
         TempDir(dir)
     }
 
+    /// Writes a new file (an existing one is removed first: overwriting
+    /// in place makes ext4 flush the truncated file, about 2 ms a write).
     pub fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> std::path::PathBuf {
         let p = self.0.join(name);
+        let _ = std::fs::remove_file(&p);
         std::fs::write(&p, contents).expect("write");
         p
     }
