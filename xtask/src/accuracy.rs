@@ -25,7 +25,7 @@ use shading::pipeline::{prepare, Method, RenderJob};
 use shading::render::{Frame, Region};
 
 use data::Row;
-use measure::{errors, measure, visibility_heatmap, Measured, RefRender};
+use measure::{errors, measure, measure_all, visibility_heatmap, Measured, RefRender};
 use study::{config_id, default_params, specs, Kind, Reference, Spec, Study};
 
 #[derive(Debug, clap::Args)]
@@ -325,22 +325,31 @@ fn study_scene(study: &Study, path: &Path, args: &Args, out: &Path) -> anyhow::R
     )?);
     let mc_frame = refs.get(mc_ref)?.frame().clone();
     let model_gap = errors(&mc_frame, refs.get(default_ref)?)?.vis_penumbra_rmse();
-    let mut measured: HashMap<String, Measured> = HashMap::new();
-    let mut rows = Vec::new();
-    for spec in specs(study) {
+    let all = specs(study);
+    let mut unique: Vec<(String, Method)> = Vec::new();
+    for spec in &all {
         let id = config_id(&spec.kind);
-        if !measured.contains_key(&id) {
-            let t = Instant::now();
-            let m = measure(&job, method_of(&spec.kind, calibration.radius), study.runs)?;
-            eprintln!(
-                "  {id}: {:.3} s median ({:.1} s)",
-                m.time_s(),
-                t.elapsed().as_secs_f64()
-            );
-            measured.insert(id.clone(), m);
+        if !unique.iter().any(|(u, _)| *u == id) {
+            unique.push((id, method_of(&spec.kind, calibration.radius)));
         }
+    }
+    let t = Instant::now();
+    let measured: HashMap<String, Measured> = measure_all(&job, &unique, study.runs)?;
+    eprintln!(
+        "  {} configurations x {} interleaved passes: {:.1} s",
+        unique.len(),
+        study.runs,
+        t.elapsed().as_secs_f64()
+    );
+    let mut rows = Vec::new();
+    for spec in all {
+        let id = config_id(&spec.kind);
         let m = measured[&id].clone();
         let (reference, radius) = match spec.kind {
+            // Same r, same limit: the fixed-radius sweep shares the default's.
+            Kind::Lmm(p) if spec.sweep == study::FIXED_R => {
+                (default_ref, Some(radius_of(p.cc, p.ki)?))
+            }
             Kind::Lmm(p) => (limit(p.cc, p.ki), Some(radius_of(p.cc, p.ki)?)),
             Kind::Mc { .. } => (mc_ref, Some(calibration.radius)),
             Kind::Rt => (default_ref, None),

@@ -137,7 +137,9 @@ fn header(
         md,
         "- **Time**: visibility setup (light mesh, `ct` range grids) plus the render \
          stage, median of {} run(s), each with a fresh light mesh (it fills lazily during \
-         the render). Scene loading, accelerator build and template file loading are \
+         the render). The runs are interleaved: each pass renders every configuration of \
+         the scene once, so a burst of load from other work hits one run of many \
+         configurations rather than every run of one. Scene loading, accelerator build and template file loading are \
          one-off costs shared by every method and are in the data (`load_s`, \
          `build_s`, `template_s`), not in the time.",
         study.runs
@@ -690,26 +692,38 @@ fn same_softness(s: &SceneResult) -> Vec<&Row> {
     rows
 }
 
+/// Preview may cost this much more error than the default, final this
+/// much more time.
+const PREVIEW_MAX_ERROR: f64 = 2.0;
+const FINAL_MAX_TIME: f64 = 10.0;
+
 fn recommendations(md: &mut String, scenes: &[SceneResult]) -> anyhow::Result<()> {
     writeln!(
         md,
         "## (4) Recommendations\n\n\
          Among the LMM runs at the default softness (the same radius r, so the same \
          reference: the ns, templates, local-visibility and fixed-radius sweeps; `none` \
-         excluded for its leaks): *preview* is the fastest, *final* the most accurate, \
-         *default* the shipped defaults.\n"
+         excluded for its leaks): *preview* is the fastest whose penumbra visibility \
+         RMSE is at most {PREVIEW_MAX_ERROR}x the default's, *final* the most accurate \
+         that takes at most {FINAL_MAX_TIME}x the default's time, *default* the shipped \
+         defaults.\n"
     )?;
     writeln!(md, "| scene | use | configuration | time (s) | vis RMSE pen. | image PSNR pen. (dB) | light mesh (KiB) |")?;
     writeln!(md, "|---|---|---|---:|---:|---:|---:|")?;
     for s in scenes {
+        let Some(def) = default_row(s) else { continue };
         let pool = same_softness(s);
-        let preview = pool.iter().min_by(|a, b| a.time_s().total_cmp(&b.time_s()));
+        let preview = pool
+            .iter()
+            .filter(|r| r.vis_pen_rmse() <= PREVIEW_MAX_ERROR * def.vis_pen_rmse())
+            .min_by(|a, b| a.time_s().total_cmp(&b.time_s()));
         let final_ = pool
             .iter()
+            .filter(|r| r.time_s() <= FINAL_MAX_TIME * def.time_s())
             .min_by(|a, b| a.vis_pen_rmse().total_cmp(&b.vis_pen_rmse()));
         for (use_, r) in [
             ("preview", preview.copied()),
-            ("default", default_row(s)),
+            ("default", Some(def)),
             ("final", final_.copied()),
         ] {
             let Some(r) = r else { continue };

@@ -2,15 +2,17 @@
 //! reference: the visibility buffer and the linear image, whole image and
 //! penumbra.
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use lightmesh_core::LightMeshStats;
 use shading::metrics::{self, compare, compare_masked, penumbra_mask, Metrics, Plane};
 use shading::pipeline::{
-    make_visibility, peak_memory_bytes, prepare, render_prepared, Method, Progress, RenderJob,
+    make_visibility, peak_memory_bytes, prepare, render_prepared, Method, Prepared, Progress,
+    RenderJob,
 };
-use shading::render::{Frame, RenderCounters};
+use shading::render::{Frame, Region, RenderCounters};
 
 /// Penumbra bounds on the reference visibility (docs/metrics.md).
 pub const PENUMBRA_LO: f32 = 0.02;
@@ -64,45 +66,95 @@ struct RunOnce {
 /// fills lazily during the render, so reusing it would hide its cost) and
 /// keeps the median run.
 pub fn measure(job: &RenderJob, method: Method, runs: usize) -> anyhow::Result<Measured> {
-    let mut job = job.clone();
-    job.method = method;
-    let prepared = prepare(&job).with_context(|| format!("{}", job.scene.display()))?;
-    let mut all = Vec::new();
-    for _ in 0..runs.max(1) {
-        let t = Instant::now();
-        let vis = make_visibility(method, &prepared)
-            .with_context(|| format!("{}: {method:?}", job.scene.display()))?;
-        let setup = t.elapsed();
-        let t = Instant::now();
-        let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
-        let render = t.elapsed();
-        all.push(RunOnce {
-            frame,
-            setup,
-            render,
-            counters,
-            light_mesh: vis.light_mesh_stats(),
-        });
+    let methods = [(String::new(), method)];
+    let mut all = measure_all(job, &methods, runs)?;
+    all.remove("").context("the measured configuration")
+}
+
+/// Measures every (id, method) `runs` times in interleaved passes (each
+/// pass renders every configuration once), so a burst of load from other
+/// work on the machine slows one run of many configurations rather than
+/// every run of one. Each configuration keeps its median run; the frame is
+/// the first pass's (renders are deterministic).
+pub fn measure_all(
+    job: &RenderJob,
+    methods: &[(String, Method)],
+    runs: usize,
+) -> anyhow::Result<HashMap<String, Measured>> {
+    let mut prepared = Vec::new();
+    for (_, method) in methods {
+        let mut job = job.clone();
+        job.method = *method;
+        prepared.push(prepare(&job).with_context(|| format!("{}", job.scene.display()))?);
     }
-    all.sort_by_key(|r| r.setup + r.render);
-    let times_s = all
-        .iter()
-        .map(|r| (r.setup + r.render).as_secs_f64())
-        .collect();
-    let mid = all.len() / 2;
-    let median = all.swap_remove(mid);
-    Ok(Measured {
-        frame: median.frame,
-        times_s,
-        load_s: prepared.times.load.as_secs_f64(),
-        build_s: prepared.times.build.as_secs_f64(),
-        template_s: prepared.times.setup.as_secs_f64(),
-        vis_setup_s: median.setup.as_secs_f64(),
-        render_s: median.render.as_secs_f64(),
-        counters: median.counters,
-        light_mesh: median.light_mesh,
-        peak_rss_bytes: peak_memory_bytes(),
+    let mut done: Vec<Vec<RunOnce>> = methods.iter().map(|_| Vec::new()).collect();
+    for pass in 0..runs.max(1) {
+        for (k, (_, method)) in methods.iter().enumerate() {
+            let mut run = run_once(&prepared[k], *method, job)?;
+            if pass > 0 {
+                // Keep one frame per configuration, not one per run.
+                run.frame.pixels = Vec::new();
+                run.frame.visibility = Vec::new();
+            }
+            done[k].push(run);
+        }
+    }
+    let mut out = HashMap::new();
+    for (k, mut runs) in done.into_iter().enumerate() {
+        let frame = std::mem::replace(&mut runs[0].frame, empty_frame());
+        runs.sort_by_key(|r| r.setup + r.render);
+        let times_s = runs
+            .iter()
+            .map(|r| (r.setup + r.render).as_secs_f64())
+            .collect();
+        let median = runs.swap_remove(runs.len() / 2);
+        let p = &prepared[k];
+        out.insert(
+            methods[k].0.clone(),
+            Measured {
+                frame,
+                times_s,
+                load_s: p.times.load.as_secs_f64(),
+                build_s: p.times.build.as_secs_f64(),
+                template_s: p.times.setup.as_secs_f64(),
+                vis_setup_s: median.setup.as_secs_f64(),
+                render_s: median.render.as_secs_f64(),
+                counters: median.counters,
+                light_mesh: median.light_mesh,
+                peak_rss_bytes: peak_memory_bytes(),
+            },
+        );
+    }
+    Ok(out)
+}
+
+fn run_once(prepared: &Prepared, method: Method, job: &RenderJob) -> anyhow::Result<RunOnce> {
+    let t = Instant::now();
+    let vis = make_visibility(method, prepared)
+        .with_context(|| format!("{}: {method:?}", job.scene.display()))?;
+    let setup = t.elapsed();
+    let t = Instant::now();
+    let (frame, counters) = render_prepared(prepared, &vis, &NoProgress);
+    let render = t.elapsed();
+    Ok(RunOnce {
+        frame,
+        setup,
+        render,
+        counters,
+        light_mesh: vis.light_mesh_stats(),
     })
+}
+
+fn empty_frame() -> Frame {
+    Frame {
+        width: 0,
+        height: 0,
+        region: Region::full(0, 0),
+        full_width: 0,
+        full_height: 0,
+        pixels: Vec::new(),
+        visibility: Vec::new(),
+    }
 }
 
 /// A reference render and its penumbra region.
