@@ -118,6 +118,14 @@ fn gltf_attribute_accessor_out_of_range_is_an_error() {
         &data.join("position-accessor-out-of-range.glb"),
         &["accessor 255 is out of bounds"],
     );
+    // The gltf crate unwraps a camera's projection object unchecked too.
+    assert_fails(
+        &data.join("camera-without-projection.gltf"),
+        &[
+            "cameras[0]",
+            "`perspective`/`orthographic` object is missing",
+        ],
+    );
 }
 
 /// Finite values that make formula (1) overflow f32 (I / d^2 * kd), and

@@ -47,7 +47,7 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         .map_err(|e| b.invalid(format!("not valid glTF: {e}")))?;
     check_required_extensions(&document).map_err(|m| b.invalid(m))?;
     let json = document.into_json();
-    check_attribute_accessors(&json).map_err(|m| b.invalid(m))?;
+    check_unvalidated(&json).map_err(|m| b.invalid(m))?;
     let document = gltf::Document::from_json(json).map_err(|e| b.invalid(e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new(""));
     check_buffer_files(&document, dir).map_err(|m| b.invalid(m))?;
@@ -155,12 +155,15 @@ fn check_required_extensions(doc: &gltf::Document) -> Result<(), String> {
     }
 }
 
-/// Checks that every primitive attribute names an existing accessor. The
-/// gltf crate's validation (gltf-json 1.4) reads the POSITION accessor
-/// without a bounds check and panics on an index past the accessor list
-/// (found by fuzzing, tests/data/fuzz/position-accessor-out-of-range.gltf),
-/// so the index is refused here, before validation runs.
-fn check_attribute_accessors(root: &gltf::json::Root) -> Result<(), String> {
+/// Checks what the gltf crate trusts without checking: its validation
+/// (gltf 1.4) does not bound a primitive attribute's accessor index before
+/// reading that accessor, nor require the `perspective` or `orthographic`
+/// object of a camera of that type, and the crate then indexes or unwraps
+/// them: a panic. Found by fuzzing
+/// (tests/data/fuzz/position-accessor-out-of-range.gltf,
+/// camera-without-projection.gltf).
+fn check_unvalidated(root: &gltf::json::Root) -> Result<(), String> {
+    use gltf::json::validation::Checked;
     let n = root.accessors.len();
     for (m, mesh) in root.meshes.iter().enumerate() {
         for (p, prim) in mesh.primitives.iter().enumerate() {
@@ -173,6 +176,19 @@ fn check_attribute_accessors(root: &gltf::json::Root) -> Result<(), String> {
                     ));
                 }
             }
+        }
+    }
+    for (i, c) in root.cameras.iter().enumerate() {
+        use gltf::json::camera::Type;
+        let ok = match c.type_ {
+            Checked::Valid(Type::Perspective) => c.perspective.is_some(),
+            Checked::Valid(Type::Orthographic) => c.orthographic.is_some(),
+            Checked::Invalid => false,
+        };
+        if !ok {
+            return Err(format!(
+                "cameras[{i}]: the type is unknown or its `perspective`/`orthographic` object is missing"
+            ));
         }
     }
     Ok(())
