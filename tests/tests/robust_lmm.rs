@@ -508,7 +508,6 @@ fn inside_bit_near_edges_corners_and_thin_features_is_right() {
 /// around them, so a parity decided from there is cached for every later
 /// shaded point.
 #[test]
-#[ignore = "lightmesh-core: ct parity from an origin on another solid's face misclassifies light points, see docs/robustness.md"]
 fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
     let contact = |solids: &[Solid]| {
         let b = Aabb::from_points(solids[1].tris.iter().flatten().copied());

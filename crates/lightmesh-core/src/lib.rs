@@ -71,6 +71,10 @@ pub struct Counters {
     /// `ct`: pairs filtered by an exact short ray because a closed surface
     /// passes within a rounding margin of the light point.
     pub surface_fallbacks: u64,
+    /// `ct`: pairs filtered by an exact short ray because a closed surface
+    /// passes within half the origin offset of the shaded point's offset
+    /// origin, so its parity segments cannot decide a class.
+    pub ambiguous_parity: u64,
     /// Sum of interpolation-set sizes after the local visibility filter,
     /// and how many sets were formed (one per shaded point, empty included).
     pub set_size_sum: u64,
@@ -91,6 +95,7 @@ impl std::ops::AddAssign for Counters {
         self.empty_set_fallbacks += o.empty_set_fallbacks;
         self.open_fallbacks += o.open_fallbacks;
         self.surface_fallbacks += o.surface_fallbacks;
+        self.ambiguous_parity += o.ambiguous_parity;
         self.set_size_sum += o.set_size_sum;
         self.sets += o.sets;
         self.bf_tests_saved += o.bf_tests_saved;

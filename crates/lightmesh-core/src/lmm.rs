@@ -96,6 +96,18 @@ impl Placed<'_> {
     }
 }
 
+/// Where a shaded point's segments start, and whether its parity segments
+/// may decide a light point's class.
+#[derive(Clone, Copy)]
+struct Origin {
+    at: Vec3,
+    /// False when a closed triangle passes so close to `at` that which side
+    /// of it `at` lies on is a matter of rounding (docs/lmm.md, "Rounding at
+    /// the segment's start"); such a shaded point filters every candidate
+    /// by an exact short ray and never decides a class.
+    parity_ok: bool,
+}
+
 /// The running sums of formula (2) for lights `first .. first + out.len()`.
 struct Sums<'o> {
     first: usize,
@@ -204,11 +216,28 @@ impl<'a> LmmVisibility<'a> {
         s
     }
 
+    /// The shaded point's offset origin. Under `ct` it also says whether a
+    /// closed triangle lies within half the offset of it: the offset keeps
+    /// P's own surface a full offset away, so only another surface (P on a
+    /// contact line or crease) comes that close.
+    fn origin(&self, sp: &ShadePoint) -> Origin {
+        let at = offset_ray_origin(sp.p, sp.n);
+        let parity_ok = match &self.filter {
+            Filter::Ct(ct) => {
+                let gap = 0.5 * ray_offset_bound(sp.p.abs().max_element());
+                !ct.closed
+                    .any_within(self.accel.triangles().as_slice(), at, gap)
+            }
+            _ => true,
+        };
+        Origin { at, parity_ok }
+    }
+
     /// Formula (2) for lights `first .. first + out.len()`, written to
     /// `out`. Lights behind the surface get 0.
     fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
         out.fill(0.0);
-        let origin = offset_ray_origin(sp.p, sp.n);
+        let origin = self.origin(sp);
         let mut sums = Sums { first, out, m: 0 };
         match &self.templates {
             Some(t) => self.gather_template(t, sp, origin, &mut sums, c),
@@ -228,7 +257,7 @@ impl<'a> LmmVisibility<'a> {
             for (v, &light) in out.iter_mut().zip(lights) {
                 if sp.n.dot(light - sp.p) > 0.0 {
                     c.shadow_rays += 1;
-                    *v = if blocked_from(self.accel, origin, light) {
+                    *v = if blocked_from(self.accel, origin.at, light) {
                         0.0
                     } else {
                         1.0
@@ -254,7 +283,7 @@ impl<'a> LmmVisibility<'a> {
         &self,
         idx: LatticeIndex,
         sp: &ShadePoint,
-        origin: Vec3,
+        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
@@ -272,7 +301,7 @@ impl<'a> LmmVisibility<'a> {
         &self,
         idx: LatticeIndex,
         x: Vec3,
-        origin: Vec3,
+        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) -> bool {
@@ -298,7 +327,7 @@ impl<'a> LmmVisibility<'a> {
         &self,
         t: &Templates,
         sp: &ShadePoint,
-        origin: Vec3,
+        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
@@ -326,7 +355,7 @@ impl<'a> LmmVisibility<'a> {
         &self,
         placed: &Placed<'_>,
         sp: &ShadePoint,
-        origin: Vec3,
+        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
@@ -384,17 +413,22 @@ impl<'a> LmmVisibility<'a> {
         &self,
         slot: PointSlot<'_>,
         x: Vec3,
-        origin: Vec3,
+        origin: Origin,
         c: &mut Counters,
     ) -> bool {
         match &self.filter {
             Filter::None => true,
             Filter::Ot => {
                 c.short_rays += 1;
-                !blocked_from(self.accel, origin, x)
+                !blocked_from(self.accel, origin.at, x)
+            }
+            Filter::Ct(_) if !origin.parity_ok => {
+                c.ambiguous_parity += 1;
+                c.short_rays += 1;
+                !blocked_from(self.accel, origin.at, x)
             }
             Filter::Ct(ct) => {
-                let flags = self.ensure_class(ct, slot, x, origin, c);
+                let flags = self.ensure_class(ct, slot, x, origin.at, c);
                 if flags & (OPEN_NEAR | SURFACE_NEAR) == 0 {
                     return flags & INSIDE == 0;
                 }
@@ -404,7 +438,7 @@ impl<'a> LmmVisibility<'a> {
                     c.surface_fallbacks += 1;
                 }
                 c.short_rays += 1;
-                !blocked_from(self.accel, origin, x)
+                !blocked_from(self.accel, origin.at, x)
             }
         }
     }
