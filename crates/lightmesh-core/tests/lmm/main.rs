@@ -4,6 +4,7 @@
 
 mod analytic;
 mod common;
+mod contact;
 mod convergence;
 mod ct_ot;
 mod determinism;
