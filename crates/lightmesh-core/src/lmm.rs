@@ -447,7 +447,8 @@ impl<'a> LmmVisibility<'a> {
     ///
     /// The decision must not depend on `origin` (which shaded point came
     /// first): the open-near and surface-near tests look at `x` only, and
-    /// parity is used only when both fail, where it is the same for every
+    /// parity is used only when both fail and `origin` is clear of closed
+    /// surfaces (`Origin::parity_ok`), where it is the same for every
     /// shaded point (docs/lmm.md, "Determinism").
     fn ensure_class(
         &self,
