@@ -64,12 +64,13 @@ pub fn print(r: &RenderReport) {
     );
     if v.short_rays + v.parity_segments + v.sets > 0 {
         println!(
-            "lmm      short rays {}  parity segments {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  mean set size {:.2}",
+            "lmm      short rays {}  parity segments {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  ambiguous parity {}  mean set size {:.2}",
             v.short_rays,
             v.parity_segments,
             v.empty_set_fallbacks,
             v.open_fallbacks,
             v.surface_fallbacks,
+            v.ambiguous_parity,
             mean_set(v)
         );
     }
@@ -150,6 +151,7 @@ pub fn json(r: &RenderReport) -> Value {
         "empty_set_fallbacks": v.empty_set_fallbacks,
         "open_fallbacks": v.open_fallbacks,
         "surface_fallbacks": v.surface_fallbacks,
+        "ambiguous_parity": v.ambiguous_parity,
         "mean_set_size": mean_set(v),
         "sets": v.sets,
         "bf_shortcuts": v.bf_shortcuts,
