@@ -222,3 +222,35 @@ fn info_lists_objects_closedness_and_the_plan() {
     assert!(v["suggested_cc"].as_u64().expect("cc") >= 1);
     assert!(!v["plan"].as_array().expect("plan").is_empty());
 }
+
+#[test]
+fn degraded_paths_are_announced() {
+    let dir = temp("degraded");
+    let out = dir.join("c.png");
+    let templates = dir.join("templates");
+    let o = lmm(&[
+        "render",
+        "scenes/cornell.toml",
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--spp",
+        "1",
+        "--method",
+        "lmm",
+        "--ki",
+        "0.6",
+        "--templates-dir",
+        templates.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = text(&o.stdout);
+    // The Cornell box's walls are open quads, and kI = 0.6 leaves most
+    // spheres without a light point.
+    assert!(s.contains("open geometry under ct"), "{s}");
+    assert!(s.contains("empty interpolation set"), "{s}");
+    assert!(s.contains("was missing: generated it"), "{s}");
+}

@@ -614,7 +614,7 @@ pub fn run(
             .filter(|o| o.closed.is_closed())
             .count(),
         lights: scene.lights.len(),
-        notes: prepared.notes.clone(),
+        notes: [prepared.notes.clone(), degraded_paths(&counters.visibility)].concat(),
         plan: prepared.plan.describe(scene),
         accel: prepared.accel.stats(),
         times: prepared.times,
@@ -625,6 +625,34 @@ pub fn run(
         peak_memory_bytes: peak_memory_bytes(),
     };
     Ok((report, frame))
+}
+
+/// Interpolation sets may come out empty now and then (a shaded point in a
+/// crevice); more often than this fraction of shaded points means kI is
+/// too small for the mesh and LMM has quietly become RT.
+const EMPTY_SET_WARNING: f64 = 0.01;
+
+/// A warning, logged and returned as a summary note, for each slower or
+/// less faithful path the render took.
+fn degraded_paths(v: &Counters) -> Vec<String> {
+    let mut notes = Vec::new();
+    if v.open_fallbacks > 0 {
+        notes.push(format!(
+            "open geometry under ct: {} light-point tests fell back to exact short rays (ot) near open objects",
+            v.open_fallbacks
+        ));
+    }
+    let empty = v.empty_set_fallbacks as f64 / v.sets.max(1) as f64;
+    if empty > EMPTY_SET_WARNING {
+        notes.push(format!(
+            "{:.1} % of shaded points had an empty interpolation set and took an exact shadow ray: raise kI or CC",
+            100.0 * empty
+        ));
+    }
+    for n in &notes {
+        tracing::warn!("{n}");
+    }
+    notes
 }
 
 /// Peak resident memory of this process (Linux `VmHWM`), if known.
