@@ -308,8 +308,8 @@ fn impossible_render_and_lmm_parameters_are_errors() {
     }
 }
 
-/// Zero samples per pixel and an image too large: errors with a clear
-/// message, which does not name the scene (`PipelineError::Settings`).
+/// Zero samples per pixel and an image too large: errors that name the
+/// scene and the setting (`PipelineError::Settings`).
 #[test]
 fn render_setting_errors_name_the_scene() {
     let mut spp = RenderJob::new("robust-scene.toml");

@@ -505,8 +505,8 @@ fn inside_bit_near_edges_corners_and_thin_features_is_right() {
 /// Shaded points on the ground exactly along the standing box's base edges
 /// and corners: the offset origin of their parity segments lies exactly on
 /// the box's side faces. They are the first to reach the light points
-/// around them, so a parity decided from there is cached for every later
-/// shaded point.
+/// around them, so a parity decided from there would be cached for every
+/// later shaded point.
 #[test]
 fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
     let contact = |solids: &[Solid]| {
@@ -693,8 +693,8 @@ fn a_light_exactly_on_a_surface_lights_it_edge_on_only() {
     }
 }
 
-/// A light 1e-20 above a surface point that the centre pixel sees: the
-/// distance squared underflows to a subnormal and I / d^2 overflows.
+/// A light 1e-20 above a surface point that the centre pixel sees: d^2 is
+/// a subnormal, not 0, and I / d^2 overflows; the pixel must stay finite.
 #[test]
 fn a_light_touching_a_surface_gives_finite_pixels() {
     // Ground vertices at the origin; the centre pixel of an odd-sized image

@@ -76,17 +76,14 @@ const MARGIN: f64 = 2.5 * KI as f64 * 40.0 / CC as f64;
 
 /// Tolerances: pixels (of 4800) allowed a colour difference above 2/255,
 /// and the allowed mean visibility difference. Measured values (see
-/// docs/robustness.md) are at most 1 pixel and 2e-4 for the scaled scenes
-/// and 7 pixels and 1.1e-4 for LMM translated by 1e5; these bounds leave a
-/// few pixels of slack. RT translated by 1e5 moves every hard shadow edge
-/// by the shadow-ray origin offset, 1.5e-5 of the largest coordinate
-/// (1.5 units here, about 3 pixels): 83 pixels change there, which the
-/// bound allows; the acne and leak check above still holds outside the
-/// margin.
-fn tolerance(method: &str, variant: &str) -> (usize, f32) {
-    match (method, variant) {
-        ("rt", "translated 1e5") => (120, 0.025),
-        (_, "translated 1e5") => (16, 5e-4),
+/// docs/robustness.md) are at most 1 pixel and 2.1e-4 for the scaled
+/// scenes, and 7 pixels and 6.3e-4 translated by 1e5 (there a hit point
+/// moves by up to one f32 step, 0.0078, and RT's shadow rays start 8 ulps
+/// of the coordinates off the surface, 0.05 units); the bounds leave
+/// slack of about a factor 2.
+fn tolerance(variant: &str) -> (usize, f32) {
+    match variant {
+        "translated 1e5" => (16, 1.5e-3),
         _ => (4, 5e-4),
     }
 }
@@ -115,7 +112,7 @@ fn scaled_and_translated_scenes_render_the_same_image_without_acne_or_leaks() {
             );
             let d = diff(&reference, &frame);
             report.push(format!("{mname:>17} {vname:>15}: {d:?}"));
-            let (max_colour, max_mean) = tolerance(mname, vname);
+            let (max_colour, max_mean) = tolerance(vname);
             assert!(
                 d.colour <= max_colour && d.vis_mean <= max_mean && d.vis_max <= 1.0,
                 "{mname} {vname}: {d:?}"
