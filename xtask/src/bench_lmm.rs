@@ -1,8 +1,8 @@
 //! `cargo xtask bench-lmm`: the paper's Tables 3 and 4 on our scenes
 //! (`--table 34`: render time of LMM with each local-visibility mode,
 //! `none`, `ct`, `ot`, against RT, over CC, kI and image size) and its
-//! Tables 1 and 2 (`--table 12`: the nested grid alone, + templates,
-//! + boundary-first, against RT). Medians of several runs, every
+//! Tables 1 and 2 (`--table 12`: the nested grid alone, then with templates,
+//! then with boundary-first too, against RT). Medians of several runs, every
 //! configuration measured in one process so the ratios share the machine's
 //! load. Prints a markdown table (and writes it with `--out`).
 
