@@ -18,7 +18,9 @@ pub struct Plot {
     pub file: String,
 }
 
-const COLOURS: [RGBColor; 8] = [
+/// Tableau 20: ten hues, each dark then light, so up to 20 series get
+/// distinct colours.
+const COLOURS: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -26,8 +28,36 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
+    RGBColor(247, 182, 210),
+    RGBColor(199, 199, 199),
+    RGBColor(219, 219, 141),
+    RGBColor(158, 218, 229),
 ];
+
+/// The log axes' light grid lines are drawn in the background colour: at
+/// every mantissa they crowd the plot into grey bands.
+const LIGHT_LINE: RGBColor = WHITE;
+
+/// Tick labels at mantissas 1, 2 and 5 only (log axes tick every mantissa),
+/// with as many decimals as the value needs and no float noise.
+fn tick(v: &f64) -> String {
+    let exp = v.abs().log10().floor();
+    let mantissa = v.abs() / 10f64.powf(exp);
+    if ![1.0, 2.0, 5.0].iter().any(|m| (mantissa - m).abs() < 1e-6) {
+        return String::new();
+    }
+    let digits = (-exp).clamp(0.0, 6.0) as usize;
+    format!("{v:.digits$}")
+}
 
 /// Errors of exactly 0 cannot sit on a log axis: they are drawn here.
 const FLOOR: f64 = 1e-4;
@@ -189,13 +219,16 @@ fn time_vs_error(path: &Path, title: &str, rows: &[Row]) -> anyhow::Result<()> {
         .configure_mesh()
         .x_desc("median time: visibility setup + render (s)")
         .y_desc("visibility RMSE in the penumbra")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(LIGHT_LINE)
         .draw()?;
     for (i, s) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         if s.line {
             chart.draw_series(LineSeries::new(s.points.clone(), colour.stroke_width(2)))?;
         }
-        let marker = i / COLOURS.len();
+        let marker = usize::from(!s.line);
         chart
             .draw_series(s.points.iter().map(|&p| marker_at(p, marker, colour)))?
             .label(s.name.clone())
@@ -222,7 +255,8 @@ fn time_vs_error(path: &Path, title: &str, rows: &[Row]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Filled circles for the first eight series, filled triangles after.
+/// Filled circles on the knob curves, filled triangles for single
+/// configurations.
 fn marker_at<DB: DrawingBackend>(
     p: (f64, f64),
     kind: usize,
@@ -274,6 +308,9 @@ fn mc_noise(path: &Path, title: &str, rows: &[Row]) -> anyhow::Result<()> {
         .configure_mesh()
         .x_desc("MC samples per light per pixel")
         .y_desc("visibility RMSE in the penumbra")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(LIGHT_LINE)
         .draw()?;
     chart
         .draw_series(LineSeries::new(mc.clone(), COLOURS[0].stroke_width(2)))?
