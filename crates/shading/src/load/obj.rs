@@ -455,6 +455,7 @@ fn build_triangles(
     faces: &[FaceInfo],
     first_material: u32,
 ) -> Result<(), SceneError> {
+    let _span = tracing::info_span!("triangulate", faces = faces.len()).entered();
     let mut emit = FaceEmitter::default();
     let mut face_no = 0usize;
     let mut current_name: Option<&str> = None;
