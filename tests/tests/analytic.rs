@@ -141,15 +141,10 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
 #[test]
 fn a_wall_at_zero_in_a_large_scene_has_no_shadow_acne() {
     use lightmesh_tests::{quad, scene, Part};
-    use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Progress, RenderJob};
+    use shading::pipeline::{
+        make_visibility, prepare_scene, render_prepared, NoProgress, RenderJob,
+    };
 
-    #[derive(Debug)]
-    struct Quiet;
-    impl Progress for Quiet {
-        fn start(&self, _: u64) {}
-        fn advance(&self, _: u64) {}
-        fn finish(&self) {}
-    }
     for offset in [0.0f32, 1e4] {
         let o = Vec3::new(0.0, offset, offset);
         let wall = quad(
@@ -173,7 +168,7 @@ fn a_wall_at_zero_in_a_large_scene_has_no_shadow_acne() {
         job.effects.no_occluder_proof = true;
         let prepared = prepare_scene(s, &job).expect("prepare");
         let vis = make_visibility(job.method, &prepared).expect("visibility");
-        let (frame, counters) = render_prepared(&prepared, &vis, &Quiet);
+        let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
         assert!(counters.visibility.shadow_rays > 5000, "{counters:?}");
         let dark = frame.visibility.iter().filter(|&&v| v < 1.0).count();
         assert_eq!(dark, 0, "offset {offset}: {dark} pixels with shadow acne");

@@ -6,19 +6,10 @@ use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, box_over_ground, scene, Part};
 use shading::effects::ShadowMode;
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
 use shading::render::{Frame, RenderCounters};
 use shading::{CameraSpec, Scene};
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 struct Rendered {
     frame: Frame,
@@ -32,7 +23,7 @@ fn render(scene: Scene, method: Method) -> Rendered {
     job.method = method;
     let prepared = prepare_scene(scene, &job).expect("prepare");
     let vis = make_visibility(method, &prepared).expect("visibility");
-    let (frame, counters) = render_prepared(&prepared, &vis, &Quiet);
+    let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
     Rendered {
         frame,
         counters,
@@ -97,7 +88,7 @@ fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     job.effects.no_occluder_proof = true;
     let prepared = prepare_scene(one_box(), &job).expect("prepare");
     let vis = make_visibility(job.method, &prepared).expect("visibility");
-    let (_, counters) = render_prepared(&prepared, &vis, &Quiet);
+    let (_, counters) = render_prepared(&prepared, &vis, &NoProgress);
     assert!(counters.visibility.shadow_rays > 0);
 }
 

@@ -25,20 +25,11 @@ use proptest::prelude::*;
 use proptest::sample::Index;
 use proptest::test_runner::{Config, TestRunner};
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
 use shading::{load_scene, Scene};
 
 // ------------------------------------------------------------ plumbing
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 fn cases() -> u32 {
     std::env::var("LIGHTMESH_FUZZ_CASES")
@@ -527,7 +518,7 @@ fn exercise(scene: Scene, templates_dir: &Path, tally: &Tally) -> Result<(), Tes
         let Ok(vis) = make_visibility(method, &prepared) else {
             continue;
         };
-        let (frame, _) = render_prepared(&prepared, &vis, &Quiet);
+        let (frame, _) = render_prepared(&prepared, &vis, &NoProgress);
         tally.rendered.fetch_add(1, Ordering::Relaxed);
         prop_assert!(frame.pixels.iter().all(|p| p.is_finite()));
         prop_assert!(frame.visibility.iter().all(|v| (0.0..=1.0).contains(v)));

@@ -6,26 +6,17 @@ use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, quad, scene, Part};
 use shading::output::linear_to_srgb8;
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
 use shading::render::{Frame, RenderCounters};
 use shading::{CameraSpec, Scene};
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 fn render(scene: Scene, method: Method) -> (Frame, RenderCounters) {
     let mut job = RenderJob::new("lmm-test-scene");
     job.method = method;
     let prepared = prepare_scene(scene, &job).expect("prepare");
     let vis = make_visibility(method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &Quiet)
+    render_prepared(&prepared, &vis, &NoProgress)
 }
 
 fn lmm(cc: u32, ki: f32, local_vis: LocalVisibility) -> Method {

@@ -5,25 +5,16 @@
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::box_over_ground;
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
 use shading::render::Frame;
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 fn render(method: Method) -> Frame {
     let mut job = RenderJob::new("references-test");
     job.method = method;
     let prepared = prepare_scene(box_over_ground((48, 36)), &job).expect("prepare");
     let vis = make_visibility(method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &Quiet).0
+    render_prepared(&prepared, &vis, &NoProgress).0
 }
 
 #[test]

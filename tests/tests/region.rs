@@ -5,24 +5,15 @@ use std::path::PathBuf;
 
 use lightmesh_tests::box_over_ground;
 use shading::output::{assemble, read_image, write_frame, Aov, PartInfo};
-use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Progress, RenderJob};
+use shading::pipeline::{make_visibility, prepare_scene, render_prepared, NoProgress, RenderJob};
 use shading::render::{Frame, Region};
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 fn render(region: Option<Region>) -> Frame {
     let mut job = RenderJob::new("box-over-ground");
     job.region = region;
     let prepared = prepare_scene(box_over_ground((37, 29)), &job).expect("prepare");
     let vis = make_visibility(job.method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &Quiet).0
+    render_prepared(&prepared, &vis, &NoProgress).0
 }
 
 /// Uneven parts that do not line up with the 16-pixel tiles.

@@ -14,8 +14,9 @@ mod robust_util;
 use std::path::{Path, PathBuf};
 
 use lightmesh_core::LocalVisibility;
-use robust_util::{lmm_t, Quiet, TempDir};
+use robust_util::{lmm_t, TempDir};
 use shading::load_scene;
+use shading::pipeline::NoProgress;
 use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, RenderJob};
 
 fn scene_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -59,7 +60,7 @@ fn every_shipped_scene_renders_finite_pixels_with_rt_and_lmm() {
             job.templates_dir = tmp.0.clone();
             let prepared = prepare_scene(scene.clone(), &job).unwrap_or_else(|e| panic!("{e}"));
             let vis = make_visibility(method, &prepared).unwrap_or_else(|e| panic!("{e}"));
-            let (frame, counters) = render_prepared(&prepared, &vis, &Quiet);
+            let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
             let name = path.strip_prefix(&root).expect("under scenes").display();
             assert!(
                 frame.pixels.iter().all(|p| p.is_finite()),

@@ -8,18 +8,9 @@ use lightmesh_core::templates::{Origin, Params, Template};
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::box_over_ground;
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Prepared, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, Prepared, RenderJob,
 };
 use shading::render::Frame;
-
-#[derive(Debug)]
-struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 /// A fresh, empty directory under the system temp dir, removed on drop.
 struct TempDir(PathBuf);
@@ -63,7 +54,7 @@ fn prepare(method: Method, dir: &Path) -> Result<Prepared, shading::pipeline::Pi
 
 fn render(prepared: &Prepared, method: Method) -> Frame {
     let vis = make_visibility(method, prepared).expect("visibility");
-    render_prepared(prepared, &vis, &Quiet).0
+    render_prepared(prepared, &vis, &NoProgress).0
 }
 
 fn file_for(dir: &Path, ns: u32) -> PathBuf {

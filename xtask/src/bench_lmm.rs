@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use lightmesh_core::{Counters, LmmParams, LocalVisibility};
-use shading::pipeline::{make_visibility, prepare, render_prepared, Method, Progress, RenderJob};
+use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -40,15 +40,6 @@ pub struct Args {
     /// with 4 lights and the garden, CC 100 and 200, kI 1.2, 2 and 3.
     #[arg(long, default_value_t = 34)]
     pub table: u32,
-}
-
-#[derive(Debug)]
-struct NoProgress;
-
-impl Progress for NoProgress {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
 }
 
 struct Run {

@@ -16,7 +16,7 @@ use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator};
 use anyhow::Context;
 use geometry::{offset_ray_origin, Ray, Vec3};
 use rayon::prelude::*;
-use shading::pipeline::{make_visibility, prepare, render_prepared, Method, Progress, RenderJob};
+use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -44,15 +44,6 @@ struct RaySet {
     primary: Vec<Ray>,
     /// Shadow segments: origin and end point (t in (0, 1)).
     shadow: Vec<Ray>,
-}
-
-#[derive(Debug, Default)]
-struct NoProgress;
-
-impl Progress for NoProgress {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

@@ -180,6 +180,16 @@ pub trait Progress: Sync {
     fn finish(&self);
 }
 
+/// Progress that goes unreported: tests, benchmarks, library callers.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn start(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
 /// A scene ready to render: loaded, completed with defaults, accelerated.
 #[derive(Debug)]
 pub struct Prepared {

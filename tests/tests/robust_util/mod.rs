@@ -8,19 +8,10 @@ use glam::DVec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, scene, Part};
 use shading::pipeline::{
-    make_visibility, prepare_scene, render_prepared, Method, Progress, RenderJob,
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
 use shading::render::{Frame, RenderCounters};
 use shading::{CameraSpec, Scene};
-
-#[derive(Debug)]
-pub struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 /// Renders `scene` in process with every light tested on every object
 /// (no occluder proof), after `tweak` has adjusted the job.
@@ -35,7 +26,7 @@ pub fn render_with(
     tweak(&mut job);
     let prepared = prepare_scene(scene, &job).expect("prepare");
     let vis = make_visibility(method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &Quiet)
+    render_prepared(&prepared, &vis, &NoProgress)
 }
 
 pub fn render(scene: Scene, method: Method) -> (Frame, RenderCounters) {

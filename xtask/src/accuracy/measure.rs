@@ -9,7 +9,7 @@ use anyhow::Context;
 use lightmesh_core::LightMeshStats;
 use shading::metrics::{self, compare, compare_masked, penumbra_mask, Metrics, Plane};
 use shading::pipeline::{
-    make_visibility, peak_memory_bytes, prepare, render_prepared, Method, Prepared, Progress,
+    make_visibility, peak_memory_bytes, prepare, render_prepared, Method, NoProgress, Prepared,
     RenderJob,
 };
 use shading::render::{Frame, Region, RenderCounters};
@@ -17,15 +17,6 @@ use shading::render::{Frame, Region, RenderCounters};
 /// Penumbra bounds on the reference visibility (docs/metrics.md).
 pub const PENUMBRA_LO: f32 = 0.02;
 pub const PENUMBRA_HI: f32 = 0.98;
-
-#[derive(Debug)]
-struct NoProgress;
-
-impl Progress for NoProgress {
-    fn start(&self, _: u64) {}
-    fn advance(&self, _: u64) {}
-    fn finish(&self) {}
-}
 
 /// What one configuration's renders gave.
 #[derive(Clone, Debug)]
