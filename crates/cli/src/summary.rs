@@ -89,13 +89,17 @@ pub fn print(r: &RenderReport) {
     }
     if let Some(m) = &r.light_mesh {
         println!(
-            "mesh     light points {} total, {} initialised ({:.3} %), {} classified; {:.1} MiB in {} bricks",
+            "mesh     light points {} total, {} initialised ({:.3} %), {} classified; {:.1} MiB {}",
             m.points_total,
             m.points_initialised,
             100.0 * m.points_initialised as f64 / m.points_total.max(1) as f64,
             m.points_classified,
             (m.memory_bytes + m.ct_grid_bytes) as f64 / (1 << 20) as f64,
-            m.bricks_allocated
+            if m.dense {
+                "dense".to_string()
+            } else {
+                format!("in {} bricks", m.bricks_allocated)
+            }
         );
     }
     if let Some(m) = r.peak_memory_bytes {
@@ -165,6 +169,7 @@ pub fn json(r: &RenderReport) -> Value {
             "points_initialised": m.points_initialised,
             "points_classified": m.points_classified,
             "bricks_allocated": m.bricks_allocated,
+            "dense": m.dense,
             "memory_bytes": m.memory_bytes,
             "ct_grid_bytes": m.ct_grid_bytes,
         })),

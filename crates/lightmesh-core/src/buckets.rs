@@ -20,6 +20,12 @@ pub(crate) struct TriangleBuckets {
     /// CSR: triangles of cell c are `refs[start[c]..start[c + 1]]`.
     start: Vec<u32>,
     refs: Vec<u32>,
+    /// The bounding box of each reference's triangle, stored beside `refs`
+    /// so that a query reads one cell's boxes sequentially: most queries
+    /// have a tiny radius (the shaded point's origin check runs once per
+    /// pixel) and the box rejects nearly every triangle before the exact
+    /// f64 distance.
+    boxes: Vec<Aabb>,
 }
 
 impl std::fmt::Debug for TriangleBuckets {
@@ -43,6 +49,7 @@ impl TriangleBuckets {
                 dims: [1, 1, 1],
                 start: vec![0, 0],
                 refs: Vec::new(),
+                boxes: Vec::new(),
             };
         }
         let ext = bounds.extent();
@@ -59,6 +66,7 @@ impl TriangleBuckets {
             dims,
             start: Vec::new(),
             refs: Vec::new(),
+            boxes: Vec::new(),
         };
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         for &t in &chosen {
@@ -75,11 +83,16 @@ impl TriangleBuckets {
         }
         grid.start = start;
         grid.refs = pairs.into_iter().map(|(_, t)| t).collect();
+        grid.boxes = grid
+            .refs
+            .iter()
+            .map(|&t| Aabb::from_points(tris[t as usize].iter().copied()))
+            .collect();
         grid
     }
 
     pub(crate) fn memory_bytes(&self) -> usize {
-        4 * (self.start.len() + self.refs.len())
+        4 * (self.start.len() + self.refs.len()) + std::mem::size_of_val(&*self.boxes)
     }
 
     /// Whether some selected triangle has a point at distance <= `d` from
@@ -93,15 +106,25 @@ impl TriangleBuckets {
         };
         let xd = x.as_dvec3();
         let d2 = f64::from(d) * f64::from(d);
+        // The box test runs in f32: pad it by a few ulps of the operands so
+        // that it never rejects a triangle the exact test would accept.
+        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
+        let (qlo, qhi) = (x - Vec3::splat(pad), x + Vec3::splat(pad));
         for k in lo[2]..=hi[2] {
             for j in lo[1]..=hi[1] {
                 for i in lo[0]..=hi[0] {
                     let c = self.cell_id([i, j, k]);
-                    let refs = &self.refs[self.start[c] as usize..self.start[c + 1] as usize];
-                    if refs
-                        .iter()
-                        .any(|&t| point_triangle_distance2(xd, &tris[t as usize]) <= d2)
-                    {
+                    let range = self.start[c] as usize..self.start[c + 1] as usize;
+                    let near =
+                        self.refs[range.clone()]
+                            .iter()
+                            .zip(&self.boxes[range])
+                            .any(|(&t, b)| {
+                                b.min.cmple(qhi).all()
+                                    && b.max.cmpge(qlo).all()
+                                    && within(xd, &tris[t as usize], d2)
+                            });
+                    if near {
                         return true;
                     }
                 }
@@ -128,9 +151,11 @@ impl TriangleBuckets {
         if !(hi.cmpge(self.origin).all() && lo.cmple(top).all()) {
             return None;
         }
+        // Truncation instead of floor (a libm call without SSE4.1): they
+        // differ only below 0, which clamps to cell 0 either way.
         let index = |q: Vec3| {
-            let t = (q - self.origin) / self.cell;
-            [0, 1, 2].map(|k| (t[k].floor() as i64).clamp(0, i64::from(self.dims[k]) - 1) as u32)
+            let t = ((q - self.origin) / self.cell).max(Vec3::ZERO);
+            [0, 1, 2].map(|k| (t[k] as u32).min(self.dims[k] - 1))
         };
         Some((index(lo), index(hi)))
     }
@@ -162,6 +187,25 @@ impl TriangleBuckets {
 
 /// Squared distance from `p` to a triangle (Ericson, Real-Time Collision
 /// Detection, 5.1.5), with degenerate triangles reduced to their edges.
+/// Whether `p` lies within distance^2 `d2` of `tri`. The plane distance
+/// rejects first: a box test passes every point near a large triangle (a
+/// floor), and the plane test is a third of the full distance's work.
+fn within(p: DVec3, tri: &[Vec3; 3], d2: f64) -> bool {
+    let [a, b, c] = tri.map(|v| v.as_dvec3());
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let n = ab.cross(ac);
+    let len = n.length();
+    // The f64 rounding of n . ap is far below 1e-12 |n| (|ab| + |ac| + |ap|)
+    // (products of f32 inputs are exact in f64), so the rejection never
+    // drops a triangle the exact distance would keep. A degenerate
+    // triangle (len = 0) falls through to the exact distance.
+    let slack = 1e-12 * len * (ab.abs() + ac.abs() + ap.abs()).element_sum();
+    if n.dot(ap).abs() > d2.sqrt() * len + slack && len > 0.0 {
+        return false;
+    }
+    point_triangle_distance2(p, tri) <= d2
+}
+
 pub(crate) fn point_triangle_distance2(p: DVec3, tri: &[Vec3; 3]) -> f64 {
     let [a, b, c] = tri.map(|v| v.as_dvec3());
     let ab = b - a;

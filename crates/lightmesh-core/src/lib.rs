@@ -29,7 +29,7 @@ pub use hard::{segment_blocked, HardShadows};
 pub use lattice::{Lattice, LatticeIndex};
 pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};
 pub use lmm::LmmVisibility;
-pub use mesh::{LightMesh, LightMeshStats, LocalClass, PointState};
+pub use mesh::{Layout, LightMesh, LightMeshStats, LocalClass, PointState, DENSE_MAX_BYTES};
 pub use params::{LmmError, LmmParams, LocalVisibility, DEFAULT_NS, MAX_KI};
 /// The template crate, re-exported so that renderers reach the template
 /// types (and `load_or_generate`) through the crate that uses them.

@@ -12,14 +12,32 @@ use crate::buckets::TriangleBuckets;
 use crate::hard::{blocked_from, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
-    LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, INSIDE, OPEN_NEAR, SURFACE_NEAR, VIS_INIT,
+    add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
+    OPEN_NEAR, SURFACE_NEAR, VIS_INIT,
 };
 use crate::{Counters, LmmError, LmmParams, LocalVisibility, ShadePoint, Visibility};
 
 thread_local! {
-    /// Candidate light points of the current shaded point: reused, so the
-    /// hot loop does not allocate.
-    static CANDIDATES: RefCell<Vec<LatticeIndex>> = const { RefCell::new(Vec::new()) };
+    /// Per-thread buffers of the current shaded point: reused, so the hot
+    /// loop does not allocate.
+    static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch::new()) };
+}
+
+struct Scratch {
+    /// Candidate light points of the direct (template-free) path.
+    candidates: Vec<LatticeIndex>,
+    /// Positions in a template set of the offsets in front of the surface.
+    /// It only grows, so filling it needs no clearing.
+    kept: Vec<u32>,
+}
+
+impl Scratch {
+    const fn new() -> Self {
+        Scratch {
+            candidates: Vec::new(),
+            kept: Vec::new(),
+        }
+    }
 }
 
 /// The local visibility filter, with what it needs.
@@ -109,11 +127,55 @@ struct Origin {
 }
 
 /// The running sums of formula (2) for lights `first .. first + out.len()`.
+///
+/// Most light points of a set see the same lights (all of the set lit, or
+/// all in one shadow), so the visibility bits of the flag word are counted
+/// as runs of equal words and added to `out` when the word changes: a
+/// compare and an increment per light point instead of a loop over its
+/// bits. Counts stay below 2^24, so the f32 sums are exact either way.
 struct Sums<'o> {
     first: usize,
     out: &'o mut [f32],
     /// Light points in the set so far.
     m: u32,
+    /// The flag-word visibility bits of the current run, and its length.
+    run_bits: u32,
+    run: u32,
+}
+
+impl<'o> Sums<'o> {
+    fn new(first: usize, out: &'o mut [f32]) -> Self {
+        Sums {
+            first,
+            out,
+            m: 0,
+            run_bits: 0,
+            run: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, slot: PointSlot<'_>, flags: u32) {
+        let bits = flags >> FLAG_BITS;
+        if bits != self.run_bits {
+            self.flush();
+            self.run_bits = bits;
+        }
+        self.run += 1;
+        slot.accumulate_extra(self.first, self.out);
+        self.m += 1;
+    }
+
+    fn flush(&mut self) {
+        add_bits(0, self.run_bits, self.run as f32, self.first, self.out);
+        self.run = 0;
+    }
+
+    /// The sums and the set size, with the last run added.
+    fn finish(mut self) -> (&'o mut [f32], u32) {
+        self.flush();
+        (self.out, self.m)
+    }
 }
 
 /// V(L_i, P) by the Light Meshes Method.
@@ -238,17 +300,19 @@ impl<'a> LmmVisibility<'a> {
     fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
         out.fill(0.0);
         let origin = self.origin(sp);
-        let mut sums = Sums { first, out, m: 0 };
+        let mut sums = Sums::new(first, out);
         match &self.templates {
             Some(t) => self.gather_template(t, sp, origin, &mut sums, c),
-            None => self.with_candidates(|cands| {
+            None => self.with_scratch(|scratch| {
+                let cands = &mut scratch.candidates;
                 self.mesh.lattice().sphere_candidates(sp.p, cands);
+                let mut cursor = BrickCursor::default();
                 for &idx in cands.iter() {
-                    self.consider(idx, sp, origin, &mut sums, c);
+                    self.consider(idx, sp, origin, &mut sums, c, &mut cursor);
                 }
             }),
         }
-        let Sums { out, m, .. } = sums;
+        let (out, m) = sums.finish();
         c.sets += 1;
         c.set_size_sum += u64::from(m);
         let lights = &self.lights[first..first + out.len()];
@@ -278,34 +342,34 @@ impl<'a> LmmVisibility<'a> {
 
     /// Candidate `idx` of the sphere joins the set if it is in front of
     /// the surface and passes the local visibility filter.
-    #[inline]
-    fn consider(
-        &self,
+    #[inline(always)]
+    fn consider<'m>(
+        &'m self,
         idx: LatticeIndex,
         sp: &ShadePoint,
         origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
+        cursor: &mut BrickCursor<'m>,
     ) {
         let x = self.mesh.lattice().point(idx);
         if sp.n.dot(x - sp.p) < 0.0 {
             return;
         }
-        self.filter_and_add(idx, x, origin, sums, c);
+        self.filter_and_add(self.mesh.slot_via(idx, cursor), x, origin, sums, c);
     }
 
-    /// Adds light point `idx` at `x` (in front of the surface) to the set
-    /// if the local filter lets it through; returns whether it did.
-    #[inline]
+    /// Adds the light point in `slot` at `x` (in front of the surface) to
+    /// the set if the local filter lets it through; returns whether it did.
+    #[inline(always)]
     fn filter_and_add(
         &self,
-        idx: LatticeIndex,
+        slot: PointSlot<'_>,
         x: Vec3,
         origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) -> bool {
-        let slot = self.mesh.slot(idx);
         if !self.locally_visible(slot, x, origin, c) {
             return false;
         }
@@ -313,11 +377,10 @@ impl<'a> LmmVisibility<'a> {
         true
     }
 
-    #[inline]
+    #[inline(always)]
     fn add(&self, slot: PointSlot<'_>, x: Vec3, sums: &mut Sums<'_>, c: &mut Counters) {
         let flags = self.ensure_visibility(slot, x, c);
-        slot.accumulate(flags, sums.first, sums.out);
-        sums.m += 1;
+        sums.add(slot, flags);
     }
 
     /// The set read from the template (acceleration T): P snapped to its
@@ -340,11 +403,60 @@ impl<'a> LmmVisibility<'a> {
             self.gather_boundary_first(&placed, sp, origin, sums, c);
             return;
         }
-        for &d in placed.set.all() {
-            if let Some(idx) = placed.index(d) {
-                self.consider(idx, sp, origin, sums, c);
+        match placed.clip {
+            None => self.gather_inside(&placed, sp, origin, sums, c),
+            Some(_) => {
+                let mut cursor = BrickCursor::default();
+                for &d in placed.set.all() {
+                    if let Some(idx) = placed.index(d) {
+                        self.consider(idx, sp, origin, sums, c, &mut cursor);
+                    }
+                }
             }
         }
+    }
+
+    /// The template set of a shaded point whose whole template lies in the
+    /// lattice (every point of the scene box). Two passes: the half-space
+    /// test keeps about half of the offsets in no predictable pattern, so
+    /// it runs without a branch (each position written, the end advanced
+    /// over kept ones); the second pass reads the light points.
+    fn gather_inside(
+        &self,
+        placed: &Placed<'_>,
+        sp: &ShadePoint,
+        origin: Origin,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        let offsets = placed.set.all();
+        let lattice = self.mesh.lattice();
+        let base = placed.base.map(|v| v as u32);
+        // n . (x - P) for x = base + h d, split as n . (base - P) + h n . d:
+        // equal to the direct path's n . (x - P) up to rounding, which can
+        // only move light points within about 1e-7 h of the tangent plane.
+        let c0 = sp.n.dot(lattice.point(base) - sp.p);
+        let nh = sp.n * lattice.h();
+        self.with_scratch(|scratch| {
+            let kept = &mut scratch.kept;
+            if kept.len() < offsets.len() {
+                kept.resize(offsets.len(), 0);
+            }
+            let mut n = 0;
+            for (i, d) in offsets.iter().enumerate() {
+                let t =
+                    c0 + nh.x * f32::from(d[0]) + nh.y * f32::from(d[1]) + nh.z * f32::from(d[2]);
+                kept[n] = i as u32;
+                n += usize::from(t >= 0.0);
+            }
+            let mut cursor = BrickCursor::default();
+            for &i in &kept[..n] {
+                let d = offsets[i as usize];
+                let idx = [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])));
+                let slot = self.mesh.slot_via(idx, &mut cursor);
+                self.filter_and_add(slot, lattice.point(idx), origin, sums, c);
+            }
+        });
     }
 
     /// Acceleration B: the boundary points (and, with `boundary_cut`, the
@@ -374,17 +486,20 @@ impl<'a> LmmVisibility<'a> {
             let t = sp.n.dot(x - sp.p);
             (t >= 0.0).then_some((idx, x, t))
         };
+        let mut cursor = BrickCursor::default();
         let mut all_visible = true;
         for &d in placed.set.boundary() {
             if let Some((idx, x, _)) = front(d) {
-                all_visible &= self.filter_and_add(idx, x, origin, sums, c);
+                let slot = self.mesh.slot_via(idx, &mut cursor);
+                all_visible &= self.filter_and_add(slot, x, origin, sums, c);
             }
         }
         let interior = placed.set.interior();
         if cut > 0.0 {
             for &d in interior {
                 if let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t < cut) {
-                    all_visible &= self.filter_and_add(idx, x, origin, sums, c);
+                    let slot = self.mesh.slot_via(idx, &mut cursor);
+                    all_visible &= self.filter_and_add(slot, x, origin, sums, c);
                 }
             }
         }
@@ -393,11 +508,12 @@ impl<'a> LmmVisibility<'a> {
             let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t >= cut) else {
                 continue;
             };
+            let slot = self.mesh.slot_via(idx, &mut cursor);
             if all_visible {
-                self.add(self.mesh.slot(idx), x, sums, c);
+                self.add(slot, x, sums, c);
                 accepted += 1;
             } else {
-                self.filter_and_add(idx, x, origin, sums, c);
+                self.filter_and_add(slot, x, origin, sums, c);
             }
         }
         if all_visible && accepted > 0 {
@@ -408,7 +524,7 @@ impl<'a> LmmVisibility<'a> {
 
     /// The local visibility filter for candidate `x` of the shaded point
     /// whose offset origin is `origin`.
-    #[inline]
+    #[inline(always)]
     fn locally_visible(
         &self,
         slot: PointSlot<'_>,
@@ -444,12 +560,7 @@ impl<'a> LmmVisibility<'a> {
     }
 
     /// The light point's class bits, deciding them on first use.
-    ///
-    /// The decision must not depend on `origin` (which shaded point came
-    /// first): the open-near and surface-near tests look at `x` only, and
-    /// parity is used only when both fail and `origin` is clear of closed
-    /// surfaces (`Origin::parity_ok`), where it is the same for every
-    /// shaded point (docs/lmm.md, "Determinism").
+    #[inline(always)]
     fn ensure_class(
         &self,
         ct: &CtSupport,
@@ -462,6 +573,27 @@ impl<'a> LmmVisibility<'a> {
         if flags & CLASS_KNOWN != 0 {
             return flags;
         }
+        self.classify(ct, slot, x, origin, c)
+    }
+
+    /// Decides and publishes the class bits of a light point seen for the
+    /// first time.
+    ///
+    /// The decision must not depend on `origin` (which shaded point came
+    /// first): the open-near and surface-near tests look at `x` only, and
+    /// parity is used only when both fail and `origin` is clear of closed
+    /// surfaces (`Origin::parity_ok`), where it is the same for every
+    /// shaded point (docs/lmm.md, "Determinism").
+    #[cold]
+    #[inline(never)]
+    fn classify(
+        &self,
+        ct: &CtSupport,
+        slot: PointSlot<'_>,
+        x: Vec3,
+        origin: Vec3,
+        c: &mut Counters,
+    ) -> u32 {
         let tris = self.accel.triangles().as_slice();
         let class = if ct.open.any_within(tris, x, ct.open_radius) {
             OPEN_NEAR
@@ -487,12 +619,18 @@ impl<'a> LmmVisibility<'a> {
 
     /// The light point's flag word with its visibility bits, casting one
     /// shadow ray per light on first use.
-    #[inline]
+    #[inline(always)]
     fn ensure_visibility(&self, slot: PointSlot<'_>, x: Vec3, c: &mut Counters) -> u32 {
         let flags = slot.flags();
         if flags & VIS_INIT != 0 {
             return flags;
         }
+        self.init_visibility(slot, x, c)
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn init_visibility(&self, slot: PointSlot<'_>, x: Vec3, c: &mut Counters) -> u32 {
         slot.publish_visibility(self.lights.len(), |i| {
             c.shadow_rays += 1;
             !self
@@ -501,12 +639,12 @@ impl<'a> LmmVisibility<'a> {
         })
     }
 
-    fn with_candidates(&self, f: impl FnOnce(&mut Vec<LatticeIndex>)) {
-        CANDIDATES.with(|cell| match cell.try_borrow_mut() {
+    fn with_scratch(&self, f: impl FnOnce(&mut Scratch)) {
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
             Ok(mut buf) => f(&mut buf),
             // Only reachable by re-entry from inside an accelerator call;
             // correct, just not allocation-free.
-            Err(_) => f(&mut Vec::new()),
+            Err(_) => f(&mut Scratch::new()),
         });
     }
 }

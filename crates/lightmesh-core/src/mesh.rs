@@ -1,4 +1,5 @@
-//! Sparse, lock-free storage of light-point states.
+//! Lock-free storage of light-point states: dense for small lattices,
+//! sparse bricks for large ones.
 //!
 //! A light point's state s = <f, V_0 .. V_{nL-1}, l> lives in `words`
 //! consecutive `AtomicU32`s: word 0 holds the flag bits below, then the
@@ -7,6 +8,10 @@
 //! allocation each), bricks into chunks of 8^3 bricks; the dense top table
 //! has one `OnceLock` per chunk. A chunk or brick is allocated the first time
 //! one of its points is written, so memory follows the touched points.
+//! A lattice whose every point fits in [`DENSE_MAX_BYTES`] is instead one
+//! flat array: it costs less than the tables would, and a lookup is one
+//! multiply-add instead of two table loads (the lookup runs for every
+//! candidate of every interpolation set).
 //!
 //! Bits are only ever set (`fetch_or`), never cleared, and every value
 //! written is a deterministic function of the light point (see `lmm.rs`), so
@@ -39,6 +44,10 @@ const CHUNK_BRICKS: usize = 1 << (3 * CHUNK_SHIFT);
 pub(crate) const CHUNK_POINTS: u32 = 1 << (BRICK_SHIFT + CHUNK_SHIFT);
 /// Cap on the top table (24 bytes per entry): 2^22 entries is 96 MiB.
 pub(crate) const MAX_CHUNKS: u64 = 1 << 22;
+/// The largest lattice stored densely: far below the memory bounds the
+/// sparse layout exists for (issue 3: 512 MiB at CC = 400), so the dense
+/// layout never decides whether a render fits.
+pub const DENSE_MAX_BYTES: u64 = 16 << 20;
 
 type Brick = Box<[AtomicU32]>;
 type Chunk = Box<[OnceLock<Brick>]>;
@@ -48,8 +57,24 @@ pub struct LightMesh {
     lattice: Lattice,
     n_lights: usize,
     words: usize,
-    chunk_dims: [u32; 3],
-    chunks: Box<[OnceLock<Chunk>]>,
+    storage: Storage,
+}
+
+enum Storage {
+    /// `words` per point, in the lattice's x-fastest linear order.
+    Dense(Box<[AtomicU32]>),
+    Sparse {
+        chunk_dims: [u32; 3],
+        chunks: Box<[OnceLock<Chunk>]>,
+    },
+}
+
+/// How a [`LightMesh`] stores its points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// Dense when the whole lattice fits in [`DENSE_MAX_BYTES`].
+    Auto,
+    Sparse,
 }
 
 impl std::fmt::Debug for LightMesh {
@@ -58,7 +83,7 @@ impl std::fmt::Debug for LightMesh {
             .field("lattice", &self.lattice)
             .field("n_lights", &self.n_lights)
             .field("words_per_point", &self.words)
-            .field("chunk_dims", &self.chunk_dims)
+            .field("dense", &matches!(self.storage, Storage::Dense(_)))
             .finish_non_exhaustive()
     }
 }
@@ -97,10 +122,20 @@ pub struct LightMeshStats {
     pub points_classified: u64,
     pub bricks_allocated: u64,
     pub chunks_allocated: u64,
-    /// Bytes held by the top table, the allocated chunks and bricks.
+    /// Bytes held by the top table, the allocated chunks and bricks (or
+    /// the dense array).
     pub memory_bytes: u64,
     /// Bytes of the triangle range grids built for `ct` (0 otherwise).
     pub ct_grid_bytes: u64,
+    /// Whether the lattice is stored as one flat array (no bricks).
+    pub dense: bool,
+}
+
+/// The brick of the previous lookup (see [`LightMesh::slot_via`]).
+#[derive(Default)]
+pub(crate) struct BrickCursor<'m> {
+    key: usize,
+    brick: Option<&'m [AtomicU32]>,
 }
 
 /// The words of one light point.
@@ -152,36 +187,66 @@ impl<'a> PointSlot<'a> {
     /// `flags` must be a flag word with `VIS_INIT`, read by [`Self::flags`].
     #[inline]
     pub(crate) fn accumulate(&self, flags: u32, first: usize, out: &mut [f32]) {
-        let end = first + out.len();
-        let mut add = |base: usize, mut bits: u32| {
-            while bits != 0 {
-                let b = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let light = base + b;
-                if light >= first && light < end {
-                    out[light - first] += 1.0;
-                }
-            }
-        };
-        add(0, flags >> FLAG_BITS);
+        add_bits(0, flags >> FLAG_BITS, 1.0, first, out);
+        self.accumulate_extra(first, out);
+    }
+
+    /// The part of [`Self::accumulate`] beyond the flag word (lights from
+    /// `32 - FLAG_BITS` on).
+    #[inline]
+    pub(crate) fn accumulate_extra(&self, first: usize, out: &mut [f32]) {
         for (w, word) in self.words.iter().enumerate().skip(1) {
             // Ordered by the Acquire load of the flag word.
-            add(32 * w - FLAG_BITS, word.load(Ordering::Relaxed));
+            add_bits(
+                32 * w - FLAG_BITS,
+                word.load(Ordering::Relaxed),
+                1.0,
+                first,
+                out,
+            );
+        }
+    }
+}
+
+/// Adds `weight` to `out[k]` for every set bit `b` of `bits` with
+/// `base + b = first + k`.
+#[inline]
+pub(crate) fn add_bits(base: usize, mut bits: u32, weight: f32, first: usize, out: &mut [f32]) {
+    let end = first + out.len();
+    while bits != 0 {
+        let b = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        let light = base + b;
+        if light >= first && light < end {
+            out[light - first] += weight;
         }
     }
 }
 
 impl LightMesh {
     pub fn new(lattice: Lattice, n_lights: usize) -> Self {
+        Self::with_layout(lattice, n_lights, Layout::Auto)
+    }
+
+    pub fn with_layout(lattice: Lattice, n_lights: usize, layout: Layout) -> Self {
         let words = (FLAG_BITS + n_lights).div_ceil(32);
-        let chunk_dims = lattice.dims().map(|d| d.div_ceil(CHUNK_POINTS));
-        let n_chunks = chunk_dims.iter().map(|&d| d as usize).product();
+        let dense_bytes = lattice.points_total().saturating_mul(4 * words as u64);
+        let storage = if layout == Layout::Auto && dense_bytes <= DENSE_MAX_BYTES {
+            let n = lattice.points_total() as usize * words;
+            Storage::Dense((0..n).map(|_| AtomicU32::new(0)).collect())
+        } else {
+            let chunk_dims = lattice.dims().map(|d| d.div_ceil(CHUNK_POINTS));
+            let n_chunks = chunk_dims.iter().map(|&d| d as usize).product();
+            Storage::Sparse {
+                chunk_dims,
+                chunks: (0..n_chunks).map(|_| OnceLock::new()).collect(),
+            }
+        };
         LightMesh {
             lattice,
             n_lights,
             words,
-            chunk_dims,
-            chunks: (0..n_chunks).map(|_| OnceLock::new()).collect(),
+            storage,
         }
     }
 
@@ -195,11 +260,11 @@ impl LightMesh {
 
     /// (chunk, brick in chunk, point in brick) of a lattice index.
     #[inline]
-    fn locate(&self, idx: LatticeIndex) -> (usize, usize, usize) {
+    fn locate(chunk_dims: [u32; 3], idx: LatticeIndex) -> (usize, usize, usize) {
         let bmask = (1u32 << BRICK_SHIFT) - 1;
         let cmask = (1u32 << CHUNK_SHIFT) - 1;
         let cs = BRICK_SHIFT + CHUNK_SHIFT;
-        let [cx, cy, cz] = self.chunk_dims.map(|d| d as usize);
+        let [cx, cy, cz] = chunk_dims.map(|d| d as usize);
         let chunk =
             (idx[0] >> cs) as usize + cx * ((idx[1] >> cs) as usize + cy * (idx[2] >> cs) as usize);
         debug_assert!(chunk < cx * cy * cz);
@@ -212,28 +277,64 @@ impl LightMesh {
 
     /// The point's words, allocating its chunk and brick on first touch.
     /// `idx` must lie inside the lattice.
+    /// `slot`, remembering the brick in `cursor`: the candidates of one
+    /// interpolation set lie in a few bricks and come in x-fastest order,
+    /// so most lookups hit the remembered brick and skip the chunk table.
     #[inline]
-    pub(crate) fn slot(&self, idx: LatticeIndex) -> PointSlot<'_> {
-        let (c, b, p) = self.locate(idx);
-        let chunk =
-            self.chunks[c].get_or_init(|| (0..CHUNK_BRICKS).map(|_| OnceLock::new()).collect());
+    pub(crate) fn slot_via<'m>(
+        &'m self,
+        idx: LatticeIndex,
+        cursor: &mut BrickCursor<'m>,
+    ) -> PointSlot<'m> {
         let words = self.words;
-        let brick = chunk[b].get_or_init(|| {
-            (0..BRICK_POINTS * words)
-                .map(|_| AtomicU32::new(0))
-                .collect()
-        });
+        let (chunk_dims, chunks) = match &self.storage {
+            Storage::Dense(all) => {
+                let i = self.lattice.linear(idx) as usize;
+                return PointSlot {
+                    words: &all[i * words..(i + 1) * words],
+                };
+            }
+            Storage::Sparse { chunk_dims, chunks } => (*chunk_dims, chunks),
+        };
+        let (c, b, p) = Self::locate(chunk_dims, idx);
+        let key = c * CHUNK_BRICKS + b;
+        let brick = match cursor.brick {
+            Some(brick) if cursor.key == key => brick,
+            _ => {
+                let brick = self.brick(&chunks[c], b);
+                *cursor = BrickCursor {
+                    key,
+                    brick: Some(brick),
+                };
+                brick
+            }
+        };
         PointSlot {
             words: &brick[p * words..(p + 1) * words],
         }
     }
 
-    /// The point's words if its brick exists.
+    fn brick<'m>(&self, chunk: &'m OnceLock<Chunk>, b: usize) -> &'m [AtomicU32] {
+        let chunk = chunk.get_or_init(|| (0..CHUNK_BRICKS).map(|_| OnceLock::new()).collect());
+        let words = self.words;
+        chunk[b].get_or_init(|| {
+            (0..BRICK_POINTS * words)
+                .map(|_| AtomicU32::new(0))
+                .collect()
+        })
+    }
+
     fn peek(&self, idx: LatticeIndex) -> Option<PointSlot<'_>> {
-        let (c, b, p) = self.locate(idx);
-        let brick = self.chunks.get(c)?.get()?.get(b)?.get()?;
+        let w = self.words;
+        let (words, p) = match &self.storage {
+            Storage::Dense(all) => (&all[..], self.lattice.linear(idx) as usize),
+            Storage::Sparse { chunk_dims, chunks } => {
+                let (c, b, p) = Self::locate(*chunk_dims, idx);
+                (&chunks.get(c)?.get()?.get(b)?.get()?[..], p)
+            }
+        };
         Some(PointSlot {
-            words: &brick[p * self.words..(p + 1) * self.words],
+            words: words.get(p * w..(p + 1) * w)?,
         })
     }
 
@@ -270,10 +371,23 @@ impl LightMesh {
     /// Calls `visit(lattice index, raw words)` for every light point with
     /// any bit set, in no particular order.
     fn for_each_touched(&self, mut visit: impl FnMut(LatticeIndex, &[AtomicU32])) {
-        let [cx, cy, _] = self.chunk_dims;
+        let (chunk_dims, chunks) = match &self.storage {
+            Storage::Dense(all) => {
+                let [nx, ny, _] = self.lattice.dims();
+                for (i, words) in all.chunks_exact(self.words).enumerate() {
+                    if words[0].load(Ordering::Acquire) != 0 {
+                        let i = i as u32;
+                        visit([i % nx, (i / nx) % ny, i / (nx * ny)], words);
+                    }
+                }
+                return;
+            }
+            Storage::Sparse { chunk_dims, chunks } => (chunk_dims, chunks),
+        };
+        let [cx, cy, _] = *chunk_dims;
         let cmask = (1u32 << CHUNK_SHIFT) - 1;
         let bmask = (1u32 << BRICK_SHIFT) - 1;
-        for (c, chunk) in self.chunks.iter().enumerate() {
+        for (c, chunk) in chunks.iter().enumerate() {
             let Some(chunk) = chunk.get() else { continue };
             let c = c as u32;
             let corner =
@@ -325,16 +439,24 @@ impl LightMesh {
             points_total: self.lattice.points_total(),
             ..LightMeshStats::default()
         };
-        for chunk in self.chunks.iter().filter_map(OnceLock::get) {
-            s.chunks_allocated += 1;
-            s.bricks_allocated += chunk.iter().filter(|b| b.get().is_some()).count() as u64;
-        }
         self.for_each_touched(|_, words| {
             let f = words[0].load(Ordering::Acquire);
             s.points_initialised += u64::from(f & VIS_INIT != 0);
             s.points_classified += u64::from(f & CLASS_KNOWN != 0);
         });
-        let table = std::mem::size_of_val(&*self.chunks) as u64;
+        let chunks = match &self.storage {
+            Storage::Dense(all) => {
+                s.dense = true;
+                s.memory_bytes = std::mem::size_of_val(&**all) as u64;
+                return s;
+            }
+            Storage::Sparse { chunks, .. } => chunks,
+        };
+        for chunk in chunks.iter().filter_map(OnceLock::get) {
+            s.chunks_allocated += 1;
+            s.bricks_allocated += chunk.iter().filter(|b| b.get().is_some()).count() as u64;
+        }
+        let table = std::mem::size_of_val(&**chunks) as u64;
         let chunk_bytes = (CHUNK_BRICKS * std::mem::size_of::<OnceLock<Brick>>()) as u64;
         let brick_bytes = (BRICK_POINTS * self.words * std::mem::size_of::<AtomicU32>()) as u64;
         s.memory_bytes =
@@ -349,19 +471,32 @@ mod tests {
 
     use super::*;
 
-    fn mesh(n_lights: usize) -> LightMesh {
+    fn mesh(n_lights: usize, layout: Layout) -> LightMesh {
         let b = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 1.0, 3.0));
-        LightMesh::new(Lattice::new(b, 100, 2.0).expect("valid"), n_lights)
+        LightMesh::with_layout(Lattice::new(b, 100, 2.0).expect("valid"), n_lights, layout)
+    }
+
+    #[test]
+    fn small_lattices_are_dense_and_sparse_on_request() {
+        assert!(mesh(1, Layout::Auto).stats().dense);
+        assert!(!mesh(1, Layout::Sparse).stats().dense);
+        let b = Aabb::new(Vec3::ZERO, Vec3::new(100.0, 10.0, 100.0));
+        let big = LightMesh::new(Lattice::new(b, 1000, 2.0).expect("valid"), 1);
+        assert!(!big.stats().dense, "10^8 points stay sparse");
     }
 
     #[test]
     fn locate_is_a_bijection_over_a_chunk_corner() {
-        let m = mesh(1);
+        let m = mesh(1, Layout::Sparse);
+        let Storage::Sparse { chunk_dims, .. } = m.storage else {
+            panic!("sparse requested");
+        };
         let mut seen = std::collections::HashSet::new();
         for k in 30..36 {
             for j in 0..5 {
                 for i in 60..70 {
-                    assert!(seen.insert(m.locate([i, j, k])), "{i} {j} {k}");
+                    let at = LightMesh::locate(chunk_dims, [i, j, k]);
+                    assert!(seen.insert(at), "{i} {j} {k}");
                 }
             }
         }
@@ -369,33 +504,74 @@ mod tests {
 
     #[test]
     fn visibility_bits_round_trip_for_many_lights() {
-        for n in [0, 1, 27, 28, 40, 100] {
-            let m = mesh(n);
-            let idx = [70, 3, 33];
-            let sees = |i: usize| i % 3 == 0 || i == n.saturating_sub(1);
-            m.slot(idx).publish_visibility(n, sees);
-            let want: Vec<bool> = (0..n).map(sees).collect();
-            assert_eq!(m.point_state(idx).visibility, Some(want), "{n} lights");
-            assert_eq!(m.point_state([70, 3, 34]).visibility, None);
-            let s = m.stats();
-            assert_eq!(
-                (s.points_initialised, s.bricks_allocated, s.chunks_allocated),
-                (1, 1, 1)
-            );
-            let snap = m.snapshot();
-            assert_eq!(snap.len(), 1);
-            assert_eq!(snap[0].0, idx);
+        for layout in [Layout::Auto, Layout::Sparse] {
+            for n in [0, 1, 27, 28, 40, 100] {
+                let m = mesh(n, layout);
+                let idx = [70, 3, 33];
+                let sees = |i: usize| i % 3 == 0 || i == n.saturating_sub(1);
+                m.slot_via(idx, &mut BrickCursor::default())
+                    .publish_visibility(n, sees);
+                let want: Vec<bool> = (0..n).map(sees).collect();
+                assert_eq!(m.point_state(idx).visibility, Some(want), "{n} lights");
+                assert_eq!(m.point_state([70, 3, 34]).visibility, None);
+                let s = m.stats();
+                let allocated = if s.dense { (0, 0) } else { (1, 1) };
+                assert_eq!(
+                    (s.points_initialised, s.bricks_allocated, s.chunks_allocated),
+                    (1, allocated.0, allocated.1)
+                );
+                let snap = m.snapshot();
+                assert_eq!(snap.len(), 1);
+                assert_eq!(snap[0].0, idx);
+            }
         }
     }
 
     #[test]
-    fn untouched_and_out_of_range_points_are_unknown() {
-        let m = mesh(2);
-        let far = m.lattice().dims();
-        assert_eq!(m.point_state(far).class, LocalClass::Unknown);
+    fn dense_and_sparse_hold_the_same_states() {
+        let (dense, sparse) = (mesh(3, Layout::Auto), mesh(3, Layout::Sparse));
+        let dims = dense.lattice().dims();
+        // A deterministic scatter over the whole lattice, with a cursor
+        // reused across bricks as the interpolation loop does.
+        let points: Vec<LatticeIndex> = (0..5000u32)
+            .map(|i| {
+                let h = i.wrapping_mul(2_654_435_761);
+                [h % dims[0], (h >> 8) % dims[1], (h >> 16) % dims[2]]
+            })
+            .collect();
+        for m in [&dense, &sparse] {
+            let mut cursor = BrickCursor::default();
+            for (i, &idx) in points.iter().enumerate() {
+                let slot = m.slot_via(idx, &mut cursor);
+                if i % 3 == 0 {
+                    slot.publish_flags(CLASS_KNOWN | INSIDE);
+                } else {
+                    slot.publish_visibility(3, |l| (i + l) % 2 == 0);
+                }
+            }
+        }
+        assert_eq!(dense.snapshot(), sparse.snapshot());
+        for &idx in &points {
+            assert_eq!(dense.point_state(idx), sparse.point_state(idx));
+        }
+        let (d, s) = (dense.stats(), sparse.stats());
         assert_eq!(
-            m.stats().memory_bytes,
-            std::mem::size_of_val(&*m.chunks) as u64
+            (d.points_initialised, d.points_classified),
+            (s.points_initialised, s.points_classified)
         );
+    }
+
+    #[test]
+    fn untouched_and_out_of_range_points_are_unknown() {
+        for layout in [Layout::Auto, Layout::Sparse] {
+            let m = mesh(2, layout);
+            let far = m.lattice().dims();
+            assert_eq!(m.point_state(far).class, LocalClass::Unknown);
+            let empty = match &m.storage {
+                Storage::Dense(all) => std::mem::size_of_val(&**all),
+                Storage::Sparse { chunks, .. } => std::mem::size_of_val(&**chunks),
+            };
+            assert_eq!(m.stats().memory_bytes, empty as u64);
+        }
     }
 }
