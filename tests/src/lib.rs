@@ -1,6 +1,7 @@
 //! Cross-crate integration tests for lightmesh live in `tests/*.rs`; this
 //! library holds the small scene builders they share, so each test states
-//! its geometry in a line instead of repeating mesh code.
+//! its geometry in a line instead of repeating mesh code, and the file
+//! helpers ([`TempDir`], [`shared_scenes`]).
 
 use geometry::{check_closed, Triangles, Vec3};
 use shading::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene};
@@ -127,4 +128,62 @@ pub fn box_over_ground(size: (u32, u32)) -> Scene {
         },
         size,
     )
+}
+
+/// The shared scene data (`LIGHTMESH_SHARED_SCENES`, else `shared/scenes`
+/// beside the workspace), or `None` with `note` printed when it is not
+/// there: tests that need it skip, the rest of a test file still runs.
+pub fn shared_scenes(note: &str) -> Option<std::path::PathBuf> {
+    let dir = std::env::var_os("LIGHTMESH_SHARED_SCENES")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes")
+        });
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("note: shared scenes not found at {}: {note}", dir.display());
+        None
+    }
+}
+
+/// A fresh directory for one test's files, removed on drop.
+#[derive(Debug)]
+pub struct TempDir(pub std::path::PathBuf);
+
+impl TempDir {
+    /// Unique per call (tests of one binary run in parallel); `name` makes
+    /// a leftover directory easy to trace to its test.
+    pub fn new(name: &str) -> Self {
+        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("lightmesh-test-{}-{k}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        TempDir(dir)
+    }
+
+    pub fn path(&self, rel: &str) -> std::path::PathBuf {
+        self.0.join(rel)
+    }
+
+    /// Writes a new file at `rel`, creating its directories. An existing
+    /// file is removed first: overwriting in place makes ext4 flush the
+    /// truncated file, about 2 ms a write, which adds up in fuzzing.
+    pub fn write(&self, rel: &str, contents: impl AsRef<[u8]>) -> std::path::PathBuf {
+        let p = self.path(rel);
+        if let Some(dir) = p.parent() {
+            std::fs::create_dir_all(dir).expect("dir");
+        }
+        let _ = std::fs::remove_file(&p);
+        std::fs::write(&p, contents).expect("write");
+        p
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }

@@ -485,16 +485,6 @@ fn dense_cluster_scene_builds_nested_subgrids() {
     assert!(s.cells > (s.resolution.iter().product::<u32>()) as usize);
 }
 
-fn shared_scenes_dir() -> PathBuf {
-    match std::env::var_os("LIGHTMESH_SHARED_SCENES") {
-        Some(p) => PathBuf::from(p),
-        // The workspace root is this crate's parent.
-        None => Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("..")
-            .join("../shared/scenes"),
-    }
-}
-
 fn scene_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
@@ -512,11 +502,9 @@ fn scene_files(dir: &Path, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn every_accelerator_matches_brute_force_on_shared_obj_files() {
-    let dir = shared_scenes_dir();
-    if !dir.is_dir() {
-        eprintln!("skipped: shared scenes not found at {}", dir.display());
+    let Some(dir) = lightmesh_tests::shared_scenes("skipped") else {
         return;
-    }
+    };
     let mut files = Vec::new();
     scene_files(&dir.join("obj"), &mut files);
     let mut tally = Tally::default();

@@ -21,6 +21,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use lightmesh_core::templates::{Params, Template};
 use lightmesh_core::{LmmParams, LocalVisibility};
+use lightmesh_tests::{shared_scenes, TempDir};
 use proptest::prelude::*;
 use proptest::sample::Index;
 use proptest::test_runner::{Config, TestRunner};
@@ -40,56 +41,6 @@ fn cases() -> u32 {
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn shared_scenes() -> Option<PathBuf> {
-    let dir = std::env::var_os("LIGHTMESH_SHARED_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| workspace().join("../shared/scenes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "note: shared scenes not found at {}: fuzzing from shipped and inline seeds only",
-            dir.display()
-        );
-        None
-    }
-}
-
-/// A fresh directory for one target's files.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("lightmesh-fuzz-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-
-    fn path(&self, rel: &str) -> PathBuf {
-        self.0.join(rel)
-    }
-
-    fn write(&self, rel: &str, contents: impl AsRef<[u8]>) -> PathBuf {
-        let p = self.path(rel);
-        if let Some(dir) = p.parent() {
-            std::fs::create_dir_all(dir).expect("dir");
-        }
-        // A new file each time: overwriting in place makes ext4 flush the
-        // truncated file, about 2 ms a case.
-        let _ = std::fs::remove_file(&p);
-        std::fs::write(&p, contents).expect("write");
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn runner() -> TestRunner {
@@ -723,7 +674,7 @@ fn fuzz_obj() {
     seeds.extend(files(&scenes, "spot", "obj", SMALL));
     mirror(&tmp, &scenes, "cornell_box", SMALL);
     mirror(&tmp, &scenes, "paper", SMALL);
-    if let Some(shared) = shared_scenes() {
+    if let Some(shared) = shared_scenes("fuzzing from shipped and inline seeds only") {
         for dir in ["obj/edge_cases", "obj/malformed"] {
             seeds.extend(files(&shared, dir, "obj", SMALL));
             mirror(&tmp, &shared, dir, SMALL);
@@ -742,7 +693,7 @@ fn fuzz_mtl() {
     let scenes = workspace().join("scenes");
     let mut seeds = files(&scenes, "cornell_box", "mtl", SMALL);
     seeds.extend(files(&scenes, "paper", "mtl", SMALL));
-    if let Some(shared) = shared_scenes() {
+    if let Some(shared) = shared_scenes("fuzzing from shipped and inline seeds only") {
         seeds.extend(files(&shared, "obj/edge_cases", "mtl", SMALL));
     }
     seeds.push(("inline.mtl".into(), INLINE_MTL.as_bytes().to_vec()));
@@ -769,7 +720,7 @@ fn fuzz_mtl() {
 fn fuzz_gltf() {
     let tmp = TempDir::new("gltf");
     let mut seeds = vec![("inline.gltf".to_string(), inline_gltf().into_bytes())];
-    if let Some(shared) = shared_scenes() {
+    if let Some(shared) = shared_scenes("fuzzing from shipped and inline seeds only") {
         for dir in [
             "gltf/Box",
             "gltf/SimpleMeshes",
@@ -790,7 +741,7 @@ fn fuzz_glb() {
     let tmp = TempDir::new("glb");
     let scenes = workspace().join("scenes");
     let mut seeds = files(&scenes, "box", "glb", SMALL);
-    if let Some(shared) = shared_scenes() {
+    if let Some(shared) = shared_scenes("fuzzing from shipped and inline seeds only") {
         seeds.extend(files(&shared, "gltf", "glb", SMALL));
     }
     seeds.push(("inline.glb".into(), glb(inline_gltf().as_bytes(), None)));

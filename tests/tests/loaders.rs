@@ -8,20 +8,8 @@
 use std::path::{Path, PathBuf};
 
 use geometry::{check_closed, Vec3};
+use lightmesh_tests::{shared_scenes, TempDir};
 use shading::{load_scene, Scene};
-
-/// The shared scene data, or `None` (with a note) when it is not there.
-fn shared_scenes() -> Option<PathBuf> {
-    let dir = std::env::var_os("LIGHTMESH_SHARED_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: shared scenes not found at {}", dir.display());
-        None
-    }
-}
 
 struct Expect {
     path: &'static str,
@@ -341,7 +329,9 @@ fn assert_bbox(path: &str, s: &Scene, (min, max): ([f32; 3], [f32; 3])) {
 
 #[test]
 fn every_shared_model_loads_with_the_listed_counts_bounds_and_closedness() {
-    let Some(root) = shared_scenes() else { return };
+    let Some(root) = shared_scenes("skipped") else {
+        return;
+    };
     let mut files = Vec::new();
     for top in ["obj", "gltf"] {
         list_models(&root, &root.join(top), &mut files);
@@ -420,7 +410,9 @@ fn concave_polygon(path: &Path) -> Vec<Vec3> {
 /// formula in its plane) and the unsigned sum agree.
 #[test]
 fn concave_polygon_keeps_its_area() {
-    let Some(root) = shared_scenes() else { return };
+    let Some(root) = shared_scenes("skipped") else {
+        return;
+    };
     let path = root.join("obj/edge_cases/concave_polygon.obj");
     let poly = concave_polygon(&path);
     assert_eq!(poly.len(), 66);
@@ -465,7 +457,9 @@ fn concave_polygon_keeps_its_area() {
 
 #[test]
 fn obj_details_objects_materials_and_warnings() {
-    let Some(root) = shared_scenes() else { return };
+    let Some(root) = shared_scenes("skipped") else {
+        return;
+    };
     let cornell = load_shared(&root, "obj/cornell_box/cornell_box.obj");
     let names: Vec<&str> = cornell.objects.iter().map(|o| o.name.as_str()).collect();
     assert_eq!(
@@ -528,31 +522,6 @@ fn obj_details_objects_materials_and_warnings() {
         .is_none());
     let dup = load_shared(&root, "obj/edge_cases/issue-319-002.obj");
     assert!(dup.warnings.is_empty(), "{:?}", dup.warnings);
-}
-
-/// A fresh directory for one test's generated files.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("lightmesh-loaders-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-
-    fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
-        let p = self.0.join(name);
-        std::fs::write(&p, contents).expect("write");
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn unit_normal(t: &[Vec3; 3]) -> Vec3 {

@@ -8,44 +8,8 @@
 
 use std::path::{Path, PathBuf};
 
+use lightmesh_tests::{shared_scenes, TempDir};
 use shading::{load_scene, Scene, SceneError};
-
-fn shared_scenes() -> Option<PathBuf> {
-    let dir = std::env::var_os("LIGHTMESH_SHARED_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: shared scenes not found at {}", dir.display());
-        None
-    }
-}
-
-/// A fresh directory for one test's generated files.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("lightmesh-malformed-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-
-    fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
-        let p = self.0.join(name);
-        std::fs::write(&p, contents).expect("write");
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// Loads `path` and expects an error whose message names the file and
 /// contains every needle.
@@ -237,7 +201,9 @@ fn list_files(dir: &Path, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn every_shared_malformed_file_fails_cleanly_or_loads_with_a_warning() {
-    let Some(root) = shared_scenes() else { return };
+    let Some(root) = shared_scenes("skipped") else {
+        return;
+    };
     let mut files = Vec::new();
     list_files(&root.join("gltf/malformed"), &mut files);
     list_files(&root.join("obj/malformed"), &mut files);
@@ -268,7 +234,9 @@ fn every_shared_malformed_file_fails_cleanly_or_loads_with_a_warning() {
 
 #[test]
 fn truncated_glb_is_an_error() {
-    let Some(root) = shared_scenes() else { return };
+    let Some(root) = shared_scenes("skipped") else {
+        return;
+    };
     let tmp = TempDir::new("glb");
     let glb = std::fs::read(root.join("gltf/Box/glTF-Binary/Box.glb")).expect("Box.glb");
     for cut in [glb.len() - 1, glb.len() / 2, 20, 11] {

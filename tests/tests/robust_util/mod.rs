@@ -6,6 +6,7 @@
 use geometry::{Camera, Vec3};
 use glam::DVec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
+pub use lightmesh_tests::TempDir;
 use lightmesh_tests::{box_mesh, scene, Part};
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
@@ -54,39 +55,6 @@ pub fn lmm_t(cc: u32, ki: f32, local_vis: LocalVisibility, ns: u32) -> Method {
         ns,
         ..LmmParams::default()
     })
-}
-
-/// A fresh directory, removed on drop.
-pub struct TempDir(pub std::path::PathBuf);
-
-impl TempDir {
-    /// Unique per call: tests of one binary run in parallel.
-    pub fn new(name: &str) -> Self {
-        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!(
-            "lightmesh-robust-{}-{k}-{name}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-
-    /// Writes a new file (an existing one is removed first: overwriting
-    /// in place makes ext4 flush the truncated file, about 2 ms a write).
-    pub fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> std::path::PathBuf {
-        let p = self.0.join(name);
-        let _ = std::fs::remove_file(&p);
-        std::fs::write(&p, contents).expect("write");
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 // ------------------------------------------------------ analytic shadow
