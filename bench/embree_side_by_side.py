@@ -10,6 +10,10 @@ Usage (not part of CI):
 `embreex.run` casts a whole numpy batch in one call; it traces the rays on
 the calling thread (one core), so compare with lightmesh at one thread too:
 `RAYON_NUM_THREADS=1 cargo xtask bench-rays ...`.
+
+Throughputs are given by wall clock and by the calling thread's CPU time
+(`time.thread_time()`), which a loaded machine inflates far less; compare
+the latter with bench-rays' CPU columns.
 """
 
 import sys
@@ -26,13 +30,15 @@ def load(dir_: Path, name: str, width: int) -> np.ndarray:
     return data.reshape(-1, width)
 
 
-def median_time(runs: int, f) -> float:
-    times = []
+def median_times(runs: int, f) -> tuple[float, float]:
+    """Medians of the wall-clock and of the thread CPU times of `runs` calls."""
+    wall, cpu = [], []
     for _ in range(runs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         f()
-        times.append(time.perf_counter() - t)
-    return sorted(times)[len(times) // 2]
+        cpu.append(time.thread_time() - c)
+        wall.append(time.perf_counter() - t)
+    return sorted(wall)[len(wall) // 2], sorted(cpu)[len(cpu) // 2]
 
 
 def main() -> None:
@@ -56,12 +62,19 @@ def main() -> None:
     # Shadow segments end at t = 1 - 1e-5, as in lightmesh.
     sdist = np.full(len(so), 1.0 - 1e-5, dtype=np.float32)
 
-    tp = median_time(runs, lambda: scene.run(po, pd))
-    ts = median_time(runs, lambda: scene.run(so, sd, dists=sdist, query="OCCLUDED"))
+    tp_wall, tp_cpu = median_times(runs, lambda: scene.run(po, pd))
+    ts_wall, ts_cpu = median_times(runs, lambda: scene.run(so, sd, dists=sdist, query="OCCLUDED"))
     print(f"embree: {len(tris)} triangles, build {build * 1e3:.1f} ms (includes one query)")
-    print("| accel | build (ms) | primary (Mrays/s) | shadow (Mrays/s) |")
-    print("|---|---:|---:|---:|")
-    print(f"| embree (1 thread) | {build * 1e3:.1f} | {len(po) / tp / 1e6:.2f} | {len(so) / ts / 1e6:.2f} |")
+    print(
+        "| accel | build (ms) | primary wall (Mrays/s) | primary CPU (Mrays/s) "
+        "| shadow wall (Mrays/s) | shadow CPU (Mrays/s) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
+    rate = lambda n, s: f"{n / s / 1e6:.4f}"
+    print(
+        f"| embree (1 thread) | {build * 1e3:.1f} | {rate(len(po), tp_wall)} | {rate(len(po), tp_cpu)} "
+        f"| {rate(len(so), ts_wall)} | {rate(len(so), ts_cpu)} |"
+    )
 
 
 if __name__ == "__main__":

@@ -2,7 +2,10 @@
 //! one scene (primary rays from the scene's camera, shadow rays from their
 //! hits to every light), build times, and the RT render time at the given
 //! sizes. Medians of several runs, all in one process so the ratios are
-//! measured under the same machine load.
+//! measured under the same machine load. Each throughput is given by wall
+//! clock and by CPU time (the thread CPU time of the rayon pool's threads,
+//! summed): on a shared, loaded machine the wall clock also counts the time
+//! the threads waited for a core, the CPU time does not.
 //!
 //! `--dump DIR` also writes the triangles and the rays as little-endian f32
 //! files for `bench/embree_side_by_side.py`, which times Intel Embree on
@@ -14,6 +17,7 @@ use std::time::{Duration, Instant};
 
 use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator};
 use anyhow::Context;
+use cpu_time::ThreadTime;
 use geometry::{offset_ray_origin, Ray, Vec3};
 use rayon::prelude::*;
 use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
@@ -66,8 +70,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(dir) = &args.dump {
         dump(dir, scene.triangles.as_slice(), &rays)?;
     }
-    println!("| accel | build (ms) | primary (Mrays/s) | shadow (Mrays/s) |");
-    println!("|---|---:|---:|---:|");
+    println!(
+        "| accel | build (ms) | primary wall (Mrays/s) | primary CPU (Mrays/s) \
+         | shadow wall (Mrays/s) | shadow CPU (Mrays/s) |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|");
     for kind in AccelKind::ALL {
         let mut builds = Vec::new();
         let mut accel = None;
@@ -88,19 +95,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let primary = &rays.primary[..rays.primary.len().min(n)];
         let shadow = &rays.shadow[..rays.shadow.len().min(n)];
-        let tp = median(args.runs, || cast_primary(accel.as_ref(), primary));
-        let ts = median(args.runs, || cast_shadow(accel.as_ref(), shadow));
+        let tp = median(args.runs, || cast_primary(accel.as_ref(), primary))?;
+        let ts = median(args.runs, || cast_shadow(accel.as_ref(), shadow))?;
+        let mrays = |n: usize, d: Duration| n as f64 / d.as_secs_f64() / 1e6;
         println!(
-            "| {} | {:.1} | {:.4} | {:.4} |",
+            "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.4} |",
             kind.name(),
             ms(median_of(builds)),
-            primary.len() as f64 / tp.as_secs_f64() / 1e6,
-            shadow.len() as f64 / ts.as_secs_f64() / 1e6,
+            mrays(primary.len(), tp.wall),
+            mrays(primary.len(), tp.cpu),
+            mrays(shadow.len(), ts.wall),
+            mrays(shadow.len(), ts.cpu),
         );
     }
     println!();
-    println!("| RT render | time (s), nested, median of {} |", args.runs);
-    println!("|---|---:|");
+    println!(
+        "| RT render | wall time (s), nested, median of {} | CPU time (s) |",
+        args.runs
+    );
+    println!("|---|---:|---:|");
     for &size in &args.render_sizes {
         let mut job = job.clone();
         job.width = Some(size);
@@ -108,12 +121,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         job.method = Method::Rt;
         let p = prepare(&job)?;
         let t = median(args.runs, || {
-            let vis = make_visibility(Method::Rt, &p).expect("rt visibility");
-            let start = Instant::now();
-            render_prepared(&p, &vis, &NoProgress);
-            start.elapsed()
-        });
-        println!("| {size}x{size} | {:.3} |", t.as_secs_f64());
+            let vis = make_visibility(Method::Rt, &p)?;
+            timed(|| {
+                render_prepared(&p, &vis, &NoProgress);
+            })
+        })?;
+        println!(
+            "| {size}x{size} | {:.3} | {:.3} |",
+            t.wall.as_secs_f64(),
+            t.cpu.as_secs_f64()
+        );
     }
     Ok(())
 }
@@ -149,30 +166,65 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
     RaySet { primary, shadow }
 }
 
-fn cast_primary(accel: &dyn Accelerator, rays: &[Ray]) -> Duration {
-    let t = Instant::now();
-    let hits: usize = rays
-        .par_iter()
-        .with_min_len(256)
-        .filter(|r| accel.intersect(r, 0.0, f32::INFINITY).is_some())
-        .count();
-    std::hint::black_box(hits);
-    t.elapsed()
+/// Wall-clock and CPU time of one measurement.
+#[derive(Clone, Copy, Debug)]
+struct Timing {
+    wall: Duration,
+    cpu: Duration,
 }
 
-fn cast_shadow(accel: &dyn Accelerator, rays: &[Ray]) -> Duration {
-    let t = Instant::now();
-    let blocked: usize = rays
-        .par_iter()
-        .with_min_len(256)
-        .filter(|r| accel.occluded(r, 0.0, 1.0 - 1e-5))
-        .count();
-    std::hint::black_box(blocked);
-    t.elapsed()
+/// The CPU time consumed so far by the threads of the rayon pool, summed.
+/// The calling thread only waits for the pool, so it is left out.
+fn pool_cpu_time() -> anyhow::Result<Duration> {
+    rayon::broadcast(|_| ThreadTime::try_now().map(|t| t.as_duration()))
+        .into_iter()
+        .try_fold(Duration::ZERO, |sum, t| Ok(sum + t?))
 }
 
-fn median(runs: usize, mut f: impl FnMut() -> Duration) -> Duration {
-    median_of((0..runs.max(1)).map(|_| f()).collect())
+/// Times `f`, which must do its work on the rayon pool.
+fn timed(f: impl FnOnce()) -> anyhow::Result<Timing> {
+    let cpu = pool_cpu_time().context("thread CPU time")?;
+    let start = Instant::now();
+    f();
+    let wall = start.elapsed();
+    let cpu = pool_cpu_time()
+        .context("thread CPU time")?
+        .saturating_sub(cpu);
+    Ok(Timing { wall, cpu })
+}
+
+fn cast_primary(accel: &dyn Accelerator, rays: &[Ray]) -> anyhow::Result<Timing> {
+    timed(|| {
+        let hits: usize = rays
+            .par_iter()
+            .with_min_len(256)
+            .filter(|r| accel.intersect(r, 0.0, f32::INFINITY).is_some())
+            .count();
+        std::hint::black_box(hits);
+    })
+}
+
+fn cast_shadow(accel: &dyn Accelerator, rays: &[Ray]) -> anyhow::Result<Timing> {
+    timed(|| {
+        let blocked: usize = rays
+            .par_iter()
+            .with_min_len(256)
+            .filter(|r| accel.occluded(r, 0.0, 1.0 - 1e-5))
+            .count();
+        std::hint::black_box(blocked);
+    })
+}
+
+/// Medians of the wall and of the CPU times of `runs` measurements, each
+/// taken on its own.
+fn median(runs: usize, mut f: impl FnMut() -> anyhow::Result<Timing>) -> anyhow::Result<Timing> {
+    let times = (0..runs.max(1))
+        .map(|_| f())
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(Timing {
+        wall: median_of(times.iter().map(|t| t.wall).collect()),
+        cpu: median_of(times.iter().map(|t| t.cpu).collect()),
+    })
 }
 
 fn median_of(mut v: Vec<Duration>) -> Duration {
