@@ -4,14 +4,18 @@
 //! Tables 1 and 2 (`--table 12`: the nested grid alone, then with templates,
 //! then with boundary-first too, against RT). Medians of several runs, every
 //! configuration measured in one process so the ratios share the machine's
-//! load. Prints a markdown table (and writes it with `--out`).
+//! load. Times are process CPU time (all threads) of the render stage: on a
+//! shared machine the wall clock also counts the time threads wait for a
+//! core. Prints a markdown table (and writes it with `--out`).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpu_time::ProcessTime;
 use lightmesh_core::{Counters, LmmParams, LocalVisibility};
+use shading::effects::ShadowMode;
 use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
 
 #[derive(Debug, clap::Args)]
@@ -43,7 +47,9 @@ pub struct Args {
 }
 
 struct Run {
+    /// Process CPU time of the render (the median's key).
     time: Duration,
+    wall: Duration,
     counters: Counters,
     initialised: u64,
 }
@@ -52,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut md = String::new();
     writeln!(
         md,
-        "Produced by `cargo xtask bench-lmm{}` on {} threads; times are the median of {} runs of the render stage (seconds).\n",
+        "Produced by `cargo xtask bench-lmm{}` on {} threads; times are the median of {} runs of the render stage, in CPU seconds summed over the threads (process CPU time; the machine is shared, so wall clock also counts waiting for a core).\n",
         if args.runs == 3 { String::new() } else { format!(" --runs {}", args.runs) },
         rayon::current_num_threads(),
         args.runs
@@ -77,20 +83,29 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
     job.width = Some(size);
     job.height = Some(size);
     let rt = measure(args.runs, &job, Method::Rt)?;
+    // The same render with no shadow work at all: what every shadow method
+    // pays for primary rays, shading and reflections.
+    let mut unshadowed = job.clone();
+    unshadowed.effects.shadows = Some(ShadowMode::None);
+    let floor = measure(args.runs, &unshadowed, Method::Rt)?;
+    let (t_rt, t_floor) = (rt.time.as_secs_f64(), floor.time.as_secs_f64());
     writeln!(
         md,
-        "### {} at {size}x{size}\n\nRT: {:.3} s ({} shadow rays).\n",
+        "### {} at {size}x{size}\n\nRT: {t_rt:.3} s CPU, {:.3} s wall ({} shadow rays). \
+         Without shadows: {t_floor:.3} s, so no shadow method can go below {:.2} x RT here; \
+         \"vis/RT\" compares the shadow work alone, (ct - that) / (RT - that).\n",
         scene.display(),
-        rt.time.as_secs_f64(),
-        rt.counters.shadow_rays
+        rt.wall.as_secs_f64(),
+        rt.counters.shadow_rays,
+        t_floor / t_rt,
     )?;
     writeln!(
         md,
-        "| CC | kI | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
+        "| CC | kI | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | vis/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
     )?;
     writeln!(
         md,
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )?;
     for &cc in &args.cc {
         for &ki in &args.ki {
@@ -104,13 +119,14 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
             let s = |r: &Run| r.time.as_secs_f64();
             writeln!(
                 md,
-                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
                 s(&none),
                 s(&ct),
                 s(&ot),
                 s(&ct) / s(&none),
                 s(&ot) / s(&ct),
-                s(&ct) / s(&rt),
+                s(&ct) / t_rt,
+                (s(&ct) - t_floor) / (t_rt - t_floor),
                 ct.initialised,
                 ot.counters.short_rays,
                 ct.counters.parity_segments,
@@ -132,7 +148,7 @@ fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> 
     let rt = measure(args.runs, &job, Method::Rt)?;
     writeln!(
         md,
-        "### {} at {size}x{size} (ot; ns = {})\n\nRT: {:.3} s.\n",
+        "### {} at {size}x{size} (ot; ns = {})\n\nRT: {:.3} s CPU.\n",
         scene.display(),
         LmmParams::default().ns,
         rt.time.as_secs_f64()
@@ -189,12 +205,13 @@ fn measure(runs: usize, job: &RenderJob, method: Method) -> anyhow::Result<Run> 
     let mut samples = Vec::new();
     for _ in 0..runs.max(1) {
         let vis = make_visibility(method, &prepared)?;
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), ProcessTime::now());
         let (_, counters) = render_prepared(&prepared, &vis, &NoProgress);
-        let time = t.elapsed();
+        let (wall, time) = (t.elapsed(), cpu.elapsed());
         let initialised = vis.light_mesh_stats().map_or(0, |s| s.points_initialised);
         samples.push(Run {
             time,
+            wall,
             counters: counters.visibility,
             initialised,
         });
