@@ -16,6 +16,10 @@ const MAX_AXIS_CELLS: f32 = 128.0;
 pub(crate) struct TriangleBuckets {
     origin: Vec3,
     cell: Vec3,
+    /// `1 / cell` and the far corner, for `cell_range`, which runs once
+    /// per shaded point under `ct`.
+    inv_cell: Vec3,
+    top: Vec3,
     dims: [u32; 3],
     /// CSR: triangles of cell c are `refs[start[c]..start[c + 1]]`.
     start: Vec<u32>,
@@ -46,6 +50,8 @@ impl TriangleBuckets {
             return TriangleBuckets {
                 origin: Vec3::ZERO,
                 cell: Vec3::ONE,
+                inv_cell: Vec3::ONE,
+                top: Vec3::ONE,
                 dims: [1, 1, 1],
                 start: vec![0, 0],
                 refs: Vec::new(),
@@ -63,6 +69,8 @@ impl TriangleBuckets {
         let mut grid = TriangleBuckets {
             origin: bounds.min,
             cell,
+            inv_cell: cell.recip(),
+            top: bounds.min + cell * Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32),
             dims,
             start: Vec::new(),
             refs: Vec::new(),
@@ -140,21 +148,17 @@ impl TriangleBuckets {
 
     /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
     /// box misses the grid.
+    #[inline]
     fn cell_range(&self, lo: Vec3, hi: Vec3) -> Option<([u32; 3], [u32; 3])> {
-        let top = self.origin
-            + self.cell
-                * Vec3::new(
-                    self.dims[0] as f32,
-                    self.dims[1] as f32,
-                    self.dims[2] as f32,
-                );
-        if !(hi.cmpge(self.origin).all() && lo.cmple(top).all()) {
+        if !(hi.cmpge(self.origin).all() && lo.cmple(self.top).all()) {
             return None;
         }
         // Truncation instead of floor (a libm call without SSE4.1): they
-        // differ only below 0, which clamps to cell 0 either way.
+        // differ only below 0, which clamps to cell 0 either way. Insertion
+        // and queries share this monotone map, so a triangle's cells always
+        // contain the cell of every point of its box.
         let index = |q: Vec3| {
-            let t = ((q - self.origin) / self.cell).max(Vec3::ZERO);
+            let t = ((q - self.origin) * self.inv_cell).max(Vec3::ZERO);
             [0, 1, 2].map(|k| (t[k] as u32).min(self.dims[k] - 1))
         };
         Some((index(lo), index(hi)))
