@@ -280,7 +280,7 @@ impl LightMesh {
     /// `slot`, remembering the brick in `cursor`: the candidates of one
     /// interpolation set lie in a few bricks and come in x-fastest order,
     /// so most lookups hit the remembered brick and skip the chunk table.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn slot_via<'m>(
         &'m self,
         idx: LatticeIndex,
@@ -314,6 +314,7 @@ impl LightMesh {
         }
     }
 
+    #[inline(never)]
     fn brick<'m>(&self, chunk: &'m OnceLock<Chunk>, b: usize) -> &'m [AtomicU32] {
         let chunk = chunk.get_or_init(|| (0..CHUNK_BRICKS).map(|_| OnceLock::new()).collect());
         let words = self.words;
