@@ -8,7 +8,7 @@
 //! selected triangles, with an exact point-triangle distance.
 
 use geometry::{Aabb, Vec3};
-use glam::DVec3;
+use glam::{DVec3, DVec4};
 
 /// Cells per axis at most; the grid aims at about one cell per triangle.
 const MAX_AXIS_CELLS: f32 = 128.0;
@@ -21,7 +21,16 @@ pub(crate) struct TriangleBuckets {
     inv_cell: Vec3,
     top: Vec3,
     dims: [u32; 3],
-    /// CSR: triangles of cell c are `refs[start[c]..start[c + 1]]`.
+    /// The selected triangles (indices into the caller's triangles).
+    members: Vec<u32>,
+    /// Per member: unit normal and offset of its plane in f64 (zero for a
+    /// degenerate triangle), so a query rejects a large triangle by one
+    /// dot product.
+    planes: Vec<DVec4>,
+    /// Rounding allowance of the plane test: 1e-12 times the members'
+    /// coordinate magnitude (see `within`).
+    plane_slack: f64,
+    /// CSR: members of cell c are `refs[start[c]..start[c + 1]]`.
     start: Vec<u32>,
     refs: Vec<u32>,
     /// The bounding box of each reference's triangle, stored beside `refs`
@@ -53,6 +62,9 @@ impl TriangleBuckets {
                 inv_cell: Vec3::ONE,
                 top: Vec3::ONE,
                 dims: [1, 1, 1],
+                members: Vec::new(),
+                planes: Vec::new(),
+                plane_slack: 0.0,
                 start: vec![0, 0],
                 refs: Vec::new(),
                 boxes: Vec::new(),
@@ -72,13 +84,16 @@ impl TriangleBuckets {
             inv_cell: cell.recip(),
             top: bounds.min + cell * Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32),
             dims,
+            members: chosen.iter().map(|&t| t as u32).collect(),
+            planes: chosen.iter().map(|&t| plane(&tris[t])).collect(),
+            plane_slack: 1e-12 * f64::from(bounds.min.abs().max(bounds.max.abs()).max_element()),
             start: Vec::new(),
             refs: Vec::new(),
             boxes: Vec::new(),
         };
         let mut pairs: Vec<(u32, u32)> = Vec::new();
-        for &t in &chosen {
-            grid.cells_of_triangle(&tris[t], |c| pairs.push((c, t as u32)));
+        for (m, &t) in chosen.iter().enumerate() {
+            grid.cells_of_triangle(&tris[t], |c| pairs.push((c, m as u32)));
         }
         pairs.sort_unstable();
         let n_cells = dims.iter().map(|&d| d as usize).product::<usize>();
@@ -94,13 +109,15 @@ impl TriangleBuckets {
         grid.boxes = grid
             .refs
             .iter()
-            .map(|&t| Aabb::from_points(tris[t as usize].iter().copied()))
+            .map(|&m| Aabb::from_points(tris[chosen[m as usize]].iter().copied()))
             .collect();
         grid
     }
 
     pub(crate) fn memory_bytes(&self) -> usize {
-        4 * (self.start.len() + self.refs.len()) + std::mem::size_of_val(&*self.boxes)
+        4 * (self.start.len() + self.refs.len() + self.members.len())
+            + std::mem::size_of_val(&*self.boxes)
+            + std::mem::size_of_val(&*self.planes)
     }
 
     /// Whether some selected triangle has a point at distance <= `d` from
@@ -114,6 +131,10 @@ impl TriangleBuckets {
         };
         let xd = x.as_dvec3();
         let d2 = f64::from(d) * f64::from(d);
+        // |n . x - w| errs by far less than 1e-12 (|x|_1 + 3 M) for a unit
+        // f64 normal of f32 vertices of magnitude <= M: the test never
+        // rejects a triangle the exact distance would keep.
+        let reach = f64::from(d) + 1e-12 * xd.abs().element_sum() + 3.0 * self.plane_slack;
         // The box test runs in f32: pad it by a few ulps of the operands so
         // that it never rejects a triangle the exact test would accept.
         let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
@@ -127,10 +148,14 @@ impl TriangleBuckets {
                         self.refs[range.clone()]
                             .iter()
                             .zip(&self.boxes[range])
-                            .any(|(&t, b)| {
+                            .any(|(&m, b)| {
+                                let m = m as usize;
                                 b.min.cmple(qhi).all()
                                     && b.max.cmpge(qlo).all()
-                                    && within(xd, &tris[t as usize], d2)
+                                    && self.planes[m].truncate().dot(xd) - self.planes[m].w <= reach
+                                    && self.planes[m].w - self.planes[m].truncate().dot(xd) <= reach
+                                    && point_triangle_distance2(xd, &tris[self.members[m] as usize])
+                                        <= d2
                             });
                     if near {
                         return true;
@@ -189,27 +214,25 @@ impl TriangleBuckets {
     }
 }
 
-/// Squared distance from `p` to a triangle (Ericson, Real-Time Collision
-/// Detection, 5.1.5), with degenerate triangles reduced to their edges.
-/// Whether `p` lies within distance^2 `d2` of `tri`. The plane distance
-/// rejects first: a box test passes every point near a large triangle (a
-/// floor), and the plane test is a third of the full distance's work.
-fn within(p: DVec3, tri: &[Vec3; 3], d2: f64) -> bool {
+/// The unit normal and offset of the triangle's plane in f64, or zero
+/// (which passes every plane test) for a degenerate or sliver triangle.
+/// The normal's direction errs by about 1e-16 |ab| |ac| / |ab x ac|; with
+/// that factor at most 1e3, a point's plane distance errs by less than
+/// 1e-13 of the coordinates, well inside the query's allowance.
+fn plane(tri: &[Vec3; 3]) -> DVec4 {
     let [a, b, c] = tri.map(|v| v.as_dvec3());
-    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (ab, ac) = (b - a, c - a);
     let n = ab.cross(ac);
-    let len = n.length();
-    // The f64 rounding of n . ap is far below 1e-12 |n| (|ab| + |ac| + |ap|)
-    // (products of f32 inputs are exact in f64), so the rejection never
-    // drops a triangle the exact distance would keep. A degenerate
-    // triangle (len = 0) falls through to the exact distance.
-    let slack = 1e-12 * len * (ab.abs() + ac.abs() + ap.abs()).element_sum();
-    if n.dot(ap).abs() > d2.sqrt() * len + slack && len > 0.0 {
-        return false;
+    let conditioning = ab.length() * ac.length() / n.length();
+    if !(conditioning <= 1e3) {
+        return DVec4::ZERO;
     }
-    point_triangle_distance2(p, tri) <= d2
+    let n = n.normalize();
+    n.extend(n.dot(a))
 }
 
+/// Squared distance from `p` to a triangle (Ericson, Real-Time Collision
+/// Detection, 5.1.5), with degenerate triangles reduced to their edges.
 pub(crate) fn point_triangle_distance2(p: DVec3, tri: &[Vec3; 3]) -> f64 {
     let [a, b, c] = tri.map(|v| v.as_dvec3());
     let ab = b - a;
@@ -355,5 +378,55 @@ mod tests {
         }
         let empty = TriangleBuckets::new(&tris, |_| false);
         assert!(!empty.any_within(&tris, Vec3::ONE, 100.0));
+    }
+
+    /// The box and plane prefilters must not reject a triangle at the
+    /// threshold: a large floor and slivers (whose f64 normals are poorly
+    /// conditioned), queried just inside and outside the distance.
+    #[test]
+    fn prefilters_keep_triangles_at_the_threshold() {
+        let tris = vec![
+            [
+                Vec3::new(-1000.0, 3.0, -1000.0),
+                Vec3::new(3000.0, 3.0, -1000.0),
+                Vec3::new(-1000.0, 3.0, 3000.0),
+            ],
+            [
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(10.0, 0.0, 0.0),
+                Vec3::new(10.0, 1e-6, 1e-7),
+            ],
+            [
+                Vec3::new(0.0, 5.0, 0.0),
+                Vec3::new(5.0, 5.0, 0.0),
+                Vec3::new(10.0, 5.0 + 1e-6, 0.0),
+            ],
+        ];
+        let grid = TriangleBuckets::new(&tris, |_| true);
+        let mut rng = Pcg64::seed_from_u64(5);
+        let mut decided = [0u32; 2];
+        for _ in 0..20_000 {
+            let x = Vec3::new(
+                rng.gen_range(-1.0..11.0),
+                rng.gen_range(-0.01..5.01),
+                rng.gen_range(-0.01..0.01),
+            );
+            let x = if rng.gen_bool(0.3) {
+                Vec3::new(
+                    rng.gen_range(-900.0..2900.0),
+                    3.0,
+                    rng.gen_range(-900.0..2900.0),
+                ) + Vec3::Y * rng.gen_range(-2e-3..2e-3)
+            } else {
+                x
+            };
+            let d = 1e-3f32;
+            let want = tris
+                .iter()
+                .any(|t| point_triangle_distance2(x.as_dvec3(), t) <= f64::from(d * d));
+            decided[usize::from(want)] += 1;
+            assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}");
+        }
+        assert!(decided.iter().all(|&n| n > 1000), "{decided:?}");
     }
 }
