@@ -224,7 +224,8 @@ fn plane(tri: &[Vec3; 3]) -> DVec4 {
     let (ab, ac) = (b - a, c - a);
     let n = ab.cross(ac);
     let conditioning = ab.length() * ac.length() / n.length();
-    if !(conditioning <= 1e3) {
+    // NaN (a degenerate triangle) fails the comparison too.
+    if conditioning.is_nan() || conditioning > 1e3 {
         return DVec4::ZERO;
     }
     let n = n.normalize();
