@@ -89,7 +89,11 @@ fn init_logging(args: &args::Cli) -> anyhow::Result<TraceGuard> {
     }
     let (layer, guard) = tracing_flame::FlameLayer::with_file(path)
         .map_err(|e| anyhow::anyhow!("{}: cannot write the trace: {e}", path.display()))?;
-    registry.with(layer.with_threads_collapsed(true)).init();
+    // Frames named module::span only: file and line would triple their
+    // length and say nothing the span name does not.
+    registry
+        .with(layer.with_threads_collapsed(true).with_file_and_line(false))
+        .init();
     Ok(Some(Box::new(guard)))
 }
 

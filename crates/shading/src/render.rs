@@ -127,10 +127,14 @@ impl Integrator<'_> {
                 })
             })
             .collect();
+        // Tiles run on rayon's workers, where no span is current: name the
+        // caller's span (`render`) as their parent so a trace nests them
+        // under it instead of beside it.
+        let parent = tracing::Span::current();
         let results: Vec<_> = tiles
             .par_iter()
             .map(|tile| {
-                let out = self.render_tile(tile);
+                let out = self.render_tile(tile, &parent);
                 progress(out.0.len() as u64);
                 out
             })
@@ -160,8 +164,13 @@ impl Integrator<'_> {
         (frame, counters)
     }
 
-    fn render_tile(&self, tile: &Region) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
-        let _span = tracing::trace_span!("render_tile", x = tile.x0, y = tile.y0).entered();
+    fn render_tile(
+        &self,
+        tile: &Region,
+        parent: &tracing::Span,
+    ) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
+        let _span =
+            tracing::trace_span!(parent: parent, "render_tile", x = tile.x0, y = tile.y0).entered();
         let n = (tile.width() * tile.height()) as usize;
         let mut px = Vec::with_capacity(n);
         let mut vis = Vec::with_capacity(n);
