@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod accuracy;
 mod bench_lmm;
 mod bench_rays;
+mod bench_tracing;
 mod flamegraph;
 mod gen_scenes;
 mod gen_templates;
@@ -30,6 +31,9 @@ enum Task {
     BenchLmm(bench_lmm::Args),
     /// Ray throughput of every accelerator, build times, RT render times.
     BenchRays(bench_rays::Args),
+    /// What the tracing spans cost: lmm-cli with and without them, and
+    /// recording them.
+    BenchTracing(bench_tracing::Args),
     /// Render with tracing spans and draw them as a flamegraph SVG.
     Flamegraph(flamegraph::Args),
     /// The time-versus-error study of every LMM approximation.
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
         Task::Flamegraph(a) => flamegraph::run(a),
         Task::BenchRays(a) => bench_rays::run(a),
         Task::BenchLmm(a) => bench_lmm::run(a),
+        Task::BenchTracing(a) => bench_tracing::run(a),
         Task::Accuracy(a) => accuracy::run(a),
     };
     match result {
