@@ -370,6 +370,20 @@ impl<'a> LmmVisibility<'a> {
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) -> bool {
+        // The common `ct` case in one load and compare: a light point whose
+        // class and visibility are both known and that is not near a
+        // surface (the general path below decides the same way).
+        if matches!(self.filter, Filter::Ct(_)) && origin.parity_ok {
+            const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
+            let flags = slot.flags();
+            if flags & KEY == VIS_INIT | CLASS_KNOWN {
+                sums.add(slot, flags);
+                return true;
+            }
+            if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
+                return false;
+            }
+        }
         if !self.locally_visible(slot, x, origin, c) {
             return false;
         }
