@@ -204,12 +204,15 @@ impl Axis {
     #[inline]
     fn new(l: &Lattice, ray: &RayData, k: usize, idx: u32, stride: isize) -> Self {
         let inv = ray.inv[k];
-        let (step, left, face) = if inv > 0.0 {
-            (1.0, l.res[k] - 1 - idx, idx + 1)
+        // The stride is signed here, not by converting `step`: a float to
+        // integer conversion saturates, which costs a dozen instructions
+        // per axis and subgrid.
+        let (step, left, face, stride) = if inv > 0.0 {
+            (1.0, l.res[k] - 1 - idx, idx + 1, stride)
         } else if inv < 0.0 {
-            (-1.0, idx, idx)
+            (-1.0, idx, idx, -stride)
         } else {
-            (0.0, 0, idx)
+            (0.0, 0, idx, 0)
         };
         // Faces are min + n * cell; this form of their t rounds
         // differently from the cell boxes' faces by a few ulps, far inside
@@ -221,7 +224,7 @@ impl Axis {
             t0: (l.min[k] - ray.org[k]) * inv,
             dt: l.cell[k] * inv,
             left,
-            stride: step as isize * stride,
+            stride,
         };
         if step != 0.0 {
             a.t_next = a.t0 + a.face * a.dt;
