@@ -100,17 +100,34 @@ impl Triangles {
 ///   through a shared edge or vertex of a closed mesh hits exactly one of the
 ///   triangles around it, which keeps images free of pinholes and keeps
 ///   crossing parity right for LMM's inside test.
+///
+/// The per-ray constants are stored splatted over the four lanes, and the
+/// axes as a three-valued type: the test runs some ten times per ray, and
+/// each run would otherwise splat them again and bounds-check the axes.
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
     /// `(kx, ky, kz)`: kz is the dominant axis of the direction, and kx, ky
     /// are swapped when it points down kz so that projected windings are
     /// kept.
-    k: [usize; 3],
+    k: [Dim; 3],
     /// The origin's coordinates on `k`.
-    org_k: [f32; 3],
-    sx: f32,
-    sy: f32,
-    sz: f32,
+    org_k: [Vec4; 3],
+    sx: Vec4,
+    sy: Vec4,
+    sz: Vec4,
+}
+
+/// A coordinate axis, as an index the compiler knows to be below three.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+enum Dim {
+    X = 0,
+    Y = 1,
+    Z = 2,
+}
+
+impl Dim {
+    const ALL: [Dim; 3] = [Dim::X, Dim::Y, Dim::Z];
 }
 
 /// A vertex in the ray's sheared frame: f32 2D position and the f32 depth
@@ -142,11 +159,11 @@ impl WatertightRay {
         let dz = d[kz];
         let org = ray.origin;
         WatertightRay {
-            k: [kx, ky, kz],
-            org_k: [org[kx], org[ky], org[kz]],
-            sx: d[kx] / dz,
-            sy: d[ky] / dz,
-            sz: 1.0 / dz,
+            k: [Dim::ALL[kx], Dim::ALL[ky], Dim::ALL[kz]],
+            org_k: [org[kx], org[ky], org[kz]].map(Vec4::splat),
+            sx: Vec4::splat(d[kx] / dz),
+            sy: Vec4::splat(d[ky] / dz),
+            sz: Vec4::splat(1.0 / dz),
         }
     }
 
@@ -181,15 +198,15 @@ impl WatertightRay {
         t_min: f32,
         t_max: f32,
     ) -> Option<TriHit> {
-        if !self.sz.is_finite() {
+        if !self.sz.x.is_finite() {
             return None;
         }
         let [kx, ky, kz] = self.k;
-        let ax = tri.axis[kx] - Vec4::splat(self.org_k[0]);
-        let ay = tri.axis[ky] - Vec4::splat(self.org_k[1]);
-        let az = tri.axis[kz] - Vec4::splat(self.org_k[2]);
-        let px = ax - Vec4::splat(self.sx) * az;
-        let py = ay - Vec4::splat(self.sy) * az;
+        let ax = tri.axis[kx as usize] - self.org_k[0];
+        let ay = tri.axis[ky as usize] - self.org_k[1];
+        let az = tri.axis[kz as usize] - self.org_k[2];
+        let px = ax - self.sx * az;
+        let py = ay - self.sy * az;
         // Lane i: the edge function of the edge opposite vertex i, from
         // vertices i + 1 and i + 2: (u, v, w, 0).
         let (p1, p2) = (px.zxyw() * py.yzxw(), py.zxyw() * px.yzxw());
@@ -199,7 +216,7 @@ impl WatertightRay {
         if neg != 0 && pos != 0 {
             return None;
         }
-        let z = Vec4::splat(self.sz) * az;
+        let z = self.sz * az;
         if QUICK_T
             && neg | pos == 0b111
             && t_surely_outside(e, p1.abs() + p2.abs(), z, t_min, t_max)
