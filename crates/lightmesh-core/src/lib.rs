@@ -5,7 +5,8 @@
 //! V(L_i, P) of formulas (1) and (2), the [`ShadePoint`] it is asked about,
 //! [`Counters`] (per-thread ray and event counts, summed at the end),
 //! [`HardShadows`], one shadow ray per light per point, and
-//! [`LmmVisibility`], formula (2) over a lazily computed, sparse [`LightMesh`]
+//! [`LmmVisibility`], formula (2) over a lazily computed [`LightMesh`] (dense
+//! for small lattices, sparse bricks for large ones)
 //! with the local visibility modes of [`LocalVisibility`] and the
 //! template accelerations of `docs/templates.md` ([`templates`]). The
 //! [`reference`] module holds LMM's continuous limit for error measurement.
