@@ -92,7 +92,7 @@ pub fn folded_to_svg(folded: &Path, svg: &Path, title: &str) -> anyhow::Result<(
 mod tests {
     use super::*;
 
-    /// The whole task on a small LMM render (9 tiles), with a debug
+    /// The whole task on a small LMM render (9 tiles), with a test-profile
     /// `lmm-cli` (cargo builds it if `cargo test --workspace` has not
     /// already): every stage span of the pipeline reaches the SVG by name,
     /// and the tiles, rendered on worker threads, nest under `render`.
@@ -126,7 +126,11 @@ mod tests {
         .map(|s| s.to_string())
         .chain([templates.display().to_string()])
         .collect();
-        trace_render(&[], &scene, &image, &folded, &render).expect("traced render");
+        // The test profile: `cargo test --workspace` has built lmm-cli with
+        // it already (for the cli crate's integration tests), so this does
+        // not compile the workspace a second time in the dev profile.
+        trace_render(&["--profile", "test"], &scene, &image, &folded, &render)
+            .expect("traced render");
         folded_to_svg(&folded, &svg, "test").expect("svg");
         let text = std::fs::read_to_string(&svg).expect("read svg");
         for stage in [
