@@ -68,6 +68,10 @@ struct Templates {
     /// Every offset component lies in `lo..=hi` (`Params::offset_bounds`).
     lo: i64,
     hi: i64,
+    /// The template's offsets as three columns (x, y, z), aligned with
+    /// `Template::offsets`: the half-space test then runs on whole vectors
+    /// of offsets (the same bytes as the template, rearranged).
+    columns: [Box<[i8]>; 3],
 }
 
 /// A template set placed at a shaded point's snapped cell.
@@ -356,16 +360,17 @@ impl<'a> LmmVisibility<'a> {
         if sp.n.dot(x - sp.p) < 0.0 {
             return;
         }
-        self.filter_and_add(self.mesh.slot_via(idx, cursor), x, origin, sums, c);
+        self.filter_and_add(self.mesh.slot_via(idx, cursor), idx, origin, sums, c);
     }
 
-    /// Adds the light point in `slot` at `x` (in front of the surface) to
-    /// the set if the local filter lets it through; returns whether it did.
+    /// Adds light point `idx`, stored in `slot` (in front of the surface),
+    /// to the set if the local filter lets it through; returns whether it
+    /// did. Its position is computed only on the paths that cast a ray.
     #[inline(always)]
     fn filter_and_add(
         &self,
         slot: PointSlot<'_>,
-        x: Vec3,
+        idx: LatticeIndex,
         origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
@@ -384,16 +389,16 @@ impl<'a> LmmVisibility<'a> {
                 return false;
             }
         }
-        if !self.locally_visible(slot, x, origin, c) {
+        if !self.locally_visible(slot, idx, origin, c) {
             return false;
         }
-        self.add(slot, x, sums, c);
+        self.add(slot, idx, sums, c);
         true
     }
 
     #[inline(always)]
-    fn add(&self, slot: PointSlot<'_>, x: Vec3, sums: &mut Sums<'_>, c: &mut Counters) {
-        let flags = self.ensure_visibility(slot, x, c);
+    fn add(&self, slot: PointSlot<'_>, idx: LatticeIndex, sums: &mut Sums<'_>, c: &mut Counters) {
+        let flags = self.ensure_visibility(slot, idx, c);
         sums.add(slot, flags);
     }
 
@@ -418,7 +423,7 @@ impl<'a> LmmVisibility<'a> {
             return;
         }
         match placed.clip {
-            None => self.gather_inside(&placed, sp, origin, sums, c),
+            None => self.gather_inside(t, &placed, sp, origin, sums, c),
             Some(_) => {
                 let mut cursor = BrickCursor::default();
                 for &d in placed.set.all() {
@@ -437,6 +442,7 @@ impl<'a> LmmVisibility<'a> {
     /// over kept ones); the second pass reads the light points.
     fn gather_inside(
         &self,
+        t: &Templates,
         placed: &Placed<'_>,
         sp: &ShadePoint,
         origin: Origin,
@@ -451,24 +457,38 @@ impl<'a> LmmVisibility<'a> {
         // only move light points within about 1e-7 h of the tangent plane.
         let c0 = sp.n.dot(lattice.point(base) - sp.p);
         let nh = sp.n * lattice.h();
+        let set = placed.set.start()..placed.set.start() + offsets.len();
+        let [xs, ys, zs] = t.columns.each_ref().map(|col| &col[set.clone()]);
         self.with_scratch(|scratch| {
             let kept = &mut scratch.kept;
             if kept.len() < offsets.len() {
                 kept.resize(offsets.len(), 0);
             }
+            // In chunks: the first loop is plain arithmetic over columns and
+            // compiles to vector instructions.
+            const CHUNK: usize = 64;
+            let mut dist = [0.0f32; CHUNK];
             let mut n = 0;
-            for (i, d) in offsets.iter().enumerate() {
-                let t =
-                    c0 + nh.x * f32::from(d[0]) + nh.y * f32::from(d[1]) + nh.z * f32::from(d[2]);
-                kept[n] = i as u32;
-                n += usize::from(t >= 0.0);
+            for first in (0..offsets.len()).step_by(CHUNK) {
+                let end = (first + CHUNK).min(offsets.len());
+                let cols = xs[first..end]
+                    .iter()
+                    .zip(&ys[first..end])
+                    .zip(&zs[first..end]);
+                for (t, ((&x, &y), &z)) in dist.iter_mut().zip(cols) {
+                    *t = c0 + nh.x * f32::from(x) + nh.y * f32::from(y) + nh.z * f32::from(z);
+                }
+                for (i, &t) in (first..end).zip(&dist) {
+                    kept[n] = i as u32;
+                    n += usize::from(t >= 0.0);
+                }
             }
             let mut cursor = BrickCursor::default();
             for &i in &kept[..n] {
                 let d = offsets[i as usize];
                 let idx = [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])));
                 let slot = self.mesh.slot_via(idx, &mut cursor);
-                self.filter_and_add(slot, lattice.point(idx), origin, sums, c);
+                self.filter_and_add(slot, idx, origin, sums, c);
             }
         });
     }
@@ -498,36 +518,36 @@ impl<'a> LmmVisibility<'a> {
             let idx = placed.index(d)?;
             let x = lattice.point(idx);
             let t = sp.n.dot(x - sp.p);
-            (t >= 0.0).then_some((idx, x, t))
+            (t >= 0.0).then_some((idx, t))
         };
         let mut cursor = BrickCursor::default();
         let mut all_visible = true;
         for &d in placed.set.boundary() {
-            if let Some((idx, x, _)) = front(d) {
+            if let Some((idx, _)) = front(d) {
                 let slot = self.mesh.slot_via(idx, &mut cursor);
-                all_visible &= self.filter_and_add(slot, x, origin, sums, c);
+                all_visible &= self.filter_and_add(slot, idx, origin, sums, c);
             }
         }
         let interior = placed.set.interior();
         if cut > 0.0 {
             for &d in interior {
-                if let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t < cut) {
+                if let Some((idx, _)) = front(d).filter(|&(_, t)| t < cut) {
                     let slot = self.mesh.slot_via(idx, &mut cursor);
-                    all_visible &= self.filter_and_add(slot, x, origin, sums, c);
+                    all_visible &= self.filter_and_add(slot, idx, origin, sums, c);
                 }
             }
         }
         let mut accepted = 0u64;
         for &d in interior {
-            let Some((idx, x, _)) = front(d).filter(|&(_, _, t)| t >= cut) else {
+            let Some((idx, _)) = front(d).filter(|&(_, t)| t >= cut) else {
                 continue;
             };
             let slot = self.mesh.slot_via(idx, &mut cursor);
             if all_visible {
-                self.add(slot, x, sums, c);
+                self.add(slot, idx, sums, c);
                 accepted += 1;
             } else {
-                self.filter_and_add(slot, x, origin, sums, c);
+                self.filter_and_add(slot, idx, origin, sums, c);
             }
         }
         if all_visible && accepted > 0 {
@@ -536,13 +556,13 @@ impl<'a> LmmVisibility<'a> {
         }
     }
 
-    /// The local visibility filter for candidate `x` of the shaded point
+    /// The local visibility filter for candidate `idx` of the shaded point
     /// whose offset origin is `origin`.
     #[inline(always)]
     fn locally_visible(
         &self,
         slot: PointSlot<'_>,
-        x: Vec3,
+        idx: LatticeIndex,
         origin: Origin,
         c: &mut Counters,
     ) -> bool {
@@ -550,15 +570,15 @@ impl<'a> LmmVisibility<'a> {
             Filter::None => true,
             Filter::Ot => {
                 c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, x)
+                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
             }
             Filter::Ct(_) if !origin.parity_ok => {
                 c.ambiguous_parity += 1;
                 c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, x)
+                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
             }
             Filter::Ct(ct) => {
-                let flags = self.ensure_class(ct, slot, x, origin.at, c);
+                let flags = self.ensure_class(ct, slot, idx, origin.at, c);
                 if flags & (OPEN_NEAR | SURFACE_NEAR) == 0 {
                     return flags & INSIDE == 0;
                 }
@@ -568,7 +588,7 @@ impl<'a> LmmVisibility<'a> {
                     c.surface_fallbacks += 1;
                 }
                 c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, x)
+                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
             }
         }
     }
@@ -579,7 +599,7 @@ impl<'a> LmmVisibility<'a> {
         &self,
         ct: &CtSupport,
         slot: PointSlot<'_>,
-        x: Vec3,
+        idx: LatticeIndex,
         origin: Vec3,
         c: &mut Counters,
     ) -> u32 {
@@ -587,7 +607,7 @@ impl<'a> LmmVisibility<'a> {
         if flags & CLASS_KNOWN != 0 {
             return flags;
         }
-        self.classify(ct, slot, x, origin, c)
+        self.classify(ct, slot, idx, origin, c)
     }
 
     /// Decides and publishes the class bits of a light point seen for the
@@ -604,10 +624,11 @@ impl<'a> LmmVisibility<'a> {
         &self,
         ct: &CtSupport,
         slot: PointSlot<'_>,
-        x: Vec3,
+        idx: LatticeIndex,
         origin: Vec3,
         c: &mut Counters,
     ) -> u32 {
+        let x = self.mesh.lattice().point(idx);
         let tris = self.accel.triangles().as_slice();
         let class = if ct.open.any_within(tris, x, ct.open_radius) {
             OPEN_NEAR
@@ -634,17 +655,18 @@ impl<'a> LmmVisibility<'a> {
     /// The light point's flag word with its visibility bits, casting one
     /// shadow ray per light on first use.
     #[inline(always)]
-    fn ensure_visibility(&self, slot: PointSlot<'_>, x: Vec3, c: &mut Counters) -> u32 {
+    fn ensure_visibility(&self, slot: PointSlot<'_>, idx: LatticeIndex, c: &mut Counters) -> u32 {
         let flags = slot.flags();
         if flags & VIS_INIT != 0 {
             return flags;
         }
-        self.init_visibility(slot, x, c)
+        self.init_visibility(slot, idx, c)
     }
 
     #[cold]
     #[inline(never)]
-    fn init_visibility(&self, slot: PointSlot<'_>, x: Vec3, c: &mut Counters) -> u32 {
+    fn init_visibility(&self, slot: PointSlot<'_>, idx: LatticeIndex, c: &mut Counters) -> u32 {
+        let x = self.mesh.lattice().point(idx);
         slot.publish_visibility(self.lights.len(), |i| {
             c.shadow_rays += 1;
             !self
@@ -682,10 +704,12 @@ fn checked_template(
         });
     }
     let (lo, hi) = want.offset_bounds();
+    let columns = [0, 1, 2].map(|k| template.offsets().iter().map(|d| d[k]).collect());
     Ok(Templates {
         template,
         lo: i64::from(lo),
         hi: i64::from(hi),
+        columns,
     })
 }
 

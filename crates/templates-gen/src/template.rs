@@ -35,6 +35,8 @@ pub struct Template {
 pub struct SubgridSet<'a> {
     offsets: &'a [[i8; 3]],
     boundary_len: usize,
+    /// Where the set begins in [`Template::offsets`].
+    start: usize,
 }
 
 impl<'a> SubgridSet<'a> {
@@ -55,6 +57,12 @@ impl<'a> SubgridSet<'a> {
 
     pub fn len(&self) -> usize {
         self.offsets.len()
+    }
+
+    /// The position of the set's first offset in [`Template::offsets`], for
+    /// callers that keep per-offset data of their own beside the template.
+    pub fn start(&self) -> usize {
+        self.start
     }
 
     pub fn is_empty(&self) -> bool {
@@ -119,6 +127,11 @@ impl Template {
         self.offsets.len()
     }
 
+    /// Every set's offsets, concatenated in subgrid-point order.
+    pub fn offsets(&self) -> &[[i8; 3]] {
+        &self.offsets
+    }
+
     /// Largest set size over all subgrid points (for sizing scratch buffers).
     pub fn max_set_len(&self) -> usize {
         self.entries
@@ -141,6 +154,7 @@ impl Template {
         Some(SubgridSet {
             offsets: &self.offsets[start..start + e.len as usize],
             boundary_len: e.boundary_len as usize,
+            start,
         })
     }
 
