@@ -26,7 +26,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let folded = args.svg.with_extension("folded");
     let image = args.svg.with_extension("png");
-    trace_render(&["--release"], &args.scene, &image, &folded, &args.render)?;
+    trace_render(&args.scene, &image, &folded, &args.render)?;
     folded_to_svg(
         &folded,
         &args.svg,
@@ -41,18 +41,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Runs `lmm-cli render SCENE --out IMAGE --trace FOLDED [render]` through
-/// cargo with the given build options (`--release` for real profiles).
+/// cargo, in release (a profile of a debug build would mislead).
 fn trace_render(
-    build: &[&str],
     scene: &Path,
     image: &Path,
     folded: &Path,
     render: &[String],
 ) -> anyhow::Result<()> {
     let status = Command::new(env!("CARGO"))
-        .arg("run")
-        .args(build)
-        .args(["--quiet", "-p", "cli", "--", "render"])
+        .args(["run", "--release", "--quiet", "-p", "cli", "--", "render"])
         .arg(scene)
         .arg("--out")
         .arg(image)
@@ -92,75 +89,38 @@ pub fn folded_to_svg(folded: &Path, svg: &Path, title: &str) -> anyhow::Result<(
 mod tests {
     use super::*;
 
-    /// The whole task on a small LMM render (9 tiles), with a test-profile
-    /// `lmm-cli` (cargo builds it if `cargo test --workspace` has not
-    /// already): every stage span of the pipeline reaches the SVG by name,
-    /// and the tiles, rendered on worker threads, nest under `render`.
+    /// Folded stacks as `lmm-cli render --trace` writes them (frames joined
+    /// by "; ", one tiny stage among long ones) become an SVG in which
+    /// every stage is a frame of its own name, without the separator's
+    /// space, and the tiny stage is not pruned. That the CLI writes these
+    /// stacks for every stage, tiles under `render`, is tested in
+    /// `crates/cli/tests/render.rs` (`a_traced_lmm_render_records_every_stage`).
     #[test]
-    fn a_traced_lmm_render_draws_every_stage() {
+    fn folded_span_stacks_become_named_frames() {
         let dir = tempfile::tempdir().expect("temp dir");
-        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell.toml");
-        let (image, folded, svg) = (
-            dir.path().join("c.png"),
-            dir.path().join("c.folded"),
-            dir.path().join("c.svg"),
-        );
-        let templates = dir.path().join("templates");
-        let render: Vec<String> = [
-            "--width",
-            "48",
-            "--height",
-            "48",
-            "--spp",
-            "1",
-            "--method",
-            "lmm",
-            "--cc",
-            "20",
-            "--ki",
-            "2",
-            "-q",
-            "--templates-dir",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([templates.display().to_string()])
-        .collect();
-        // The test profile: `cargo test --workspace` has built lmm-cli with
-        // it already (for the cli crate's integration tests), so this does
-        // not compile the workspace a second time in the dev profile.
-        trace_render(&["--profile", "test"], &scene, &image, &folded, &render)
-            .expect("traced render");
+        let (folded, svg) = (dir.path().join("c.folded"), dir.path().join("c.svg"));
+        let stacks = "all-threads 148403\n\
+            all-threads; shading::load::load_scene 7065\n\
+            all-threads; shading::effects::plan_effects 3\n\
+            all-threads; shading::pipeline::render 9000000\n\
+            all-threads; shading::pipeline::render; shading::render::render_tile 80000000\n";
+        std::fs::write(&folded, stacks).expect("write folded");
         folded_to_svg(&folded, &svg, "test").expect("svg");
         let text = std::fs::read_to_string(&svg).expect("read svg");
         for stage in [
             "shading::load::load_scene",
-            "shading::load::scene_file::load_scene_file",
-            "shading::load::obj::load_obj",
-            "accel_grid::registry::build_accelerator",
             "shading::effects::plan_effects",
-            "shading::pipeline::load_template",
-            "lightmesh_core::lmm::light_mesh",
             "shading::pipeline::render",
             "shading::render::render_tile",
-            "shading::output::write_image",
         ] {
             assert!(
                 text.contains(&format!("<title>{stage} (")),
-                "the flamegraph lacks the {stage} span"
+                "the flamegraph lacks the {stage} frame"
             );
         }
-        let stacks = std::fs::read_to_string(&folded).expect("read folded");
-        let tiles: Vec<&str> = stacks
-            .lines()
-            .filter(|l| l.contains("render_tile"))
-            .collect();
-        assert!(tiles.len() >= 9, "{} tile spans", tiles.len());
         assert!(
-            tiles
-                .iter()
-                .all(|l| l.contains("shading::pipeline::render; shading::render::render_tile")),
-            "a tile span outside render: {tiles:?}"
+            !text.contains("<title> "),
+            "a frame name starts with a space"
         );
     }
 }

@@ -56,6 +56,62 @@ fn the_cornell_box_renders_with_a_summary() {
     );
 }
 
+/// `--trace` writes folded span stacks with every stage of an LMM render,
+/// and the tiles, rendered on worker threads, nest under `render` (what
+/// `cargo xtask flamegraph` draws; its SVG step is tested in xtask).
+#[test]
+fn a_traced_lmm_render_records_every_stage() {
+    let dir = temp("trace");
+    let (image, folded) = (dir.join("c.png"), dir.join("c.folded"));
+    let templates = dir.join("templates");
+    let o = lmm(&[
+        "render",
+        "scenes/cornell.toml",
+        "--width",
+        "48",
+        "--height",
+        "48",
+        "--method",
+        "lmm",
+        "--cc",
+        "20",
+        "-q",
+        "--templates-dir",
+        templates.to_str().expect("utf8"),
+        "--out",
+        image.to_str().expect("utf8"),
+        "--trace",
+        folded.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let stacks = std::fs::read_to_string(&folded).expect("read folded");
+    for stage in [
+        "shading::load::load_scene",
+        "shading::load::scene_file::load_scene_file",
+        "shading::load::obj::load_obj",
+        "accel_grid::registry::build_accelerator",
+        "shading::effects::plan_effects",
+        "shading::pipeline::load_template",
+        "lightmesh_core::lmm::light_mesh",
+        "shading::pipeline::render",
+        "shading::render::render_tile",
+        "shading::output::write_image",
+    ] {
+        assert!(stacks.contains(stage), "the trace lacks the {stage} span");
+    }
+    let tiles: Vec<&str> = stacks
+        .lines()
+        .filter(|l| l.contains("render_tile"))
+        .collect();
+    assert!(tiles.len() >= 9, "{} tile stacks", tiles.len());
+    assert!(
+        tiles
+            .iter()
+            .all(|l| l.contains("shading::pipeline::render; shading::render::render_tile")),
+        "a tile span outside render: {tiles:?}"
+    );
+}
+
 #[test]
 fn lmm_json_summary_has_the_light_mesh_figures() {
     let dir = temp("json");
