@@ -568,14 +568,10 @@ impl<'a> LmmVisibility<'a> {
     ) -> bool {
         match &self.filter {
             Filter::None => true,
-            Filter::Ot => {
-                c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
-            }
+            Filter::Ot => self.short_ray_clear(origin, idx, c),
             Filter::Ct(_) if !origin.parity_ok => {
                 c.ambiguous_parity += 1;
-                c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
+                self.short_ray_clear(origin, idx, c)
             }
             Filter::Ct(ct) => {
                 let flags = self.ensure_class(ct, slot, idx, origin.at, c);
@@ -587,10 +583,16 @@ impl<'a> LmmVisibility<'a> {
                 } else {
                     c.surface_fallbacks += 1;
                 }
-                c.short_rays += 1;
-                !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
+                self.short_ray_clear(origin, idx, c)
             }
         }
+    }
+
+    /// `ot`'s test: the short segment from P's offset origin to light
+    /// point `idx` is not blocked.
+    fn short_ray_clear(&self, origin: Origin, idx: LatticeIndex, c: &mut Counters) -> bool {
+        c.short_rays += 1;
+        !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
     }
 
     /// The light point's class bits, deciding them on first use.

@@ -275,11 +275,11 @@ impl LightMesh {
         (chunk, brick, point)
     }
 
-    /// The point's words, allocating its chunk and brick on first touch.
-    /// `idx` must lie inside the lattice.
-    /// `slot`, remembering the brick in `cursor`: the candidates of one
-    /// interpolation set lie in a few bricks and come in x-fastest order,
-    /// so most lookups hit the remembered brick and skip the chunk table.
+    /// The point's words, allocating its chunk and brick on first touch
+    /// (sparse layout). `idx` must lie inside the lattice. The brick is
+    /// remembered in `cursor`: the candidates of one interpolation set lie
+    /// in a few bricks and come in x-fastest order, so most lookups hit the
+    /// remembered brick and skip the chunk table.
     #[inline(always)]
     pub(crate) fn slot_via<'m>(
         &'m self,
