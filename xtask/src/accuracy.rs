@@ -20,9 +20,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use lightmesh_core::Lattice;
-use shading::output::{srgb8_to_linear, write_frame, Aov};
+use shading::output::{write_frame, write_srgb8, Aov};
 use shading::pipeline::{prepare, Method, RenderJob};
-use shading::render::{Frame, Region};
+use shading::render::Frame;
 
 use data::Row;
 use measure::{errors, measure, measure_all, visibility_heatmap, Measured, RefRender};
@@ -539,12 +539,14 @@ fn write_images(
         let rf = &refs.cache[&row.reference];
         let heat = visibility_heatmap(&row.measured.frame, rf.frame(), HEAT_SCALE)?;
         let heat_file = format!("{scene}-{}-heat.png", row.config);
-        write_heatmap(
+        let heat_path = out.join(&heat_file);
+        write_srgb8(
             &heat,
             row.measured.frame.width,
             row.measured.frame.height,
-            &out.join(&heat_file),
-        )?;
+            &heat_path,
+        )
+        .with_context(|| format!("{}", heat_path.display()))?;
         let visibility = vis_png(
             format!("{scene}-{}-vis.png", row.config),
             &row.measured.frame,
@@ -572,21 +574,4 @@ fn matched_mc<'r>(rows: &'r [Row], default_id: &str) -> Option<&'r Row> {
             let d = |r: &Row| (r.vis_pen_rmse().max(1e-12) / target.max(1e-12)).ln().abs();
             d(a).total_cmp(&d(b))
         })
-}
-
-fn write_heatmap(map: &[[u8; 3]], width: u32, height: u32, path: &Path) -> anyhow::Result<()> {
-    let pixels = map
-        .iter()
-        .map(|c| glam::Vec3::from_array(c.map(srgb8_to_linear)))
-        .collect::<Vec<_>>();
-    let frame = Frame {
-        width,
-        height,
-        region: Region::full(width, height),
-        full_width: width,
-        full_height: height,
-        visibility: vec![0.0; pixels.len()],
-        pixels,
-    };
-    write_frame(&frame, Aov::Color, path).with_context(|| format!("{}", path.display()))
 }

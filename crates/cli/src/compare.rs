@@ -6,8 +6,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde_json::json;
 use shading::metrics::{self, Metrics, Plane};
-use shading::output::{self, Aov, Image};
-use shading::render::{Frame, Region};
+use shading::output::{self, Image};
 
 use crate::args::CompareArgs;
 
@@ -57,7 +56,8 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
     };
     if let Some(path) = &args.heatmap {
         let map = metrics::error_heatmap(&pa, &pb, scale)?;
-        write_heatmap(&map, image.width, image.height, path)?;
+        output::write_srgb8(&map, image.width, image.height, path)
+            .with_context(|| format!("writing the heat map {}", path.display()))?;
     }
     if args.json {
         print_json(args, &image, &whole, penumbra.as_ref(), scale)?;
@@ -79,27 +79,6 @@ fn same_size(a: &Image, a_path: &Path, b: &Image, b_path: &Path) -> anyhow::Resu
         b.height
     );
     Ok(())
-}
-
-/// Writes sRGB bytes through `write_frame`, which takes linear values:
-/// decoding each byte to linear and re-encoding it is exact (shading's
-/// sRGB round-trip test), so the file holds the heat map's bytes.
-fn write_heatmap(map: &[[u8; 3]], width: u32, height: u32, path: &Path) -> anyhow::Result<()> {
-    let pixels = map
-        .iter()
-        .map(|c| glam::Vec3::from_array(c.map(output::srgb8_to_linear)))
-        .collect::<Vec<_>>();
-    let frame = Frame {
-        width,
-        height,
-        region: Region::full(width, height),
-        full_width: width,
-        full_height: height,
-        visibility: vec![0.0; pixels.len()],
-        pixels,
-    };
-    output::write_frame(&frame, Aov::Color, path)
-        .with_context(|| format!("writing the heat map {}", path.display()))
 }
 
 fn print_json(

@@ -270,6 +270,32 @@ pub fn linear_to_srgb8(x: f32) -> u8 {
     (s * 255.0 + 0.5) as u8
 }
 
+/// Writes an image given as sRGB bytes (a heat map) through
+/// [`write_frame`], which takes linear values: decoding each byte to linear
+/// and re-encoding it is exact (`srgb_round_trips_every_byte`), so the file
+/// holds exactly these bytes.
+pub fn write_srgb8(
+    map: &[[u8; 3]],
+    width: u32,
+    height: u32,
+    path: &Path,
+) -> Result<(), OutputError> {
+    let pixels: Vec<Vec3> = map
+        .iter()
+        .map(|c| Vec3::from_array(c.map(srgb8_to_linear)))
+        .collect();
+    let frame = Frame {
+        width,
+        height,
+        region: Region::full(width, height),
+        full_width: width,
+        full_height: height,
+        visibility: vec![0.0; pixels.len()],
+        pixels,
+    };
+    write_frame(&frame, Aov::Color, path)
+}
+
 /// Inverse of the sRGB transfer function for an 8-bit value.
 pub fn srgb8_to_linear(v: u8) -> f32 {
     let s = v as f32 / 255.0;
