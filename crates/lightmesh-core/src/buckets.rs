@@ -150,10 +150,10 @@ impl TriangleBuckets {
                             .zip(&self.boxes[range])
                             .any(|(&m, b)| {
                                 let m = m as usize;
+                                let plane = self.planes[m];
                                 b.min.cmple(qhi).all()
                                     && b.max.cmpge(qlo).all()
-                                    && self.planes[m].truncate().dot(xd) - self.planes[m].w <= reach
-                                    && self.planes[m].w - self.planes[m].truncate().dot(xd) <= reach
+                                    && (plane.truncate().dot(xd) - plane.w).abs() <= reach
                                     && point_triangle_distance2(xd, &tris[self.members[m] as usize])
                                         <= d2
                             });
