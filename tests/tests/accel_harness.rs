@@ -547,6 +547,137 @@ fn every_accelerator_matches_brute_force_on_shared_obj_files() {
     );
 }
 
+// ------------------------------------------------- segments to targets
+
+/// A ground slab with solids standing on it and floating above it, the
+/// shape of the generated scenes, where most first-level cells see a light
+/// above through empty space.
+fn ground_scene() -> Triangles {
+    let mut tris =
+        tessellated_box(Vec3::new(-10.0, -0.5, -10.0), Vec3::new(10.0, 0.0, 10.0), 6).triangles();
+    let mut r = rng(77);
+    for _ in 0..12 {
+        let c = Vec3::new(r.gen_range(-8.0..8.0), 0.0, r.gen_range(-8.0..8.0));
+        let h = r.gen_range(0.5..3.0);
+        tris.extend(
+            tessellated_box(c - Vec3::new(0.5, 0.0, 0.5), c + Vec3::new(0.5, h, 0.5), 2)
+                .triangles(),
+        );
+        let s = Vec3::new(
+            r.gen_range(-8.0..8.0),
+            r.gen_range(1.0..5.0),
+            r.gen_range(-8.0..8.0),
+        );
+        tris.extend(icosphere(s, r.gen_range(0.3..1.2), 1).triangles());
+    }
+    Triangles::new(tris)
+}
+
+/// Target points: above the scene, among the triangles, on the bounds'
+/// centre planes (where grid cell faces often lie), on a vertex, just
+/// outside the bounds, and far away (where no table is made).
+fn targets(tris: &Triangles, r: &mut Pcg64) -> Vec<Vec3> {
+    let b = tris.bounds();
+    let (c, e) = (0.5 * (b.min + b.max), b.extent());
+    vec![
+        c + Vec3::new(0.13, 0.9, -0.21) * e,
+        b.min + unit_point(r) * e,
+        c,
+        Vec3::new(c.x, b.max.y + 0.25 * e.y, c.z),
+        tris.get(r.gen_range(0..tris.len() as u32))[0],
+        b.max + Vec3::splat(1e-3) * e,
+        c + Vec3::new(40.0, 30.0, -35.0) * e.max_element(),
+    ]
+}
+
+/// Shadow-ray-like segments towards each target: from random points in and
+/// around the scene and from points just off the triangles, with the
+/// renderer's far end (and the full segment); also segments whose end is
+/// not their named target, which must get the plain query's answer.
+fn segments_to_targets(
+    tris: &Triangles,
+    targets: &[Vec3],
+    r: &mut Pcg64,
+    n: usize,
+) -> Vec<(Query, usize)> {
+    let b = tris.bounds();
+    let ext = b.extent().max(Vec3::splat(1e-3 * b.extent().max_element()));
+    let mut out = Vec::new();
+    for (i, &p) in targets.iter().enumerate() {
+        for k in 0..n {
+            let o = match k % 3 {
+                0 => b.min - 0.1 * ext + unit_point(r) * ext * 1.2,
+                1 => {
+                    let t = tris.get(r.gen_range(0..tris.len() as u32));
+                    let (u, v) = (r.gen::<f32>(), r.gen::<f32>());
+                    let (u, v) = if u + v > 1.0 {
+                        (1.0 - u, 1.0 - v)
+                    } else {
+                        (u, v)
+                    };
+                    let q = t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+                    geometry::offset_ray_origin(
+                        q,
+                        (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
+                    )
+                }
+                _ => vertex_or_midpoint(r, tris),
+            };
+            let t_max = if k % 5 == 0 { 1.0 } else { 1.0 - 1e-5 };
+            out.push(((Ray::segment(o, p), 0.0, t_max), i));
+            if k % 7 == 0 {
+                // Named after another target than the one it ends at.
+                out.push(((Ray::segment(o, p), 0.0, t_max), (i + 1) % targets.len()));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn segments_towards_targets_match_brute_force() {
+    let mut scenes = procedural_scenes();
+    scenes.push(("ground with solids".into(), ground_scene()));
+    let mut failures = Vec::new();
+    let (mut queries, mut blocked) = (0, 0);
+    for (s, (name, tris)) in scenes.iter().enumerate() {
+        let mut r = rng(900 + s as u64);
+        let points = targets(tris, &mut r);
+        let brute = BruteForce::new(tris.clone());
+        let segments = segments_to_targets(tris, &points, &mut r, 700);
+        for kind in AccelKind::ALL {
+            let mut a =
+                build_accelerator(kind, tris.clone(), &AccelConfig::default()).expect("builds");
+            a.set_targets(&points);
+            if kind == AccelKind::Nested {
+                // Every target but the far one gets a table.
+                assert_eq!(a.stats().target_tables, points.len() - 1, "{name}");
+            }
+            for ((ray, t0, t1), target) in &segments {
+                let want = brute.occluded(ray, *t0, *t1);
+                if kind == AccelKind::Nested {
+                    queries += 1;
+                    blocked += usize::from(want);
+                }
+                let got = a.occluded_towards(ray, *t0, *t1, *target);
+                if got != want && failures.len() < 20 {
+                    failures.push(format!(
+                        "{name}, {kind}: occluded_towards {got}, brute force {want}; \
+                         origin {:?} dir {:?} t_max {t1} target {target}",
+                        ray.origin, ray.dir
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // Not vacuous: both answers are common.
+    assert!(
+        blocked * 10 > queries && blocked * 10 < queries * 9,
+        "{blocked} of {queries}"
+    );
+}
+
 // -------------------------------------------------------- watertightness
 
 /// A closed test mesh, points known to be inside it, and for a surface

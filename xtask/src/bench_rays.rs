@@ -48,6 +48,8 @@ struct RaySet {
     primary: Vec<Ray>,
     /// Shadow segments: origin and end point (t in (0, 1)).
     shadow: Vec<Ray>,
+    /// The light each shadow segment ends at.
+    light: Vec<usize>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -71,10 +73,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         dump(dir, scene.triangles.as_slice(), &rays)?;
     }
     println!(
-        "| accel | build (ms) | primary wall (Mrays/s) | primary CPU (Mrays/s) \
-         | shadow wall (Mrays/s) | shadow CPU (Mrays/s) |"
+        "| accel | build (ms) | targets (ms) | primary wall (Mrays/s) | primary CPU (Mrays/s) \
+         | shadow wall (Mrays/s) | shadow CPU (Mrays/s) \
+         | to-light wall (Mrays/s) | to-light CPU (Mrays/s) |"
     );
-    println!("|---|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     for kind in AccelKind::ALL {
         let mut builds = Vec::new();
         let mut accel = None;
@@ -87,7 +91,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             )?);
             builds.push(t.elapsed());
         }
-        let accel = accel.context("no run")?;
+        let mut accel = accel.context("no run")?;
+        let mut targets = Vec::new();
+        for _ in 0..args.runs {
+            let t = Instant::now();
+            accel.set_targets(&lights);
+            targets.push(t.elapsed());
+        }
         let n = if kind == AccelKind::Brute {
             args.brute_rays
         } else {
@@ -95,17 +105,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let primary = &rays.primary[..rays.primary.len().min(n)];
         let shadow = &rays.shadow[..rays.shadow.len().min(n)];
+        let light = &rays.light[..shadow.len()];
         let tp = median(args.runs, || cast_primary(accel.as_ref(), primary))?;
         let ts = median(args.runs, || cast_shadow(accel.as_ref(), shadow))?;
+        let tl = median(args.runs, || cast_to_lights(accel.as_ref(), shadow, light))?;
+        check_same_answers(accel.as_ref(), shadow, light)?;
         let mrays = |n: usize, d: Duration| n as f64 / d.as_secs_f64() / 1e6;
         println!(
-            "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            "| {} | {:.1} | {:.1} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
             kind.name(),
             ms(median_of(builds)),
+            ms(median_of(targets)),
             mrays(primary.len(), tp.wall),
             mrays(primary.len(), tp.cpu),
             mrays(shadow.len(), ts.wall),
             mrays(shadow.len(), ts.cpu),
+            mrays(shadow.len(), tl.wall),
+            mrays(shadow.len(), tl.cpu),
         );
     }
     println!();
@@ -140,7 +156,7 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
     let primary: Vec<Ray> = (0..h)
         .flat_map(|y| (0..w).map(move |x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)))
         .collect();
-    let shadow = primary
+    let (shadow, light) = primary
         .par_iter()
         .flat_map_iter(|ray| {
             let hit = accel.intersect(ray, 0.0, f32::INFINITY);
@@ -154,16 +170,20 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
                 if n.dot(ray.dir) > 0.0 {
                     n = -n;
                 }
-                for l in &scene.lights {
+                for (i, l) in scene.lights.iter().enumerate() {
                     if n.dot(l.position - p) > 0.0 {
-                        out.push(Ray::segment(offset_ray_origin(p, n), l.position));
+                        out.push((Ray::segment(offset_ray_origin(p, n), l.position), i));
                     }
                 }
             }
             out
         })
-        .collect();
-    RaySet { primary, shadow }
+        .unzip();
+    RaySet {
+        primary,
+        shadow,
+        light,
+    }
 }
 
 /// Wall-clock and CPU time of one measurement.
@@ -213,6 +233,44 @@ fn cast_shadow(accel: &dyn Accelerator, rays: &[Ray]) -> anyhow::Result<Timing> 
             .count();
         std::hint::black_box(blocked);
     })
+}
+
+/// Shadow rays through the query that knows where they end.
+fn cast_to_lights(
+    accel: &dyn Accelerator,
+    rays: &[Ray],
+    light: &[usize],
+) -> anyhow::Result<Timing> {
+    timed(|| {
+        let blocked: usize = rays
+            .par_iter()
+            .zip(light)
+            .with_min_len(256)
+            .filter(|(r, &l)| accel.occluded_towards(r, 0.0, 1.0 - 1e-5, l))
+            .count();
+        std::hint::black_box(blocked);
+    })
+}
+
+/// The two shadow queries must agree on every ray; a benchmark of a wrong
+/// answer would be worthless.
+fn check_same_answers(
+    accel: &dyn Accelerator,
+    rays: &[Ray],
+    light: &[usize],
+) -> anyhow::Result<()> {
+    let differ = rays
+        .par_iter()
+        .zip(light)
+        .filter(|(r, &l)| {
+            accel.occluded(r, 0.0, 1.0 - 1e-5) != accel.occluded_towards(r, 0.0, 1.0 - 1e-5, l)
+        })
+        .count();
+    anyhow::ensure!(
+        differ == 0,
+        "occluded_towards differs from occluded on {differ} rays"
+    );
+    Ok(())
 }
 
 /// Medians of the wall and of the CPU times of `runs` measurements, each

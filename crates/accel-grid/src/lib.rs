@@ -27,6 +27,7 @@ mod cells;
 mod lattice;
 mod nested;
 mod query;
+mod reach;
 mod registry;
 mod sat;
 #[cfg(test)]
@@ -39,7 +40,7 @@ pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL, PAPER_MAX_PRIMS_PER_CEL
 pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
 pub use uniform::UniformGrid;
 
-use geometry::{Ray, Triangles};
+use geometry::{Ray, Triangles, Vec3};
 
 /// The nearest hit found on a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,6 +67,9 @@ pub struct AccelStats {
     pub subgrids: usize,
     /// Primitive references stored in cells, over all levels.
     pub references: usize,
+    /// Targets of `set_targets` with a table of the cells that see them
+    /// through empty space (nested grid only).
+    pub target_tables: usize,
     pub memory_bytes: usize,
 }
 
@@ -84,6 +88,21 @@ pub trait Accelerator: Send + Sync + std::fmt::Debug {
     /// Whether any triangle is hit with `t_min < t < t_max` (shadow rays).
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         self.intersect(ray, t_min, t_max).is_some()
+    }
+
+    /// Points that many occlusion segments will end at (point lights),
+    /// given once after the build so that an implementation can prepare
+    /// for them; replaces the points given before. The nested grid records
+    /// which of its cells see each point through empty cells only.
+    fn set_targets(&mut self, _targets: &[Vec3]) {}
+
+    /// [`Accelerator::occluded`] for a segment towards target `target`
+    /// (an index into the points of the last `set_targets`): `ray` is
+    /// `Ray::segment(origin, target point)` and `t_max <= 1`. The answer is
+    /// always `occluded`'s; a query that does not keep to this contract is
+    /// answered by `occluded` itself.
+    fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, _target: usize) -> bool {
+        self.occluded(ray, t_min, t_max)
     }
 
     /// Calls `visit(prim, t)` once for every triangle the ray crosses with

@@ -1,6 +1,6 @@
 use std::ops::ControlFlow;
 
-use geometry::{Aabb, PackedTriangle, Ray, Triangles, WatertightRay};
+use geometry::{Aabb, PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 
 use crate::cells::{
     check_cell_count, check_input, for_cells_that_must_hold, grid_bounds, CellRef, Cells,
@@ -8,6 +8,7 @@ use crate::cells::{
 };
 use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
+use crate::reach::{Occupancy, TargetReach};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
 use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
 
@@ -64,6 +65,9 @@ pub struct NestedGrid {
     /// `[begin, end)` of the cell's triangles in `top_cells.prims` (empty
     /// when equal), or `[SUBGRID, s]` for a cell with subgrid `s`.
     walk_desc: Vec<[u32; 2]>,
+    /// Per target of `set_targets`: after which first-level cells a walk
+    /// towards it may end (`None`: a plain walk).
+    reach: Vec<Option<TargetReach>>,
 }
 
 impl NestedGrid {
@@ -154,6 +158,7 @@ impl NestedGrid {
             subs,
             sub_cells,
             walk_desc,
+            reach: Vec::new(),
         })
     }
 
@@ -265,19 +270,38 @@ impl NestedGrid {
     /// descending into the subgrid of a subdivided cell for that cell's span.
     #[inline]
     fn walk<V: CellVisitor>(&self, ray: &Ray, t_min: f32, t_max: f32, v: &mut V) {
+        self.walk_until(ray, t_min, t_max, v, |_| false);
+    }
+
+    /// [`NestedGrid::walk`] that also ends after a first-level cell `c`
+    /// for which `done_after(c)` holds.
+    #[inline]
+    fn walk_until<V: CellVisitor>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        v: &mut V,
+        done_after: impl Fn(usize) -> bool,
+    ) {
         let rd = RayData::new(ray);
         let Some(span) = first_span(&self.tris, &self.bounds, ray, &rd, t_min, t_max) else {
             return;
         };
         let _ = self.top.walk(&rd, span, |c, s| {
             let [begin, end] = self.walk_desc[c];
-            if begin == end {
-                return ControlFlow::Continue(());
+            if begin != end {
+                if begin != SUBGRID {
+                    v.visit(&self.top_cells.prims[begin as usize..end as usize], s)?;
+                } else {
+                    self.walk_subgrid(end, &rd, s, v)?;
+                }
             }
-            if begin != SUBGRID {
-                return v.visit(&self.top_cells.prims[begin as usize..end as usize], s);
+            if done_after(c) {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
             }
-            self.walk_subgrid(end, &rd, s, v)
         });
     }
 
@@ -342,6 +366,28 @@ impl Accelerator for NestedGrid {
         q.found
     }
 
+    fn set_targets(&mut self, targets: &[Vec3]) {
+        let _span = tracing::info_span!("target_reach", targets = targets.len()).entered();
+        let occupancy = Occupancy::new(&self.top, |c| {
+            let [begin, end] = self.walk_desc[c];
+            begin != end
+        });
+        self.reach = TargetReach::for_targets(&self.top, &occupancy, targets, self.eps);
+    }
+
+    fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, target: usize) -> bool {
+        let Some(reach) = self.reach.get(target).and_then(Option::as_ref) else {
+            return self.occluded(ray, t_min, t_max);
+        };
+        if !reach.applies(ray.origin, ray.dir, t_max) {
+            return self.occluded(ray, t_min, t_max);
+        }
+        let done = reach.done_after();
+        let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
+        self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);
+        q.found
+    }
+
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
         let mut q = Crossings::new(WatertightRay::new(ray), &self.packed, t_min, t_max, visit);
         self.walk(ray, t_min, t_max, &mut q);
@@ -356,10 +402,17 @@ impl Accelerator for NestedGrid {
             cells: self.top.cell_count() + sub_cells,
             subgrids: self.subs.len(),
             references: self.top_cells.prims.len() + self.sub_cells.prims.len(),
+            target_tables: self.reach.iter().flatten().count(),
             memory_bytes: self.top_cells.memory_bytes()
                 + self.sub_cells.memory_bytes()
                 + self.sub_of.capacity() * std::mem::size_of::<u32>()
                 + self.walk_desc.capacity() * std::mem::size_of::<[u32; 2]>()
+                + self
+                    .reach
+                    .iter()
+                    .flatten()
+                    .map(TargetReach::memory_bytes)
+                    .sum::<usize>()
                 + self.subs.capacity() * std::mem::size_of::<SubGrid>()
                 + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>()
                 + self.packed.capacity() * std::mem::size_of::<PackedTriangle>(),

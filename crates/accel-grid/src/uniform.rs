@@ -156,6 +156,7 @@ impl Accelerator for UniformGrid {
             cells: self.lattice.cell_count(),
             subgrids: 0,
             references: self.cells.prims.len(),
+            target_tables: 0,
             memory_bytes: self.cells.memory_bytes()
                 + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>()
                 + self.packed.capacity() * std::mem::size_of::<PackedTriangle>(),

@@ -8,7 +8,7 @@ use geometry::{offset_ray_origin, Vec3};
 use rand::SeedableRng;
 use rand_pcg::Pcg32;
 
-use crate::hard::{blocked_from, segment_blocked};
+use crate::hard::{blocked_from, light_blocked};
 use crate::limit::{check_lights, point_seed, ReferenceError, Strata};
 use crate::{Counters, ShadePoint, Visibility};
 
@@ -73,7 +73,7 @@ impl Visibility for AreaLightMc<'_> {
         if self.radius == 0.0 {
             // The one direction there is: the point light's own ray.
             counters.shadow_rays += 1;
-            return if segment_blocked(self.accel, sp.p, sp.n, c) {
+            return if light_blocked(self.accel, sp.p, sp.n, c, light) {
                 0.0
             } else {
                 1.0

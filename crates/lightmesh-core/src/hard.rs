@@ -40,10 +40,29 @@ pub(crate) fn blocked_from(accel: &dyn Accelerator, origin: Vec3, target: Vec3) 
     accel.occluded(&Ray::segment(origin, target), 0.0, SEGMENT_END)
 }
 
+/// [`segment_blocked`] towards light `index` at `light`: the accelerator
+/// has the scene's lights as its targets (`Accelerator::set_targets`, in
+/// the scene's order) and may answer faster; with other targets, or none,
+/// it gives the same answer the plain query does.
+pub fn light_blocked(accel: &dyn Accelerator, p: Vec3, n: Vec3, light: Vec3, index: usize) -> bool {
+    light_blocked_from(accel, offset_ray_origin(p, n), light, index)
+}
+
+/// [`blocked_from`] towards light `index` at `light` (see [`light_blocked`]).
+#[inline]
+pub(crate) fn light_blocked_from(
+    accel: &dyn Accelerator,
+    origin: Vec3,
+    light: Vec3,
+    index: usize,
+) -> bool {
+    accel.occluded_towards(&Ray::segment(origin, light), 0.0, SEGMENT_END, index)
+}
+
 impl Visibility for HardShadows<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
         counters.shadow_rays += 1;
-        if segment_blocked(self.accel, sp.p, sp.n, self.lights[light]) {
+        if light_blocked(self.accel, sp.p, sp.n, self.lights[light], light) {
             0.0
         } else {
             1.0
@@ -53,10 +72,10 @@ impl Visibility for HardShadows<'_> {
     /// One shadow ray per light in front of the surface; lights behind it
     /// get 0 without a ray.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
-        for (v, &light) in out.iter_mut().zip(&self.lights) {
+        for (i, (v, &light)) in out.iter_mut().zip(&self.lights).enumerate() {
             *v = if sp.n.dot(light - sp.p) > 0.0 {
                 counters.shadow_rays += 1;
-                if segment_blocked(self.accel, sp.p, sp.n, light) {
+                if light_blocked(self.accel, sp.p, sp.n, light, i) {
                     0.0
                 } else {
                     1.0

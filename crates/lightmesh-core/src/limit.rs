@@ -10,7 +10,7 @@ use geometry::{offset_ray_origin, Aabb, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
-use crate::hard::blocked_from;
+use crate::hard::{blocked_from, light_blocked_from};
 use crate::{Counters, Lattice, LmmError, ShadePoint, Visibility, MAX_KI};
 
 /// Largest accepted sample count per shaded point (per light for
@@ -119,11 +119,11 @@ impl Visibility for LmmLimit<'_> {
         let mut lit = 0u32;
         let visible = self.for_each_visible(sp, counters, |y, c| {
             c.shadow_rays += 1;
-            lit += u32::from(!blocked_from(self.accel, y, l));
+            lit += u32::from(!light_blocked_from(self.accel, y, l, light));
         });
         if visible == 0 {
             counters.empty_set_fallbacks += 1;
-            return exact(self.accel, sp, l, counters);
+            return exact(self.accel, sp, l, light, counters);
         }
         lit as f32 / visible as f32
     }
@@ -142,18 +142,18 @@ impl Visibility for LmmLimit<'_> {
         }
         // `head` holds lit counts until the division (exact: N <= 2^24).
         let visible = self.for_each_visible(sp, counters, |y, c| {
-            for (v, &l) in head.iter_mut().zip(lights) {
+            for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
                 if front(l) {
                     c.shadow_rays += 1;
-                    *v += f32::from(u8::from(!blocked_from(self.accel, y, l)));
+                    *v += f32::from(u8::from(!light_blocked_from(self.accel, y, l, i)));
                 }
             }
         });
         if visible == 0 {
             counters.empty_set_fallbacks += 1;
-            for (v, &l) in head.iter_mut().zip(lights) {
+            for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
                 if front(l) {
-                    *v = exact(self.accel, sp, l, counters);
+                    *v = exact(self.accel, sp, l, i, counters);
                 }
             }
             return;
@@ -168,10 +168,17 @@ impl Visibility for LmmLimit<'_> {
     }
 }
 
-/// The exact visibility of `light` at `sp`, as LMM's empty-set fallback.
-fn exact(accel: &dyn Accelerator, sp: &ShadePoint, light: Vec3, counters: &mut Counters) -> f32 {
+/// The exact visibility of light `index` at `light` from `sp`, as LMM's
+/// empty-set fallback.
+fn exact(
+    accel: &dyn Accelerator,
+    sp: &ShadePoint,
+    light: Vec3,
+    index: usize,
+    counters: &mut Counters,
+) -> f32 {
     counters.shadow_rays += 1;
-    if blocked_from(accel, offset_ray_origin(sp.p, sp.n), light) {
+    if light_blocked_from(accel, offset_ray_origin(sp.p, sp.n), light, index) {
         0.0
     } else {
         1.0

@@ -9,7 +9,7 @@ use geometry::{offset_ray_origin, ray_offset_bound, Aabb, Ray, Vec3};
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::hard::{blocked_from, SEGMENT_END};
+use crate::hard::{blocked_from, light_blocked_from};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
@@ -191,6 +191,8 @@ impl<'o> Sums<'o> {
 pub struct LmmVisibility<'a> {
     accel: &'a dyn Accelerator,
     lights: Vec<Vec3>,
+    /// Per light, its index among the accelerator's targets.
+    targets: Vec<usize>,
     params: LmmParams,
     mesh: LightMesh,
     filter: Filter,
@@ -198,6 +200,21 @@ pub struct LmmVisibility<'a> {
 }
 
 impl<'a> LmmVisibility<'a> {
+    /// Names, per light, its index among the accelerator's targets
+    /// (`Accelerator::set_targets`) when the lights are not the targets in
+    /// order, e.g. the soft lights of a scene whose targets are all its
+    /// lights. A light without an entry is cast as a plain shadow ray.
+    pub fn with_targets(mut self, targets: Vec<usize>) -> Self {
+        self.targets = targets;
+        self
+    }
+
+    /// The light's index among the accelerator's targets.
+    #[inline]
+    fn target(&self, light: usize) -> usize {
+        self.targets.get(light).copied().unwrap_or(usize::MAX)
+    }
+
     /// The light mesh over `bounds` (the scene box) for `lights`.
     /// `open_prims[t]` says triangle `t` of `accel` belongs to an object that
     /// is not closed; only `ct` uses it, but its length is checked always.
@@ -253,6 +270,7 @@ impl<'a> LmmVisibility<'a> {
         Ok(LmmVisibility {
             accel,
             mesh: LightMesh::new(lattice, lights.len()),
+            targets: (0..lights.len()).collect(),
             lights,
             params,
             filter,
@@ -322,10 +340,11 @@ impl<'a> LmmVisibility<'a> {
         let lights = &self.lights[first..first + out.len()];
         if m == 0 {
             c.empty_set_fallbacks += 1;
-            for (v, &light) in out.iter_mut().zip(lights) {
+            for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
                 if sp.n.dot(light - sp.p) > 0.0 {
                     c.shadow_rays += 1;
-                    *v = if blocked_from(self.accel, origin.at, light) {
+                    let target = self.target(first + i);
+                    *v = if light_blocked_from(self.accel, origin.at, light, target) {
                         0.0
                     } else {
                         1.0
@@ -671,9 +690,7 @@ impl<'a> LmmVisibility<'a> {
         let x = self.mesh.lattice().point(idx);
         slot.publish_visibility(self.lights.len(), |i| {
             c.shadow_rays += 1;
-            !self
-                .accel
-                .occluded(&Ray::segment(x, self.lights[i]), 0.0, SEGMENT_END)
+            !light_blocked_from(self.accel, x, self.lights[i], self.target(i))
         })
     }
 

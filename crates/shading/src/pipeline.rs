@@ -230,12 +230,15 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let mut notes = complete_scene(&mut scene);
     let camera = make_camera(&scene, &job.scene)?;
     let t = Instant::now();
-    let accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config).map_err(
-        |source| PipelineError::Accel {
+    let mut accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config)
+        .map_err(|source| PipelineError::Accel {
             path: job.scene.clone(),
             source,
-        },
-    )?;
+        })?;
+    // Every shadow ray ends at a light; the visibility code names it by
+    // its index in this order.
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    accel.set_targets(&lights);
     times.build = t.elapsed();
     let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
     let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
@@ -405,7 +408,8 @@ pub fn make_visibility<'a>(
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
             let bounds = scene.bounds();
             let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
-                .map_err(err)?;
+                .map_err(err)?
+                .with_targets(soft_lights.clone());
             Some(SoftVisibility::Lmm(lmm))
         }
         Method::LmmLimit { cc, ki, samples } => Some(SoftVisibility::Limit(
