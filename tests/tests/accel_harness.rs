@@ -645,9 +645,13 @@ fn segments_towards_targets_match_brute_force() {
         let points = targets(tris, &mut r);
         let brute = BruteForce::new(tris.clone());
         let segments = segments_to_targets(tris, &points, &mut r, 700);
+        // A first level of at least the 256 cells that get tables.
+        let config = AccelConfig {
+            resolution: Some([12, 4, 12]),
+            ..AccelConfig::default()
+        };
         for kind in AccelKind::ALL {
-            let mut a =
-                build_accelerator(kind, tris.clone(), &AccelConfig::default()).expect("builds");
+            let mut a = build_accelerator(kind, tris.clone(), &config).expect("builds");
             a.set_targets(&points);
             if kind == AccelKind::Nested {
                 // Every target but the far one gets a table.

@@ -50,7 +50,9 @@ fn scene() -> Scene {
 }
 
 fn render_both_ways(method: Method) -> usize {
-    let job = RenderJob::new("light-targets-test");
+    let mut job = RenderJob::new("light-targets-test");
+    // A first level of at least the 256 cells that get tables.
+    job.accel_config.resolution = Some([12, 4, 12]);
     let mut prepared = prepare_scene(scene(), &job).expect("prepare");
     assert_eq!(prepared.accel.stats().target_tables, 3);
     let vis = make_visibility(method, &prepared).expect("visibility");

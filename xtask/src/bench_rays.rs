@@ -1,7 +1,11 @@
 //! `cargo xtask bench-rays SCENE`: ray throughput of every accelerator on
 //! one scene (primary rays from the scene's camera, shadow rays from their
 //! hits to every light), build times, and the RT render time at the given
-//! sizes. Medians of several runs, all in one process so the ratios are
+//! sizes. Shadow rays are timed twice: through `occluded`, as any segment,
+//! and through `occluded_towards`, the query the renderer uses, which knows
+//! the light each one ends at (both must give the same answers; the run
+//! checks it); the RT render likewise with and without the lights as the
+//! accelerator's targets. Medians of several runs, all in one process so the ratios are
 //! measured under the same machine load. Each throughput is given by wall
 //! clock and by CPU time (the thread CPU time of the rayon pool's threads,
 //! summed): on a shared, loaded machine the wall clock also counts the time
@@ -126,26 +130,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!();
     println!(
-        "| RT render | wall time (s), nested, median of {} | CPU time (s) |",
+        "| RT render | wall time (s), nested, median of {} | CPU time (s) \
+         | CPU time without light targets (s) |",
         args.runs
     );
-    println!("|---|---:|---:|");
+    println!("|---|---:|---:|---:|");
     for &size in &args.render_sizes {
         let mut job = job.clone();
         job.width = Some(size);
         job.height = Some(size);
         job.method = Method::Rt;
-        let p = prepare(&job)?;
-        let t = median(args.runs, || {
-            let vis = make_visibility(Method::Rt, &p)?;
+        let with = prepare(&job)?;
+        let mut without = prepare(&job)?;
+        without.accel.set_targets(&[]);
+        let render = |p: &shading::pipeline::Prepared| {
+            let vis = make_visibility(Method::Rt, p)?;
             timed(|| {
-                render_prepared(&p, &vis, &NoProgress);
+                render_prepared(p, &vis, &NoProgress);
             })
-        })?;
+        };
+        // Interleaved, so that both see the same machine load.
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for _ in 0..args.runs.max(1) {
+            a.push(render(&with)?);
+            b.push(render(&without)?);
+        }
+        let wall = median_of(a.iter().map(|t| t.wall).collect());
+        let cpu = median_of(a.iter().map(|t| t.cpu).collect());
+        let cpu_without = median_of(b.iter().map(|t| t.cpu).collect());
         println!(
-            "| {size}x{size} | {:.3} | {:.3} |",
-            t.wall.as_secs_f64(),
-            t.cpu.as_secs_f64()
+            "| {size}x{size} | {:.3} | {:.3} | {:.3} |",
+            wall.as_secs_f64(),
+            cpu.as_secs_f64(),
+            cpu_without.as_secs_f64()
         );
     }
     Ok(())

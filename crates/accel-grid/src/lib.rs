@@ -15,6 +15,13 @@
 //! one), and give brute force's answers exactly; `validate()` checks a built
 //! grid's invariants and reports a [`GridDefect`].
 //!
+//! Shadow rays end at a few fixed points. [`Accelerator::set_targets`]
+//! takes those points (the renderer gives it the lights) and
+//! [`Accelerator::occluded_towards`] answers a segment that ends at one of
+//! them: the nested grid keeps, per target, which first-level cells see it
+//! through empty cells only, and ends such a walk there (the `reach`
+//! module). Same answers as `occluded`, in fewer steps.
+//!
 //! Exactness holds for ray origins within about a hundred scene sizes of
 //! the scene: farther away, the rounding of the triangle test itself exceeds
 //! the cell epsilon.

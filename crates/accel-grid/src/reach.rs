@@ -17,12 +17,17 @@
 //! target to within a quarter of the grid's epsilon.
 
 use geometry::Vec3;
+use rayon::prelude::*;
 
 use crate::lattice::Lattice;
 
 /// At most this many bytes of reach tables per grid; targets beyond it are
 /// answered by the plain walk. One byte per first-level cell and target.
 const MAX_TABLE_BYTES: usize = 64 << 20;
+/// A first level of fewer cells gets no tables: its walks are a few cells
+/// long already, and on the gazebo scene (4 x 2 x 4 cells) the tables made
+/// shadow rays 1 to 3 % slower.
+const MIN_CELLS: usize = 256;
 /// At most this many slab tests per target (cells times slabs): a larger
 /// grid gets no tables rather than a slow build.
 const MAX_SLAB_TESTS: usize = 400_000_000;
@@ -111,14 +116,16 @@ impl TargetReach {
     ) -> Vec<Option<TargetReach>> {
         let cells = top.cell_count();
         let slabs = top.res.iter().copied().max().unwrap_or(1) as usize;
-        let fits = cells.saturating_mul(slabs) <= MAX_SLAB_TESTS;
+        let fits = cells >= MIN_CELLS && cells.saturating_mul(slabs) <= MAX_SLAB_TESTS;
         let extent = top.cell * Vec3::new(top.res[0] as f32, top.res[1] as f32, top.res[2] as f32);
         let near = |p: Vec3| {
             let reach = MAX_TARGET_DISTANCE * extent.max_element();
             p.cmpge(top.min - reach).all() && p.cmple(top.min + extent + reach).all()
         };
+        // One table per target, in parallel: the garden's eight take 43 ms
+        // of one core.
         targets
-            .iter()
+            .par_iter()
             .enumerate()
             .map(|(i, &p)| {
                 let in_budget = fits && (i + 1).saturating_mul(cells) <= MAX_TABLE_BYTES;
@@ -159,12 +166,20 @@ fn clear_cells(l: &Lattice, occupancy: &Occupancy, point: Vec3, eps: f32) -> Vec
     for z in 0..l.res[2] {
         for y in 0..l.res[1] {
             for x in 0..l.res[0] {
-                let mut empty = true;
                 let (lo, hi) = hull.cell_box([x, y, z]);
-                hull.for_boxes(lo, hi, |lo, hi| {
-                    empty = occupancy.count(lo, hi) == 0;
-                    empty
-                });
+                // Quick accept: the hull lies in the box around the cell and
+                // the target (the sky above a scene, mostly).
+                let own = occupancy.count([x, y, z], [x, y, z]);
+                let mut empty = hull
+                    .around(lo, hi)
+                    .is_some_and(|(blo, bhi)| occupancy.count(blo, bhi) == own);
+                if !empty {
+                    empty = true;
+                    hull.for_boxes(lo, hi, |lo, hi| {
+                        empty = occupancy.count(lo, hi) == 0;
+                        empty
+                    });
+                }
                 clear[l.linear(x, y, z)] = u8::from(empty);
             }
         }
@@ -231,6 +246,18 @@ impl HullCells {
         )
     }
 
+    /// The cells meeting the box around `lo..hi` and the target, clipped
+    /// to the grid: they hold the hull.
+    fn around(&self, lo: [f64; 3], hi: [f64; 3]) -> Option<([u32; 3], [u32; 3])> {
+        let p = self.point;
+        let r: [Option<(u32, u32)>; 3] =
+            std::array::from_fn(|k| self.index_range(k, lo[k].min(p[k]), hi[k].max(p[k])));
+        let [Some(x), Some(y), Some(z)] = r else {
+            return None;
+        };
+        Some(([x.0, y.0, z.0], [x.1, y.1, z.1]))
+    }
+
     /// Calls `f(lo, hi)` on boxes of cells (inclusive index ranges) that
     /// together hold every cell the hull of the box `lo..hi` (a cell of
     /// this lattice or of a finer one) and the target meets outside the
@@ -251,10 +278,25 @@ impl HullCells {
             return;
         };
         let towards_hi = p[a] > hi[a];
-        for i in 0..=j1 - j0 {
-            let j = if towards_hi { j0 + i } else { j1 - i };
-            let s0 = (self.min[a] + self.cell[a] * f64::from(j)).max(a_lo);
-            let s1 = (self.min[a] + self.cell[a] * f64::from(j + 1)).min(a_hi);
+        // Slabs in groups, nearest first: three single slabs, then groups
+        // of doubling size, whose looser bounds cost little where the hull
+        // has already passed everything near the cell, and keep the work per
+        // cell logarithmic in the resolution.
+        let mut next = 0u32;
+        let mut size = 1u32;
+        while next <= j1 - j0 {
+            let count = size.min(j1 - j0 + 1 - next);
+            let (ja, jb) = if towards_hi {
+                (j0 + next, j0 + next + count - 1)
+            } else {
+                (j1 - next - (count - 1), j1 - next)
+            };
+            next += count;
+            if next >= 3 {
+                size *= 2;
+            }
+            let s0 = (self.min[a] + self.cell[a] * f64::from(ja)).max(a_lo);
+            let s1 = (self.min[a] + self.cell[a] * f64::from(jb + 1)).min(a_hi);
             // A hull point with coordinate s on axis a is p + t (x - p) for
             // a point x of the cell and t = (s - p_a) / (x_a - p_a) in
             // [0, 1]; x_a - p_a keeps one sign because the gap is positive,
@@ -285,8 +327,18 @@ impl HullCells {
             // harmless for an emptiness test).
             let beyond = (0..3)
                 .any(|k| section[k].1 < lo[k] - self.shell || section[k].0 > hi[k] + self.shell);
+            // On the slicing axis the group's slabs bound the range: a
+            // section touching the next slab's face is that slab's business.
+            let range = |i: usize, (u, v): (f64, f64)| {
+                let r = self.index_range(i, u, v)?;
+                if i != a {
+                    return Some(r);
+                }
+                let r = (r.0.max(ja), r.1.min(jb));
+                (r.0 <= r.1).then_some(r)
+            };
             if beyond {
-                let ranges = [0, 1, 2].map(|i| self.index_range(i, section[i].0, section[i].1));
+                let ranges = [0, 1, 2].map(|i| range(i, section[i]));
                 if let [Some(x), Some(y), Some(z)] = ranges {
                     if !f([x.0, y.0, z.0], [x.1, y.1, z.1]) {
                         return;
@@ -300,7 +352,7 @@ impl HullCells {
                 for side in [below, above] {
                     let mut part = section;
                     part[k] = side;
-                    let ranges = [0, 1, 2].map(|i| self.index_range(i, part[i].0, part[i].1));
+                    let ranges = [0, 1, 2].map(|i| range(i, part[i]));
                     let [Some(x), Some(y), Some(z)] = ranges else {
                         continue;
                     };
@@ -471,13 +523,29 @@ mod tests {
     }
 
     #[test]
+    fn small_or_far_grids_get_no_table() {
+        let l = lattice();
+        let occ = Occupancy::new(&l, |_| false);
+        let near = Vec3::new(3.5, 10.0, 2.5);
+        assert!(TargetReach::for_targets(&l, &occ, &[near], EPS)[0].is_none());
+        let big = Lattice::new(Aabb::new(Vec3::ZERO, Vec3::splat(8.0)), [8, 8, 8]);
+        let occ = Occupancy::new(&big, |_| false);
+        let far = Vec3::new(3.5, 100.0, 2.5);
+        let tables = TargetReach::for_targets(&big, &occ, &[near, far, Vec3::NAN], EPS);
+        assert!(tables[0].is_some());
+        assert!(tables[1].is_none() && tables[2].is_none());
+    }
+
+    #[test]
     fn the_table_applies_only_to_segments_ending_at_the_target() {
         let l = lattice();
         let occ = Occupancy::new(&l, |_| false);
         let p = Vec3::new(3.5, 10.0, 2.5);
-        let reach = TargetReach::for_targets(&l, &occ, &[p], EPS)
-            .remove(0)
-            .expect("a table");
+        let reach = TargetReach {
+            point: p,
+            tolerance: 0.25 * EPS,
+            done_after: clear_cells(&l, &occ, p, EPS),
+        };
         let o = Vec3::new(1.0, 1.0, 1.0);
         assert!(reach.applies(o, p - o, 1.0 - 1e-5));
         assert!(!reach.applies(o, p - o, 1.5));
