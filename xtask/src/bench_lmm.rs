@@ -2,15 +2,16 @@
 //! (`--table 34`: render time of LMM with each local-visibility mode,
 //! `none`, `ct`, `ot`, against RT, over CC, kI and image size) and its
 //! Tables 1 and 2 (`--table 12`: the nested grid alone, then with templates,
-//! then with boundary-first too, against RT). Medians of several runs, every
-//! configuration measured in one process so the ratios share the machine's
-//! load. Times are process CPU time (all threads) of the render stage: on a
+//! then with boundary-first too, against RT). Medians of several runs; the
+//! configurations of a table row (RT among them) are rendered in turn, run
+//! after run, so that the ratios of a row share the machine's load even
+//! when it changes. Times are process CPU time (all threads) of the render stage: on a
 //! shared machine the wall clock also counts the time threads wait for a
 //! core. Prints a markdown table (and writes it with `--out`).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
 use cpu_time::ProcessTime;
@@ -49,7 +50,6 @@ pub struct Args {
 struct Run {
     /// Process CPU time of the render (the median's key).
     time: Duration,
-    wall: Duration,
     counters: Counters,
     initialised: u64,
 }
@@ -82,51 +82,54 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
     let mut job = RenderJob::new(scene);
     job.width = Some(size);
     job.height = Some(size);
-    let rt = measure(args.runs, &job, Method::Rt)?;
     // The same render with no shadow work at all: what every shadow method
     // pays for primary rays, shading and reflections.
     let mut unshadowed = job.clone();
     unshadowed.effects.shadows = Some(ShadowMode::None);
-    let floor = measure(args.runs, &unshadowed, Method::Rt)?;
-    let (t_rt, t_floor) = (rt.time.as_secs_f64(), floor.time.as_secs_f64());
     writeln!(
         md,
-        "### {} at {size}x{size}\n\nRT: {t_rt:.3} s CPU, {:.3} s wall ({} shadow rays). \
-         Without shadows: {t_floor:.3} s, so no shadow method can go below {:.2} x RT here; \
-         \"vis/RT\" compares the shadow work alone, (ct - that) / (RT - that).\n",
+        "### {} at {size}x{size}\n\n\"no shadows\" is RT with shadows off: no shadow method can go \
+         below it. \"vis/RT\" compares the shadow work alone, (ct - no shadows) / (RT - no shadows).\n",
         scene.display(),
-        rt.wall.as_secs_f64(),
-        rt.counters.shadow_rays,
-        t_floor / t_rt,
     )?;
     writeln!(
         md,
-        "| CC | kI | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | vis/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
+        "| CC | kI | RT (s) | no shadows (s) | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | vis/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
     )?;
     writeln!(
         md,
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )?;
     for &cc in &args.cc {
         for &ki in &args.ki {
-            let lmm = |mode| -> anyhow::Result<Run> {
-                let params = LmmParams::new(cc, ki, mode)?;
-                measure(args.runs, &job, Method::Lmm(params))
+            let lmm =
+                |mode| -> anyhow::Result<Method> { Ok(Method::Lmm(LmmParams::new(cc, ki, mode)?)) };
+            let runs = measure_interleaved(
+                args.runs,
+                &[
+                    (&job, Method::Rt),
+                    (&unshadowed, Method::Rt),
+                    (&job, lmm(LocalVisibility::None)?),
+                    (&job, lmm(LocalVisibility::Ct)?),
+                    (&job, lmm(LocalVisibility::Ot)?),
+                ],
+            )?;
+            let [rt, floor, none, ct, ot] = &runs[..] else {
+                unreachable!("five configurations")
             };
-            let none = lmm(LocalVisibility::None)?;
-            let ct = lmm(LocalVisibility::Ct)?;
-            let ot = lmm(LocalVisibility::Ot)?;
             let s = |r: &Run| r.time.as_secs_f64();
             writeln!(
                 md,
-                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
-                s(&none),
-                s(&ct),
-                s(&ot),
-                s(&ct) / s(&none),
-                s(&ot) / s(&ct),
-                s(&ct) / t_rt,
-                (s(&ct) - t_floor) / (t_rt - t_floor),
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
+                s(rt),
+                s(floor),
+                s(none),
+                s(ct),
+                s(ot),
+                s(ct) / s(none),
+                s(ot) / s(ct),
+                s(ct) / s(rt),
+                (s(ct) - s(floor)) / (s(rt) - s(floor)),
                 ct.initialised,
                 ot.counters.short_rays,
                 ct.counters.parity_segments,
@@ -145,22 +148,20 @@ fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> 
     let mut job = RenderJob::new(scene);
     job.width = Some(size);
     job.height = Some(size);
-    let rt = measure(args.runs, &job, Method::Rt)?;
     writeln!(
         md,
-        "### {} at {size}x{size} (ot; ns = {})\n\nRT: {:.3} s CPU.\n",
+        "### {} at {size}x{size} (ot; ns = {})\n",
         scene.display(),
         LmmParams::default().ns,
-        rt.time.as_secs_f64()
     )?;
-    writeln!(md, "| CC | kI | Grid (s) | +T (s) | +B (s) | T saves | B saves more | +B/RT | short rays Grid | short rays +B | B shortcuts |")?;
+    writeln!(md, "| CC | kI | RT (s) | Grid (s) | +T (s) | +B (s) | T saves | B saves more | +B/RT | short rays Grid | short rays +B | B shortcuts |")?;
     writeln!(
         md,
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )?;
     for &cc in &args.cc {
         for &ki in &args.ki {
-            let run = |templates: bool, boundary_first: bool| -> anyhow::Result<Run> {
+            let method = |templates: bool, boundary_first: bool| -> anyhow::Result<Method> {
                 let params = LmmParams {
                     cc,
                     ki,
@@ -170,21 +171,31 @@ fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> 
                     ..LmmParams::default()
                 };
                 params.validate()?;
-                measure(args.runs, &job, Method::Lmm(params))
+                Ok(Method::Lmm(params))
             };
-            let grid = run(false, false)?;
-            let t = run(true, false)?;
-            let b = run(true, true)?;
+            let runs = measure_interleaved(
+                args.runs,
+                &[
+                    (&job, Method::Rt),
+                    (&job, method(false, false)?),
+                    (&job, method(true, false)?),
+                    (&job, method(true, true)?),
+                ],
+            )?;
+            let [rt, grid, t, b] = &runs[..] else {
+                unreachable!("four configurations")
+            };
             let s = |r: &Run| r.time.as_secs_f64();
             writeln!(
                 md,
-                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.0} % | {:.0} % | {:.2} | {} | {} | {} |",
-                s(&grid),
-                s(&t),
-                s(&b),
-                100.0 * (1.0 - s(&t) / s(&grid)),
-                100.0 * (s(&t) - s(&b)) / s(&grid),
-                s(&b) / s(&rt),
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} % | {:.0} % | {:.2} | {} | {} | {} |",
+                s(rt),
+                s(grid),
+                s(t),
+                s(b),
+                100.0 * (1.0 - s(t) / s(grid)),
+                100.0 * (s(t) - s(b)) / s(grid),
+                s(b) / s(rt),
                 grid.counters.short_rays,
                 b.counters.short_rays,
                 b.counters.bf_shortcuts,
@@ -196,27 +207,40 @@ fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> 
     Ok(())
 }
 
-/// Median render time of `runs` renders, each with a fresh light mesh (the
-/// mesh is lazily filled during the render, so reusing it would hide cost).
-fn measure(runs: usize, job: &RenderJob, method: Method) -> anyhow::Result<Run> {
-    let mut job = job.clone();
-    job.method = method;
-    let prepared = prepare(&job).with_context(|| format!("{}", job.scene.display()))?;
-    let mut samples = Vec::new();
+/// Per configuration, the median render of `runs` renders, each with a
+/// fresh light mesh (the mesh is lazily filled during the render, so
+/// reusing it would hide cost). The configurations take turns, run after
+/// run.
+fn measure_interleaved(runs: usize, configs: &[(&RenderJob, Method)]) -> anyhow::Result<Vec<Run>> {
+    let prepared = configs
+        .iter()
+        .map(|(job, method)| {
+            let mut job = (*job).clone();
+            job.method = *method;
+            prepare(&job).with_context(|| format!("{}", job.scene.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut samples: Vec<Vec<Run>> = configs.iter().map(|_| Vec::new()).collect();
     for _ in 0..runs.max(1) {
-        let vis = make_visibility(method, &prepared)?;
-        let (t, cpu) = (Instant::now(), ProcessTime::now());
-        let (_, counters) = render_prepared(&prepared, &vis, &NoProgress);
-        let (wall, time) = (t.elapsed(), cpu.elapsed());
-        let initialised = vis.light_mesh_stats().map_or(0, |s| s.points_initialised);
-        samples.push(Run {
-            time,
-            wall,
-            counters: counters.visibility,
-            initialised,
-        });
+        for ((_, method), (p, out)) in configs.iter().zip(prepared.iter().zip(&mut samples)) {
+            let vis = make_visibility(*method, p)?;
+            let cpu = ProcessTime::now();
+            let (_, counters) = render_prepared(p, &vis, &NoProgress);
+            let time = cpu.elapsed();
+            let initialised = vis.light_mesh_stats().map_or(0, |s| s.points_initialised);
+            out.push(Run {
+                time,
+                counters: counters.visibility,
+                initialised,
+            });
+        }
     }
-    samples.sort_by_key(|r| r.time);
-    let mid = samples.len() / 2;
-    Ok(samples.swap_remove(mid))
+    Ok(samples
+        .into_iter()
+        .map(|mut v| {
+            v.sort_by_key(|r| r.time);
+            let mid = v.len() / 2;
+            v.swap_remove(mid)
+        })
+        .collect())
 }

@@ -37,12 +37,13 @@ pub fn print(r: &RenderReport) {
         println!("plan     {line}");
     }
     println!(
-        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {:.1} MiB",
+        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {} light tables, {:.1} MiB",
         r.accel.kind,
         r.accel.resolution,
         r.accel.cells,
         r.accel.subgrids,
         r.accel.references,
+        r.accel.target_tables,
         r.accel.memory_bytes as f64 / (1 << 20) as f64
     );
     println!(
@@ -133,6 +134,7 @@ pub fn json(r: &RenderReport) -> Value {
             "cells": r.accel.cells,
             "subgrids": r.accel.subgrids,
             "references": r.accel.references,
+            "light_tables": r.accel.target_tables,
             "memory_bytes": r.accel.memory_bytes,
         },
         "times_s": {

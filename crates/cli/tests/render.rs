@@ -149,6 +149,10 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
         "the gazebo is made of closed solids"
     );
     assert!(v["rays"]["parity_segments"].as_u64().expect("parity") > 0);
+    assert_eq!(
+        v["accel"]["light_tables"], 0,
+        "the gazebo's first level (32 cells) is too small for light tables"
+    );
 }
 
 #[test]
