@@ -21,18 +21,19 @@ use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoPro
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Scene files (2 lights each, as in the paper's Tables 3 and 4).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "scenes/paper/gazebo.toml,scenes/generated/childpark_2l.toml"
-    )]
+    /// Scene files. Default: the gazebo and the child park with 2 lights
+    /// (Tables 3 and 4, as in the paper); with `--table 12` the child park
+    /// with its 4 lights and the garden.
+    #[arg(long, value_delimiter = ',')]
     pub scenes: Vec<PathBuf>,
-    #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+    /// Image sides. Default: 512,1024 (Tables 3 and 4); 512 (`--table 12`).
+    #[arg(long, value_delimiter = ',')]
     pub sizes: Vec<u32>,
-    #[arg(long, value_delimiter = ',', default_value = "100,200,400")]
+    /// Default: 100,200,400 (Tables 3 and 4); 100,200 (`--table 12`).
+    #[arg(long, value_delimiter = ',')]
     pub cc: Vec<u32>,
-    #[arg(long, value_delimiter = ',', default_value = "1.1,2,3")]
+    /// Default: 1.1,2,3 (Tables 3 and 4); 1.2,2,3 (`--table 12`).
+    #[arg(long, value_delimiter = ',')]
     pub ki: Vec<f32>,
     /// Runs per configuration; the median is reported.
     #[arg(long, default_value_t = 3)]
@@ -41,10 +42,47 @@ pub struct Args {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Which of the paper's tables: 34 (local visibility) or 12
-    /// (templates and boundary-first). Table 12 defaults to the child park
-    /// with 4 lights and the garden, CC 100 and 200, kI 1.2, 2 and 3.
+    /// (templates and boundary-first).
     #[arg(long, default_value_t = 34)]
     pub table: u32,
+}
+
+impl Args {
+    /// Fills every list left empty with the chosen table's default.
+    fn with_defaults(mut self) -> Self {
+        let t12 = self.table == 12;
+        if self.scenes.is_empty() {
+            self.scenes = if t12 {
+                vec![
+                    "scenes/generated/childpark.toml".into(),
+                    "scenes/generated/garden.toml".into(),
+                ]
+            } else {
+                vec![
+                    "scenes/paper/gazebo.toml".into(),
+                    "scenes/generated/childpark_2l.toml".into(),
+                ]
+            };
+        }
+        if self.sizes.is_empty() {
+            self.sizes = if t12 { vec![512] } else { vec![512, 1024] };
+        }
+        if self.cc.is_empty() {
+            self.cc = if t12 {
+                vec![100, 200]
+            } else {
+                vec![100, 200, 400]
+            };
+        }
+        if self.ki.is_empty() {
+            self.ki = if t12 {
+                vec![1.2, 2.0, 3.0]
+            } else {
+                vec![1.1, 2.0, 3.0]
+            };
+        }
+        self
+    }
 }
 
 struct Run {
@@ -55,6 +93,10 @@ struct Run {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let args = args.with_defaults();
+    if !matches!(args.table, 12 | 34) {
+        anyhow::bail!("--table {}: the tables are 34 and 12", args.table);
+    }
     let mut md = String::new();
     writeln!(
         md,
