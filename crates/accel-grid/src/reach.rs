@@ -22,8 +22,12 @@ use rayon::prelude::*;
 use crate::lattice::Lattice;
 
 /// At most this many bytes of reach tables per grid; targets beyond it are
-/// answered by the plain walk. One byte per first-level cell and target.
-const MAX_TABLE_BYTES: usize = 64 << 20;
+/// answered by the plain walk. One byte per first-level cell and target,
+/// and the build time grows alike: the garden's 21,870 cells take about
+/// 5 ms of one core per target, so this budget (about 380 targets there,
+/// 3,000 on the child park) bounds the tables at about two seconds of one
+/// core.
+const MAX_TABLE_BYTES: usize = 8 << 20;
 /// A first level of fewer cells gets no tables: its walks are a few cells
 /// long already, and on the gazebo scene (4 x 2 x 4 cells) the tables made
 /// shadow rays 1 to 3 % slower.
