@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use shading::metrics::{self, Plane};
 use shading::output::{read_image, write_frame, Aov};
-use shading::render::{Frame, Region};
+use shading::render::Frame;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("lightmesh-metrics-{name}-{}", std::process::id()));
@@ -15,22 +15,10 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn frame(width: u32, height: u32, pixels: Vec<Vec3>, visibility: Vec<f32>) -> Frame {
-    Frame {
-        width,
-        height,
-        region: Region::full(width, height),
-        full_width: width,
-        full_height: height,
-        pixels,
-        visibility,
-    }
-}
-
 fn write_rgb(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
     let n = pixels.len();
     write_frame(
-        &frame(width, height, pixels, vec![0.0; n]),
+        &Frame::full(width, height, pixels, vec![0.0; n]),
         Aov::Color,
         path,
     )
@@ -40,7 +28,7 @@ fn write_rgb(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
 fn write_visibility(path: &Path, width: u32, height: u32, visibility: Vec<f32>) {
     let n = visibility.len();
     write_frame(
-        &frame(width, height, vec![Vec3::ZERO; n], visibility),
+        &Frame::full(width, height, vec![Vec3::ZERO; n], visibility),
         Aov::Visibility,
         path,
     )

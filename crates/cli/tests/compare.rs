@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 
 use glam::Vec3;
 use shading::output::{linear_to_srgb8, read_image, write_frame, Aov};
-use shading::render::{Frame, Region};
+use shading::render::Frame;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("lightmesh-compare-{name}-{}", std::process::id()));
@@ -15,17 +15,13 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn write_exr(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
-    let n = pixels.len();
-    let frame = Frame {
-        width,
-        height,
-        region: Region::full(width, height),
-        full_width: width,
-        full_height: height,
-        pixels,
-        visibility: vec![0.0; n],
-    };
-    write_frame(&frame, Aov::Color, path).expect("write");
+    let visibility = vec![0.0; pixels.len()];
+    write_frame(
+        &Frame::full(width, height, pixels, visibility),
+        Aov::Color,
+        path,
+    )
+    .expect("write");
 }
 
 fn lmm(args: &[&Path]) -> Output {

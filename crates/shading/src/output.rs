@@ -195,16 +195,8 @@ pub fn assemble(parts: &[PathBuf], out: &Path) -> Result<(), OutputError> {
             ),
         });
     }
-    let frame = Frame {
-        width: w,
-        height: h,
-        region: Region::full(w, h),
-        full_width: w,
-        full_height: h,
-        visibility: vec![0.0; pixels.len()],
-        pixels,
-    };
-    write_frame(&frame, Aov::Color, out)
+    let visibility = vec![0.0; pixels.len()];
+    write_frame(&Frame::full(w, h, pixels, visibility), Aov::Color, out)
 }
 
 /// Which buffer of a frame to write.
@@ -284,16 +276,12 @@ pub fn write_srgb8(
         .iter()
         .map(|c| Vec3::from_array(c.map(srgb8_to_linear)))
         .collect();
-    let frame = Frame {
-        width,
-        height,
-        region: Region::full(width, height),
-        full_width: width,
-        full_height: height,
-        visibility: vec![0.0; pixels.len()],
-        pixels,
-    };
-    write_frame(&frame, Aov::Color, path)
+    let visibility = vec![0.0; pixels.len()];
+    write_frame(
+        &Frame::full(width, height, pixels, visibility),
+        Aov::Color,
+        path,
+    )
 }
 
 /// Inverse of the sRGB transfer function for an 8-bit value.

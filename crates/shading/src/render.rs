@@ -77,6 +77,22 @@ pub struct Frame {
     pub visibility: Vec<f32>,
 }
 
+impl Frame {
+    /// A whole image (not a region of one) of `pixels`, with `visibility`
+    /// per pixel.
+    pub fn full(width: u32, height: u32, pixels: Vec<Vec3>, visibility: Vec<f32>) -> Frame {
+        Frame {
+            width,
+            height,
+            region: Region::full(width, height),
+            full_width: width,
+            full_height: height,
+            pixels,
+            visibility,
+        }
+    }
+}
+
 /// Rays and events counted during a render.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RenderCounters {

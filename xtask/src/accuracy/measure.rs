@@ -12,7 +12,7 @@ use shading::pipeline::{
     make_visibility, peak_memory_bytes, prepare, render_prepared, Method, NoProgress, Prepared,
     RenderJob,
 };
-use shading::render::{Frame, Region, RenderCounters};
+use shading::render::{Frame, RenderCounters};
 
 /// Penumbra bounds on the reference visibility (docs/metrics.md).
 pub const PENUMBRA_LO: f32 = 0.02;
@@ -137,15 +137,7 @@ fn run_once(prepared: &Prepared, method: Method, job: &RenderJob) -> anyhow::Res
 }
 
 fn empty_frame() -> Frame {
-    Frame {
-        width: 0,
-        height: 0,
-        region: Region::full(0, 0),
-        full_width: 0,
-        full_height: 0,
-        pixels: Vec::new(),
-        visibility: Vec::new(),
-    }
+    Frame::full(0, 0, Vec::new(), Vec::new())
 }
 
 /// A reference render and its penumbra region.
