@@ -109,25 +109,36 @@ pub fn scene(
 /// large occluder casting a clear shadow, seen from the front and above.
 pub fn box_over_ground(size: (u32, u32)) -> Scene {
     scene(
-        vec![
-            Part::new(
-                "ground",
-                box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0)),
-            ),
-            Part::new(
-                "occluder",
-                box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0)),
-            ),
-        ],
+        box_over_ground_parts(),
         &[(Vec3::new(0.5, 4.0, 0.3), Vec3::splat(16.0))],
-        CameraSpec {
-            eye: Vec3::new(0.0, 6.0, 7.0),
-            target: Vec3::new(0.0, 0.3, 0.0),
-            up: Vec3::Y,
-            vfov_deg: 45.0,
-        },
+        box_over_ground_camera(),
         size,
     )
+}
+
+/// The ground slab and the floating box of [`box_over_ground`], for tests
+/// that add to them.
+pub fn box_over_ground_parts() -> Vec<Part> {
+    vec![
+        Part::new(
+            "ground",
+            box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0)),
+        ),
+        Part::new(
+            "occluder",
+            box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0)),
+        ),
+    ]
+}
+
+/// The camera of [`box_over_ground`]: in front and above.
+pub fn box_over_ground_camera() -> CameraSpec {
+    CameraSpec {
+        eye: Vec3::new(0.0, 6.0, 7.0),
+        target: Vec3::new(0.0, 0.3, 0.0),
+        up: Vec3::Y,
+        vfov_deg: 45.0,
+    }
 }
 
 /// The shared scene data (`LIGHTMESH_SHARED_SCENES`, else `shared/scenes`

@@ -5,27 +5,18 @@
 
 use geometry::Vec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
-use lightmesh_tests::{box_mesh, Part};
+use lightmesh_tests::{box_mesh, box_over_ground_camera, box_over_ground_parts, Part};
 use shading::effects::ShadowMode;
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
-use shading::{CameraSpec, Scene};
+use shading::Scene;
 
 /// A ground slab, a floating box and three posts, lit by three lights, the
 /// first left hard so that the soft lights' target indices are 1 and 2,
 /// not 0 and 1.
 fn scene() -> Scene {
-    let mut parts = vec![
-        Part::new(
-            "ground",
-            box_mesh(Vec3::new(-4.0, -0.2, -4.0), Vec3::new(4.0, 0.0, 4.0)),
-        ),
-        Part::new(
-            "occluder",
-            box_mesh(Vec3::new(-1.0, 1.0, -1.0), Vec3::new(1.0, 1.4, 1.0)),
-        ),
-    ];
+    let mut parts = box_over_ground_parts();
     for (i, x) in [-3.0f32, -1.5, 2.5].into_iter().enumerate() {
         let lo = Vec3::new(x, 0.0, -2.5 + i as f32);
         parts.push(Part::new(
@@ -38,13 +29,7 @@ fn scene() -> Scene {
         (Vec3::new(0.5, 4.0, 0.3), Vec3::splat(16.0)),
         (Vec3::new(3.5, 5.0, -1.0), Vec3::splat(10.0)),
     ];
-    let camera = CameraSpec {
-        eye: Vec3::new(0.0, 6.0, 7.0),
-        target: Vec3::new(0.0, 0.3, 0.0),
-        up: Vec3::Y,
-        vfov_deg: 45.0,
-    };
-    let mut s = lightmesh_tests::scene(parts, &lights, camera, (48, 40));
+    let mut s = lightmesh_tests::scene(parts, &lights, box_over_ground_camera(), (48, 40));
     s.lights[0].shadow = ShadowMode::Hard;
     s
 }
