@@ -140,9 +140,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         job.width = Some(size);
         job.height = Some(size);
         job.method = Method::Rt;
-        let with = prepare(&job)?;
-        let mut without = prepare(&job)?;
-        without.accel.set_targets(&[]);
+        // One scene; its tables are taken away and given back between
+        // renders (outside the timing) rather than loading it twice.
+        let mut p = prepare(&job)?;
         let render = |p: &shading::pipeline::Prepared| {
             let vis = make_visibility(Method::Rt, p)?;
             timed(|| {
@@ -152,8 +152,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // Interleaved, so that both see the same machine load.
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for _ in 0..args.runs.max(1) {
-            a.push(render(&with)?);
-            b.push(render(&without)?);
+            p.accel.set_targets(&lights);
+            a.push(render(&p)?);
+            p.accel.set_targets(&[]);
+            b.push(render(&p)?);
         }
         let wall = median_of(a.iter().map(|t| t.wall).collect());
         let cpu = median_of(a.iter().map(|t| t.cpu).collect());

@@ -376,12 +376,10 @@ impl Accelerator for NestedGrid {
     }
 
     fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, target: usize) -> bool {
-        let Some(reach) = self.reach.get(target).and_then(Option::as_ref) else {
+        let reach = self.reach.get(target).and_then(Option::as_ref);
+        let Some(reach) = reach.filter(|r| r.applies(ray.origin, ray.dir, t_max)) else {
             return self.occluded(ray, t_min, t_max);
         };
-        if !reach.applies(ray.origin, ray.dir, t_max) {
-            return self.occluded(ray, t_min, t_max);
-        }
         let done = reach.done_after();
         let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
         self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);

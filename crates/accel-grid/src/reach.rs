@@ -254,19 +254,15 @@ impl HullCells {
     /// to the grid: they hold the hull.
     fn around(&self, lo: [f64; 3], hi: [f64; 3]) -> Option<([u32; 3], [u32; 3])> {
         let p = self.point;
-        let r: [Option<(u32, u32)>; 3] =
-            std::array::from_fn(|k| self.index_range(k, lo[k].min(p[k]), hi[k].max(p[k])));
-        let [Some(x), Some(y), Some(z)] = r else {
-            return None;
-        };
-        Some(([x.0, y.0, z.0], [x.1, y.1, z.1]))
+        corners(std::array::from_fn(|k| {
+            self.index_range(k, lo[k].min(p[k]), hi[k].max(p[k]))
+        }))
     }
 
     /// Calls `f(lo, hi)` on boxes of cells (inclusive index ranges) that
-    /// together hold every cell the hull of the box `lo..hi` (a cell of
-    /// this lattice or of a finer one) and the target meets outside the
-    /// box grown by the shell, nearest slabs first; stops when `f` returns
-    /// false.
+    /// together hold every cell the hull of cell box `lo..hi` and the
+    /// target meets outside that box grown by the shell, nearest slabs
+    /// first; stops when `f` returns false.
     fn for_boxes(&self, lo: [f64; 3], hi: [f64; 3], mut f: impl FnMut([u32; 3], [u32; 3]) -> bool) {
         let p = self.point;
         // Slice along the axis on which the target is farthest from the
@@ -341,10 +337,11 @@ impl HullCells {
                 let r = (r.0.max(ja), r.1.min(jb));
                 (r.0 <= r.1).then_some(r)
             };
+            let cells =
+                |part: &[(f64, f64); 3]| corners(std::array::from_fn(|i| range(i, part[i])));
             if beyond {
-                let ranges = [0, 1, 2].map(|i| range(i, section[i]));
-                if let [Some(x), Some(y), Some(z)] = ranges {
-                    if !f([x.0, y.0, z.0], [x.1, y.1, z.1]) {
+                if let Some((blo, bhi)) = cells(&section) {
+                    if !f(blo, bhi) {
                         return;
                     }
                 }
@@ -356,17 +353,25 @@ impl HullCells {
                 for side in [below, above] {
                     let mut part = section;
                     part[k] = side;
-                    let ranges = [0, 1, 2].map(|i| range(i, part[i]));
-                    let [Some(x), Some(y), Some(z)] = ranges else {
+                    let Some((blo, bhi)) = cells(&part) else {
                         continue;
                     };
-                    if !f([x.0, y.0, z.0], [x.1, y.1, z.1]) {
+                    if !f(blo, bhi) {
                         return;
                     }
                 }
             }
         }
     }
+}
+
+/// The box of cells with the given index range on each axis, or `None`
+/// when one axis has none.
+fn corners(ranges: [Option<(u32, u32)>; 3]) -> Option<([u32; 3], [u32; 3])> {
+    let [Some(x), Some(y), Some(z)] = ranges else {
+        return None;
+    };
+    Some(([x.0, y.0, z.0], [x.1, y.1, z.1]))
 }
 
 /// The smallest and largest of some values.
