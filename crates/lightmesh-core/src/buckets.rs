@@ -3,167 +3,57 @@
 //!
 //! `ct` needs this to decide, once per light point and independently of the
 //! shaded point, whether parity can be trusted (no open triangle within r,
-//! no closed triangle within a rounding margin). The ray accelerators answer
-//! ray queries only, so this is a separate uniform bucket grid of the
+//! no closed triangle within a rounding margin), and once per shaded point
+//! whether its ray origin is clear of other surfaces. The ray accelerators
+//! answer ray queries only, so this is a separate bucket grid of the
 //! selected triangles, with an exact point-triangle distance.
+//!
+//! The grid has two levels, like the nested ray grid: a uniform top grid at
+//! about one cell per triangle, and a finer grid inside each top cell that
+//! holds many triangles (a detailed object in a sparse scene). The shaded
+//! point's origin check has a radius far below a cell, so without the
+//! second level it scans every triangle of a dense cell.
 
 use geometry::{Aabb, Vec3};
-use glam::{DVec3, DVec4};
+use glam::{DVec3, DVec4, Vec3A};
 
 /// Cells per axis at most; the grid aims at about one cell per triangle.
 const MAX_AXIS_CELLS: f32 = 128.0;
+/// A top cell with more references than this gets a finer grid.
+const SPLIT_REFS: usize = 32;
+/// The finer grid aims at this many references per cell...
+const SUB_TARGET_REFS: f32 = 2.0;
+/// ... with at most this many cells per axis.
+const MAX_SUB_AXIS: f32 = 8.0;
+/// `split` of a top cell without a finer grid.
+const NO_SPLIT: u32 = u32::MAX;
 
-pub(crate) struct TriangleBuckets {
+/// The geometry of one uniform grid: where a point's cell is.
+#[derive(Clone, Copy, Debug)]
+struct CellLattice {
     origin: Vec3,
     cell: Vec3,
-    /// `1 / cell` and the far corner, for `cell_range`, which runs once
-    /// per shaded point under `ct`.
+    /// `1 / cell` and the far corner, for `range`, which runs once per
+    /// shaded point under `ct`.
     inv_cell: Vec3,
     top: Vec3,
     dims: [u32; 3],
-    /// The selected triangles (indices into the caller's triangles).
-    members: Vec<u32>,
-    /// Per member: unit normal and offset of its plane in f64 (zero for a
-    /// degenerate triangle), so a query rejects a large triangle by one
-    /// dot product.
-    planes: Vec<DVec4>,
-    /// Rounding allowance of the plane test: 1e-12 times the members'
-    /// coordinate magnitude (see `within`).
-    plane_slack: f64,
-    /// CSR: members of cell c are `refs[start[c]..start[c + 1]]`.
-    start: Vec<u32>,
-    refs: Vec<u32>,
-    /// The bounding box of each reference's triangle, stored beside `refs`
-    /// so that a query reads one cell's boxes sequentially: most queries
-    /// have a tiny radius (the shaded point's origin check runs once per
-    /// pixel) and the box rejects nearly every triangle before the exact
-    /// f64 distance.
-    boxes: Vec<Aabb>,
 }
 
-impl std::fmt::Debug for TriangleBuckets {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TriangleBuckets")
-            .field("dims", &self.dims)
-            .field("refs", &self.refs.len())
-            .finish_non_exhaustive()
-    }
-}
-
-impl TriangleBuckets {
-    /// Buckets of the triangles `i` of `tris` with `select(i)`.
-    pub(crate) fn new(tris: &[[Vec3; 3]], select: impl Fn(usize) -> bool) -> Self {
-        let chosen: Vec<usize> = (0..tris.len()).filter(|&i| select(i)).collect();
-        let bounds = Aabb::from_points(chosen.iter().flat_map(|&i| tris[i]));
-        if chosen.is_empty() || !(bounds.min.is_finite() && bounds.max.is_finite()) {
-            return TriangleBuckets {
-                origin: Vec3::ZERO,
-                cell: Vec3::ONE,
-                inv_cell: Vec3::ONE,
-                top: Vec3::ONE,
-                dims: [1, 1, 1],
-                members: Vec::new(),
-                planes: Vec::new(),
-                plane_slack: 0.0,
-                start: vec![0, 0],
-                refs: Vec::new(),
-                boxes: Vec::new(),
-            };
-        }
-        let ext = bounds.extent();
-        // Flat sets (a floor) still get cubical-ish cells.
-        let ext = ext.max(Vec3::splat(
-            (ext.max_element() * 1e-3).max(f32::MIN_POSITIVE),
-        ));
-        let side = (ext.x * ext.y * ext.z / chosen.len() as f32).cbrt();
-        let dims = [0, 1, 2].map(|k| (ext[k] / side).ceil().clamp(1.0, MAX_AXIS_CELLS) as u32);
-        let cell = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
-        let mut grid = TriangleBuckets {
-            origin: bounds.min,
+impl CellLattice {
+    fn new(origin: Vec3, cell: Vec3, dims: [u32; 3]) -> Self {
+        let n = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        CellLattice {
+            origin,
             cell,
             inv_cell: cell.recip(),
-            top: bounds.min + cell * Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32),
+            top: origin + cell * n,
             dims,
-            members: chosen.iter().map(|&t| t as u32).collect(),
-            planes: chosen.iter().map(|&t| plane(&tris[t])).collect(),
-            plane_slack: 1e-12 * f64::from(bounds.min.abs().max(bounds.max.abs()).max_element()),
-            start: Vec::new(),
-            refs: Vec::new(),
-            boxes: Vec::new(),
-        };
-        let mut pairs: Vec<(u32, u32)> = Vec::new();
-        for (m, &t) in chosen.iter().enumerate() {
-            grid.cells_of_triangle(&tris[t], |c| pairs.push((c, m as u32)));
         }
-        pairs.sort_unstable();
-        let n_cells = dims.iter().map(|&d| d as usize).product::<usize>();
-        let mut start = vec![0u32; n_cells + 1];
-        for &(c, _) in &pairs {
-            start[c as usize + 1] += 1;
-        }
-        for c in 0..n_cells {
-            start[c + 1] += start[c];
-        }
-        grid.start = start;
-        grid.refs = pairs.into_iter().map(|(_, t)| t).collect();
-        grid.boxes = grid
-            .refs
-            .iter()
-            .map(|&m| Aabb::from_points(tris[chosen[m as usize]].iter().copied()))
-            .collect();
-        grid
     }
 
-    pub(crate) fn memory_bytes(&self) -> usize {
-        4 * (self.start.len() + self.refs.len() + self.members.len())
-            + std::mem::size_of_val(&*self.boxes)
-            + std::mem::size_of_val(&*self.planes)
-    }
-
-    /// Whether some selected triangle has a point at distance <= `d` from
-    /// `x` (exact, in f64; deterministic for given inputs).
-    pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
-        if self.refs.is_empty() {
-            return false;
-        }
-        let Some((lo, hi)) = self.cell_range(x - Vec3::splat(d), x + Vec3::splat(d)) else {
-            return false;
-        };
-        let xd = x.as_dvec3();
-        let d2 = f64::from(d) * f64::from(d);
-        // |n . x - w| errs by far less than 1e-12 (|x|_1 + 3 M) for a unit
-        // f64 normal of f32 vertices of magnitude <= M: the test never
-        // rejects a triangle the exact distance would keep.
-        let reach = f64::from(d) + 1e-12 * xd.abs().element_sum() + 3.0 * self.plane_slack;
-        // The box test runs in f32: pad it by a few ulps of the operands so
-        // that it never rejects a triangle the exact test would accept.
-        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
-        let (qlo, qhi) = (x - Vec3::splat(pad), x + Vec3::splat(pad));
-        for k in lo[2]..=hi[2] {
-            for j in lo[1]..=hi[1] {
-                for i in lo[0]..=hi[0] {
-                    let c = self.cell_id([i, j, k]);
-                    let range = self.start[c] as usize..self.start[c + 1] as usize;
-                    let near =
-                        self.refs[range.clone()]
-                            .iter()
-                            .zip(&self.boxes[range])
-                            .any(|(&m, b)| {
-                                let m = m as usize;
-                                let plane = self.planes[m];
-                                b.min.cmple(qhi).all()
-                                    && b.max.cmpge(qlo).all()
-                                    && (plane.truncate().dot(xd) - plane.w).abs() <= reach
-                                    && point_triangle_distance2(xd, &tris[self.members[m] as usize])
-                                        <= d2
-                            });
-                    if near {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+    fn cells(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
     }
 
     fn cell_id(&self, c: [u32; 3]) -> usize {
@@ -174,10 +64,20 @@ impl TriangleBuckets {
     /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
     /// box misses the grid.
     #[inline]
-    fn cell_range(&self, lo: Vec3, hi: Vec3) -> Option<([u32; 3], [u32; 3])> {
+    fn range(&self, lo: Vec3, hi: Vec3) -> Option<([u32; 3], [u32; 3])> {
         if !(hi.cmpge(self.origin).all() && lo.cmple(self.top).all()) {
             return None;
         }
+        Some(self.clamped_range(lo, hi))
+    }
+
+    /// Cells covering the box [lo, hi], clamped to the grid even when the
+    /// box misses it. A sub-grid uses this: its box is its top cell's box
+    /// up to rounding, and a triangle or query that the top grid put in
+    /// that cell belongs to its nearest sub-cells even if rounding puts it
+    /// a hair outside.
+    #[inline]
+    fn clamped_range(&self, lo: Vec3, hi: Vec3) -> ([u32; 3], [u32; 3]) {
         // Truncation instead of floor (a libm call without SSE4.1): they
         // differ only below 0, which clamps to cell 0 either way. Insertion
         // and queries share this monotone map, so a triangle's cells always
@@ -186,19 +86,28 @@ impl TriangleBuckets {
             let t = ((q - self.origin) * self.inv_cell).max(Vec3::ZERO);
             [0, 1, 2].map(|k| (t[k] as u32).min(self.dims[k] - 1))
         };
-        Some((index(lo), index(hi)))
+        (index(lo), index(hi))
     }
 
-    /// Calls `push(cell)` for every cell the triangle may touch: the cells
-    /// of its box whose (slightly grown) box meets the triangle's plane.
-    fn cells_of_triangle(&self, tri: &[Vec3; 3], mut push: impl FnMut(u32)) {
-        let b = Aabb::from_points(tri.iter().copied());
-        let Some((lo, hi)) = self.cell_range(b.min, b.max) else {
-            return;
-        };
+    /// Calls `push(cell)` for every cell in `lo..=hi` that the triangle may
+    /// touch: those whose (slightly grown) box meets the triangle's plane.
+    fn cells_of_triangle(
+        &self,
+        tri: &[Vec3; 3],
+        (lo, hi): ([u32; 3], [u32; 3]),
+        mut push: impl FnMut(usize),
+    ) {
         let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let plane_test = n.length_squared() > 0.0 && n.is_finite();
-        let half = 0.5 * self.cell * (1.0 + 1e-3);
+        // The relative growth covers a cell's size; the absolute one the
+        // rounding of the centre and of the plane distance, which follows
+        // the coordinates' magnitude and matters for the small sub-cells.
+        let magnitude = self.origin.abs().max(self.top.abs()).max_element()
+            + tri
+                .iter()
+                .map(|v| v.abs().max_element())
+                .fold(0.0, f32::max);
+        let half = 0.5 * self.cell * (1.0 + 1e-3) + Vec3::splat(16.0 * f32::EPSILON * magnitude);
         for k in lo[2]..=hi[2] {
             for j in lo[1]..=hi[1] {
                 for i in lo[0]..=hi[0] {
@@ -207,11 +116,302 @@ impl TriangleBuckets {
                     if plane_test && n.dot(centre - tri[0]).abs() > n.abs().dot(half) {
                         continue;
                     }
-                    push(self.cell_id([i, j, k]) as u32);
+                    push(self.cell_id([i, j, k]));
                 }
             }
         }
     }
+}
+
+/// Triangle references per cell of one lattice, in CSR form.
+struct Level {
+    lattice: CellLattice,
+    /// Members of cell c are `refs[start[c]..start[c + 1]]`.
+    start: Vec<u32>,
+    refs: Vec<u32>,
+    /// The bounding box of each reference's triangle, stored beside `refs`
+    /// so that a query reads one cell's boxes sequentially: most queries
+    /// have a tiny radius and the box rejects nearly every triangle before
+    /// the exact f64 distance.
+    boxes: Vec<CellBox>,
+}
+
+/// A reference's triangle box in SIMD lanes: the box test is then two
+/// vector compares.
+#[derive(Clone, Copy)]
+struct CellBox {
+    min: Vec3A,
+    max: Vec3A,
+}
+
+impl Level {
+    /// The level of `lattice` holding members `(cell, member)` of `pairs`.
+    fn new(lattice: CellLattice, mut pairs: Vec<(u32, u32)>, boxes: &[Aabb]) -> Self {
+        pairs.sort_unstable();
+        let mut start = vec![0u32; lattice.cells() + 1];
+        for &(c, _) in &pairs {
+            start[c as usize + 1] += 1;
+        }
+        for c in 0..lattice.cells() {
+            start[c + 1] += start[c];
+        }
+        let refs: Vec<u32> = pairs.into_iter().map(|(_, m)| m).collect();
+        Level {
+            lattice,
+            start,
+            boxes: refs
+                .iter()
+                .map(|&m| {
+                    let b = &boxes[m as usize];
+                    CellBox {
+                        min: b.min.into(),
+                        max: b.max.into(),
+                    }
+                })
+                .collect(),
+            refs,
+        }
+    }
+
+    #[inline(always)]
+    fn cell(&self, c: usize) -> (&[u32], &[CellBox]) {
+        let range = self.start[c] as usize..self.start[c + 1] as usize;
+        (&self.refs[range.clone()], &self.boxes[range])
+    }
+
+    fn memory_bytes(&self) -> usize {
+        4 * (self.start.len() + self.refs.len()) + std::mem::size_of_val(&*self.boxes)
+    }
+}
+
+/// One query: a point, its distance, and the box that bounds the triangles
+/// worth an exact test.
+struct Query {
+    x: Vec3,
+    d: f32,
+    /// The query box, padded for the f32 box test.
+    lo: Vec3A,
+    hi: Vec3A,
+}
+
+pub(crate) struct TriangleBuckets {
+    top: Level,
+    /// Per top cell, the index of its finer grid in `subs`, or `NO_SPLIT`.
+    split: Vec<u32>,
+    subs: Vec<Level>,
+    /// The selected triangles (indices into the caller's triangles).
+    members: Vec<u32>,
+    /// Per member: unit normal and offset of its plane in f64 (zero for a
+    /// degenerate triangle), so a query rejects a large triangle by one
+    /// dot product.
+    planes: Vec<DVec4>,
+    /// Rounding allowance of the plane test: 1e-12 times the members'
+    /// coordinate magnitude (see `within`).
+    plane_slack: f64,
+}
+
+impl std::fmt::Debug for TriangleBuckets {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TriangleBuckets")
+            .field("dims", &self.top.lattice.dims)
+            .field("refs", &self.top.refs.len())
+            .field("split_cells", &self.subs.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl TriangleBuckets {
+    /// Buckets of the triangles `i` of `tris` with `select(i)`.
+    pub(crate) fn new(tris: &[[Vec3; 3]], select: impl Fn(usize) -> bool) -> Self {
+        let chosen: Vec<usize> = (0..tris.len()).filter(|&i| select(i)).collect();
+        let bounds = Aabb::from_points(chosen.iter().flat_map(|&i| tris[i]));
+        if chosen.is_empty() || !(bounds.min.is_finite() && bounds.max.is_finite()) {
+            let lattice = CellLattice::new(Vec3::ZERO, Vec3::ONE, [1, 1, 1]);
+            return TriangleBuckets {
+                top: Level::new(lattice, Vec::new(), &[]),
+                split: vec![NO_SPLIT],
+                subs: Vec::new(),
+                members: Vec::new(),
+                planes: Vec::new(),
+                plane_slack: 0.0,
+            };
+        }
+        let ext = bounds.extent();
+        // Flat sets (a floor) still get cubical-ish cells.
+        let ext = ext.max(Vec3::splat(
+            (ext.max_element() * 1e-3).max(f32::MIN_POSITIVE),
+        ));
+        let side = (ext.x * ext.y * ext.z / chosen.len() as f32).cbrt();
+        let dims = [0, 1, 2].map(|k| (ext[k] / side).ceil().clamp(1.0, MAX_AXIS_CELLS) as u32);
+        let cell = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let lattice = CellLattice::new(bounds.min, cell, dims);
+        let member_tris: Vec<&[Vec3; 3]> = chosen.iter().map(|&t| &tris[t]).collect();
+        let boxes: Vec<Aabb> = member_tris
+            .iter()
+            .map(|t| Aabb::from_points(t.iter().copied()))
+            .collect();
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        for (m, tri) in member_tris.iter().enumerate() {
+            let Some(range) = lattice.range(boxes[m].min, boxes[m].max) else {
+                continue;
+            };
+            lattice.cells_of_triangle(tri, range, |c| pairs.push((c as u32, m as u32)));
+        }
+        let top = Level::new(lattice, pairs, &boxes);
+        let mut split = vec![NO_SPLIT; lattice.cells()];
+        let mut subs = Vec::new();
+        for (c, slot) in split.iter_mut().enumerate() {
+            let (refs, _) = top.cell(c);
+            if refs.len() <= SPLIT_REFS {
+                continue;
+            }
+            *slot = subs.len() as u32;
+            subs.push(sub_level(&lattice, c, refs, &member_tris, &boxes));
+        }
+        TriangleBuckets {
+            top,
+            split,
+            subs,
+            members: chosen.iter().map(|&t| t as u32).collect(),
+            planes: member_tris.iter().map(|t| plane(t)).collect(),
+            plane_slack: 1e-12 * f64::from(bounds.min.abs().max(bounds.max.abs()).max_element()),
+        }
+    }
+
+    pub(crate) fn memory_bytes(&self) -> usize {
+        self.top.memory_bytes()
+            + self.subs.iter().map(Level::memory_bytes).sum::<usize>()
+            + 4 * (self.split.len() + self.members.len())
+            + std::mem::size_of_val(&*self.planes)
+    }
+
+    /// Whether some selected triangle has a point at distance <= `d` from
+    /// `x` (exact, in f64; deterministic for given inputs).
+    pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
+        if self.members.is_empty() {
+            return false;
+        }
+        let lattice = &self.top.lattice;
+        let Some((lo, hi)) = lattice.range(x - Vec3::splat(d), x + Vec3::splat(d)) else {
+            return false;
+        };
+        // The box test runs in f32: pad it by a few ulps of the operands so
+        // that it never rejects a triangle the exact test would accept.
+        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
+        let q = Query {
+            x,
+            d,
+            lo: (x - Vec3::splat(pad)).into(),
+            hi: (x + Vec3::splat(pad)).into(),
+        };
+        // Nearly every query has a radius far below a cell (the shaded
+        // point's origin check runs once per pixel): that path stays small.
+        if lo == hi {
+            return self.cell_has_near(tris, lattice.cell_id(lo), &q);
+        }
+        self.cells_have_near(tris, (lo, hi), &q)
+    }
+
+    #[inline(never)]
+    fn cells_have_near(
+        &self,
+        tris: &[[Vec3; 3]],
+        (lo, hi): ([u32; 3], [u32; 3]),
+        q: &Query,
+    ) -> bool {
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let c = self.top.lattice.cell_id([i, j, k]);
+                    if self.cell_has_near(tris, c, q) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Whether top cell `c` holds a triangle within the query's distance:
+    /// through its finer grid when the query box is no larger than a
+    /// sub-cell (larger boxes would meet a triangle in many sub-cells).
+    #[inline(always)]
+    fn cell_has_near(&self, tris: &[[Vec3; 3]], c: usize, q: &Query) -> bool {
+        let split = self.split[c];
+        if split != NO_SPLIT {
+            let sub = &self.subs[split as usize];
+            if (q.hi - q.lo).cmple(sub.lattice.cell.into()).all() {
+                return self.sub_has_near(tris, sub, q);
+            }
+        }
+        let (refs, boxes) = self.top.cell(c);
+        self.any_near(tris, refs, boxes, q)
+    }
+
+    #[inline(never)]
+    fn sub_has_near(&self, tris: &[[Vec3; 3]], sub: &Level, q: &Query) -> bool {
+        let (lo, hi) = sub.lattice.clamped_range(q.lo.into(), q.hi.into());
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let (refs, boxes) = sub.cell(sub.lattice.cell_id([i, j, k]));
+                    if self.any_near(tris, refs, boxes, q) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// The box test on every reference, the exact test on those it keeps.
+    #[inline(always)]
+    fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], boxes: &[CellBox], q: &Query) -> bool {
+        refs.iter().zip(boxes).any(|(&m, b)| {
+            (b.min.cmple(q.hi) & b.max.cmpge(q.lo)).all() && self.near(tris, m as usize, q)
+        })
+    }
+
+    /// The exact test of member `m`, behind a plane test that rejects a
+    /// large triangle by one dot product.
+    #[inline(never)]
+    fn near(&self, tris: &[[Vec3; 3]], m: usize, q: &Query) -> bool {
+        let xd = q.x.as_dvec3();
+        let d = f64::from(q.d);
+        // |n . x - w| errs by far less than 1e-12 (|x|_1 + 3 M) for a unit
+        // f64 normal of f32 vertices of magnitude <= M: the test never
+        // rejects a triangle the exact distance would keep.
+        let reach = d + 1e-12 * xd.abs().element_sum() + 3.0 * self.plane_slack;
+        let plane = self.planes[m];
+        (plane.truncate().dot(xd) - plane.w).abs() <= reach
+            && point_triangle_distance2(xd, &tris[self.members[m] as usize]) <= d * d
+    }
+}
+
+/// The finer grid of top cell `c`, holding its references `refs`.
+fn sub_level(
+    top: &CellLattice,
+    c: usize,
+    refs: &[u32],
+    tris: &[&[Vec3; 3]],
+    boxes: &[Aabb],
+) -> Level {
+    let [nx, ny, _] = top.dims.map(|d| d as usize);
+    let at = [c % nx, (c / nx) % ny, c / (nx * ny)].map(|v| v as f32);
+    let origin = top.origin + top.cell * Vec3::from(at);
+    let per_axis = (refs.len() as f32 / SUB_TARGET_REFS)
+        .cbrt()
+        .ceil()
+        .clamp(2.0, MAX_SUB_AXIS);
+    let dims = [per_axis as u32; 3];
+    let lattice = CellLattice::new(origin, top.cell / per_axis, dims);
+    let mut pairs = Vec::new();
+    for &m in refs {
+        let b = &boxes[m as usize];
+        let range = lattice.clamped_range(b.min, b.max);
+        lattice.cells_of_triangle(tris[m as usize], range, |s| pairs.push((s as u32, m)));
+    }
+    Level::new(lattice, pairs, boxes)
 }
 
 /// The unit normal and offset of the triangle's plane in f64, or zero
@@ -379,6 +579,78 @@ mod tests {
         }
         let empty = TriangleBuckets::new(&tris, |_| false);
         assert!(!empty.any_within(&tris, Vec3::ONE, 100.0));
+    }
+
+    /// A dense object in a sparse scene: its top cells get finer grids,
+    /// and queries with radii below and above a sub-cell (the origin check
+    /// and the light point tests) must agree with a scan of all triangles,
+    /// at points on, near and between the surfaces.
+    #[test]
+    fn split_cells_agree_with_a_scan_of_all_triangles() {
+        let mut rng = Pcg64::seed_from_u64(23);
+        let mut tris = Vec::new();
+        // 3000 small triangles in a unit cube at (5, 1, 5), some meeting
+        // along edges as a mesh does.
+        for _ in 0..3000 {
+            let c = Vec3::new(5.0, 1.0, 5.0) + Vec3::new(rng.gen(), rng.gen(), rng.gen());
+            let mut e = || {
+                Vec3::new(
+                    rng.gen_range(-0.03..0.03),
+                    rng.gen_range(-0.03..0.03),
+                    rng.gen_range(-0.03..0.03),
+                )
+            };
+            let (a, b) = (c + e(), c + e());
+            tris.push([c, a, b]);
+            tris.push([a, b, a + e()]);
+        }
+        tris.push([
+            Vec3::new(-1.0, 0.0, -1.0),
+            Vec3::new(30.0, 0.0, -1.0),
+            Vec3::new(-1.0, 0.0, 30.0),
+        ]);
+        for _ in 0..100 {
+            let c = Vec3::new(
+                rng.gen_range(0.0..20.0),
+                rng.gen_range(0.0..3.0),
+                rng.gen_range(0.0..20.0),
+            );
+            tris.push([c, c + Vec3::X * 0.5, c + Vec3::Z * 0.5]);
+        }
+        let select = |i: usize| i % 5 != 1;
+        let grid = TriangleBuckets::new(&tris, select);
+        assert!(!grid.subs.is_empty(), "{grid:?}");
+        let mut found = [0u32; 2];
+        for q in 0..20_000 {
+            // Half the queries start on a triangle, moved off it by a
+            // little, as a shaded point's origin is.
+            let x = if q % 2 == 0 {
+                let t = &tris[rng.gen_range(0..tris.len())];
+                let (u, v): (f32, f32) = (rng.gen(), rng.gen());
+                let (u, v) = if u + v > 1.0 {
+                    (1.0 - u, 1.0 - v)
+                } else {
+                    (u, v)
+                };
+                t[0] + u * (t[1] - t[0])
+                    + v * (t[2] - t[0])
+                    + Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 2e-4
+            } else {
+                Vec3::new(5.0, 1.0, 5.0)
+                    + Vec3::new(
+                        rng.gen_range(-0.2..1.2),
+                        rng.gen_range(-0.2..1.2),
+                        rng.gen_range(-0.2..1.2),
+                    )
+            };
+            let d = [1e-5f32, 1e-4, 3e-3, 0.05][q % 4];
+            let want = (0..tris.len())
+                .filter(|&i| select(i))
+                .any(|i| point_triangle_distance2(x.as_dvec3(), &tris[i]) <= f64::from(d * d));
+            found[usize::from(want)] += 1;
+            assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
+        }
+        assert!(found.iter().all(|&n| n > 2000), "{found:?}");
     }
 
     /// The box and plane prefilters must not reject a triangle at the
