@@ -8,7 +8,7 @@ use geometry::{offset_ray_origin, Vec3};
 use rand::SeedableRng;
 use rand_pcg::Pcg32;
 
-use crate::hard::{blocked_from, light_blocked};
+use crate::hard::{blocked_from, Lights};
 use crate::limit::{check_lights, point_seed, ReferenceError, Strata};
 use crate::{Counters, ShadePoint, Visibility};
 
@@ -29,7 +29,7 @@ const AREA_SALT: u64 = 0x6d63_2d61_7265_6100;
 #[derive(Debug)]
 pub struct AreaLightMc<'a> {
     accel: &'a dyn Accelerator,
-    lights: Vec<Vec3>,
+    lights: Lights,
     radius: f32,
     strata: Strata<2>,
 }
@@ -39,14 +39,15 @@ impl<'a> AreaLightMc<'a> {
     /// at `lights`, `samples` shadow rays per light per shaded point.
     pub fn new(
         accel: &'a dyn Accelerator,
-        lights: Vec<Vec3>,
+        lights: impl Into<Lights>,
         radius: f32,
         samples: u32,
     ) -> Result<Self, ReferenceError> {
         if !(radius.is_finite() && radius >= 0.0) {
             return Err(ReferenceError::BadRadius(radius));
         }
-        check_lights(&lights)?;
+        let lights = lights.into();
+        check_lights(lights.positions())?;
         let strata = Strata::new(samples)?;
         Ok(AreaLightMc {
             accel,
@@ -69,11 +70,11 @@ impl<'a> AreaLightMc<'a> {
 
 impl Visibility for AreaLightMc<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
-        let c = self.lights[light];
+        let c = self.lights.positions()[light];
         if self.radius == 0.0 {
             // The one direction there is: the point light's own ray.
             counters.shadow_rays += 1;
-            return if light_blocked(self.accel, sp.p, sp.n, c, light) {
+            return if self.lights.blocked(self.accel, sp.p, sp.n, light) {
                 0.0
             } else {
                 1.0
@@ -101,7 +102,7 @@ impl Visibility for AreaLightMc<'_> {
     /// shading term is 0).
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         for (i, v) in out.iter_mut().enumerate() {
-            *v = match self.lights.get(i) {
+            *v = match self.lights.positions().get(i) {
                 Some(&l) if sp.n.dot(l - sp.p) > 0.0 => self.visibility(sp, i, counters),
                 _ => 0.0,
             };

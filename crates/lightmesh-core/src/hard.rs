@@ -3,22 +3,87 @@ use geometry::{offset_ray_origin, Ray, Vec3};
 
 use crate::{Counters, ShadePoint, Visibility};
 
+/// Point lights as the accelerator's light tables know them: positions,
+/// and per light its index among the accelerator's targets
+/// (`Accelerator::set_targets`, which the renderer gives all of a scene's
+/// lights). The soft lights of a scene with some hard lights are not its
+/// targets in order; a shadow ray named after the wrong target is still
+/// exact, but misses the tables.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lights {
+    positions: Vec<Vec3>,
+    targets: Vec<usize>,
+}
+
+impl Lights {
+    /// Lights that are the accelerator's targets in this order.
+    pub fn new(positions: Vec<Vec3>) -> Self {
+        let targets = (0..positions.len()).collect();
+        Lights { positions, targets }
+    }
+
+    /// Light `j` is the accelerator's target `targets[j]`; a light without
+    /// an entry is cast as a plain shadow ray.
+    pub fn with_targets(mut self, targets: Vec<usize>) -> Self {
+        self.targets = targets;
+        self
+    }
+
+    pub fn positions(&self) -> &[Vec3] {
+        &self.positions
+    }
+
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Whether the segment from `origin` (already off any surface) to
+    /// light `i` is blocked, with the far-end rule of [`segment_blocked`].
+    /// The accelerator may answer faster through the light's tables; with
+    /// another target, or none, it gives the plain query's answer.
+    #[inline]
+    pub(crate) fn blocked_from(&self, accel: &dyn Accelerator, origin: Vec3, i: usize) -> bool {
+        let target = self.targets.get(i).copied().unwrap_or(usize::MAX);
+        let ray = Ray::segment(origin, self.positions[i]);
+        accel.occluded_towards(&ray, 0.0, SEGMENT_END, target)
+    }
+
+    /// [`Self::blocked_from`] from surface point `p` with normal `n`.
+    #[inline]
+    pub(crate) fn blocked(&self, accel: &dyn Accelerator, p: Vec3, n: Vec3, i: usize) -> bool {
+        self.blocked_from(accel, offset_ray_origin(p, n), i)
+    }
+}
+
+impl From<Vec<Vec3>> for Lights {
+    fn from(positions: Vec<Vec3>) -> Self {
+        Lights::new(positions)
+    }
+}
+
 /// Hard shadows: one shadow ray from the point to each light (the RT of the
 /// paper's formula (1)).
 #[derive(Debug)]
 pub struct HardShadows<'a> {
     accel: &'a dyn Accelerator,
-    lights: Vec<Vec3>,
+    lights: Lights,
 }
 
 impl<'a> HardShadows<'a> {
-    pub fn new(accel: &'a dyn Accelerator, lights: Vec<Vec3>) -> Self {
-        HardShadows { accel, lights }
+    pub fn new(accel: &'a dyn Accelerator, lights: impl Into<Lights>) -> Self {
+        HardShadows {
+            accel,
+            lights: lights.into(),
+        }
     }
 
     /// The position of light `i`.
     pub fn light(&self, i: usize) -> Vec3 {
-        self.lights[i]
+        self.lights.positions()[i]
     }
 }
 
@@ -40,29 +105,10 @@ pub(crate) fn blocked_from(accel: &dyn Accelerator, origin: Vec3, target: Vec3) 
     accel.occluded(&Ray::segment(origin, target), 0.0, SEGMENT_END)
 }
 
-/// [`segment_blocked`] towards light `index` at `light`: the accelerator
-/// has the scene's lights as its targets (`Accelerator::set_targets`, in
-/// the scene's order) and may answer faster; with other targets, or none,
-/// it gives the same answer the plain query does.
-pub fn light_blocked(accel: &dyn Accelerator, p: Vec3, n: Vec3, light: Vec3, index: usize) -> bool {
-    light_blocked_from(accel, offset_ray_origin(p, n), light, index)
-}
-
-/// [`blocked_from`] towards light `index` at `light` (see [`light_blocked`]).
-#[inline]
-pub(crate) fn light_blocked_from(
-    accel: &dyn Accelerator,
-    origin: Vec3,
-    light: Vec3,
-    index: usize,
-) -> bool {
-    accel.occluded_towards(&Ray::segment(origin, light), 0.0, SEGMENT_END, index)
-}
-
 impl Visibility for HardShadows<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
         counters.shadow_rays += 1;
-        if light_blocked(self.accel, sp.p, sp.n, self.lights[light], light) {
+        if self.lights.blocked(self.accel, sp.p, sp.n, light) {
             0.0
         } else {
             1.0
@@ -72,10 +118,10 @@ impl Visibility for HardShadows<'_> {
     /// One shadow ray per light in front of the surface; lights behind it
     /// get 0 without a ray.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
-        for (i, (v, &light)) in out.iter_mut().zip(&self.lights).enumerate() {
+        for (i, (v, &light)) in out.iter_mut().zip(self.lights.positions()).enumerate() {
             *v = if sp.n.dot(light - sp.p) > 0.0 {
                 counters.shadow_rays += 1;
-                if light_blocked(self.accel, sp.p, sp.n, light, i) {
+                if self.lights.blocked(self.accel, sp.p, sp.n, i) {
                     0.0
                 } else {
                     1.0

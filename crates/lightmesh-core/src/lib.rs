@@ -26,7 +26,7 @@ mod params;
 pub mod reference;
 
 pub use area::AreaLightMc;
-pub use hard::{segment_blocked, HardShadows};
+pub use hard::{segment_blocked, HardShadows, Lights};
 pub use lattice::{Lattice, LatticeIndex};
 pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};
 pub use lmm::LmmVisibility;

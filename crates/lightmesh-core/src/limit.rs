@@ -10,7 +10,7 @@ use geometry::{offset_ray_origin, Aabb, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
-use crate::hard::{blocked_from, light_blocked_from};
+use crate::hard::{blocked_from, Lights};
 use crate::{Counters, Lattice, LmmError, ShadePoint, Visibility, MAX_KI};
 
 /// Largest accepted sample count per shaded point (per light for
@@ -41,7 +41,7 @@ pub enum ReferenceError {
 #[derive(Debug)]
 pub struct LmmLimit<'a> {
     accel: &'a dyn Accelerator,
-    lights: Vec<Vec3>,
+    lights: Lights,
     r: f32,
     strata: Strata<3>,
 }
@@ -56,14 +56,15 @@ impl<'a> LmmLimit<'a> {
     /// both use the same f32 radius.
     pub fn new(
         accel: &'a dyn Accelerator,
-        lights: Vec<Vec3>,
+        lights: impl Into<Lights>,
         bounds: Aabb,
         cc: u32,
         ki: f32,
         samples: u32,
     ) -> Result<Self, ReferenceError> {
         check_cc_ki(cc, ki)?;
-        check_lights(&lights)?;
+        let lights = lights.into();
+        check_lights(lights.positions())?;
         let strata = Strata::new(samples)?;
         let r = Lattice::new(bounds, cc, ki)?.r();
         Ok(LmmLimit {
@@ -88,6 +89,17 @@ impl<'a> LmmLimit<'a> {
     /// one locally visible from P, and returns how many there were. Every
     /// caller draws the same samples for the same point, so one light or
     /// all lights at once give the same values.
+    /// The exact visibility of light `i` from `sp`, as LMM's empty-set
+    /// fallback.
+    fn exact(&self, sp: &ShadePoint, i: usize, counters: &mut Counters) -> f32 {
+        counters.shadow_rays += 1;
+        if self.lights.blocked(self.accel, sp.p, sp.n, i) {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
     fn for_each_visible(
         &self,
         sp: &ShadePoint,
@@ -115,15 +127,14 @@ impl<'a> LmmLimit<'a> {
 
 impl Visibility for LmmLimit<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
-        let l = self.lights[light];
         let mut lit = 0u32;
         let visible = self.for_each_visible(sp, counters, |y, c| {
             c.shadow_rays += 1;
-            lit += u32::from(!light_blocked_from(self.accel, y, l, light));
+            lit += u32::from(!self.lights.blocked_from(self.accel, y, light));
         });
         if visible == 0 {
             counters.empty_set_fallbacks += 1;
-            return exact(self.accel, sp, l, light, counters);
+            return self.exact(sp, light, counters);
         }
         lit as f32 / visible as f32
     }
@@ -135,7 +146,7 @@ impl Visibility for LmmLimit<'_> {
         let (head, tail) = out.split_at_mut(n);
         tail.fill(0.0);
         head.fill(0.0);
-        let lights = &self.lights[..n];
+        let lights = &self.lights.positions()[..n];
         let front = |l: Vec3| sp.n.dot(l - sp.p) > 0.0;
         if !lights.iter().any(|&l| front(l)) {
             return;
@@ -145,7 +156,7 @@ impl Visibility for LmmLimit<'_> {
             for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
                 if front(l) {
                     c.shadow_rays += 1;
-                    *v += f32::from(u8::from(!light_blocked_from(self.accel, y, l, i)));
+                    *v += f32::from(u8::from(!self.lights.blocked_from(self.accel, y, i)));
                 }
             }
         });
@@ -153,7 +164,7 @@ impl Visibility for LmmLimit<'_> {
             counters.empty_set_fallbacks += 1;
             for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
                 if front(l) {
-                    *v = exact(self.accel, sp, l, i, counters);
+                    *v = self.exact(sp, i, counters);
                 }
             }
             return;
@@ -165,23 +176,6 @@ impl Visibility for LmmLimit<'_> {
 
     fn name(&self) -> &'static str {
         "lmm-limit"
-    }
-}
-
-/// The exact visibility of light `index` at `light` from `sp`, as LMM's
-/// empty-set fallback.
-fn exact(
-    accel: &dyn Accelerator,
-    sp: &ShadePoint,
-    light: Vec3,
-    index: usize,
-    counters: &mut Counters,
-) -> f32 {
-    counters.shadow_rays += 1;
-    if light_blocked_from(accel, offset_ray_origin(sp.p, sp.n), light, index) {
-        0.0
-    } else {
-        1.0
     }
 }
 

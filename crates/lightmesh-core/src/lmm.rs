@@ -9,7 +9,7 @@ use geometry::{offset_ray_origin, ray_offset_bound, Aabb, Ray, Vec3};
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::hard::{blocked_from, light_blocked_from};
+use crate::hard::{blocked_from, Lights};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
@@ -190,9 +190,7 @@ impl<'o> Sums<'o> {
 #[derive(Debug)]
 pub struct LmmVisibility<'a> {
     accel: &'a dyn Accelerator,
-    lights: Vec<Vec3>,
-    /// Per light, its index among the accelerator's targets.
-    targets: Vec<usize>,
+    lights: Lights,
     params: LmmParams,
     mesh: LightMesh,
     filter: Filter,
@@ -200,21 +198,6 @@ pub struct LmmVisibility<'a> {
 }
 
 impl<'a> LmmVisibility<'a> {
-    /// Names, per light, its index among the accelerator's targets
-    /// (`Accelerator::set_targets`) when the lights are not the targets in
-    /// order, e.g. the soft lights of a scene whose targets are all its
-    /// lights. A light without an entry is cast as a plain shadow ray.
-    pub fn with_targets(mut self, targets: Vec<usize>) -> Self {
-        self.targets = targets;
-        self
-    }
-
-    /// The light's index among the accelerator's targets.
-    #[inline]
-    fn target(&self, light: usize) -> usize {
-        self.targets.get(light).copied().unwrap_or(usize::MAX)
-    }
-
     /// The light mesh over `bounds` (the scene box) for `lights`.
     /// `open_prims[t]` says triangle `t` of `accel` belongs to an object that
     /// is not closed; only `ct` uses it, but its length is checked always.
@@ -222,7 +205,7 @@ impl<'a> LmmVisibility<'a> {
     /// the parameters' (ns, kI); it is ignored otherwise.
     pub fn new(
         accel: &'a dyn Accelerator,
-        lights: Vec<Vec3>,
+        lights: impl Into<Lights>,
         bounds: Aabb,
         params: LmmParams,
         open_prims: Vec<bool>,
@@ -234,7 +217,8 @@ impl<'a> LmmVisibility<'a> {
         } else {
             None
         };
-        if let Some(i) = lights.iter().position(|l| !l.is_finite()) {
+        let lights = lights.into();
+        if let Some(i) = lights.positions().iter().position(|l| !l.is_finite()) {
             return Err(LmmError::NonFiniteLight(i));
         }
         let tris = accel.triangles();
@@ -270,7 +254,6 @@ impl<'a> LmmVisibility<'a> {
         Ok(LmmVisibility {
             accel,
             mesh: LightMesh::new(lattice, lights.len()),
-            targets: (0..lights.len()).collect(),
             lights,
             params,
             filter,
@@ -337,14 +320,13 @@ impl<'a> LmmVisibility<'a> {
         let (out, m) = sums.finish();
         c.sets += 1;
         c.set_size_sum += u64::from(m);
-        let lights = &self.lights[first..first + out.len()];
+        let lights = &self.lights.positions()[first..first + out.len()];
         if m == 0 {
             c.empty_set_fallbacks += 1;
             for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
                 if sp.n.dot(light - sp.p) > 0.0 {
                     c.shadow_rays += 1;
-                    let target = self.target(first + i);
-                    *v = if light_blocked_from(self.accel, origin.at, light, target) {
+                    *v = if self.lights.blocked_from(self.accel, origin.at, first + i) {
                         0.0
                     } else {
                         1.0
@@ -690,7 +672,7 @@ impl<'a> LmmVisibility<'a> {
         let x = self.mesh.lattice().point(idx);
         slot.publish_visibility(self.lights.len(), |i| {
             c.shadow_rays += 1;
-            !light_blocked_from(self.accel, x, self.lights[i], self.target(i))
+            !self.lights.blocked_from(self.accel, x, i)
         })
     }
 

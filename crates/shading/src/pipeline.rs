@@ -12,7 +12,7 @@ use lightmesh_core::templates::{
     load_or_generate, Origin, Template, TemplateError, DEFAULT_TEMPLATES_DIR,
 };
 use lightmesh_core::{
-    AreaLightMc, Counters, HardShadows, LightMeshStats, LmmError, LmmLimit, LmmParams,
+    AreaLightMc, Counters, HardShadows, LightMeshStats, Lights, LmmError, LmmLimit, LmmParams,
     LmmVisibility, ReferenceError, ShadePoint, Visibility,
 };
 
@@ -387,7 +387,9 @@ pub fn make_visibility<'a>(
     let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     let accel = prepared.accel.as_ref();
     let soft_lights = prepared.plan.soft_lights();
-    let positions: Vec<Vec3> = soft_lights.iter().map(|&i| lights[i]).collect();
+    // The accelerator's targets are all the scene's lights, in order.
+    let positions = Lights::new(soft_lights.iter().map(|&i| lights[i]).collect())
+        .with_targets(soft_lights.clone());
     let err = |source: LmmError| PipelineError::Lmm {
         path: scene.source.clone(),
         source,
@@ -408,8 +410,7 @@ pub fn make_visibility<'a>(
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
             let bounds = scene.bounds();
             let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
-                .map_err(err)?
-                .with_targets(soft_lights.clone());
+                .map_err(err)?;
             Some(SoftVisibility::Lmm(lmm))
         }
         Method::LmmLimit { cc, ki, samples } => Some(SoftVisibility::Limit(
