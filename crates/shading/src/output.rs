@@ -252,7 +252,23 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
 
 /// The sRGB transfer function, rounded to 8 bits; values outside [0, 1]
 /// are clamped (no tone mapping).
+///
+/// Exactly [`srgb8_by_formula`], read from a table of where each byte
+/// starts instead of a `powf` per channel: a 1024x1024 image has 3 M
+/// channels, and the `powf`s took about as long as compressing the PNG.
 pub fn linear_to_srgb8(x: f32) -> u8 {
+    let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+    let table = Srgb8Table::get();
+    // x * BUCKETS truncates to a bucket whose start lies at or below x.
+    let mut byte = table.bucket_start[(x * SRGB8_BUCKETS as f32) as usize];
+    while byte < 255 && x >= table.byte_start[usize::from(byte)] {
+        byte += 1;
+    }
+    byte
+}
+
+/// The sRGB transfer function by its formula, rounded to 8 bits.
+fn srgb8_by_formula(x: f32) -> u8 {
     let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
     let s = if x <= 0.003_130_8 {
         12.92 * x
@@ -260,6 +276,53 @@ pub fn linear_to_srgb8(x: f32) -> u8 {
         1.055 * x.powf(1.0 / 2.4) - 0.055
     };
     (s * 255.0 + 0.5) as u8
+}
+
+/// Buckets of [0, 1] in the table's first lookup: with the curve's
+/// steepest slope (12.92 * 255 bytes per unit at 0) a bucket spans under
+/// one byte, so the search after it takes a step or two.
+const SRGB8_BUCKETS: usize = 4096;
+
+struct Srgb8Table {
+    /// `byte_start[k]`: the smallest value that encodes to byte k + 1.
+    byte_start: [f32; 255],
+    /// The byte of the largest value below bucket i's lower end (a byte
+    /// no larger than that of any value in the bucket, whatever the
+    /// rounding of `x * SRGB8_BUCKETS`).
+    bucket_start: Box<[u8]>,
+}
+
+impl Srgb8Table {
+    fn get() -> &'static Srgb8Table {
+        static TABLE: std::sync::OnceLock<Srgb8Table> = std::sync::OnceLock::new();
+        TABLE.get_or_init(|| {
+            // Bisection over the bit patterns of [0, 1], which sort as the
+            // values do; the formula is monotone there (a test checks).
+            let byte_start = std::array::from_fn(|k| {
+                let want = k as u8 + 1;
+                let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+                while hi - lo > 1 {
+                    let mid = lo + (hi - lo) / 2;
+                    if srgb8_by_formula(f32::from_bits(mid)) >= want {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                f32::from_bits(hi)
+            });
+            let bucket_start = (0..=SRGB8_BUCKETS)
+                .map(|i| {
+                    let below = (i.saturating_sub(1)) as f32 / SRGB8_BUCKETS as f32;
+                    srgb8_by_formula(below)
+                })
+                .collect();
+            Srgb8Table {
+                byte_start,
+                bucket_start,
+            }
+        })
+    }
 }
 
 /// Writes an image given as sRGB bytes (a heat map) through
@@ -297,6 +360,42 @@ pub fn srgb8_to_linear(v: u8) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table gives the formula's byte for every value: around every
+    /// byte boundary, ulp by ulp, and on a fine comb over [0, 1] (which
+    /// also checks that the formula is monotone there, as the table's
+    /// bisection assumes), plus the clamped and NaN inputs.
+    #[test]
+    fn table_encoding_equals_the_formula() {
+        let table = Srgb8Table::get();
+        for &start in &table.byte_start {
+            let bits = start.to_bits();
+            for b in bits.saturating_sub(8)..=bits + 8 {
+                let x = f32::from_bits(b);
+                assert_eq!(linear_to_srgb8(x), srgb8_by_formula(x), "{x:e}");
+            }
+        }
+        let mut last = 0;
+        for b in (0..=1.0f32.to_bits()).step_by(4099) {
+            let x = f32::from_bits(b);
+            let byte = srgb8_by_formula(x);
+            assert!(byte >= last, "formula not monotone at {x:e}");
+            last = byte;
+            assert_eq!(linear_to_srgb8(x), byte, "{x:e}");
+        }
+        for x in [
+            -1.0,
+            -0.0,
+            0.0,
+            1.0,
+            1.5,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ] {
+            assert_eq!(linear_to_srgb8(x), srgb8_by_formula(x), "{x}");
+        }
+    }
 
     #[test]
     fn srgb_round_trips_every_byte() {
