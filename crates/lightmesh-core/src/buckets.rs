@@ -136,12 +136,12 @@ struct Level {
     boxes: Vec<CellBox>,
 }
 
-/// A reference's triangle box in SIMD lanes: the box test is then two
-/// vector compares.
+/// A reference's triangle box, loaded into SIMD lanes for the test (kept
+/// at 24 bytes: the boxes are most of the grids' memory).
 #[derive(Clone, Copy)]
 struct CellBox {
-    min: Vec3A,
-    max: Vec3A,
+    min: Vec3,
+    max: Vec3,
 }
 
 impl Level {
@@ -164,8 +164,8 @@ impl Level {
                 .map(|&m| {
                     let b = &boxes[m as usize];
                     CellBox {
-                        min: b.min.into(),
-                        max: b.max.into(),
+                        min: b.min,
+                        max: b.max,
                     }
                 })
                 .collect(),
@@ -368,7 +368,8 @@ impl TriangleBuckets {
     #[inline(always)]
     fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], boxes: &[CellBox], q: &Query) -> bool {
         refs.iter().zip(boxes).any(|(&m, b)| {
-            (b.min.cmple(q.hi) & b.max.cmpge(q.lo)).all() && self.near(tris, m as usize, q)
+            (Vec3A::from(b.min).cmple(q.hi) & Vec3A::from(b.max).cmpge(q.lo)).all()
+                && self.near(tris, m as usize, q)
         })
     }
 
