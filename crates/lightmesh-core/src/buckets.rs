@@ -129,24 +129,11 @@ struct Level {
     /// Members of cell c are `refs[start[c]..start[c + 1]]`.
     start: Vec<u32>,
     refs: Vec<u32>,
-    /// The bounding box of each reference's triangle, stored beside `refs`
-    /// so that a query reads one cell's boxes sequentially: most queries
-    /// have a tiny radius and the box rejects nearly every triangle before
-    /// the exact f64 distance.
-    boxes: Vec<CellBox>,
-}
-
-/// A reference's triangle box, loaded into SIMD lanes for the test (kept
-/// at 24 bytes: the boxes are most of the grids' memory).
-#[derive(Clone, Copy)]
-struct CellBox {
-    min: Vec3,
-    max: Vec3,
 }
 
 impl Level {
     /// The level of `lattice` holding members `(cell, member)` of `pairs`.
-    fn new(lattice: CellLattice, mut pairs: Vec<(u32, u32)>, boxes: &[Aabb]) -> Self {
+    fn new(lattice: CellLattice, mut pairs: Vec<(u32, u32)>) -> Self {
         pairs.sort_unstable();
         let mut start = vec![0u32; lattice.cells() + 1];
         for &(c, _) in &pairs {
@@ -155,32 +142,20 @@ impl Level {
         for c in 0..lattice.cells() {
             start[c + 1] += start[c];
         }
-        let refs: Vec<u32> = pairs.into_iter().map(|(_, m)| m).collect();
         Level {
             lattice,
             start,
-            boxes: refs
-                .iter()
-                .map(|&m| {
-                    let b = &boxes[m as usize];
-                    CellBox {
-                        min: b.min,
-                        max: b.max,
-                    }
-                })
-                .collect(),
-            refs,
+            refs: pairs.into_iter().map(|(_, m)| m).collect(),
         }
     }
 
     #[inline(always)]
-    fn cell(&self, c: usize) -> (&[u32], &[CellBox]) {
-        let range = self.start[c] as usize..self.start[c + 1] as usize;
-        (&self.refs[range.clone()], &self.boxes[range])
+    fn cell(&self, c: usize) -> &[u32] {
+        &self.refs[self.start[c] as usize..self.start[c + 1] as usize]
     }
 
     fn memory_bytes(&self) -> usize {
-        4 * (self.start.len() + self.refs.len()) + std::mem::size_of_val(&*self.boxes)
+        4 * (self.start.len() + self.refs.len())
     }
 }
 
@@ -201,6 +176,13 @@ pub(crate) struct TriangleBuckets {
     subs: Vec<Level>,
     /// The selected triangles (indices into the caller's triangles).
     members: Vec<u32>,
+    /// Per member: its triangle's bounding box, which rejects nearly every
+    /// triangle of a cell before the exact f64 distance (most queries have
+    /// a tiny radius). Per member, not per reference beside `refs`: that
+    /// read a cell's boxes in sequence but took 28 bytes per reference, and
+    /// a triangle has several references (8.5 per triangle in a scene of
+    /// boxes larger than the cells).
+    boxes: Vec<Aabb>,
     /// Per member: unit normal and offset of its plane in f64 (zero for a
     /// degenerate triangle), so a query rejects a large triangle by one
     /// dot product.
@@ -228,7 +210,8 @@ impl TriangleBuckets {
         if chosen.is_empty() || !(bounds.min.is_finite() && bounds.max.is_finite()) {
             let lattice = CellLattice::new(Vec3::ZERO, Vec3::ONE, [1, 1, 1]);
             return TriangleBuckets {
-                top: Level::new(lattice, Vec::new(), &[]),
+                top: Level::new(lattice, Vec::new()),
+                boxes: Vec::new(),
                 split: vec![NO_SPLIT],
                 subs: Vec::new(),
                 members: Vec::new(),
@@ -257,11 +240,11 @@ impl TriangleBuckets {
             };
             lattice.cells_of_triangle(tri, range, |c| pairs.push((c as u32, m as u32)));
         }
-        let top = Level::new(lattice, pairs, &boxes);
+        let top = Level::new(lattice, pairs);
         let mut split = vec![NO_SPLIT; lattice.cells()];
         let mut subs = Vec::new();
         for (c, slot) in split.iter_mut().enumerate() {
-            let (refs, _) = top.cell(c);
+            let refs = top.cell(c);
             if refs.len() <= SPLIT_REFS {
                 continue;
             }
@@ -270,6 +253,7 @@ impl TriangleBuckets {
         }
         TriangleBuckets {
             top,
+            boxes,
             split,
             subs,
             members: chosen.iter().map(|&t| t as u32).collect(),
@@ -282,6 +266,7 @@ impl TriangleBuckets {
         self.top.memory_bytes()
             + self.subs.iter().map(Level::memory_bytes).sum::<usize>()
             + 4 * (self.split.len() + self.members.len())
+            + std::mem::size_of_val(&*self.boxes)
             + std::mem::size_of_val(&*self.planes)
     }
 
@@ -344,8 +329,7 @@ impl TriangleBuckets {
                 return self.sub_has_near(tris, sub, q);
             }
         }
-        let (refs, boxes) = self.top.cell(c);
-        self.any_near(tris, refs, boxes, q)
+        self.any_near(tris, self.top.cell(c), q)
     }
 
     #[inline(never)]
@@ -354,8 +338,7 @@ impl TriangleBuckets {
         for k in lo[2]..=hi[2] {
             for j in lo[1]..=hi[1] {
                 for i in lo[0]..=hi[0] {
-                    let (refs, boxes) = sub.cell(sub.lattice.cell_id([i, j, k]));
-                    if self.any_near(tris, refs, boxes, q) {
+                    if self.any_near(tris, sub.cell(sub.lattice.cell_id([i, j, k])), q) {
                         return true;
                     }
                 }
@@ -366,8 +349,9 @@ impl TriangleBuckets {
 
     /// The box test on every reference, the exact test on those it keeps.
     #[inline(always)]
-    fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], boxes: &[CellBox], q: &Query) -> bool {
-        refs.iter().zip(boxes).any(|(&m, b)| {
+    fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], q: &Query) -> bool {
+        refs.iter().any(|&m| {
+            let b = &self.boxes[m as usize];
             (Vec3A::from(b.min).cmple(q.hi) & Vec3A::from(b.max).cmpge(q.lo)).all()
                 && self.near(tris, m as usize, q)
         })
@@ -412,7 +396,7 @@ fn sub_level(
         let range = lattice.clamped_range(b.min, b.max);
         lattice.cells_of_triangle(tris[m as usize], range, |s| pairs.push((s as u32, m)));
     }
-    Level::new(lattice, pairs, boxes)
+    Level::new(lattice, pairs)
 }
 
 /// The unit normal and offset of the triangle's plane in f64, or zero
