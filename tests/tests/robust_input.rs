@@ -245,7 +245,7 @@ fn impossible_render_and_lmm_parameters_are_errors() {
         (
             job(lmm(50, 0.0, true)),
             box_over_ground((8, 6)),
-            &["kI = 0 is invalid"],
+            &["kI must be"],
         ),
         (
             job(lmm(50, -1.0, false)),
@@ -306,6 +306,12 @@ fn impossible_render_and_lmm_parameters_are_errors() {
             j.method
         );
     }
+    // No case may leave a template file behind: parameters are checked
+    // before one is generated.
+    let left: Vec<_> = std::fs::read_dir(&tmp.0)
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "rejected parameters wrote {left:?}");
 }
 
 /// Zero samples per pixel and an image too large: errors that name the

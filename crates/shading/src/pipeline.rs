@@ -225,6 +225,14 @@ pub fn prepare(job: &RenderJob) -> Result<Prepared, PipelineError> {
 /// [`prepare`] for a scene already in memory (`job.scene` names it in
 /// messages only).
 pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, PipelineError> {
+    // Before any work, and before a template file is generated and written
+    // for parameters that cannot render.
+    if let Method::Lmm(params) = job.method {
+        params.validate().map_err(|source| PipelineError::Lmm {
+            path: job.scene.clone(),
+            source,
+        })?;
+    }
     let mut times = StageTimes::default();
     apply_overrides(&mut scene, job)?;
     let mut notes = complete_scene(&mut scene);
