@@ -38,6 +38,8 @@ struct CellLattice {
     inv_cell: Vec3,
     top: Vec3,
     dims: [u32; 3],
+    /// `dims` as floats, for `single_cell`.
+    dims_f: Vec3A,
 }
 
 impl CellLattice {
@@ -49,6 +51,7 @@ impl CellLattice {
             inv_cell: cell.recip(),
             top: origin + cell * n,
             dims,
+            dims_f: n.into(),
         }
     }
 
@@ -59,6 +62,24 @@ impl CellLattice {
     fn cell_id(&self, c: [u32; 3]) -> usize {
         let [nx, ny, _] = self.dims.map(|d| d as usize);
         c[0] as usize + nx * (c[1] as usize + ny * c[2] as usize)
+    }
+
+    /// The one cell that `clamped_range` gives for the box [lo, hi], or
+    /// `None`: the box straddles cells, leaves the grid or is not finite.
+    /// The cell map is monotone (both roundings are), so every point of the
+    /// box maps to that cell. Four vector compares, for the queries of tiny
+    /// radius.
+    #[inline(always)]
+    fn single_cell(&self, lo: Vec3A, hi: Vec3A) -> Option<usize> {
+        let (origin, inv) = (Vec3A::from(self.origin), Vec3A::from(self.inv_cell));
+        let (a, b) = ((lo - origin) * inv, (hi - origin) * inv);
+        let i = a.floor();
+        let inside = b.cmplt(i + Vec3A::ONE) & i.cmpge(Vec3A::ZERO) & i.cmplt(self.dims_f);
+        if !inside.all() {
+            return None;
+        }
+        let [x, y, z] = i.to_array().map(|v| v as u32);
+        Some(self.cell_id([x, y, z]))
     }
 
     /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
@@ -159,6 +180,14 @@ impl Level {
     }
 }
 
+/// A triangle's box in SIMD lanes: the box test is two aligned loads and
+/// two vector compares.
+#[derive(Clone, Copy, Debug)]
+struct LaneBox {
+    min: Vec3A,
+    max: Vec3A,
+}
+
 /// One query: a point, its distance, and the box that bounds the triangles
 /// worth an exact test.
 struct Query {
@@ -182,7 +211,7 @@ pub(crate) struct TriangleBuckets {
     /// read a cell's boxes in sequence but took 28 bytes per reference, and
     /// a triangle has several references (8.5 per triangle in a scene of
     /// boxes larger than the cells).
-    boxes: Vec<Aabb>,
+    boxes: Vec<LaneBox>,
     /// Per member: unit normal and offset of its plane in f64 (zero for a
     /// degenerate triangle), so a query rejects a large triangle by one
     /// dot product.
@@ -253,7 +282,13 @@ impl TriangleBuckets {
         }
         TriangleBuckets {
             top,
-            boxes,
+            boxes: boxes
+                .iter()
+                .map(|b| LaneBox {
+                    min: b.min.into(),
+                    max: b.max.into(),
+                })
+                .collect(),
             split,
             subs,
             members: chosen.iter().map(|&t| t as u32).collect(),
@@ -277,11 +312,9 @@ impl TriangleBuckets {
             return false;
         }
         let lattice = &self.top.lattice;
-        let Some((lo, hi)) = lattice.range(x - Vec3::splat(d), x + Vec3::splat(d)) else {
-            return false;
-        };
-        // The box test runs in f32: pad it by a few ulps of the operands so
-        // that it never rejects a triangle the exact test would accept.
+        // The box tests run in f32: pad the box by a few ulps of the
+        // operands so that they never reject a triangle the exact test
+        // would accept.
         let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
         let q = Query {
             x,
@@ -291,10 +324,13 @@ impl TriangleBuckets {
         };
         // Nearly every query has a radius far below a cell (the shaded
         // point's origin check runs once per pixel): that path stays small.
-        if lo == hi {
-            return self.cell_has_near(tris, lattice.cell_id(lo), &q);
+        if let Some(c) = lattice.single_cell(q.lo, q.hi) {
+            return self.cell_has_near(tris, c, &q);
         }
-        self.cells_have_near(tris, (lo, hi), &q)
+        let Some(range) = lattice.range(q.lo.into(), q.hi.into()) else {
+            return false;
+        };
+        self.cells_have_near(tris, range, &q)
     }
 
     #[inline(never)]
@@ -352,8 +388,7 @@ impl TriangleBuckets {
     fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], q: &Query) -> bool {
         refs.iter().any(|&m| {
             let b = &self.boxes[m as usize];
-            (Vec3A::from(b.min).cmple(q.hi) & Vec3A::from(b.max).cmpge(q.lo)).all()
-                && self.near(tris, m as usize, q)
+            (b.min.cmple(q.hi) & b.max.cmpge(q.lo)).all() && self.near(tris, m as usize, q)
         })
     }
 
