@@ -4,6 +4,8 @@
 //! Main types: the [`Visibility`] trait that shading calls for the factor
 //! V(L_i, P) of formulas (1) and (2), the [`ShadePoint`] it is asked about,
 //! [`Counters`] (per-thread ray and event counts, summed at the end),
+//! [`Lights`] (positions, and each light's index among the accelerator's
+//! targets, through which every method casts its shadow rays),
 //! [`HardShadows`], one shadow ray per light per point, and
 //! [`LmmVisibility`], formula (2) over a lazily computed [`LightMesh`] (dense
 //! for small lattices, sparse bricks for large ones)
@@ -12,8 +14,9 @@
 //! [`reference`] module holds LMM's continuous limit for error measurement.
 //! `docs/lmm.md` describes the method as implemented.
 //!
-//! Architecture invariant: this crate knows lights only as positions and
-//! knows nothing of materials, colours, images or file formats.
+//! Architecture invariant: this crate knows lights only as positions (and
+//! which accelerator target each one is) and knows nothing of materials,
+//! colours, images or file formats.
 
 mod area;
 mod buckets;
