@@ -11,7 +11,7 @@
 //! for small lattices, sparse bricks for large ones)
 //! with the local visibility modes of [`LocalVisibility`] and the
 //! template accelerations of `docs/templates.md` ([`templates`]). The
-//! [`reference`] module holds LMM's continuous limit for error measurement.
+//! [`mod@reference`] module holds LMM's continuous limit for error measurement.
 //! `docs/lmm.md` describes the method as implemented.
 //!
 //! Architecture invariant: this crate knows lights only as positions (and
