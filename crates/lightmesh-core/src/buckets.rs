@@ -601,6 +601,82 @@ mod tests {
         assert!(!empty.any_within(&tris, Vec3::ONE, 100.0));
     }
 
+    /// Triangles lying exactly in the planes between cells, queried at
+    /// points on and just off them with radii below the rounding of the
+    /// cell map: the one-cell shortcut must not pick a cell that misses a
+    /// triangle the map put in its neighbour.
+    #[test]
+    fn queries_on_cell_boundaries_agree_with_a_scan_of_all_triangles() {
+        let mut rng = Pcg64::seed_from_u64(31);
+        let mut tris: Vec<[Vec3; 3]> = (0..300)
+            .map(|_| {
+                let c = Vec3::new(
+                    rng.gen_range(0.0..10.0),
+                    rng.gen_range(0.0..10.0),
+                    rng.gen_range(0.0..10.0),
+                );
+                [c, c + Vec3::X * 0.2, c + Vec3::Y * 0.2]
+            })
+            .collect();
+        // Big triangles in the boundary planes x = origin + k cell of the
+        // grid that holds them (found by iterating: adding them changes
+        // the triangle count the cells are sized by).
+        let boundary_planes = |lattice: &CellLattice| {
+            let mut planes = Vec::new();
+            let mut extra = Vec::new();
+            for axis in 0..3 {
+                for k in 1..lattice.dims[axis] {
+                    let at = lattice.origin[axis] + lattice.cell[axis] * k as f32;
+                    // On the boundary and two ulps to either side of it, so
+                    // that some lie in each of the two cells.
+                    for ulps in [-2, 0, 2] {
+                        let at = f32::from_bits(at.to_bits().wrapping_add_signed(ulps));
+                        let corner = |u: f32, v: f32| {
+                            let mut p = [0.0; 3];
+                            p[axis] = at;
+                            p[(axis + 1) % 3] = u;
+                            p[(axis + 2) % 3] = v;
+                            Vec3::from_array(p)
+                        };
+                        extra.push([corner(1.0, 1.0), corner(9.0, 1.0), corner(1.0, 9.0)]);
+                    }
+                    planes.push((axis, at));
+                }
+            }
+            (planes, extra)
+        };
+        let random = tris.clone();
+        let mut lattice = TriangleBuckets::new(&tris, |_| true).top.lattice;
+        let (grid, planes) = loop {
+            let (planes, extra) = boundary_planes(&lattice);
+            tris = random.iter().chain(&extra).copied().collect();
+            let grid = TriangleBuckets::new(&tris, |_| true);
+            let same = grid.top.lattice.dims == lattice.dims
+                && grid.top.lattice.origin == lattice.origin
+                && grid.top.lattice.cell == lattice.cell;
+            if same {
+                break (grid, planes);
+            }
+            lattice = grid.top.lattice;
+        };
+        let mut found = [0u32; 2];
+        for q in 0..20_000 {
+            let (axis, at) = planes[q % planes.len()];
+            let mut p = [0.0f32; 3];
+            p[(axis + 1) % 3] = rng.gen_range(1.0..5.0);
+            p[(axis + 2) % 3] = rng.gen_range(1.0..5.0);
+            p[axis] = f32::from_bits(at.to_bits().wrapping_add_signed(rng.gen_range(-4..=4)));
+            let x = Vec3::from_array(p);
+            let d = [0.0f32, 1e-7, 4e-7][q % 3];
+            let want = tris
+                .iter()
+                .any(|t| point_triangle_distance2(x.as_dvec3(), t) <= f64::from(d * d));
+            found[usize::from(want)] += 1;
+            assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
+        }
+        assert!(found.iter().all(|&n| n > 2000), "{found:?}");
+    }
+
     /// A dense object in a sparse scene: its top cells get finer grids,
     /// and queries with radii below and above a sub-cell (the origin check
     /// and the light point tests) must agree with a scan of all triangles,
