@@ -78,8 +78,10 @@ impl CellLattice {
         if !inside.all() {
             return None;
         }
-        let [x, y, z] = i.to_array().map(|v| v as u32);
-        Some(self.cell_id([x, y, z]))
+        // The id in f32 is exact (integers below 2^24: at most 128^3
+        // cells) and needs one conversion instead of three.
+        let [nx, ny, _] = self.dims_f.to_array();
+        Some((i.x + nx * (i.y + ny * i.z)) as usize)
     }
 
     /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
