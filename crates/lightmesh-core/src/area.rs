@@ -73,12 +73,7 @@ impl Visibility for AreaLightMc<'_> {
         let c = self.lights.positions()[light];
         if self.radius == 0.0 {
             // The one direction there is: the point light's own ray.
-            counters.shadow_rays += 1;
-            return if self.lights.blocked(self.accel, sp.p, sp.n, light) {
-                0.0
-            } else {
-                1.0
-            };
+            return self.lights.lit(self.accel, sp, light, counters);
         }
         let Some(cone) = Cone::new(sp.p, c, self.radius) else {
             return 1.0;

@@ -52,10 +52,34 @@ impl Lights {
         accel.occluded_towards(&ray, 0.0, SEGMENT_END, target)
     }
 
-    /// [`Self::blocked_from`] from surface point `p` with normal `n`.
+    /// One shadow ray from `origin` to light `i`, counted: 1 if it is
+    /// clear, 0 if blocked.
     #[inline]
-    pub(crate) fn blocked(&self, accel: &dyn Accelerator, p: Vec3, n: Vec3, i: usize) -> bool {
-        self.blocked_from(accel, offset_ray_origin(p, n), i)
+    pub(crate) fn lit_from(
+        &self,
+        accel: &dyn Accelerator,
+        origin: Vec3,
+        i: usize,
+        counters: &mut Counters,
+    ) -> f32 {
+        counters.shadow_rays += 1;
+        if self.blocked_from(accel, origin, i) {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
+    /// [`Self::lit_from`] the offset origin of shaded point `sp`.
+    #[inline]
+    pub(crate) fn lit(
+        &self,
+        accel: &dyn Accelerator,
+        sp: &ShadePoint,
+        i: usize,
+        counters: &mut Counters,
+    ) -> f32 {
+        self.lit_from(accel, offset_ray_origin(sp.p, sp.n), i, counters)
     }
 }
 
@@ -107,12 +131,7 @@ pub(crate) fn blocked_from(accel: &dyn Accelerator, origin: Vec3, target: Vec3) 
 
 impl Visibility for HardShadows<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
-        counters.shadow_rays += 1;
-        if self.lights.blocked(self.accel, sp.p, sp.n, light) {
-            0.0
-        } else {
-            1.0
-        }
+        self.lights.lit(self.accel, sp, light, counters)
     }
 
     /// One shadow ray per light in front of the surface; lights behind it
@@ -120,12 +139,7 @@ impl Visibility for HardShadows<'_> {
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         for (i, (v, &light)) in out.iter_mut().zip(self.lights.positions()).enumerate() {
             *v = if sp.n.dot(light - sp.p) > 0.0 {
-                counters.shadow_rays += 1;
-                if self.lights.blocked(self.accel, sp.p, sp.n, i) {
-                    0.0
-                } else {
-                    1.0
-                }
+                self.lights.lit(self.accel, sp, i, counters)
             } else {
                 0.0
             };

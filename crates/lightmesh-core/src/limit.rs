@@ -89,17 +89,6 @@ impl<'a> LmmLimit<'a> {
     /// one locally visible from P, and returns how many there were. Every
     /// caller draws the same samples for the same point, so one light or
     /// all lights at once give the same values.
-    /// The exact visibility of light `i` from `sp`, as LMM's empty-set
-    /// fallback.
-    fn exact(&self, sp: &ShadePoint, i: usize, counters: &mut Counters) -> f32 {
-        counters.shadow_rays += 1;
-        if self.lights.blocked(self.accel, sp.p, sp.n, i) {
-            0.0
-        } else {
-            1.0
-        }
-    }
-
     fn for_each_visible(
         &self,
         sp: &ShadePoint,
@@ -134,7 +123,8 @@ impl Visibility for LmmLimit<'_> {
         });
         if visible == 0 {
             counters.empty_set_fallbacks += 1;
-            return self.exact(sp, light, counters);
+            // The exact visibility, as LMM's empty-set fallback.
+            return self.lights.lit(self.accel, sp, light, counters);
         }
         lit as f32 / visible as f32
     }
@@ -164,7 +154,7 @@ impl Visibility for LmmLimit<'_> {
             counters.empty_set_fallbacks += 1;
             for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
                 if front(l) {
-                    *v = self.exact(sp, i, counters);
+                    *v = self.lights.lit(self.accel, sp, i, counters);
                 }
             }
             return;

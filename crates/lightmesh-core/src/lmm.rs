@@ -325,12 +325,7 @@ impl<'a> LmmVisibility<'a> {
             c.empty_set_fallbacks += 1;
             for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
                 if sp.n.dot(light - sp.p) > 0.0 {
-                    c.shadow_rays += 1;
-                    *v = if self.lights.blocked_from(self.accel, origin.at, first + i) {
-                        0.0
-                    } else {
-                        1.0
-                    };
+                    *v = self.lights.lit_from(self.accel, origin.at, first + i, c);
                 }
             }
             return;
