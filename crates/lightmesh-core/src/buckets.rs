@@ -84,6 +84,22 @@ impl CellLattice {
         Some((i.x + nx * (i.y + ny * i.z)) as usize)
     }
 
+    /// Whether `f` holds for some cell id in the box of cells `lo..=hi`;
+    /// stops at the first.
+    #[inline(always)]
+    fn any_cell(&self, (lo, hi): ([u32; 3], [u32; 3]), mut f: impl FnMut(usize) -> bool) -> bool {
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    if f(self.cell_id([i, j, k])) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// Cells covering the box [lo, hi], clamped to the grid; `None` when the
     /// box misses the grid.
     #[inline]
@@ -336,23 +352,9 @@ impl TriangleBuckets {
     }
 
     #[inline(never)]
-    fn cells_have_near(
-        &self,
-        tris: &[[Vec3; 3]],
-        (lo, hi): ([u32; 3], [u32; 3]),
-        q: &Query,
-    ) -> bool {
-        for k in lo[2]..=hi[2] {
-            for j in lo[1]..=hi[1] {
-                for i in lo[0]..=hi[0] {
-                    let c = self.top.lattice.cell_id([i, j, k]);
-                    if self.cell_has_near(tris, c, q) {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+    fn cells_have_near(&self, tris: &[[Vec3; 3]], range: ([u32; 3], [u32; 3]), q: &Query) -> bool {
+        let lattice = &self.top.lattice;
+        lattice.any_cell(range, |c| self.cell_has_near(tris, c, q))
     }
 
     /// Whether top cell `c` holds a triangle within the query's distance:
@@ -372,17 +374,9 @@ impl TriangleBuckets {
 
     #[inline(never)]
     fn sub_has_near(&self, tris: &[[Vec3; 3]], sub: &Level, q: &Query) -> bool {
-        let (lo, hi) = sub.lattice.clamped_range(q.lo.into(), q.hi.into());
-        for k in lo[2]..=hi[2] {
-            for j in lo[1]..=hi[1] {
-                for i in lo[0]..=hi[0] {
-                    if self.any_near(tris, sub.cell(sub.lattice.cell_id([i, j, k])), q) {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+        let range = sub.lattice.clamped_range(q.lo.into(), q.hi.into());
+        sub.lattice
+            .any_cell(range, |c| self.any_near(tris, sub.cell(c), q))
     }
 
     /// The box test on every reference, the exact test on those it keeps.
@@ -522,6 +516,13 @@ mod tests {
 
     use super::*;
 
+    /// The reference `any_within`: every selected triangle's exact distance.
+    fn scan_within(tris: &[[Vec3; 3]], select: impl Fn(usize) -> bool, x: Vec3, d: f32) -> bool {
+        (0..tris.len())
+            .filter(|&i| select(i))
+            .any(|i| point_triangle_distance2(x.as_dvec3(), &tris[i]) <= f64::from(d * d))
+    }
+
     /// Distance by dense sampling of the triangle (independent of Ericson's
     /// case analysis); an upper bound that converges from above.
     fn sampled_distance(p: Vec3, t: &[Vec3; 3]) -> f32 {
@@ -594,9 +595,7 @@ mod tests {
                 rng.gen_range(-1.0..11.0),
             );
             let d = if q % 2 == 0 { 0.05 } else { 0.4 };
-            let want = (0..tris.len())
-                .filter(|&i| select(i))
-                .any(|i| point_triangle_distance2(x.as_dvec3(), &tris[i]) <= f64::from(d * d));
+            let want = scan_within(&tris, select, x, d);
             assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
         }
         let empty = TriangleBuckets::new(&tris, |_| false);
@@ -670,9 +669,7 @@ mod tests {
             p[axis] = f32::from_bits(at.to_bits().wrapping_add_signed(rng.gen_range(-4..=4)));
             let x = Vec3::from_array(p);
             let d = [0.0f32, 1e-7, 4e-7][q % 3];
-            let want = tris
-                .iter()
-                .any(|t| point_triangle_distance2(x.as_dvec3(), t) <= f64::from(d * d));
+            let want = scan_within(&tris, |_| true, x, d);
             found[usize::from(want)] += 1;
             assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
         }
@@ -742,9 +739,7 @@ mod tests {
                     )
             };
             let d = [1e-5f32, 1e-4, 3e-3, 0.05][q % 4];
-            let want = (0..tris.len())
-                .filter(|&i| select(i))
-                .any(|i| point_triangle_distance2(x.as_dvec3(), &tris[i]) <= f64::from(d * d));
+            let want = scan_within(&tris, select, x, d);
             found[usize::from(want)] += 1;
             assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
         }
@@ -792,9 +787,7 @@ mod tests {
                 x
             };
             let d = 1e-3f32;
-            let want = tris
-                .iter()
-                .any(|t| point_triangle_distance2(x.as_dvec3(), t) <= f64::from(d * d));
+            let want = scan_within(&tris, |_| true, x, d);
             decided[usize::from(want)] += 1;
             assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}");
         }
