@@ -4,6 +4,8 @@
 //! targets taken away and compared bit for bit. And every shadow ray towards
 //! a light must name that light's target, or it misses the tables (the
 //! answer is the same, so only a spy on the accelerator can tell).
+//! Likewise `ct` is given the camera's eye, the point its contact-line
+//! parity segments end at.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -192,4 +194,16 @@ fn every_method_names_the_light_it_casts_towards() {
         assert_eq!(count(&counts.wrong), 0, "{method:?}: {counts:?}");
         assert_eq!(count(&counts.unnamed), 0, "{method:?}: {counts:?}");
     }
+}
+
+#[test]
+fn ct_is_given_the_cameras_eye() {
+    let method = Method::Lmm(LmmParams {
+        local_vis: LocalVisibility::Ct,
+        ..LmmParams::default()
+    });
+    let prepared = prepared_for(method, &mut RenderJob::new("viewpoint-test"));
+    let vis = make_visibility(method, &prepared).expect("visibility");
+    let lmm = vis.lmm().expect("a light mesh");
+    assert_eq!(lmm.viewpoint(), Some(prepared.camera.eye));
 }

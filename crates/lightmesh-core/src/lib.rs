@@ -75,9 +75,10 @@ pub struct Counters {
     /// `ct`: pairs filtered by an exact short ray because a closed surface
     /// passes within a rounding margin of the light point.
     pub surface_fallbacks: u64,
-    /// `ct`: pairs filtered by an exact short ray because a closed surface
-    /// passes within half the origin offset of the shaded point's offset
-    /// origin, so its parity segments cannot decide a class.
+    /// `ct`: parity segments taken from the light point to the viewpoint
+    /// (included in `parity_segments`) because a closed surface passes
+    /// within half the origin offset of the first shaded point's offset
+    /// origin, so its own segment could not decide the class.
     pub ambiguous_parity: u64,
     /// Sum of interpolation-set sizes after the local visibility filter,
     /// and how many sets were formed (one per shaded point, empty included).

@@ -59,6 +59,12 @@ struct CtSupport {
     open_radius: f32,
     /// A light point with a closed triangle this close is `SURFACE_NEAR`.
     surface_eps: f32,
+    /// A point in the parity class of every shaded point's origin (the
+    /// eye, from which primary and reflection rays reach them without
+    /// crossing a surface), clear of closed triangles by `surface_eps`.
+    /// Light points first met by a shaded point whose own origin is
+    /// ambiguous take their parity on the segment to it.
+    viewpoint: Vec3,
 }
 
 /// A loaded template and its offset reach.
@@ -118,16 +124,15 @@ impl Placed<'_> {
     }
 }
 
-/// Where a shaded point's segments start, and whether its parity segments
-/// may decide a light point's class.
+/// Where a shaded point's segments start.
 #[derive(Clone, Copy)]
 struct Origin {
     at: Vec3,
-    /// False when a closed triangle passes so close to `at` that which side
-    /// of it `at` lies on is a matter of rounding (docs/lmm.md, "Rounding at
-    /// the segment's start"); such a shaded point filters every candidate
-    /// by an exact short ray and never decides a class.
-    parity_ok: bool,
+    /// A closed triangle within this distance of `at` makes which side of
+    /// it `at` lies on a matter of rounding (docs/lmm.md, "Rounding at the
+    /// segment's start"): half the offset, as P's own surface lies a full
+    /// offset behind `at`. Only tested when a class is to be decided.
+    gap: f32,
 }
 
 /// The running sums of formula (2) for lights `first .. first + out.len()`.
@@ -261,6 +266,37 @@ impl<'a> LmmVisibility<'a> {
         })
     }
 
+    /// Where the shaded points are seen from (the camera's eye), for `ct`:
+    /// a light point first met by a shaded point on another solid's surface
+    /// (a contact line) takes its inside bit from the parity of the segment
+    /// to `eye` instead. Without it the eye is taken to be outside every
+    /// closed object. An eye that is not finite or lies within the rounding
+    /// margin of a closed surface is not used (with a warning): its own
+    /// side of that surface is a guess.
+    pub fn with_viewpoint(mut self, eye: Vec3) -> Self {
+        if let Filter::Ct(ct) = &mut self.filter {
+            let tris = self.accel.triangles().as_slice();
+            if eye.is_finite() && !ct.closed.any_within(tris, eye, ct.surface_eps) {
+                ct.viewpoint = eye;
+            } else {
+                tracing::warn!(
+                    ?eye,
+                    "ct: the eye lies on a closed surface; contact-line parity assumes an eye outside every object"
+                );
+            }
+        }
+        self
+    }
+
+    /// The point `ct`'s contact-line parity segments end at (`None` for
+    /// the other modes).
+    pub fn viewpoint(&self) -> Option<Vec3> {
+        match &self.filter {
+            Filter::Ct(ct) => Some(ct.viewpoint),
+            _ => None,
+        }
+    }
+
     pub fn params(&self) -> &LmmParams {
         &self.params
     }
@@ -283,21 +319,12 @@ impl<'a> LmmVisibility<'a> {
         s
     }
 
-    /// The shaded point's offset origin. Under `ct` it also says whether a
-    /// closed triangle lies within half the offset of it: the offset keeps
-    /// P's own surface a full offset away, so only another surface (P on a
-    /// contact line or crease) comes that close.
+    /// The shaded point's offset origin.
     fn origin(&self, sp: &ShadePoint) -> Origin {
-        let at = offset_ray_origin(sp.p, sp.n);
-        let parity_ok = match &self.filter {
-            Filter::Ct(ct) => {
-                let gap = 0.5 * ray_offset_bound(sp.p.abs().max_element());
-                !ct.closed
-                    .any_within(self.accel.triangles().as_slice(), at, gap)
-            }
-            _ => true,
-        };
-        Origin { at, parity_ok }
+        Origin {
+            at: offset_ray_origin(sp.p, sp.n),
+            gap: 0.5 * ray_offset_bound(sp.p.abs().max_element()),
+        }
     }
 
     /// Formula (2) for lights `first .. first + out.len()`, written to
@@ -374,7 +401,7 @@ impl<'a> LmmVisibility<'a> {
         // The common `ct` case in one load and compare: a light point whose
         // class and visibility are both known and that is not near a
         // surface (the general path below decides the same way).
-        if matches!(self.filter, Filter::Ct(_)) && origin.parity_ok {
+        if matches!(self.filter, Filter::Ct(_)) {
             const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
             let flags = slot.flags();
             if flags & KEY == VIS_INIT | CLASS_KNOWN {
@@ -565,12 +592,8 @@ impl<'a> LmmVisibility<'a> {
         match &self.filter {
             Filter::None => true,
             Filter::Ot => self.short_ray_clear(origin, idx, c),
-            Filter::Ct(_) if !origin.parity_ok => {
-                c.ambiguous_parity += 1;
-                self.short_ray_clear(origin, idx, c)
-            }
             Filter::Ct(ct) => {
-                let flags = self.ensure_class(ct, slot, idx, origin.at, c);
+                let flags = self.ensure_class(ct, slot, idx, origin, c);
                 if flags & (OPEN_NEAR | SURFACE_NEAR) == 0 {
                     return flags & INSIDE == 0;
                 }
@@ -598,7 +621,7 @@ impl<'a> LmmVisibility<'a> {
         ct: &CtSupport,
         slot: PointSlot<'_>,
         idx: LatticeIndex,
-        origin: Vec3,
+        origin: Origin,
         c: &mut Counters,
     ) -> u32 {
         let flags = slot.flags();
@@ -613,9 +636,11 @@ impl<'a> LmmVisibility<'a> {
     ///
     /// The decision must not depend on `origin` (which shaded point came
     /// first): the open-near and surface-near tests look at `x` only, and
-    /// parity is used only when both fail and `origin` is clear of closed
-    /// surfaces (`Origin::parity_ok`), where it is the same for every
-    /// shaded point (docs/lmm.md, "Determinism").
+    /// parity is taken on the segment from `origin` when it is clear of
+    /// closed surfaces, where it is the same for every shaded point, and
+    /// otherwise on the segment from `x` to the viewpoint, which every
+    /// shaded point's origin shares a parity class with (docs/lmm.md,
+    /// "Determinism").
     #[cold]
     #[inline(never)]
     fn classify(
@@ -623,7 +648,7 @@ impl<'a> LmmVisibility<'a> {
         ct: &CtSupport,
         slot: PointSlot<'_>,
         idx: LatticeIndex,
-        origin: Vec3,
+        origin: Origin,
         c: &mut Counters,
     ) -> u32 {
         let x = self.mesh.lattice().point(idx);
@@ -634,8 +659,13 @@ impl<'a> LmmVisibility<'a> {
             SURFACE_NEAR
         } else {
             c.parity_segments += 1;
+            let ray = if ct.closed.any_within(tris, origin.at, origin.gap) {
+                c.ambiguous_parity += 1;
+                Ray::segment(x, ct.viewpoint)
+            } else {
+                Ray::segment(origin.at, x)
+            };
             let mut odd = false;
-            let ray = Ray::segment(origin, x);
             self.accel.crossings(&ray, 0.0, 1.0, &mut |prim, _| {
                 if !ct.open_prims[prim as usize] {
                     odd = !odd;
@@ -735,12 +765,20 @@ fn ct_support(
     // extent), and above the 1e-5 end gap of `ot`'s short rays, so that
     // parity and `ot` agree on every point outside this margin.
     let surface_eps = 1e-3 * h + 1e-4 * r + 64.0 * f32::EPSILON * magnitude;
+    // Until `with_viewpoint` says otherwise, the eye is taken to be outside
+    // every closed object: beyond the box of all triangles.
+    let viewpoint = if all.is_empty() {
+        Vec3::ZERO
+    } else {
+        all.max + Vec3::splat(all.extent().max_element().max(1.0))
+    };
     CtSupport {
         open_prims,
         open,
         closed,
         open_radius,
         surface_eps,
+        viewpoint,
     }
 }
 

@@ -418,7 +418,8 @@ pub fn make_visibility<'a>(
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
             let bounds = scene.bounds();
             let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
-                .map_err(err)?;
+                .map_err(err)?
+                .with_viewpoint(prepared.camera.eye);
             Some(SoftVisibility::Lmm(lmm))
         }
         Method::LmmLimit { cc, ki, samples } => Some(SoftVisibility::Limit(
@@ -490,12 +491,17 @@ impl RoutedVisibility<'_> {
         }
     }
 
-    /// The light mesh's figures, when the render used one.
-    pub fn light_mesh_stats(&self) -> Option<LightMeshStats> {
+    /// The Light Meshes Method's visibility, when the render uses it.
+    pub fn lmm(&self) -> Option<&LmmVisibility<'_>> {
         match self.soft.as_ref()? {
-            SoftVisibility::Lmm(lmm) => Some(lmm.stats()),
+            SoftVisibility::Lmm(lmm) => Some(lmm),
             SoftVisibility::Limit(_) | SoftVisibility::Area(_) => None,
         }
+    }
+
+    /// The light mesh's figures, when the render used one.
+    pub fn light_mesh_stats(&self) -> Option<LightMeshStats> {
+        self.lmm().map(LmmVisibility::stats)
     }
 
     /// Whether light `i` needs a visibility test on the object `sp` lies on.

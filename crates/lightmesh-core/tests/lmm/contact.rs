@@ -1,8 +1,9 @@
 //! Shaded points on the contact line of a box standing on the ground: their
 //! offset origin lies on the box's side face, so which side of that face it
-//! is on is a matter of rounding. `ct` must not let them decide a light
-//! point's class, and the classes (and every result) must not depend on
-//! whether they come first.
+//! is on is a matter of rounding. `ct` must not let their own segments
+//! decide a light point's class (the segment to the viewpoint does), and
+//! the classes (and every result) must not depend on whether they come
+//! first.
 
 use geometry::{Aabb, Vec3};
 use lightmesh_core::{Counters, Lattice, LmmVisibility, LocalClass, LocalVisibility, ShadePoint};
@@ -103,23 +104,133 @@ fn strictly_inside(b: Aabb, x: Vec3) -> bool {
     x.cmpgt(b.min).all() && x.cmplt(b.max).all()
 }
 
-/// Every pair of a contact point is filtered by an exact short ray, so its
-/// results equal `ot`'s, and none of them decides a class.
+/// Checks every decided class against the closed form (inside the ground
+/// slab or the box); returns the inside and outside counts.
+fn audit(l: &Lattice, classes: &[LocalClass], s: &Contact) -> (usize, usize) {
+    let [nx, ny, _] = l.dims();
+    let (mut inside, mut outside) = (0, 0);
+    for (n, class) in classes.iter().enumerate() {
+        let n = n as u32;
+        let idx = [n % nx, (n / nx) % ny, n / (nx * ny)];
+        let x = l.point(idx);
+        let want = strictly_inside(s.ground, x) || strictly_inside(s.b, x);
+        match class {
+            LocalClass::Inside => {
+                assert!(want, "{idx:?} at {x:?} classified inside");
+                inside += 1;
+            }
+            LocalClass::Outside => {
+                assert!(!want, "{idx:?} at {x:?} classified outside");
+                outside += 1;
+            }
+            _ => {}
+        }
+    }
+    (inside, outside)
+}
+
+/// A contact point's own parity segments start on the box's face, so the
+/// light points it meets first take their parity from the segment to the
+/// viewpoint, and come out right.
 #[test]
-fn contact_line_points_filter_like_ot_and_decide_no_class() {
+fn contact_line_points_take_parity_from_the_viewpoint() {
     let s = contact_scene();
     let accel = s.scene.accel();
     let lights = [Vec3::new(0.4, 4.0, 0.3), Vec3::new(-3.0, 2.0, 1.0)];
-    let make = |mode| lmm(&accel, &s.scene, &lights, s.bounds, params(CC, KI, mode));
-    let (ct, ot) = (make(LocalVisibility::Ct), make(LocalVisibility::Ot));
-    let (mut cc, mut oc) = (Counters::default(), Counters::default());
+    let ct = lmm(
+        &accel,
+        &s.scene,
+        &lights,
+        s.bounds,
+        params(CC, KI, LocalVisibility::Ct),
+    );
+    let mut c = Counters::default();
     for p in contact_points(s.b) {
-        assert_eq!(all(&ct, &p, 2, &mut cc), all(&ot, &p, 2, &mut oc), "{p:?}");
+        all(&ct, &p, 2, &mut c);
     }
-    assert!(cc.ambiguous_parity > 1000, "{cc:?}");
-    assert_eq!(cc.parity_segments, 0, "{cc:?}");
-    assert_eq!(cc.short_rays, oc.short_rays);
-    assert!(classes(&ct).iter().all(|&c| c == LocalClass::Unknown));
+    assert!(c.parity_segments > 50, "{c:?}");
+    assert_eq!(c.ambiguous_parity, c.parity_segments, "{c:?}");
+    assert_eq!(c.short_rays, c.surface_fallbacks, "{c:?}");
+    let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
+    assert!(
+        inside >= 10 && outside >= 40,
+        "{inside} inside, {outside} outside"
+    );
+}
+
+/// The same scene inside a closed room with the eye in it: the shaded
+/// points' parity class is the room's inside, so the segments from light
+/// points must go to the eye, not out of the scene (which would cross the
+/// room's walls and call all of its air inside).
+#[test]
+fn contact_line_parity_goes_to_the_eye_inside_a_closed_room() {
+    let mut s = contact_scene();
+    s.scene = s.scene.closed(cuboid(
+        Vec3::new(-3.0, -1.0, -3.0),
+        Vec3::new(3.0, 3.0, 3.0),
+    ));
+    let accel = s.scene.accel();
+    let lights = [Vec3::new(0.4, 2.5, 0.3)];
+    let eye = Vec3::new(1.5, 1.1, 2.4);
+    let make = || {
+        lmm(
+            &accel,
+            &s.scene,
+            &lights,
+            s.bounds,
+            params(CC, KI, LocalVisibility::Ct),
+        )
+    };
+    let contact = contact_points(s.b);
+
+    let ct = make().with_viewpoint(eye);
+    let mut c = Counters::default();
+    for p in &contact {
+        all(&ct, p, 1, &mut c);
+    }
+    assert!(c.ambiguous_parity > 50, "{c:?}");
+    let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
+    assert!(
+        inside >= 10 && outside >= 40,
+        "{inside} inside, {outside} outside"
+    );
+
+    // Without the eye every one of those classes comes out flipped (the
+    // room's air taken for the inside of an object).
+    let blind = make();
+    for p in &contact {
+        all(&blind, p, 1, &mut Counters::default());
+    }
+    let flipped = classes(&blind)
+        .iter()
+        .zip(&classes(&ct))
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(flipped, inside + outside);
+}
+
+/// An eye on a closed surface cannot say which side it is on; it is not
+/// used, and the default (outside every object) stays.
+#[test]
+fn an_eye_on_a_closed_surface_is_not_used() {
+    let s = contact_scene();
+    let accel = s.scene.accel();
+    let lights = [Vec3::new(0.4, 4.0, 0.3)];
+    let make = || {
+        lmm(
+            &accel,
+            &s.scene,
+            &lights,
+            s.bounds,
+            params(CC, KI, LocalVisibility::Ct),
+        )
+    };
+    let default = make().viewpoint().expect("ct has a viewpoint");
+    let on_face = Vec3::new(s.b.max.x, 0.3, 0.5 * (s.b.min.z + s.b.max.z));
+    assert_eq!(make().with_viewpoint(on_face).viewpoint(), Some(default));
+    assert_eq!(make().with_viewpoint(Vec3::NAN).viewpoint(), Some(default));
+    let clear = Vec3::new(0.5, 2.0, 1.9);
+    assert_eq!(make().with_viewpoint(clear).viewpoint(), Some(clear));
 }
 
 /// Contact points first or last: the same value at every shaded point and
@@ -157,26 +268,7 @@ fn contact_line_points_do_not_change_classes_or_results() {
     assert_eq!(classes_first, classes_last);
     assert!(c.parity_segments > 500, "{c:?}");
 
-    let l = *make().lattice();
-    let [nx, ny, _] = l.dims();
-    let (mut inside, mut outside) = (0, 0);
-    for (n, class) in classes_first.iter().enumerate() {
-        let n = n as u32;
-        let idx = [n % nx, (n / nx) % ny, n / (nx * ny)];
-        let x = l.point(idx);
-        let want = strictly_inside(s.ground, x) || strictly_inside(s.b, x);
-        match class {
-            LocalClass::Inside => {
-                assert!(want, "{idx:?} at {x:?} classified inside");
-                inside += 1;
-            }
-            LocalClass::Outside => {
-                assert!(!want, "{idx:?} at {x:?} classified outside");
-                outside += 1;
-            }
-            _ => {}
-        }
-    }
+    let (inside, outside) = audit(make().lattice(), &classes_first, &s);
     assert!(
         inside > 20 && outside > 200,
         "{inside} inside, {outside} outside"
