@@ -26,16 +26,12 @@ thread_local! {
 struct Scratch {
     /// Candidate light points of the direct (template-free) path.
     candidates: Vec<LatticeIndex>,
-    /// Positions in a template set of the offsets in front of the surface.
-    /// It only grows, so filling it needs no clearing.
-    kept: Vec<u32>,
 }
 
 impl Scratch {
     const fn new() -> Self {
         Scratch {
             candidates: Vec::new(),
-            kept: Vec::new(),
         }
     }
 }
@@ -78,6 +74,10 @@ struct Templates {
     /// `Template::offsets`: the half-space test then runs on whole vectors
     /// of offsets (the same bytes as the template, rearranged).
     columns: [Box<[i8]>; 3],
+    /// With the dense light-mesh layout, each offset's linear lattice
+    /// offset, dx + nx (dy + ny dz): a candidate's slot is then one add
+    /// from the placed base's.
+    linear: Option<Box<[i32]>>,
 }
 
 /// A template set placed at a shaded point's snapped cell.
@@ -91,6 +91,22 @@ struct Placed<'t> {
 }
 
 impl Templates {
+    fn with_linear_offsets(mut self, mesh: &LightMesh) -> Self {
+        let [nx, ny, _] = mesh.lattice().dims().map(i64::from);
+        self.linear = mesh.dense().map(|_| {
+            self.template
+                .offsets()
+                .iter()
+                .map(|d| {
+                    let [x, y, z] = d.map(i64::from);
+                    // A dense lattice has under 2^22 points, so this fits.
+                    (x + nx * (y + ny * z)) as i32
+                })
+                .collect()
+        });
+        self
+    }
+
     /// Snaps `p` to its nearest subgrid point and fetches that point's set.
     #[inline]
     fn place(&self, lattice: &Lattice, p: Vec3) -> Option<Placed<'_>> {
@@ -256,9 +272,11 @@ impl<'a> LmmVisibility<'a> {
                 bounds,
             ))),
         };
+        let mesh = LightMesh::new(lattice, lights.len());
+        let templates = templates.map(|t| t.with_linear_offsets(&mesh));
         Ok(LmmVisibility {
             accel,
-            mesh: LightMesh::new(lattice, lights.len()),
+            mesh,
             lights,
             params,
             filter,
@@ -398,20 +416,43 @@ impl<'a> LmmVisibility<'a> {
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) -> bool {
-        // The common `ct` case in one load and compare: a light point whose
-        // class and visibility are both known and that is not near a
-        // surface (the general path below decides the same way).
-        if matches!(self.filter, Filter::Ct(_)) {
-            const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
-            let flags = slot.flags();
-            if flags & KEY == VIS_INIT | CLASS_KNOWN {
-                sums.add(slot, flags);
-                return true;
-            }
-            if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
-                return false;
-            }
+        match self.decided(slot, sums) {
+            Some(kept) => kept,
+            None => self.filter_and_add_slow(slot, idx, origin, sums, c),
         }
+    }
+
+    /// The common `ct` case in one load and compare, without the light
+    /// point's index: a point whose class and visibility are both known
+    /// and that is not near a surface is added (`Some(true)`), one known
+    /// to be inside is dropped (`Some(false)`); anything else is `None`,
+    /// for [`Self::filter_and_add_slow`] (which would decide the same).
+    #[inline(always)]
+    fn decided(&self, slot: PointSlot<'_>, sums: &mut Sums<'_>) -> Option<bool> {
+        if !matches!(self.filter, Filter::Ct(_)) {
+            return None;
+        }
+        const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
+        let flags = slot.flags();
+        if flags & KEY == VIS_INIT | CLASS_KNOWN {
+            sums.add(slot, flags);
+            return Some(true);
+        }
+        if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
+            return Some(false);
+        }
+        None
+    }
+
+    #[inline(always)]
+    fn filter_and_add_slow(
+        &self,
+        slot: PointSlot<'_>,
+        idx: LatticeIndex,
+        origin: Origin,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) -> bool {
         if !self.locally_visible(slot, idx, origin, c) {
             return false;
         }
@@ -459,10 +500,11 @@ impl<'a> LmmVisibility<'a> {
     }
 
     /// The template set of a shaded point whose whole template lies in the
-    /// lattice (every point of the scene box). Two passes: the half-space
-    /// test keeps about half of the offsets in no predictable pattern, so
-    /// it runs without a branch (each position written, the end advanced
-    /// over kept ones); the second pass reads the light points.
+    /// lattice (every point of the scene box). The half-space test keeps
+    /// about half of the offsets in no predictable pattern, so it runs
+    /// without a branch over blocks of 64 offsets (plain arithmetic over
+    /// columns, compiled to vector instructions) into a bit mask, and only
+    /// the kept light points are read.
     fn gather_inside(
         &self,
         t: &Templates,
@@ -482,38 +524,46 @@ impl<'a> LmmVisibility<'a> {
         let nh = sp.n * lattice.h();
         let set = placed.set.start()..placed.set.start() + offsets.len();
         let [xs, ys, zs] = t.columns.each_ref().map(|col| &col[set.clone()]);
-        self.with_scratch(|scratch| {
-            let kept = &mut scratch.kept;
-            if kept.len() < offsets.len() {
-                kept.resize(offsets.len(), 0);
+        let dense = t
+            .linear
+            .as_ref()
+            .zip(self.mesh.dense())
+            .map(|(linear, slots)| (&linear[set.clone()], slots));
+        let base_linear = lattice.linear(base) as usize;
+        let mut cursor = BrickCursor::default();
+        const BLOCK: usize = 64;
+        for first in (0..offsets.len()).step_by(BLOCK) {
+            let end = (first + BLOCK).min(offsets.len());
+            let mut dist = [0.0f32; BLOCK];
+            let cols = xs[first..end]
+                .iter()
+                .zip(&ys[first..end])
+                .zip(&zs[first..end]);
+            for (t, ((&x, &y), &z)) in dist.iter_mut().zip(cols) {
+                *t = c0 + nh.x * f32::from(x) + nh.y * f32::from(y) + nh.z * f32::from(z);
             }
-            // In chunks: the first loop is plain arithmetic over columns and
-            // compiles to vector instructions.
-            const CHUNK: usize = 64;
-            let mut dist = [0.0f32; CHUNK];
-            let mut n = 0;
-            for first in (0..offsets.len()).step_by(CHUNK) {
-                let end = (first + CHUNK).min(offsets.len());
-                let cols = xs[first..end]
-                    .iter()
-                    .zip(&ys[first..end])
-                    .zip(&zs[first..end]);
-                for (t, ((&x, &y), &z)) in dist.iter_mut().zip(cols) {
-                    *t = c0 + nh.x * f32::from(x) + nh.y * f32::from(y) + nh.z * f32::from(z);
+            let mut kept = 0u64;
+            for (j, &t) in dist[..end - first].iter().enumerate() {
+                kept |= u64::from(t >= 0.0) << j;
+            }
+            while kept != 0 {
+                let i = first + kept.trailing_zeros() as usize;
+                kept &= kept - 1;
+                let idx = || {
+                    let d = offsets[i];
+                    [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
+                };
+                let slot = match dense {
+                    Some((linear, slots)) => {
+                        slots.slot(base_linear.wrapping_add_signed(linear[i] as isize))
+                    }
+                    None => self.mesh.slot_via(idx(), &mut cursor),
+                };
+                if self.decided(slot, sums).is_none() {
+                    self.filter_and_add_slow(slot, idx(), origin, sums, c);
                 }
-                for (i, &t) in (first..end).zip(&dist) {
-                    kept[n] = i as u32;
-                    n += usize::from(t >= 0.0);
-                }
             }
-            let mut cursor = BrickCursor::default();
-            for &i in &kept[..n] {
-                let d = offsets[i as usize];
-                let idx = [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])));
-                let slot = self.mesh.slot_via(idx, &mut cursor);
-                self.filter_and_add(slot, idx, origin, sums, c);
-            }
-        });
+        }
     }
 
     /// Acceleration B: the boundary points (and, with `boundary_cut`, the
@@ -736,6 +786,7 @@ fn checked_template(
         lo: i64::from(lo),
         hi: i64::from(hi),
         columns,
+        linear: None,
     })
 }
 

@@ -131,6 +131,25 @@ pub struct LightMeshStats {
     pub dense: bool,
 }
 
+/// The dense layout's point words, indexed by linear lattice index: lets a
+/// caller that precomputed linear offsets skip the per-point index
+/// arithmetic of [`LightMesh::slot_via`].
+#[derive(Clone, Copy)]
+pub(crate) struct DenseSlots<'m> {
+    all: &'m [AtomicU32],
+    words: usize,
+}
+
+impl<'m> DenseSlots<'m> {
+    #[inline(always)]
+    pub(crate) fn slot(&self, linear: usize) -> PointSlot<'m> {
+        let at = linear * self.words;
+        PointSlot {
+            words: &self.all[at..at + self.words],
+        }
+    }
+}
+
 /// The brick of the previous lookup (see [`LightMesh::slot_via`]).
 #[derive(Default)]
 pub(crate) struct BrickCursor<'m> {
@@ -195,6 +214,11 @@ impl<'a> PointSlot<'a> {
     /// `32 - FLAG_BITS` on).
     #[inline]
     pub(crate) fn accumulate_extra(&self, first: usize, out: &mut [f32]) {
+        // Up to 27 lights there is no extra word; the test keeps the loop's
+        // setup out of the hot path.
+        if self.words.len() < 2 {
+            return;
+        }
         for (w, word) in self.words.iter().enumerate().skip(1) {
             // Ordered by the Acquire load of the flag word.
             add_bits(
@@ -311,6 +335,17 @@ impl LightMesh {
         };
         PointSlot {
             words: &brick[p * words..(p + 1) * words],
+        }
+    }
+
+    /// The point words of the dense layout (`None` when sparse).
+    pub(crate) fn dense(&self) -> Option<DenseSlots<'_>> {
+        match &self.storage {
+            Storage::Dense(all) => Some(DenseSlots {
+                all,
+                words: self.words,
+            }),
+            Storage::Sparse { .. } => None,
         }
     }
 

@@ -171,13 +171,7 @@ impl Template {
         let mut base = [0i64; 3];
         let mut sub = [0u32; 3];
         for axis in 0..3 {
-            let g = (p[axis] * ns as f64 + 0.5).floor();
-            // Guard the cast (NaN included): i64 covers |g| < 2^63, far
-            // beyond any mesh.
-            if !g.is_finite() || g.abs() >= 9.0e18 {
-                return None;
-            }
-            let g = g as i64;
+            let g = floor_i64(p[axis] * ns as f64 + 0.5)?;
             base[axis] = g.div_euclid(ns);
             sub[axis] = g.rem_euclid(ns) as u32;
         }
@@ -188,6 +182,20 @@ impl Template {
     pub fn set_at(&self, snap: &Snap) -> Option<SubgridSet<'_>> {
         self.set_for(snap.sub[0], snap.sub[1], snap.sub[2])
     }
+}
+
+/// `floor(v)` as an integer, `None` for NaN and beyond +-9e18 (i64 covers
+/// |v| < 2^63, far beyond any mesh). No libm call: baseline x86-64 has no
+/// rounding instruction, and this runs per axis per shaded point. The cast
+/// truncates towards zero, so a negative fraction takes one off; exact,
+/// since beyond 2^52 every f64 is an integer and there `t as f64 == v`.
+#[inline]
+fn floor_i64(v: f64) -> Option<i64> {
+    if !(v.abs() < 9.0e18) {
+        return None;
+    }
+    let t = v as i64;
+    Some(t - i64::from((t as f64) > v))
 }
 
 /// Lossless: `Params` bounds the total offset count by
@@ -387,6 +395,47 @@ mod tests {
     /// over the two subgrid coordinates around p on each axis, the upper one
     /// listed first so that `min_by` (which keeps the first of equals)
     /// resolves a tie upwards as documented.
+    #[test]
+    fn floor_i64_is_floor() {
+        let mut vals = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.0f64.powi(52) + 1.0,
+            -8.9e18,
+        ];
+        for k in -2000..2000 {
+            let v = k as f64 / 7.0;
+            vals.extend([
+                v,
+                v.next_up(),
+                v.next_down(),
+                k as f64,
+                (k as f64).next_down(),
+            ]);
+        }
+        for e in 0..62 {
+            let v = 2.0f64.powi(e);
+            vals.extend([
+                v,
+                -v,
+                v.next_down(),
+                -v.next_down(),
+                v.next_up(),
+                -v.next_up(),
+            ]);
+        }
+        for v in vals {
+            assert_eq!(floor_i64(v), Some(v.floor() as i64), "{v:e}");
+        }
+        for v in [f64::NAN, f64::INFINITY, -f64::INFINITY, 9.0e18, -1e30] {
+            assert_eq!(floor_i64(v), None, "{v:e}");
+        }
+    }
+
     #[test]
     fn snap_finds_the_nearest_subgrid_point() {
         let t = Template::generate(Params::new(4, 1.1).unwrap());
