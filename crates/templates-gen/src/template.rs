@@ -191,7 +191,7 @@ impl Template {
 /// since beyond 2^52 every f64 is an integer and there `t as f64 == v`.
 #[inline]
 fn floor_i64(v: f64) -> Option<i64> {
-    if !(v.abs() < 9.0e18) {
+    if v.is_nan() || v.abs() >= 9.0e18 {
         return None;
     }
     let t = v as i64;
