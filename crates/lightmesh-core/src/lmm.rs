@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use accel_grid::Accelerator;
 use geometry::{offset_ray_origin, ray_offset_bound, Aabb, Ray, Vec3};
+use glam::Vec4;
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
@@ -63,6 +64,10 @@ struct CtSupport {
     viewpoint: Vec3,
 }
 
+/// Zeros after the last offset's column entries, so that a group of four
+/// starting at any offset is in bounds.
+const COLUMN_PAD: usize = 3;
+
 /// A loaded template and its offset reach.
 #[derive(Debug)]
 struct Templates {
@@ -70,10 +75,11 @@ struct Templates {
     /// Every offset component lies in `lo..=hi` (`Params::offset_bounds`).
     lo: i64,
     hi: i64,
-    /// The template's offsets as three columns (x, y, z), aligned with
-    /// `Template::offsets`: the half-space test then runs on whole vectors
-    /// of offsets (the same bytes as the template, rearranged).
-    columns: [Box<[i8]>; 3],
+    /// The template's offsets as three columns (x, y, z) of f32, aligned
+    /// with `Template::offsets` and padded by [`COLUMN_PAD`]: the
+    /// half-space test then runs on four offsets at a time (the last group
+    /// of a set reads into the next one and is masked).
+    columns: [Box<[f32]>; 3],
     /// With the dense light-mesh layout, each offset's linear lattice
     /// offset, dx + nx (dy + ny dz): a candidate's slot is then one add
     /// from the placed base's.
@@ -422,18 +428,23 @@ impl<'a> LmmVisibility<'a> {
         }
     }
 
-    /// The common `ct` case in one load and compare, without the light
-    /// point's index: a point whose class and visibility are both known
-    /// and that is not near a surface is added (`Some(true)`), one known
-    /// to be inside is dropped (`Some(false)`); anything else is `None`,
-    /// for [`Self::filter_and_add_slow`] (which would decide the same).
+    /// The common case in one load and compare, without the light point's
+    /// index: under `none` a point with known visibility is added
+    /// (`Some(true)`); under `ct` so is one whose class and visibility are
+    /// both known and that is not near a surface, and one known to be
+    /// inside is dropped (`Some(false)`). Anything else is `None`, for
+    /// [`Self::filter_and_add_slow`] (which would decide the same).
     #[inline(always)]
     fn decided(&self, slot: PointSlot<'_>, sums: &mut Sums<'_>) -> Option<bool> {
+        let flags = slot.flags();
+        if matches!(self.filter, Filter::None) && flags & VIS_INIT != 0 {
+            sums.add(slot, flags);
+            return Some(true);
+        }
         if !matches!(self.filter, Filter::Ct(_)) {
             return None;
         }
         const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
-        let flags = slot.flags();
         if flags & KEY == VIS_INIT | CLASS_KNOWN {
             sums.add(slot, flags);
             return Some(true);
@@ -444,7 +455,7 @@ impl<'a> LmmVisibility<'a> {
         None
     }
 
-    #[inline(always)]
+    #[inline(never)]
     fn filter_and_add_slow(
         &self,
         slot: PointSlot<'_>,
@@ -502,9 +513,8 @@ impl<'a> LmmVisibility<'a> {
     /// The template set of a shaded point whose whole template lies in the
     /// lattice (every point of the scene box). The half-space test keeps
     /// about half of the offsets in no predictable pattern, so it runs
-    /// without a branch over blocks of 64 offsets (plain arithmetic over
-    /// columns, compiled to vector instructions) into a bit mask, and only
-    /// the kept light points are read.
+    /// without a branch, four offsets at a time into a bit mask per block
+    /// of 64, and only the kept light points are read.
     fn gather_inside(
         &self,
         t: &Templates,
@@ -520,31 +530,29 @@ impl<'a> LmmVisibility<'a> {
         // n . (x - P) for x = base + h d, split as n . (base - P) + h n . d:
         // equal to the direct path's n . (x - P) up to rounding, which can
         // only move light points within about 1e-7 h of the tangent plane.
-        let c0 = sp.n.dot(lattice.point(base) - sp.p);
+        let c0 = Vec4::splat(sp.n.dot(lattice.point(base) - sp.p));
         let nh = sp.n * lattice.h();
-        let set = placed.set.start()..placed.set.start() + offsets.len();
-        let [xs, ys, zs] = t.columns.each_ref().map(|col| &col[set.clone()]);
+        let [nx, ny, nz] = nh.to_array().map(Vec4::splat);
+        let start = placed.set.start();
+        let [xs, ys, zs] = t.columns.each_ref().map(|col| &col[start..]);
         let dense = t
             .linear
             .as_ref()
             .zip(self.mesh.dense())
-            .map(|(linear, slots)| (&linear[set.clone()], slots));
+            .map(|(linear, slots)| (&linear[start..start + offsets.len()], slots));
         let base_linear = lattice.linear(base) as usize;
         let mut cursor = BrickCursor::default();
         const BLOCK: usize = 64;
         for first in (0..offsets.len()).step_by(BLOCK) {
             let end = (first + BLOCK).min(offsets.len());
-            let mut dist = [0.0f32; BLOCK];
-            let cols = xs[first..end]
-                .iter()
-                .zip(&ys[first..end])
-                .zip(&zs[first..end]);
-            for (t, ((&x, &y), &z)) in dist.iter_mut().zip(cols) {
-                *t = c0 + nh.x * f32::from(x) + nh.y * f32::from(y) + nh.z * f32::from(z);
-            }
             let mut kept = 0u64;
-            for (j, &t) in dist[..end - first].iter().enumerate() {
-                kept |= u64::from(t >= 0.0) << j;
+            for j in (first..end).step_by(4) {
+                let col = |c: &[f32]| Vec4::from_slice(&c[j..j + 4]);
+                let t = c0 + nx * col(xs) + ny * col(ys) + nz * col(zs);
+                kept |= u64::from(t.cmpge(Vec4::ZERO).bitmask()) << (j - first);
+            }
+            if end - first < BLOCK {
+                kept &= (1u64 << (end - first)) - 1;
             }
             while kept != 0 {
                 let i = first + kept.trailing_zeros() as usize;
@@ -780,7 +788,10 @@ fn checked_template(
         });
     }
     let (lo, hi) = want.offset_bounds();
-    let columns = [0, 1, 2].map(|k| template.offsets().iter().map(|d| d[k]).collect());
+    let columns = [0, 1, 2].map(|k| {
+        let col = template.offsets().iter().map(|d| f32::from(d[k]));
+        col.chain([0.0; COLUMN_PAD]).collect()
+    });
     Ok(Templates {
         template,
         lo: i64::from(lo),
