@@ -2,8 +2,10 @@
 //! proved with the render counters.
 
 use geometry::Vec3;
-use lightmesh_core::{LmmParams, LocalVisibility};
-use lightmesh_tests::{box_mesh, box_over_ground, scene, Part};
+use lightmesh_core::{Counters, LmmParams, LocalVisibility, ShadePoint, Visibility};
+use lightmesh_tests::{
+    box_mesh, box_over_ground, box_over_ground_camera, box_over_ground_parts, scene, Part,
+};
 use shading::effects::ShadowMode;
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
@@ -128,4 +130,65 @@ fn per_light_shadow_modes_are_honoured() {
     let none = render(two_lights([ShadowMode::None, ShadowMode::None]), Method::Rt);
     assert_eq!(none.counters.visibility.shadow_rays, 0);
     assert!(rt_hard.counters.visibility.shadow_rays > 0);
+}
+
+/// With every light soft, the routing hands the interpolation set's values
+/// through and sets the lights the plan proved unoccluded to 1: the same
+/// as asking for each light alone, which takes the general route.
+#[test]
+fn all_soft_lights_at_once_equal_each_light_alone() {
+    let mut job = RenderJob::new("effects-test");
+    job.method = lmm();
+    // A small floating block beside the box: the box may lie between it
+    // and the second light, nothing between it and the first, so the plan
+    // proves the first light unoccluded there and not the second.
+    let mut parts = box_over_ground_parts();
+    parts.push(Part::new(
+        "post",
+        box_mesh(Vec3::new(2.0, 0.2, -0.2), Vec3::new(2.3, 0.5, 0.1)),
+    ));
+    let lights = [
+        (Vec3::new(4.0, 4.0, 0.0), Vec3::splat(16.0)),
+        (Vec3::new(-2.0, 3.5, 1.0), Vec3::splat(10.0)),
+    ];
+    let mut s = scene(parts, &lights, box_over_ground_camera(), (32, 32));
+    for l in &mut s.lights {
+        l.shadow = ShadowMode::Soft;
+    }
+    let prepared = prepare_scene(s, &job).expect("prepare");
+    assert_eq!(prepared.plan.soft_lights(), vec![0, 1]);
+    assert_eq!(prepared.plan.may_be_shadowed[2], [false, true]);
+    let vis = make_visibility(job.method, &prepared).expect("visibility");
+    let tris = prepared.accel.triangles();
+    let mut c = Counters::default();
+    let (mut checked, mut one) = (0, 0);
+    for (t, &[a, b, cc]) in tris.as_slice().iter().enumerate() {
+        let n = (b - a).cross(cc - a).normalize_or_zero();
+        let weights = [
+            [1.0, 1.0, 1.0],
+            [4.0, 1.0, 1.0],
+            [1.0, 4.0, 1.0],
+            [1.0, 1.0, 4.0],
+        ];
+        // Both facings: a point facing away from a light gets 0 from the
+        // set, but 1 where the plan proved the light unoccluded.
+        for (w, n) in weights.iter().flat_map(|w| [(w, n), (w, -n)]) {
+            let p = (w[0] * a + w[1] * b + w[2] * cc) / (w[0] + w[1] + w[2]);
+            let sp = ShadePoint {
+                p,
+                n,
+                prim: t as u32,
+            };
+            let mut both = [f32::NAN; 2];
+            vis.visibility_all(&sp, &mut both, &mut c);
+            let alone = [0, 1].map(|i| vis.visibility(&sp, i, &mut c));
+            assert_eq!(both.map(f32::to_bits), alone.map(f32::to_bits), "{sp:?}");
+            checked += 1;
+            one += both.iter().filter(|&&v| v == 1.0).count();
+        }
+    }
+    assert!(
+        checked > 40 && one > 0,
+        "{checked} points, {one} values of 1"
+    );
 }

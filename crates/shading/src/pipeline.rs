@@ -437,11 +437,13 @@ pub fn make_visibility<'a>(
         }
     }
     let n_soft = soft_lights.len();
+    let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..lights.len());
     Ok(RoutedVisibility {
         hard: HardShadows::new(accel, lights),
         soft,
         soft_index,
         n_soft,
+        all_soft,
         object_of: &scene.object_of,
         plan: &prepared.plan,
     })
@@ -477,6 +479,9 @@ pub struct RoutedVisibility<'a> {
     /// Per scene light: its index among the soft visibility's lights.
     soft_index: Vec<Option<usize>>,
     n_soft: usize,
+    /// Every light is soft, in scene order: the soft visibility's results
+    /// are the answer as they are, with no routing buffer.
+    all_soft: bool,
     object_of: &'a [u32],
     plan: &'a EffectsPlan,
 }
@@ -529,6 +534,19 @@ impl Visibility for RoutedVisibility<'_> {
     /// One interpolation set for all soft lights of the point, one shadow
     /// ray per hard light in front of it, nothing for the rest.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        if let Some(soft) = self.soft.as_ref().filter(|_| self.all_soft) {
+            if !(0..out.len()).any(|i| self.needs_test(sp, i)) {
+                out.fill(1.0);
+                return;
+            }
+            soft.get().visibility_all(sp, out, counters);
+            for (i, v) in out.iter_mut().enumerate() {
+                if !self.needs_test(sp, i) {
+                    *v = 1.0;
+                }
+            }
+            return;
+        }
         let mut soft_needed = false;
         for (i, v) in out.iter_mut().enumerate() {
             *v = 1.0;
