@@ -543,19 +543,26 @@ impl<'a> LmmVisibility<'a> {
         let base_linear = lattice.linear(base) as usize;
         let mut cursor = BrickCursor::default();
         const BLOCK: usize = 64;
-        for first in (0..offsets.len()).step_by(BLOCK) {
+        // Plain loops: `step_by`'s setup cost more than the test of a
+        // whole small set.
+        let mut first = 0;
+        while first < offsets.len() {
             let end = (first + BLOCK).min(offsets.len());
             let mut kept = 0u64;
-            for j in (first..end).step_by(4) {
+            let mut j = first;
+            while j < end {
                 let col = |c: &[f32]| Vec4::from_slice(&c[j..j + 4]);
                 let t = c0 + nx * col(xs) + ny * col(ys) + nz * col(zs);
                 kept |= u64::from(t.cmpge(Vec4::ZERO).bitmask()) << (j - first);
+                j += 4;
             }
             if end - first < BLOCK {
                 kept &= (1u64 << (end - first)) - 1;
             }
+            let block = first;
+            first = end;
             while kept != 0 {
-                let i = first + kept.trailing_zeros() as usize;
+                let i = block + kept.trailing_zeros() as usize;
                 kept &= kept - 1;
                 let idx = || {
                     let d = offsets[i];
