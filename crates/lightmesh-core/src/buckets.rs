@@ -3,16 +3,17 @@
 //!
 //! `ct` needs this to decide, once per light point and independently of the
 //! shaded point, whether parity can be trusted (no open triangle within r,
-//! no closed triangle within a rounding margin), and once per shaded point
-//! whether its ray origin is clear of other surfaces. The ray accelerators
+//! no closed triangle within a rounding margin), and, for the shaded point
+//! that decides a class, whether its ray origin is clear of other
+//! surfaces. The ray accelerators
 //! answer ray queries only, so this is a separate bucket grid of the
 //! selected triangles, with an exact point-triangle distance.
 //!
 //! The grid has two levels, like the nested ray grid: a uniform top grid at
 //! about one cell per triangle, and a finer grid inside each top cell that
-//! holds many triangles (a detailed object in a sparse scene). The shaded
-//! point's origin check has a radius far below a cell, so without the
-//! second level it scans every triangle of a dense cell.
+//! holds many triangles (a detailed object in a sparse scene). The origin
+//! check has a radius far below a cell, so without the second level it
+//! scans every triangle of a dense cell.
 
 use geometry::{Aabb, Vec3};
 use glam::{DVec3, DVec4, Vec3A};
@@ -340,8 +341,8 @@ impl TriangleBuckets {
             lo: (x - Vec3::splat(pad)).into(),
             hi: (x + Vec3::splat(pad)).into(),
         };
-        // Nearly every query has a radius far below a cell (the shaded
-        // point's origin check runs once per pixel): that path stays small.
+        // Nearly every query has a radius far below a cell (the origin check
+        // and the surface margin): that path stays small.
         if let Some(c) = lattice.single_cell(q.lo, q.hi) {
             return self.cell_has_near(tris, c, &q);
         }
