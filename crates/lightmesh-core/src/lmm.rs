@@ -422,39 +422,37 @@ impl<'a> LmmVisibility<'a> {
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) -> bool {
-        let flags = slot.flags();
-        match self.decided(flags) {
-            Some(true) => {
-                sums.add(slot, flags);
-                true
-            }
-            Some(false) => false,
+        match self.decided(slot, sums) {
+            Some(kept) => kept,
             None => self.filter_and_add_slow(slot, idx, origin, sums, c),
         }
     }
 
-    /// The common case from the flag word alone: under `none` a point with
-    /// known visibility is kept (`Some(true)`); under `ct` so is one whose
-    /// class and visibility are both known and that is not near a surface,
-    /// and one known to be inside is dropped (`Some(false)`). Anything else
-    /// is `None`, for [`Self::filter_and_add_slow`] (which would decide the
-    /// same).
+    /// The common case in one load and compare, without the light point's
+    /// index: under `none` a point with known visibility is added
+    /// (`Some(true)`); under `ct` so is one whose class and visibility are
+    /// both known and that is not near a surface, and one known to be
+    /// inside is dropped (`Some(false)`). Anything else is `None`, for
+    /// [`Self::filter_and_add_slow`] (which would decide the same).
     #[inline(always)]
-    fn decided(&self, flags: u32) -> Option<bool> {
-        match self.filter {
-            Filter::None if flags & VIS_INIT != 0 => Some(true),
-            Filter::Ct(_) => {
-                const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
-                if flags & KEY == VIS_INIT | CLASS_KNOWN {
-                    Some(true)
-                } else if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
-                    Some(false)
-                } else {
-                    None
-                }
-            }
-            _ => None,
+    fn decided(&self, slot: PointSlot<'_>, sums: &mut Sums<'_>) -> Option<bool> {
+        let flags = slot.flags();
+        if matches!(self.filter, Filter::None) && flags & VIS_INIT != 0 {
+            sums.add(slot, flags);
+            return Some(true);
         }
+        if !matches!(self.filter, Filter::Ct(_)) {
+            return None;
+        }
+        const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
+        if flags & KEY == VIS_INIT | CLASS_KNOWN {
+            sums.add(slot, flags);
+            return Some(true);
+        }
+        if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
+            return Some(false);
+        }
+        None
     }
 
     #[inline(never)]
@@ -563,44 +561,22 @@ impl<'a> LmmVisibility<'a> {
             }
             let block = first;
             first = end;
-            // With the dense layout, a first pass decides what the flag
-            // word alone decides, calling nothing (so its state stays in
-            // registers), and leaves the rest to the general pass. Sums are
-            // integer counts, so the order they are added in changes
-            // nothing.
-            let dense_slot = |i: usize| {
-                dense.map(|(linear, slots)| {
-                    slots.slot(base_linear.wrapping_add_signed(linear[i] as isize))
-                })
-            };
-            if dense.is_some() {
-                let mut rest = 0u64;
-                let mut k = kept;
-                while k != 0 {
-                    let bit = k & k.wrapping_neg();
-                    k ^= bit;
-                    let Some(slot) = dense_slot(block + bit.trailing_zeros() as usize) else {
-                        continue;
-                    };
-                    let flags = slot.flags();
-                    match self.decided(flags) {
-                        Some(true) => sums.add(slot, flags),
-                        Some(false) => {}
-                        None => rest |= bit,
-                    }
-                }
-                kept = rest;
-            }
             while kept != 0 {
                 let i = block + kept.trailing_zeros() as usize;
                 kept &= kept - 1;
-                let d = offsets[i];
-                let idx = [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])));
-                let slot = match dense_slot(i) {
-                    Some(slot) => slot,
-                    None => self.mesh.slot_via(idx, &mut cursor),
+                let idx = || {
+                    let d = offsets[i];
+                    [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
                 };
-                self.filter_and_add(slot, idx, origin, sums, c);
+                let slot = match dense {
+                    Some((linear, slots)) => {
+                        slots.slot(base_linear.wrapping_add_signed(linear[i] as isize))
+                    }
+                    None => self.mesh.slot_via(idx(), &mut cursor),
+                };
+                if self.decided(slot, sums).is_none() {
+                    self.filter_and_add_slow(slot, idx(), origin, sums, c);
+                }
             }
         }
     }
