@@ -22,12 +22,24 @@ struct Contact {
 }
 
 fn contact_scene() -> Contact {
-    let bounds = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 1.3, 2.0));
+    contact_scene_at(Vec3::ZERO)
+}
+
+/// The scene moved by `shift` along x and z (the ground's top stays at
+/// y = 0, where the contact points are).
+fn contact_scene_at(shift: Vec3) -> Contact {
+    let bounds = Aabb::new(
+        shift + Vec3::new(-2.0, -0.3, -2.0),
+        shift + Vec3::new(2.0, 1.3, 2.0),
+    );
     let l = Lattice::new(bounds, CC, KI).expect("lattice");
     let node = |k: f32| l.origin() + k * l.h() * Vec3::ONE;
     let (lo, hi) = (node(8.0), node(12.0));
     let b = Aabb::new(Vec3::new(lo.x, 0.0, lo.z), Vec3::new(hi.x, 0.55, hi.z));
-    let ground = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0));
+    let ground = Aabb::new(
+        shift + Vec3::new(-2.0, -0.3, -2.0),
+        shift + Vec3::new(2.0, 0.0, 2.0),
+    );
     let scene = Scene::default()
         .closed(cuboid(ground.min, ground.max))
         .closed(cuboid(b.min, b.max));
@@ -154,6 +166,35 @@ fn contact_line_points_take_parity_from_the_viewpoint() {
     let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
     assert!(
         inside >= 10 && outside >= 40,
+        "{inside} inside, {outside} outside"
+    );
+}
+
+/// Far from the origin the margins grow with the coordinates' ulps, and
+/// the segments to the viewpoint still give the closed form's classes.
+#[test]
+fn contact_line_parity_from_the_viewpoint_far_from_the_origin() {
+    let shift = Vec3::new(3000.0, 0.0, -3000.0);
+    let s = contact_scene_at(shift);
+    let accel = s.scene.accel();
+    let lights = [shift + Vec3::new(0.4, 4.0, 0.3)];
+    let ct = lmm(
+        &accel,
+        &s.scene,
+        &lights,
+        s.bounds,
+        params(CC, KI, LocalVisibility::Ct),
+    )
+    .with_viewpoint(shift + Vec3::new(0.5, 2.0, 1.9));
+    assert_eq!(ct.viewpoint(), Some(shift + Vec3::new(0.5, 2.0, 1.9)));
+    let mut c = Counters::default();
+    for p in contact_points(s.b) {
+        all(&ct, &p, 1, &mut c);
+    }
+    assert!(c.ambiguous_parity > 20, "{c:?}");
+    let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
+    assert!(
+        inside >= 5 && outside >= 20,
         "{inside} inside, {outside} outside"
     );
 }
