@@ -313,7 +313,9 @@ fn load_template(
     .entered();
     let (template, origin) = load_or_generate(dir, tp)?;
     if let Origin::Generated { written } = &origin {
-        tracing::warn!(path = %written.display(), "template file missing: generated and written");
+        // Expected on first use (the README's quick start), not a fault:
+        // info, and the summary's note says it.
+        tracing::info!(path = %written.display(), "template file missing: generated and written");
         notes.push(format!(
             "template file {} was missing: generated it ({tp}) and wrote it there",
             written.display()
