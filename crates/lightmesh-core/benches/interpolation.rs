@@ -1,0 +1,161 @@
+//! Formula (2) alone: the cost of one interpolation set per shaded point,
+//! by local-visibility mode and kI, on a warm light mesh (every light point
+//! the points need already computed), without primary rays or shading.
+//!
+//! The scene is a ground slab with a field of closed boxes, lit by two
+//! lights; the shaded points lie on the ground and on the boxes' tops and
+//! sides, as a camera above would see them. This is where `ct` and `none`
+//! differ only by the class test, and where a change to set forming shows
+//! without the rest of a render around it. Throughput is shaded points per
+//! second.
+//!
+//! Run: `cargo bench -p lightmesh-core --bench interpolation`
+
+use std::time::Duration;
+
+use accel_grid::{AccelConfig, Accelerator, NestedGrid};
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use geometry::{Aabb, Triangles, Vec3};
+use lightmesh_core::{Counters, LmmParams, LmmVisibility, LocalVisibility, ShadePoint, Visibility};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+const POINTS: usize = 20_000;
+const LIGHTS: [Vec3; 2] = [Vec3::new(-9.0, 9.0, 7.0), Vec3::new(9.5, 8.0, 3.0)];
+
+/// An axis-aligned box as 12 outward-facing triangles.
+fn cuboid(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
+    let c = |i: usize| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    };
+    for q in [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ] {
+        out.push([c(q[0]), c(q[1]), c(q[2])]);
+        out.push([c(q[0]), c(q[2]), c(q[3])]);
+    }
+}
+
+/// The ground slab (top at y = 0) and the boxes standing on it.
+fn scene() -> (Vec<[Vec3; 3]>, Vec<Aabb>) {
+    let mut tris = Vec::new();
+    cuboid(
+        Vec3::new(-10.0, -0.5, -10.0),
+        Vec3::new(10.0, 0.0, 10.0),
+        &mut tris,
+    );
+    let mut boxes = Vec::new();
+    let mut r = Pcg64::seed_from_u64(7);
+    for i in 0..8 {
+        for k in 0..8 {
+            let at = Vec3::new(-8.5 + 2.2 * i as f32, 0.0, -8.5 + 2.2 * k as f32);
+            let size = Vec3::new(
+                r.gen_range(0.3..1.2),
+                r.gen_range(0.3..2.0),
+                r.gen_range(0.3..1.2),
+            );
+            let b = Aabb::new(at, at + size);
+            cuboid(b.min, b.max, &mut tris);
+            boxes.push(b);
+        }
+    }
+    (tris, boxes)
+}
+
+/// Points on the ground between the boxes, and on the boxes' tops and two
+/// of their sides, with their outward normals.
+fn shade_points(boxes: &[Aabb]) -> Vec<ShadePoint> {
+    let mut r = Pcg64::seed_from_u64(11);
+    let inside_any = |p: Vec3| boxes.iter().any(|b| b.contains(p));
+    let mut out = Vec::with_capacity(POINTS);
+    while out.len() < POINTS {
+        let (p, n) = match out.len() % 4 {
+            0 | 1 => {
+                let p = Vec3::new(r.gen_range(-9.5..9.5), 0.0, r.gen_range(-9.5..9.5));
+                if inside_any(p) {
+                    continue;
+                }
+                (p, Vec3::Y)
+            }
+            2 => {
+                let b = boxes[r.gen_range(0..boxes.len())];
+                let (u, v) = (r.gen::<f32>(), r.gen::<f32>());
+                let e = b.extent();
+                (b.min + Vec3::new(u * e.x, e.y, v * e.z), Vec3::Y)
+            }
+            _ => {
+                let b = boxes[r.gen_range(0..boxes.len())];
+                let (u, v) = (r.gen::<f32>(), r.gen::<f32>());
+                let e = b.extent();
+                (b.min + Vec3::new(0.0, u * e.y, v * e.z), -Vec3::X)
+            }
+        };
+        out.push(ShadePoint { p, n, prim: 0 });
+    }
+    out
+}
+
+fn interpolation(c: &mut Criterion) {
+    let (tris, boxes) = scene();
+    let bounds = Aabb::from_points(tris.iter().flatten().copied());
+    let n_tris = tris.len();
+    let mut accel =
+        NestedGrid::new(Triangles::new(tris), &AccelConfig::default()).expect("nested builds");
+    accel.set_targets(&LIGHTS);
+    let points = shade_points(&boxes);
+    let mut group = c.benchmark_group("interpolation");
+    group
+        .throughput(Throughput::Elements(points.len() as u64))
+        .measurement_time(Duration::from_secs(4))
+        .sample_size(20);
+    for ki in [2.0f32, 3.0] {
+        for mode in [
+            LocalVisibility::None,
+            LocalVisibility::Ct,
+            LocalVisibility::Ot,
+        ] {
+            let params = LmmParams {
+                ki,
+                local_vis: mode,
+                ..LmmParams::default()
+            };
+            let template = params.generate_template().expect("valid template");
+            let vis = LmmVisibility::new(
+                &accel,
+                LIGHTS.to_vec(),
+                bounds,
+                params,
+                vec![false; n_tris],
+                template,
+            )
+            .expect("valid light mesh");
+            let run = |vis: &LmmVisibility<'_>| {
+                let mut counters = Counters::default();
+                let mut out = [0.0f32; 2];
+                let mut sum = 0.0;
+                for sp in &points {
+                    vis.visibility_all(sp, &mut out, &mut counters);
+                    sum += out[0] + out[1];
+                }
+                sum
+            };
+            // Warm: every light point the points need is computed once here.
+            run(&vis);
+            let id = BenchmarkId::new(format!("{}-ki{ki}", mode.name()), points.len());
+            group.bench_with_input(id, &vis, |bch, vis| bch.iter(|| black_box(run(vis))));
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, interpolation);
+criterion_main!(benches);
