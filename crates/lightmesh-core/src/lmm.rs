@@ -561,21 +561,27 @@ impl<'a> LmmVisibility<'a> {
             }
             let block = first;
             first = end;
+            let idx = |i: usize| {
+                let d: [i8; 3] = offsets[i];
+                [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
+            };
+            // One loop per layout, so that the dense one has no match.
+            if let Some((linear, slots)) = dense {
+                while kept != 0 {
+                    let i = block + kept.trailing_zeros() as usize;
+                    kept &= kept - 1;
+                    let slot = slots.slot(base_linear.wrapping_add_signed(linear[i] as isize));
+                    if self.decided(slot, sums).is_none() {
+                        self.filter_and_add_slow(slot, idx(i), origin, sums, c);
+                    }
+                }
+            }
             while kept != 0 {
                 let i = block + kept.trailing_zeros() as usize;
                 kept &= kept - 1;
-                let idx = || {
-                    let d = offsets[i];
-                    [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
-                };
-                let slot = match dense {
-                    Some((linear, slots)) => {
-                        slots.slot(base_linear.wrapping_add_signed(linear[i] as isize))
-                    }
-                    None => self.mesh.slot_via(idx(), &mut cursor),
-                };
+                let slot = self.mesh.slot_via(idx(i), &mut cursor);
                 if self.decided(slot, sums).is_none() {
-                    self.filter_and_add_slow(slot, idx(), origin, sums, c);
+                    self.filter_and_add_slow(slot, idx(i), origin, sums, c);
                 }
             }
         }

@@ -170,10 +170,20 @@ impl Template {
         let ns = i64::from(self.ns());
         let mut base = [0i64; 3];
         let mut sub = [0u32; 3];
+        // A power-of-two ns (the default 16) splits by shift and mask,
+        // which are floor division and remainder for negative g too: an
+        // integer division per axis takes some 40 cycles, a fifth of a
+        // whole interpolation set's time.
+        let shift = self
+            .ns()
+            .is_power_of_two()
+            .then(|| self.ns().trailing_zeros());
         for axis in 0..3 {
             let g = floor_i64(p[axis] * ns as f64 + 0.5)?;
-            base[axis] = g.div_euclid(ns);
-            sub[axis] = g.rem_euclid(ns) as u32;
+            (base[axis], sub[axis]) = match shift {
+                Some(k) => (g >> k, (g & (ns - 1)) as u32),
+                None => (g.div_euclid(ns), g.rem_euclid(ns) as u32),
+            };
         }
         Some(Snap { base, sub })
     }
@@ -433,6 +443,25 @@ mod tests {
         }
         for v in [f64::NAN, f64::INFINITY, -f64::INFINITY, 9.0e18, -1e30] {
             assert_eq!(floor_i64(v), None, "{v:e}");
+        }
+    }
+
+    /// The shift-and-mask split of a power-of-two ns and the division of
+    /// any other agree with Euclidean division, below zero too.
+    #[test]
+    fn snap_splits_like_euclidean_division_for_every_ns() {
+        for ns in 1..=16u32 {
+            let t = Template::generate(Params::new(ns, 1.1).unwrap());
+            let n = i64::from(ns);
+            for k in -200..200 {
+                let v = k as f64 * 0.37 - 0.11;
+                let s = t.snap([v, -v, 0.5 * v]).unwrap();
+                for (axis, c) in [v, -v, 0.5 * v].into_iter().enumerate() {
+                    let g = (c * f64::from(ns) + 0.5).floor() as i64;
+                    assert_eq!(s.base[axis], g.div_euclid(n), "ns {ns} at {c}");
+                    assert_eq!(i64::from(s.sub[axis]), g.rem_euclid(n), "ns {ns} at {c}");
+                }
+            }
         }
     }
 
