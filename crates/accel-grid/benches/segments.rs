@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use accel_grid::{AccelConfig, Accelerator, BruteForce, NestedGrid, UniformGrid};
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use geometry::{Ray, Triangles, Vec3};
+use geometry::{Aabb, Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -38,27 +38,6 @@ fn sphere(c: Vec3, r: f32, nu: u32, nv: u32, out: &mut Vec<[Vec3; 3]>) {
                 out.push([a, cc, d]);
             }
         }
-    }
-}
-
-fn cuboid(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
-    let c = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
-    for q in [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ] {
-        out.push([c(q[0]), c(q[1]), c(q[2])]);
-        out.push([c(q[0]), c(q[2]), c(q[3])]);
     }
 }
 
@@ -95,11 +74,8 @@ fn park(seed: u64, target: usize) -> Triangles {
             );
         } else {
             let lo = Vec3::new(x - s, 0.0, z - s);
-            cuboid(
-                lo,
-                lo + Vec3::new(2.0 * s, r.gen_range(0.5..8.0), 2.0 * s),
-                &mut tris,
-            );
+            let hi = lo + Vec3::new(2.0 * s, r.gen_range(0.5..8.0), 2.0 * s);
+            tris.extend(Aabb::new(lo, hi).surface_triangles());
         }
     }
     Triangles::new(tris)

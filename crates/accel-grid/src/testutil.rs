@@ -1,7 +1,7 @@
 //! Shared by the unit tests: small scenes and the comparison against
 //! brute force.
 
-use geometry::{Ray, Triangles, Vec3};
+use geometry::{Aabb, Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -47,25 +47,7 @@ pub fn soup(seed: u64, n: usize, size: f32) -> Triangles {
 
 /// A closed axis-aligned box of 12 triangles, outward winding.
 pub fn closed_box(lo: Vec3, hi: Vec3) -> Vec<[Vec3; 3]> {
-    let c = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
-    let quads = [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ];
-    quads
-        .iter()
-        .flat_map(|q| [[c(q[0]), c(q[1]), c(q[2])], [c(q[0]), c(q[2]), c(q[3])]])
-        .collect()
+    Aabb::new(lo, hi).surface_triangles().to_vec()
 }
 
 fn close(a: f32, b: f32) -> bool {

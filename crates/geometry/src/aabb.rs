@@ -70,6 +70,34 @@ impl Aabb {
         }
     }
 
+    /// The box's surface as 12 triangles, two per face, wound so that
+    /// their normals point out of the box: a closed mesh for tests,
+    /// benchmarks and generated scenes.
+    pub fn surface_triangles(&self) -> [[Vec3; 3]; 12] {
+        let (lo, hi) = (self.min, self.max);
+        let c = |i: usize| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        };
+        const QUADS: [[usize; 4]; 6] = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let mut out = [[Vec3::ZERO; 3]; 12];
+        for (k, q) in QUADS.iter().enumerate() {
+            out[2 * k] = [c(q[0]), c(q[1]), c(q[2])];
+            out[2 * k + 1] = [c(q[0]), c(q[2]), c(q[3])];
+        }
+        out
+    }
+
     pub fn contains(&self, p: Vec3) -> bool {
         p.cmpge(self.min).all() && p.cmple(self.max).all()
     }
@@ -129,6 +157,25 @@ fn gamma3() -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Closed, every normal pointing away from the centre, and the triangles
+    /// cover the six faces exactly (area).
+    #[test]
+    fn surface_triangles_are_a_closed_outward_mesh() {
+        let b = Aabb::new(Vec3::new(-1.0, 0.5, 2.0), Vec3::new(3.0, 1.5, 2.25));
+        let tris = b.surface_triangles();
+        assert!(crate::check_closed(&tris).is_closed());
+        let mut area = 0.0;
+        for t in &tris {
+            let n = (t[1] - t[0]).cross(t[2] - t[0]);
+            let centroid = (t[0] + t[1] + t[2]) / 3.0;
+            assert!(n.dot(centroid - b.center()) > 0.0, "{t:?}");
+            area += 0.5 * n.length();
+        }
+        let e = b.extent();
+        let want = 2.0 * (e.x * e.y + e.y * e.z + e.z * e.x);
+        assert!((area - want).abs() < 1e-5 * want, "{area} vs {want}");
+    }
 
     #[test]
     fn clip_handles_zero_and_negative_zero_directions() {

@@ -23,36 +23,11 @@ use rand_pcg::Pcg64;
 const POINTS: usize = 20_000;
 const LIGHTS: [Vec3; 2] = [Vec3::new(-9.0, 9.0, 7.0), Vec3::new(9.5, 8.0, 3.0)];
 
-/// An axis-aligned box as 12 outward-facing triangles.
-fn cuboid(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
-    let c = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
-    for q in [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ] {
-        out.push([c(q[0]), c(q[1]), c(q[2])]);
-        out.push([c(q[0]), c(q[2]), c(q[3])]);
-    }
-}
-
 /// The ground slab (top at y = 0) and the boxes standing on it.
 fn scene() -> (Vec<[Vec3; 3]>, Vec<Aabb>) {
     let mut tris = Vec::new();
-    cuboid(
-        Vec3::new(-10.0, -0.5, -10.0),
-        Vec3::new(10.0, 0.0, 10.0),
-        &mut tris,
-    );
+    let ground = Aabb::new(Vec3::new(-10.0, -0.5, -10.0), Vec3::new(10.0, 0.0, 10.0));
+    tris.extend(ground.surface_triangles());
     let mut boxes = Vec::new();
     let mut r = Pcg64::seed_from_u64(7);
     for i in 0..8 {
@@ -64,7 +39,7 @@ fn scene() -> (Vec<[Vec3; 3]>, Vec<Aabb>) {
                 r.gen_range(0.3..1.2),
             );
             let b = Aabb::new(at, at + size);
-            cuboid(b.min, b.max, &mut tris);
+            tris.extend(b.surface_triangles());
             boxes.push(b);
         }
     }
