@@ -5,6 +5,7 @@
 //! the classes (and every result) must not depend on whether they come
 //! first.
 
+use accel_grid::BruteForce;
 use geometry::{Aabb, Vec3};
 use lightmesh_core::{Counters, Lattice, LmmVisibility, LocalClass, LocalVisibility, ShadePoint};
 
@@ -99,6 +100,26 @@ fn other_points(b: Aabb, r: f32) -> Vec<ShadePoint> {
     pts
 }
 
+/// The scene's `ct` visibility for `lights`.
+fn ct_vis<'a>(accel: &'a BruteForce, s: &Contact, lights: &[Vec3]) -> LmmVisibility<'a> {
+    lmm(
+        accel,
+        &s.scene,
+        lights,
+        s.bounds,
+        params(CC, KI, LocalVisibility::Ct),
+    )
+}
+
+/// Visibility of `n_lights` lights at every point, in order; the counters.
+fn shade(vis: &LmmVisibility<'_>, points: &[ShadePoint], n_lights: usize) -> Counters {
+    let mut c = Counters::default();
+    for p in points {
+        all(vis, p, n_lights, &mut c);
+    }
+    c
+}
+
 fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {
     let [nx, ny, nz] = vis.lattice().dims();
     let mut out = Vec::new();
@@ -149,17 +170,8 @@ fn contact_line_points_take_parity_from_the_viewpoint() {
     let s = contact_scene();
     let accel = s.scene.accel();
     let lights = [Vec3::new(0.4, 4.0, 0.3), Vec3::new(-3.0, 2.0, 1.0)];
-    let ct = lmm(
-        &accel,
-        &s.scene,
-        &lights,
-        s.bounds,
-        params(CC, KI, LocalVisibility::Ct),
-    );
-    let mut c = Counters::default();
-    for p in contact_points(s.b) {
-        all(&ct, &p, 2, &mut c);
-    }
+    let ct = ct_vis(&accel, &s, &lights);
+    let c = shade(&ct, &contact_points(s.b), 2);
     assert!(c.parity_segments > 50, "{c:?}");
     assert_eq!(c.ambiguous_parity, c.parity_segments, "{c:?}");
     assert_eq!(c.short_rays, c.surface_fallbacks, "{c:?}");
@@ -178,19 +190,9 @@ fn contact_line_parity_from_the_viewpoint_far_from_the_origin() {
     let s = contact_scene_at(shift);
     let accel = s.scene.accel();
     let lights = [shift + Vec3::new(0.4, 4.0, 0.3)];
-    let ct = lmm(
-        &accel,
-        &s.scene,
-        &lights,
-        s.bounds,
-        params(CC, KI, LocalVisibility::Ct),
-    )
-    .with_viewpoint(shift + Vec3::new(0.5, 2.0, 1.9));
+    let ct = ct_vis(&accel, &s, &lights).with_viewpoint(shift + Vec3::new(0.5, 2.0, 1.9));
     assert_eq!(ct.viewpoint(), Some(shift + Vec3::new(0.5, 2.0, 1.9)));
-    let mut c = Counters::default();
-    for p in contact_points(s.b) {
-        all(&ct, &p, 1, &mut c);
-    }
+    let c = shade(&ct, &contact_points(s.b), 1);
     assert!(c.ambiguous_parity > 20, "{c:?}");
     let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
     assert!(
@@ -213,22 +215,10 @@ fn contact_line_parity_goes_to_the_eye_inside_a_closed_room() {
     let accel = s.scene.accel();
     let lights = [Vec3::new(0.4, 2.5, 0.3)];
     let eye = Vec3::new(1.5, 1.1, 2.4);
-    let make = || {
-        lmm(
-            &accel,
-            &s.scene,
-            &lights,
-            s.bounds,
-            params(CC, KI, LocalVisibility::Ct),
-        )
-    };
     let contact = contact_points(s.b);
 
-    let ct = make().with_viewpoint(eye);
-    let mut c = Counters::default();
-    for p in &contact {
-        all(&ct, p, 1, &mut c);
-    }
+    let ct = ct_vis(&accel, &s, &lights).with_viewpoint(eye);
+    let c = shade(&ct, &contact, 1);
     assert!(c.ambiguous_parity > 50, "{c:?}");
     let (inside, outside) = audit(ct.lattice(), &classes(&ct), &s);
     assert!(
@@ -238,10 +228,8 @@ fn contact_line_parity_goes_to_the_eye_inside_a_closed_room() {
 
     // Without the eye every one of those classes comes out flipped (the
     // room's air taken for the inside of an object).
-    let blind = make();
-    for p in &contact {
-        all(&blind, p, 1, &mut Counters::default());
-    }
+    let blind = ct_vis(&accel, &s, &lights);
+    shade(&blind, &contact, 1);
     let flipped = classes(&blind)
         .iter()
         .zip(&classes(&ct))
@@ -257,21 +245,29 @@ fn an_eye_on_a_closed_surface_is_not_used() {
     let s = contact_scene();
     let accel = s.scene.accel();
     let lights = [Vec3::new(0.4, 4.0, 0.3)];
-    let make = || {
-        lmm(
-            &accel,
-            &s.scene,
-            &lights,
-            s.bounds,
-            params(CC, KI, LocalVisibility::Ct),
-        )
-    };
-    let default = make().viewpoint().expect("ct has a viewpoint");
+    let default = ct_vis(&accel, &s, &lights)
+        .viewpoint()
+        .expect("ct has a viewpoint");
     let on_face = Vec3::new(s.b.max.x, 0.3, 0.5 * (s.b.min.z + s.b.max.z));
-    assert_eq!(make().with_viewpoint(on_face).viewpoint(), Some(default));
-    assert_eq!(make().with_viewpoint(Vec3::NAN).viewpoint(), Some(default));
+    assert_eq!(
+        ct_vis(&accel, &s, &lights)
+            .with_viewpoint(on_face)
+            .viewpoint(),
+        Some(default)
+    );
+    assert_eq!(
+        ct_vis(&accel, &s, &lights)
+            .with_viewpoint(Vec3::NAN)
+            .viewpoint(),
+        Some(default)
+    );
     let clear = Vec3::new(0.5, 2.0, 1.9);
-    assert_eq!(make().with_viewpoint(clear).viewpoint(), Some(clear));
+    assert_eq!(
+        ct_vis(&accel, &s, &lights)
+            .with_viewpoint(clear)
+            .viewpoint(),
+        Some(clear)
+    );
 }
 
 /// Contact points first or last: the same value at every shaded point and
@@ -283,18 +279,9 @@ fn contact_line_points_do_not_change_classes_or_results() {
     let accel = s.scene.accel();
     let lights = [Vec3::new(0.4, 4.0, 0.3)];
     let contact = contact_points(s.b);
-    let make = || {
-        lmm(
-            &accel,
-            &s.scene,
-            &lights,
-            s.bounds,
-            params(CC, KI, LocalVisibility::Ct),
-        )
-    };
-    let others = other_points(s.b, make().lattice().r());
+    let others = other_points(s.b, ct_vis(&accel, &s, &lights).lattice().r());
     let run = |order: &[&[ShadePoint]]| {
-        let vis = make();
+        let vis = ct_vis(&accel, &s, &lights);
         let mut c = Counters::default();
         let mut values: Vec<Vec<Vec<f32>>> = Vec::new();
         for part in order {
@@ -309,7 +296,7 @@ fn contact_line_points_do_not_change_classes_or_results() {
     assert_eq!(classes_first, classes_last);
     assert!(c.parity_segments > 500, "{c:?}");
 
-    let (inside, outside) = audit(make().lattice(), &classes_first, &s);
+    let (inside, outside) = audit(ct_vis(&accel, &s, &lights).lattice(), &classes_first, &s);
     assert!(
         inside > 20 && outside > 200,
         "{inside} inside, {outside} outside"
