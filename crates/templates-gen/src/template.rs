@@ -401,10 +401,9 @@ mod tests {
         assert!(t.set_for(0, 0, 4).is_none());
     }
 
-    /// The snapped point is the nearest subgrid point: compare with a search
-    /// over the two subgrid coordinates around p on each axis, the upper one
-    /// listed first so that `min_by` (which keeps the first of equals)
-    /// resolves a tie upwards as documented.
+    /// `floor_i64` against `f64::floor`: fractions, their ulp neighbours,
+    /// integers and powers of two of both signs; NaN and out-of-range values
+    /// have none.
     #[test]
     fn floor_i64_is_floor() {
         let mut vals = vec![
@@ -465,6 +464,10 @@ mod tests {
         }
     }
 
+    /// The snapped point is the nearest subgrid point: compare with a search
+    /// over the two subgrid coordinates around p on each axis, the upper one
+    /// listed first so that `min_by` (which keeps the first of equals)
+    /// resolves a tie upwards as documented.
     #[test]
     fn snap_finds_the_nearest_subgrid_point() {
         let t = Template::generate(Params::new(4, 1.1).unwrap());
