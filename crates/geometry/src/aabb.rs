@@ -71,8 +71,8 @@ impl Aabb {
     }
 
     /// The box's surface as 12 triangles, two per face, wound so that
-    /// their normals point out of the box: a closed mesh for tests,
-    /// benchmarks and generated scenes.
+    /// their normals point out of the box: a closed mesh (the grids' tests
+    /// and the benchmarks build their scenes from it).
     pub fn surface_triangles(&self) -> [[Vec3; 3]; 12] {
         let (lo, hi) = (self.min, self.max);
         let c = |i: usize| {
