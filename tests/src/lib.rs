@@ -158,25 +158,29 @@ pub fn shared_scenes(note: &str) -> Option<std::path::PathBuf> {
     }
 }
 
-/// A fresh directory for one test's files, removed on drop.
+/// A fresh directory for one test's files, removed on drop (also when the
+/// test panics, which is why tests use this rather than a fixed path).
 #[derive(Debug)]
-pub struct TempDir(pub std::path::PathBuf);
+pub struct TempDir(tempfile::TempDir);
 
 impl TempDir {
     /// Unique per call (tests of one binary run in parallel); `name` makes
-    /// a leftover directory easy to trace to its test.
+    /// a directory left by a killed run easy to trace to its test.
     pub fn new(name: &str) -> Self {
-        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let dir =
-            std::env::temp_dir().join(format!("lightmesh-test-{}-{k}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
+        let dir = tempfile::Builder::new()
+            .prefix(&format!("lightmesh-test-{name}-"))
+            .tempdir()
+            .expect("temp dir");
         TempDir(dir)
     }
 
+    /// The directory itself.
+    pub fn root(&self) -> &std::path::Path {
+        self.0.path()
+    }
+
     pub fn path(&self, rel: &str) -> std::path::PathBuf {
-        self.0.join(rel)
+        self.root().join(rel)
     }
 
     /// Writes a new file at `rel`, creating its directories. An existing
@@ -190,11 +194,5 @@ impl TempDir {
         let _ = std::fs::remove_file(&p);
         std::fs::write(&p, contents).expect("write");
         p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }

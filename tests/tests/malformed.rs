@@ -249,7 +249,7 @@ fn truncated_glb_is_an_error() {
 fn missing_files_are_io_errors_naming_the_file() {
     let tmp = TempDir::new("missing");
     for name in ["nothing.obj", "nothing.gltf", "nothing.glb", "nothing.toml"] {
-        let e = assert_fails(&tmp.0.join(name), &[]);
+        let e = assert_fails(&tmp.root().join(name), &[]);
         assert!(matches!(e, SceneError::Io { .. }), "{e}");
     }
     let e = assert_fails(&tmp.write("mesh.ply", "ply"), &["unsupported file type"]);
@@ -443,7 +443,7 @@ fn broken_gltf_data_is_an_error() {
     );
     // A buffer shorter than its views claim.
     let p = write_gltf(&tmp, "short", &TRI, &[0, 1, 2], "");
-    std::fs::write(tmp.0.join("short.bin"), [0u8; 8]).expect("write");
+    std::fs::write(tmp.root().join("short.bin"), [0u8; 8]).expect("write");
     assert_fails(&p, &["buffer"]);
 }
 

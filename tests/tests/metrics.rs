@@ -2,18 +2,13 @@
 //! trips exactly, so the numbers must equal hand-computed ones; and the
 //! penumbra region exposes a hard shadow that the whole-image PSNR hides.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::Vec3;
+use lightmesh_tests::TempDir;
 use shading::metrics::{self, Plane};
 use shading::output::{read_image, write_frame, Aov};
 use shading::render::Frame;
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lightmesh-metrics-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
 
 fn write_rgb(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
     let n = pixels.len();
@@ -47,7 +42,8 @@ fn grey_of(path: &Path) -> (usize, usize, Vec<f32>) {
 
 #[test]
 fn exr_round_trip_gives_hand_computed_metrics() {
-    let dir = temp_dir("round-trip");
+    let tmp = TempDir::new("metrics-round-trip");
+    let dir = tmp.root();
     let (w, h) = (4u32, 4u32);
     let reference: Vec<Vec3> = (0..16).map(|k| Vec3::splat(k as f32 / 16.0)).collect();
     let mut image = reference.clone();
@@ -85,7 +81,8 @@ fn exr_round_trip_gives_hand_computed_metrics() {
 
 #[test]
 fn hard_shadow_passes_whole_image_psnr_but_fails_in_the_penumbra() {
-    let dir = temp_dir("penumbra");
+    let tmp = TempDir::new("metrics-penumbra");
+    let dir = tmp.root();
     let (w, h) = (256usize, 256usize);
     // Soft reference: visibility rises linearly over the 8 columns 124..132
     // (pixel centres at (i + 0.5) / 8); the hard shadow steps at column 128.

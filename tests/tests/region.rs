@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use lightmesh_tests::box_over_ground;
+use lightmesh_tests::{box_over_ground, TempDir};
 use shading::output::{assemble, read_image, write_frame, Aov, PartInfo};
 use shading::pipeline::{make_visibility, prepare_scene, render_prepared, NoProgress, RenderJob};
 use shading::render::{Frame, Region};
@@ -56,12 +56,6 @@ fn parts_hold_exactly_the_pixels_of_the_full_image() {
     }
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lightmesh-region-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
-
 fn write_part(dir: &std::path::Path, i: usize, r: Region) -> PathBuf {
     let frame = render(Some(r));
     let path = dir.join(format!("part{i}.png"));
@@ -78,13 +72,14 @@ fn write_part(dir: &std::path::Path, i: usize, r: Region) -> PathBuf {
 
 #[test]
 fn assembled_png_equals_the_full_png() {
-    let dir = temp_dir("assemble");
+    let tmp = TempDir::new("region-assemble");
+    let dir = tmp.root();
     let full_path = dir.join("full.png");
     write_frame(&render(None), Aov::Color, &full_path).expect("write full");
     let part_paths: Vec<PathBuf> = parts()
         .into_iter()
         .enumerate()
-        .map(|(i, r)| write_part(&dir, i, r))
+        .map(|(i, r)| write_part(dir, i, r))
         .collect();
     let out = dir.join("assembled.png");
     assemble(&part_paths, &out).expect("assemble");
@@ -92,15 +87,15 @@ fn assembled_png_equals_the_full_png() {
         read_image(&out).expect("read"),
         read_image(&full_path).expect("read")
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn overlapping_or_missing_parts_are_errors() {
-    let dir = temp_dir("bad");
+    let tmp = TempDir::new("region-bad");
+    let dir = tmp.root();
     let p = parts();
-    let a = write_part(&dir, 0, p[0]);
-    let b = write_part(&dir, 1, p[1]);
+    let a = write_part(dir, 0, p[0]);
+    let b = write_part(dir, 1, p[1]);
     let out = dir.join("out.png");
     let missing = assemble(&[a.clone(), b.clone()], &out).expect_err("a part is missing");
     assert!(missing.to_string().contains("not covered"), "{missing}");
@@ -113,5 +108,4 @@ fn overlapping_or_missing_parts_are_errors() {
     std::fs::copy(dir.join("part0.png"), &no_sidecar).expect("copy");
     let err = assemble(&[no_sidecar], &out).expect_err("no sidecar");
     assert!(err.to_string().contains("lonely.png.part"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -30,7 +30,7 @@ fn render_all(make: &dyn Fn() -> Scene) -> Vec<(&'static str, Frame)> {
     methods()
         .into_iter()
         .map(|(name, m)| {
-            let (frame, _) = render_with(make(), m, |j| j.templates_dir = tmp.0.clone());
+            let (frame, _) = render_with(make(), m, |j| j.templates_dir = tmp.root().to_path_buf());
             assert!(frame.pixels.iter().all(|p| p.is_finite()), "{name}");
             (name, frame)
         })

@@ -72,14 +72,14 @@ fn every_truncation_of_obj_mtl_and_scene_files_loads_or_fails_cleanly() {
     let mtl = std::fs::read(dir.join("cornell_box.mtl")).expect("mtl");
     every_prefix(&tmp, "cut.obj", &obj);
     // The MTL is cut; the OBJ that uses it stays whole.
-    std::fs::write(tmp.0.join("cornell_box.obj"), &obj).expect("write");
+    std::fs::write(tmp.root().join("cornell_box.obj"), &obj).expect("write");
     for cut in 0..mtl.len() {
         tmp.write("cornell_box.mtl", &mtl[..cut]);
-        let s = load_scene(&tmp.0.join("cornell_box.obj")).unwrap_or_else(|e| panic!("{e}"));
+        let s = load_scene(&tmp.root().join("cornell_box.obj")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.triangles.len(), 36, "cut at {cut}");
     }
     // The scene file refers to `cornell_box/cornell_box.obj`.
-    let sub = tmp.0.join("cornell_box");
+    let sub = tmp.root().join("cornell_box");
     std::fs::create_dir_all(&sub).expect("dir");
     std::fs::write(sub.join("cornell_box.obj"), &obj).expect("write");
     std::fs::write(sub.join("cornell_box.mtl"), &mtl).expect("write");
@@ -223,7 +223,7 @@ fn impossible_render_and_lmm_parameters_are_errors() {
     let job = |method: Method| {
         let mut j = RenderJob::new("robust-scene.toml");
         j.method = method;
-        j.templates_dir = tmp.0.clone();
+        j.templates_dir = tmp.root().to_path_buf();
         j
     };
     let cases: Vec<(RenderJob, shading::Scene, &[&str])> = vec![
@@ -308,7 +308,7 @@ fn impossible_render_and_lmm_parameters_are_errors() {
     }
     // No case may leave a template file behind: parameters are checked
     // before one is generated.
-    let left: Vec<_> = std::fs::read_dir(&tmp.0)
+    let left: Vec<_> = std::fs::read_dir(tmp.root())
         .map(|d| d.flatten().map(|e| e.path()).collect())
         .unwrap_or_default();
     assert!(left.is_empty(), "rejected parameters wrote {left:?}");
@@ -393,10 +393,10 @@ fn broken_template_files_are_errors_naming_the_file() {
         ..LmmParams::default()
     });
     for (what, bytes, needles) in cases {
-        std::fs::write(tmp.0.join(&name), &bytes).expect("write");
+        std::fs::write(tmp.root().join(&name), &bytes).expect("write");
         let mut job = RenderJob::new("robust-scene.toml");
         job.method = method;
-        job.templates_dir = tmp.0.clone();
+        job.templates_dir = tmp.root().to_path_buf();
         let err = prepare_scene(box_over_ground((8, 6)), &job).expect_err(what);
         assert!(matches!(err, PipelineError::Template(_)), "{what}: {err}");
         let msg = err.to_string();
@@ -408,17 +408,20 @@ fn broken_template_files_are_errors_naming_the_file() {
             assert!(msg.contains(n), "{what}: message lacks `{n}`: {msg}");
         }
     }
-    std::fs::remove_file(tmp.0.join(&name)).expect("remove");
+    std::fs::remove_file(tmp.root().join(&name)).expect("remove");
     let mut job = RenderJob::new("robust-scene.toml");
     job.method = method;
-    job.templates_dir = tmp.0.clone();
+    job.templates_dir = tmp.root().to_path_buf();
     let prepared = prepare_scene(box_over_ground((8, 6)), &job).expect("generated");
     assert!(
         prepared.notes.iter().any(|n| n.contains("was missing")),
         "{:?}",
         prepared.notes
     );
-    assert_eq!(std::fs::read(tmp.0.join(&name)).expect("written"), good);
+    assert_eq!(
+        std::fs::read(tmp.root().join(&name)).expect("written"),
+        good
+    );
 }
 
 /// The self-crossing 66-gon that made spade panic (tests/data/fuzz): it

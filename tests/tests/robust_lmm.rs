@@ -209,7 +209,9 @@ fn check_plane_scene(method: Method, ns: Option<u32>) {
     let cam = s.camera.expect("camera");
     let (w, hgt) = (s.settings.width, s.settings.height);
     let tmp = TempDir::new("plane-templates");
-    let (frame, _) = render_with(s, method, |job| job.templates_dir = tmp.0.clone());
+    let (frame, _) = render_with(s, method, |job| {
+        job.templates_dir = tmp.root().to_path_buf()
+    });
     let brute = BruteForce::new(tris.clone());
     let camera =
         Camera::look_at(cam.eye, cam.target, cam.up, cam.vfov_deg, w, hgt).expect("camera");
@@ -607,7 +609,7 @@ fn a_light_far_outside_the_lattice_casts_the_closed_form_shadow() {
     let tmp = TempDir::new("far-light");
     for (name, method) in lmm_methods(SHADOW_CC, 2.0) {
         let (frame, _) = render_with(s.scene(SHADOW_SIZE), method, |j| {
-            j.templates_dir = tmp.0.clone()
+            j.templates_dir = tmp.root().to_path_buf()
         });
         let (acne, leaks, checked) = shadow_errors(&s, &frame, margin(SHADOW_CC, 2.0));
         assert!(checked > 1500, "{name}: {checked}");
@@ -647,7 +649,9 @@ fn a_light_inside_a_closed_box_lights_nothing_outside() {
     };
     let tmp = TempDir::new("lantern");
     for (name, method) in lmm_methods(32, 2.0) {
-        let (frame, _) = render_with(make(), method, |j| j.templates_dir = tmp.0.clone());
+        let (frame, _) = render_with(make(), method, |j| {
+            j.templates_dir = tmp.root().to_path_buf()
+        });
         let lit = frame.visibility.iter().filter(|&&v| v != 0.0).count();
         assert_eq!(lit, 0, "{name}: {lit} pixels see a light shut in a box");
         assert!(frame.pixels.iter().all(|p| p.is_finite()));
@@ -663,7 +667,9 @@ fn a_light_exactly_on_a_surface_lights_it_edge_on_only() {
     for (name, method) in lmm_methods(40, 2.0) {
         let scene = s.scene((64, 48));
         let cam = s.camera();
-        let (frame, _) = render_with(scene, method, |j| j.templates_dir = tmp.0.clone());
+        let (frame, _) = render_with(scene, method, |j| {
+            j.templates_dir = tmp.root().to_path_buf()
+        });
         let camera =
             Camera::look_at(cam.eye, cam.target, cam.up, cam.vfov_deg, 64, 48).expect("camera");
         let mut ground = 0;
@@ -750,7 +756,7 @@ fn ki_below_one_falls_back_to_exact_rays_and_stays_exact() {
     let tmp = TempDir::new("small-ki");
     for (name, method) in lmm_methods(SHADOW_CC, 0.4).into_iter().skip(1) {
         let (frame, counts) = render_with(s.scene(SHADOW_SIZE), method, |j| {
-            j.templates_dir = tmp.0.clone()
+            j.templates_dir = tmp.root().to_path_buf()
         });
         assert!(
             counts.visibility.empty_set_fallbacks > 100,
@@ -792,8 +798,9 @@ fn extreme_ki_and_cc_keep_an_unoccluded_ground_fully_lit() {
     for (cc, ki) in [(8, lightmesh_core::MAX_KI), (2, 16.0), (1, 2.0), (1, 0.5)] {
         for mode in modes(ki > 4.0) {
             for method in [lmm(cc, ki, mode), lmm_t(cc, ki, mode, 4)] {
-                let (frame, _) =
-                    render_with(ground_only(), method, |j| j.templates_dir = tmp.0.clone());
+                let (frame, _) = render_with(ground_only(), method, |j| {
+                    j.templates_dir = tmp.root().to_path_buf()
+                });
                 let hit: Vec<f32> = frame
                     .visibility
                     .iter()
@@ -808,7 +815,7 @@ fn extreme_ki_and_cc_keep_an_unoccluded_ground_fully_lit() {
                 );
                 let s = ShadowScene::new(1.0, Vec3::ZERO, NEAR_LIGHT);
                 let (frame, _) = render_with(s.scene((32, 24)), method, |j| {
-                    j.templates_dir = tmp.0.clone()
+                    j.templates_dir = tmp.root().to_path_buf()
                 });
                 assert!(frame.visibility.iter().all(|v| (0.0..=1.0).contains(v)));
                 assert!(frame.pixels.iter().all(|p| p.is_finite()));

@@ -95,7 +95,10 @@ fn scaled_and_translated_scenes_render_the_same_image_without_acne_or_leaks() {
     let mut report = Vec::new();
     for (mname, method) in methods() {
         let render = |s: &ShadowScene| {
-            render_with(s.scene(SIZE), method, |j| j.templates_dir = tmp.0.clone()).0
+            render_with(s.scene(SIZE), method, |j| {
+                j.templates_dir = tmp.root().to_path_buf()
+            })
+            .0
         };
         let reference = render(&base);
         let (acne, leaks, checked) = shadow_errors(&base, &reference, MARGIN);

@@ -57,7 +57,7 @@ fn every_shipped_scene_renders_finite_pixels_with_rt_and_lmm() {
             job.width = Some(24);
             job.height = Some(18);
             job.spp = Some(1);
-            job.templates_dir = tmp.0.clone();
+            job.templates_dir = tmp.root().to_path_buf();
             let prepared = prepare_scene(scene.clone(), &job).unwrap_or_else(|e| panic!("{e}"));
             let vis = make_visibility(method, &prepared).unwrap_or_else(|e| panic!("{e}"));
             let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);

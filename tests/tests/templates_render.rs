@@ -6,33 +6,11 @@ use std::path::{Path, PathBuf};
 
 use lightmesh_core::templates::{Origin, Params, Template};
 use lightmesh_core::{LmmParams, LocalVisibility};
-use lightmesh_tests::box_over_ground;
+use lightmesh_tests::{box_over_ground, TempDir};
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, Prepared, RenderJob,
 };
 use shading::render::Frame;
-
-/// A fresh, empty directory under the system temp dir, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!(
-            "lightmesh-templates-render-{name}-{}",
-            std::process::id()
-        ));
-        // Leftovers of an earlier run with the same pid.
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn lmm(templates: bool, ns: u32) -> Method {
     Method::Lmm(LmmParams {
@@ -64,8 +42,8 @@ fn file_for(dir: &Path, ns: u32) -> PathBuf {
 #[test]
 fn a_missing_template_is_generated_announced_and_then_loaded() {
     let dir = TempDir::new("missing");
-    let file = file_for(&dir.0, 8);
-    let first = prepare(lmm(true, 8), &dir.0).expect("prepare");
+    let file = file_for(dir.root(), 8);
+    let first = prepare(lmm(true, 8), dir.root()).expect("prepare");
     let loaded = first
         .template
         .as_ref()
@@ -85,7 +63,7 @@ fn a_missing_template_is_generated_announced_and_then_loaded() {
     // The written file is the generator's output, byte for byte.
     let want = Template::generate(Params::new(8, 2.0).expect("valid")).to_bytes();
     assert_eq!(std::fs::read(&file).expect("written"), want);
-    let second = prepare(lmm(true, 8), &dir.0).expect("prepare");
+    let second = prepare(lmm(true, 8), dir.root()).expect("prepare");
     let loaded = second.template.as_ref().expect("template");
     assert_eq!(loaded.origin, Origin::Loaded { path: file });
     assert!(
@@ -99,12 +77,12 @@ fn a_missing_template_is_generated_announced_and_then_loaded() {
 #[test]
 fn a_corrupt_template_is_an_error_naming_it_and_is_left_alone() {
     let dir = TempDir::new("corrupt");
-    let file = file_for(&dir.0, 4);
+    let file = file_for(dir.root(), 4);
     let mut bytes = Template::generate(Params::new(4, 2.0).expect("valid")).to_bytes();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x5a;
     std::fs::write(&file, &bytes).expect("write");
-    let err = prepare(lmm(true, 4), &dir.0).expect_err("a corrupt file must fail");
+    let err = prepare(lmm(true, 4), dir.root()).expect_err("a corrupt file must fail");
     let msg = err.to_string();
     assert!(msg.contains(&file.display().to_string()), "{msg}");
     assert_eq!(
@@ -114,7 +92,7 @@ fn a_corrupt_template_is_an_error_naming_it_and_is_left_alone() {
     );
     let truncated = &bytes[..20];
     std::fs::write(&file, truncated).expect("write");
-    let msg = prepare(lmm(true, 4), &dir.0)
+    let msg = prepare(lmm(true, 4), dir.root())
         .expect_err("truncated")
         .to_string();
     assert!(msg.contains(&file.display().to_string()), "{msg}");
@@ -125,11 +103,11 @@ fn a_corrupt_template_is_an_error_naming_it_and_is_left_alone() {
 fn no_template_is_touched_without_templates_or_without_lmm() {
     let dir = TempDir::new("untouched");
     for method in [Method::Rt, lmm(false, 8)] {
-        let prepared = prepare(method, &dir.0).expect("prepare");
+        let prepared = prepare(method, dir.root()).expect("prepare");
         assert!(prepared.template.is_none());
         render(&prepared, method);
     }
-    let entries = std::fs::read_dir(&dir.0).expect("dir").count();
+    let entries = std::fs::read_dir(dir.root()).expect("dir").count();
     assert_eq!(entries, 0, "nothing may be written");
 }
 
@@ -140,11 +118,11 @@ fn no_template_is_touched_without_templates_or_without_lmm() {
 fn images_with_templates_match_the_direct_loop_at_fine_ns() {
     let dir = TempDir::new("images");
     let direct = render(
-        &prepare(lmm(false, 16), &dir.0).expect("prepare"),
+        &prepare(lmm(false, 16), dir.root()).expect("prepare"),
         lmm(false, 16),
     );
     let diff = |ns: u32| {
-        let prepared = prepare(lmm(true, ns), &dir.0).expect("prepare");
+        let prepared = prepare(lmm(true, ns), dir.root()).expect("prepare");
         let f = render(&prepared, lmm(true, ns));
         let d: Vec<f32> = f
             .visibility

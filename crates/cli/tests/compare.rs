@@ -1,17 +1,20 @@
 //! `lmm-cli compare` end to end: EXR files in, numbers out (JSON and table),
 //! a heat map PNG, and errors that name the files.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use glam::Vec3;
 use shading::output::{linear_to_srgb8, read_image, write_frame, Aov};
 use shading::render::Frame;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lightmesh-compare-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
+/// A fresh directory, removed when the returned guard drops (also when
+/// the test panics).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("lightmesh-compare-{name}-"))
+        .tempdir()
+        .expect("temp dir")
 }
 
 fn write_exr(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
@@ -52,7 +55,8 @@ fn soft_and_hard() -> (u32, u32, Vec<Vec3>, Vec<Vec3>) {
 
 #[test]
 fn json_reports_whole_and_penumbra_metrics_and_writes_the_heat_map() {
-    let dir = temp_dir("json");
+    let tmp = temp_dir("json");
+    let dir = tmp.path();
     let (w, h, soft, hard) = soft_and_hard();
     let (img, reference, heat) = (
         dir.join("hard.exr"),
@@ -114,7 +118,8 @@ fn json_reports_whole_and_penumbra_metrics_and_writes_the_heat_map() {
 
 #[test]
 fn identical_images_have_infinite_psnr_in_table_and_null_in_json() {
-    let dir = temp_dir("identical");
+    let tmp = temp_dir("identical");
+    let dir = tmp.path();
     let (w, h, soft, _) = soft_and_hard();
     let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
     write_exr(&a, w, h, soft.clone());
@@ -140,7 +145,8 @@ fn identical_images_have_infinite_psnr_in_table_and_null_in_json() {
 
 #[test]
 fn table_has_a_penumbra_column_and_dashes_when_it_is_empty() {
-    let dir = temp_dir("table");
+    let tmp = temp_dir("table");
+    let dir = tmp.path();
     let (w, h, soft, hard) = soft_and_hard();
     let (img, reference) = (dir.join("hard.exr"), dir.join("soft.exr"));
     write_exr(&img, w, h, hard.clone());
@@ -169,7 +175,8 @@ fn table_has_a_penumbra_column_and_dashes_when_it_is_empty() {
 
 #[test]
 fn size_mismatch_names_both_files_and_sizes() {
-    let dir = temp_dir("mismatch");
+    let tmp = temp_dir("mismatch");
+    let dir = tmp.path();
     let (a, b) = (dir.join("small.exr"), dir.join("big.exr"));
     write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
     write_exr(&b, 5, 3, vec![Vec3::ZERO; 15]);
@@ -182,7 +189,8 @@ fn size_mismatch_names_both_files_and_sizes() {
 
 #[test]
 fn a_missing_file_is_named() {
-    let dir = temp_dir("missing");
+    let tmp = temp_dir("missing");
+    let dir = tmp.path();
     let a = dir.join("a.exr");
     write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
     let missing = dir.join("no-such-image.exr");

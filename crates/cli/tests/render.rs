@@ -17,10 +17,13 @@ fn lmm(args: &[&str]) -> Output {
         .expect("run lmm-cli")
 }
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lightmesh-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
+/// A fresh directory, removed when the returned guard drops (also when
+/// the test panics).
+fn temp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("lightmesh-cli-{name}-"))
+        .tempdir()
+        .expect("temp dir")
 }
 
 fn text(b: &[u8]) -> String {
@@ -29,7 +32,8 @@ fn text(b: &[u8]) -> String {
 
 #[test]
 fn the_cornell_box_renders_with_a_summary() {
-    let dir = temp("render");
+    let tmp = temp("render");
+    let dir = tmp.path();
     let out = dir.join("cornell.png");
     let o = lmm(&[
         "render",
@@ -61,7 +65,8 @@ fn the_cornell_box_renders_with_a_summary() {
 /// `cargo xtask flamegraph` draws; its SVG step is tested in xtask).
 #[test]
 fn a_traced_lmm_render_records_every_stage() {
-    let dir = temp("trace");
+    let tmp = temp("trace");
+    let dir = tmp.path();
     let (image, folded) = (dir.join("c.png"), dir.join("c.folded"));
     let templates = dir.join("templates");
     let o = lmm(&[
@@ -114,7 +119,8 @@ fn a_traced_lmm_render_records_every_stage() {
 
 #[test]
 fn lmm_json_summary_has_the_light_mesh_figures() {
-    let dir = temp("json");
+    let tmp = temp("json");
+    let dir = tmp.path();
     let out = dir.join("g.png");
     let o = lmm(&[
         "render",
@@ -239,7 +245,8 @@ fn impossible_parameters_are_errors_not_panics() {
 
 #[test]
 fn region_parts_assemble_into_the_full_render() {
-    let dir = temp("parts");
+    let tmp = temp("parts");
+    let dir = tmp.path();
     let p = |n: &str| dir.join(n).to_str().expect("utf8").to_string();
     let base = [
         "render",
@@ -285,7 +292,8 @@ fn info_lists_objects_closedness_and_the_plan() {
 
 #[test]
 fn degraded_paths_are_announced() {
-    let dir = temp("degraded");
+    let tmp = temp("degraded");
+    let dir = tmp.path();
     let out = dir.join("c.png");
     let templates = dir.join("templates");
     let o = lmm(&[
