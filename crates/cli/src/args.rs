@@ -160,6 +160,12 @@ pub struct RenderArgs {
     /// little is saved (docs/templates.md).
     #[arg(long, value_enum, default_value_t = OnOff::Off)]
     pub boundary_cut: OnOff,
+    /// LMM with --local-vis ct: a light point that sees a light takes that
+    /// light's side of every closed surface (inside or outside) instead of
+    /// casting its own parity segment. Same classes and images; off
+    /// measures what it saves (docs/lmm.md).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    pub lit_classes: OnOff,
     /// Directory of template files (lmm-template-ns{ns}-ki{kI}.bin),
     /// relative to the working directory. A missing file is generated and
     /// written there (and announced); a corrupt one is an error.
@@ -268,6 +274,7 @@ impl RenderArgs {
                 ns: self.ns,
                 boundary_first: self.boundary_first.on(),
                 boundary_cut: self.boundary_cut.on(),
+                lit_classes: self.lit_classes.on(),
             }),
             MethodArg::LmmLimit => Method::LmmLimit {
                 cc: self.cc,

@@ -63,11 +63,12 @@ pub fn print(r: &RenderReport) {
         c.reflection_rays,
         (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays) as f64 / render_s / 1e6
     );
-    if v.short_rays + v.parity_segments + v.sets > 0 {
+    if v.short_rays + v.parity_segments + v.lit_classes + v.sets > 0 {
         println!(
-            "lmm      short rays {}  parity segments {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  ambiguous parity {}  mean set size {:.2}",
+            "lmm      short rays {}  parity segments {}  classes by a seen light {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  ambiguous parity {}  mean set size {:.2}",
             v.short_rays,
             v.parity_segments,
+            v.lit_classes,
             v.empty_set_fallbacks,
             v.open_fallbacks,
             v.surface_fallbacks,
@@ -158,6 +159,7 @@ pub fn json(r: &RenderReport) -> Value {
         "open_fallbacks": v.open_fallbacks,
         "surface_fallbacks": v.surface_fallbacks,
         "ambiguous_parity": v.ambiguous_parity,
+        "lit_classes": v.lit_classes,
         "mean_set_size": mean_set(v),
         "sets": v.sets,
         "bf_shortcuts": v.bf_shortcuts,

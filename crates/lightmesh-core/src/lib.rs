@@ -80,6 +80,9 @@ pub struct Counters {
     /// within half the origin offset of the first shaded point's offset
     /// origin, so its own segment could not decide the class.
     pub ambiguous_parity: u64,
+    /// `ct`: light points whose class was decided by a light they see
+    /// (in that light's parity class) instead of a parity segment.
+    pub lit_classes: u64,
     /// Sum of interpolation-set sizes after the local visibility filter,
     /// and how many sets were formed (one per shaded point, empty included).
     pub set_size_sum: u64,
@@ -101,6 +104,7 @@ impl std::ops::AddAssign for Counters {
         self.open_fallbacks += o.open_fallbacks;
         self.surface_fallbacks += o.surface_fallbacks;
         self.ambiguous_parity += o.ambiguous_parity;
+        self.lit_classes += o.lit_classes;
         self.set_size_sum += o.set_size_sum;
         self.sets += o.sets;
         self.bf_tests_saved += o.bf_tests_saved;

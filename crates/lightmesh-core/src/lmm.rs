@@ -10,7 +10,7 @@ use glam::Vec4;
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::hard::{blocked_from, Lights};
+use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
@@ -62,6 +62,18 @@ struct CtSupport {
     /// Light points first met by a shaded point whose own origin is
     /// ambiguous take their parity on the segment to it.
     viewpoint: Vec3,
+    /// Two points beyond the box of all triangles (outside every object),
+    /// on opposite corners: second and third routes for a light's class.
+    far: [Vec3; 2],
+    /// Flag-word bits (`FLAG_BITS + i`) of the lights whose class is
+    /// known, outside resp. inside the viewpoint's parity class: a light
+    /// point that sees such a light shares its class (see
+    /// [`LmmVisibility::class_by_light`]). Both are 0 until
+    /// `with_viewpoint` is given an eye: the default viewpoint is a guess
+    /// (wrong for a camera inside a closed room), and a light classed
+    /// against it would pass that guess to every light point it reaches.
+    lit_outside: u32,
+    lit_inside: u32,
 }
 
 /// Zeros after the last offset's column entries, so that a group of four
@@ -302,6 +314,8 @@ impl<'a> LmmVisibility<'a> {
             let tris = self.accel.triangles().as_slice();
             if eye.is_finite() && !ct.closed.any_within(tris, eye, ct.surface_eps) {
                 ct.viewpoint = eye;
+                (ct.lit_outside, ct.lit_inside) =
+                    light_classes(self.accel, ct, self.lights.positions(), self.mesh.lattice());
             } else {
                 tracing::warn!(
                     ?eye,
@@ -728,20 +742,21 @@ impl<'a> LmmVisibility<'a> {
             OPEN_NEAR
         } else if ct.closed.any_within(tris, x, ct.surface_eps) {
             SURFACE_NEAR
+        } else if let Some(inside) = self.class_by_light(ct, slot, idx, c) {
+            c.lit_classes += 1;
+            if inside {
+                INSIDE
+            } else {
+                0
+            }
         } else {
             c.parity_segments += 1;
-            let ray = if ct.closed.any_within(tris, origin.at, origin.gap) {
+            let odd = if ct.closed.any_within(tris, origin.at, origin.gap) {
                 c.ambiguous_parity += 1;
-                Ray::segment(x, ct.viewpoint)
+                closed_parity(self.accel, ct, x, ct.viewpoint)
             } else {
-                Ray::segment(origin.at, x)
+                closed_parity(self.accel, ct, origin.at, x)
             };
-            let mut odd = false;
-            self.accel.crossings(&ray, 0.0, 1.0, &mut |prim, _| {
-                if !ct.open_prims[prim as usize] {
-                    odd = !odd;
-                }
-            });
             if odd {
                 INSIDE
             } else {
@@ -749,6 +764,34 @@ impl<'a> LmmVisibility<'a> {
             }
         };
         slot.publish_flags(CLASS_KNOWN | class)
+    }
+
+    /// The class of light point `idx` (clear of every surface by the
+    /// margins) from its own visibility bits, computed here if they are
+    /// not yet: a clear shadow segment crosses no triangle, so the light
+    /// point is in the parity class of a light it sees. `None` when it sees
+    /// no light of known class (or, against all geometry, lights of both).
+    ///
+    /// Most light points of a scene see some light, so this saves most
+    /// parity segments; the visibility bits are needed anyway by every
+    /// light point that is outside, and the rays of one inside a solid end
+    /// at its surface.
+    fn class_by_light(
+        &self,
+        ct: &CtSupport,
+        slot: PointSlot<'_>,
+        idx: LatticeIndex,
+        c: &mut Counters,
+    ) -> Option<bool> {
+        if !self.params.lit_classes || ct.lit_outside | ct.lit_inside == 0 {
+            return None;
+        }
+        let flags = self.ensure_visibility(slot, idx, c);
+        match (flags & ct.lit_outside != 0, flags & ct.lit_inside != 0) {
+            (true, false) => Some(false),
+            (false, true) => Some(true),
+            _ => None,
+        }
     }
 
     /// The light point's flag word with its visibility bits, casting one
@@ -814,6 +857,61 @@ fn checked_template(
     })
 }
 
+/// Whether the segment from `a` to `b` crosses closed triangles an odd
+/// number of times.
+fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> bool {
+    let mut odd = false;
+    accel.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |prim, _| {
+        if !ct.open_prims[prim as usize] {
+            odd = !odd;
+        }
+    });
+    odd
+}
+
+/// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
+/// class is its parity relative to the viewpoint, taken on three routes
+/// (directly, and through each far point) that must agree; a light whose
+/// routes disagree, or that a closed surface passes close to, decides
+/// nothing. The margin around the light covers the part of a light
+/// point's shadow segment that is not tested (the last `1 - SEGMENT_END`
+/// of its length, up to the farthest light point) and the rounding there.
+/// Only lights whose bit is in the flag word (the first `32 - FLAG_BITS`)
+/// take part.
+fn light_classes(
+    accel: &dyn Accelerator,
+    ct: &CtSupport,
+    lights: &[Vec3],
+    lattice: &Lattice,
+) -> (u32, u32) {
+    let tris = accel.triangles().as_slice();
+    let [nx, ny, nz] = lattice.dims();
+    let (lo, hi) = (lattice.origin(), lattice.point([nx - 1, ny - 1, nz - 1]));
+    let v = ct.viewpoint;
+    let mut masks = (0, 0);
+    for (i, &light) in lights.iter().enumerate().take(32 - FLAG_BITS) {
+        let reach = (light - lo).abs().max((light - hi).abs()).length();
+        let margin = 2.0 * (1.0 - SEGMENT_END) * reach + ct.surface_eps;
+        if ct.closed.any_within(tris, light, margin) {
+            continue;
+        }
+        let direct = closed_parity(accel, ct, light, v);
+        let agree = ct.far.iter().all(|&f| {
+            closed_parity(accel, ct, light, f) ^ closed_parity(accel, ct, v, f) == direct
+        });
+        if !agree {
+            continue;
+        }
+        let bit = 1 << (FLAG_BITS + i);
+        if direct {
+            masks.1 |= bit;
+        } else {
+            masks.0 |= bit;
+        }
+    }
+    masks
+}
+
 fn ct_support(
     tris: &[[Vec3; 3]],
     open_prims: Vec<bool>,
@@ -842,11 +940,13 @@ fn ct_support(
     let surface_eps = 1e-3 * h + 1e-4 * r + 64.0 * f32::EPSILON * magnitude;
     // Until `with_viewpoint` says otherwise, the eye is taken to be outside
     // every closed object: beyond the box of all triangles.
-    let viewpoint = if all.is_empty() {
-        Vec3::ZERO
+    let far = if all.is_empty() {
+        [Vec3::ZERO; 2]
     } else {
-        all.max + Vec3::splat(all.extent().max_element().max(1.0))
+        let beyond = Vec3::splat(all.extent().max_element().max(1.0));
+        [all.max + beyond, all.min - beyond]
     };
+    let viewpoint = far[0];
     CtSupport {
         open_prims,
         open,
@@ -854,6 +954,9 @@ fn ct_support(
         open_radius,
         surface_eps,
         viewpoint,
+        far,
+        lit_outside: 0,
+        lit_inside: 0,
     }
 }
 

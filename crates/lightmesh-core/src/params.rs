@@ -83,6 +83,12 @@ pub struct LmmParams {
     /// cut n . (x - P) >= 0 as boundary (tested first), not only the
     /// template's outer layer. See `docs/templates.md` for the measurement.
     pub boundary_cut: bool,
+    /// `ct`: a light point that sees a light whose class is known takes
+    /// that light's class, without a parity segment (its clear shadow ray
+    /// crosses no surface). Off casts a parity segment for every light
+    /// point, as the paper does; classes and images are the same either
+    /// way, so the switch exists to measure what it saves.
+    pub lit_classes: bool,
 }
 
 /// Default subgrid divisions per cell edge (docs/templates.md, "Choosing ns").
@@ -103,6 +109,7 @@ impl Default for LmmParams {
             ns: DEFAULT_NS,
             boundary_first: true,
             boundary_cut: false,
+            lit_classes: true,
         }
     }
 }

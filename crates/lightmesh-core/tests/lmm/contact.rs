@@ -7,7 +7,9 @@
 
 use accel_grid::BruteForce;
 use geometry::{Aabb, Vec3};
-use lightmesh_core::{Counters, Lattice, LmmVisibility, LocalClass, LocalVisibility, ShadePoint};
+use lightmesh_core::{
+    Counters, Lattice, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ShadePoint,
+};
 
 use crate::common::*;
 
@@ -100,15 +102,25 @@ fn other_points(b: Aabb, r: f32) -> Vec<ShadePoint> {
     pts
 }
 
-/// The scene's `ct` visibility for `lights`.
+/// The scene's `ct` visibility for `lights`, every class by a parity
+/// segment (these tests are about where that segment starts).
 fn ct_vis<'a>(accel: &'a BruteForce, s: &Contact, lights: &[Vec3]) -> LmmVisibility<'a> {
-    lmm(
-        accel,
-        &s.scene,
-        lights,
-        s.bounds,
-        params(CC, KI, LocalVisibility::Ct),
-    )
+    ct_vis_with(accel, s, lights, false)
+}
+
+/// The same with classes taken from a seen light where one decides
+/// (`LmmParams::lit_classes`).
+fn ct_vis_with<'a>(
+    accel: &'a BruteForce,
+    s: &Contact,
+    lights: &[Vec3],
+    lit_classes: bool,
+) -> LmmVisibility<'a> {
+    let p = LmmParams {
+        lit_classes,
+        ..params(CC, KI, LocalVisibility::Ct)
+    };
+    lmm(accel, &s.scene, lights, s.bounds, p)
 }
 
 /// Visibility of `n_lights` lights at every point, in order; the counters.
@@ -301,4 +313,136 @@ fn contact_line_points_do_not_change_classes_or_results() {
         inside > 20 && outside > 200,
         "{inside} inside, {outside} outside"
     );
+}
+
+/// Shades the contact and other points with classes from seen lights and
+/// with parity segments only: the same classes at every light point, the
+/// same values bit for bit, and the light route decides most classes.
+fn lit_and_parity_agree(s: &Contact, lights: &[Vec3], eye: Vec3) -> Counters {
+    let accel = s.scene.accel();
+    let r = ct_vis(&accel, s, lights).lattice().r();
+    let points: Vec<ShadePoint> = contact_points(s.b)
+        .into_iter()
+        .chain(other_points(s.b, r))
+        .collect();
+    let run = |lit| {
+        let vis = ct_vis_with(&accel, s, lights, lit).with_viewpoint(eye);
+        let mut c = Counters::default();
+        let values: Vec<Vec<f32>> = points
+            .iter()
+            .map(|p| all(&vis, p, lights.len(), &mut c))
+            .collect();
+        (values, classes(&vis), c)
+    };
+    let (lit_values, lit_classes, lit) = run(true);
+    let (values, parity_classes, parity) = run(false);
+    let differ = lit_classes
+        .iter()
+        .zip(&parity_classes)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(differ, 0, "classes differ at {differ} light points");
+    assert!(lit_values == values, "values differ");
+    let decided = parity.parity_segments;
+    assert_eq!(lit.lit_classes + lit.parity_segments, decided, "{lit:?}");
+    assert!(lit.parity_segments * 4 < decided, "{lit:?}");
+    lit
+}
+
+const EYE: Vec3 = Vec3::new(0.5, 2.0, 1.9);
+
+#[test]
+fn classes_from_seen_lights_equal_the_parity_classes() {
+    let s = contact_scene();
+    let lights = [Vec3::new(0.4, 4.0, 0.3), Vec3::new(-3.0, 2.0, 1.0)];
+    lit_and_parity_agree(&s, &lights, EYE);
+    let accel = s.scene.accel();
+    let lit = ct_vis_with(&accel, &s, &lights, true).with_viewpoint(EYE);
+    shade(&lit, &contact_points(s.b), 2);
+    let (inside, outside) = audit(lit.lattice(), &classes(&lit), &s);
+    assert!(
+        inside >= 10 && outside >= 40,
+        "{inside} inside, {outside} outside"
+    );
+}
+
+/// In a closed room with the eye inside, a light in the room is in the
+/// eye's class: the points that see it are outside, as by parity to the
+/// eye. Without the eye no light decides a class: against the default
+/// viewpoint outside the room, the light and all it sees would be
+/// "inside".
+#[test]
+fn classes_from_seen_lights_follow_the_eye_inside_a_closed_room() {
+    let mut s = contact_scene();
+    s.scene = s.scene.closed(cuboid(
+        Vec3::new(-3.0, -1.0, -3.0),
+        Vec3::new(3.0, 3.0, 3.0),
+    ));
+    let lights = [Vec3::new(0.4, 2.5, 0.3)];
+    let eye = Vec3::new(1.5, 1.1, 2.4);
+    lit_and_parity_agree(&s, &lights, eye);
+    let accel = s.scene.accel();
+    let blind = ct_vis_with(&accel, &s, &lights, true);
+    let c = shade(&blind, &other_points(s.b, blind.lattice().r()), 1);
+    assert_eq!(c.lit_classes, 0, "{c:?}");
+    assert!(c.parity_segments > 100, "{c:?}");
+}
+
+/// A light in a closed lantern box beside the standing box: light points
+/// inside the lantern see it and take its class, inside, with no parity
+/// segment; the ground next to the lantern stays dark.
+#[test]
+fn a_light_shut_in_a_closed_box_gives_its_points_the_inside_class() {
+    let mut s = contact_scene();
+    let lantern = Aabb::new(Vec3::new(-1.6, 0.0, -1.6), Vec3::new(-0.7, 0.8, -0.7));
+    s.scene = s.scene.closed(cuboid(lantern.min, lantern.max));
+    let lights = [Vec3::new(-1.1, 0.45, -1.2)];
+    let accel = s.scene.accel();
+    let lit = ct_vis_with(&accel, &s, &lights, true).with_viewpoint(EYE);
+    let r = lit.lattice().r();
+    let mut ground = Vec::new();
+    for i in 0..12 {
+        for k in 0..12 {
+            let p = Vec3::new(-1.95 + 0.1 * i as f32, 0.0, -1.95 + 0.1 * k as f32);
+            if !(p.x > lantern.min.x - 1e-3 && p.z > lantern.min.z - 1e-3) {
+                ground.push(sp(p, UP));
+            }
+        }
+    }
+    let mut c = Counters::default();
+    for p in &ground {
+        assert_eq!(all(&lit, p, 1, &mut c), vec![0.0], "{:?}", p.p);
+    }
+    let l = lit.lattice();
+    let [nx, ny, _] = l.dims();
+    let mut in_lantern = 0;
+    for (n, class) in classes(&lit).iter().enumerate() {
+        let n = n as u32;
+        let x = l.point([n % nx, (n / nx) % ny, n / (nx * ny)]);
+        if strictly_inside(lantern, x) && *class != LocalClass::Unknown {
+            assert!(
+                matches!(class, LocalClass::Inside | LocalClass::SurfaceNear),
+                "{x:?}: {class:?}"
+            );
+            in_lantern += usize::from(*class == LocalClass::Inside);
+        }
+    }
+    assert!(in_lantern >= 5 && c.lit_classes >= 5, "{in_lantern}, {c:?}");
+    assert!(ground.len() > 50 && r > 0.0);
+}
+
+/// A light on the ground's top face, or a hair above it, is closer to the
+/// face than the untested last stretch of a shadow segment: a light point
+/// inside the ground would see it. It decides no class.
+#[test]
+fn a_light_on_a_closed_surface_decides_no_class() {
+    let s = contact_scene();
+    let accel = s.scene.accel();
+    for y in [0.0, 1e-6] {
+        let lights = [Vec3::new(1.7, y, 1.6)];
+        let lit = ct_vis_with(&accel, &s, &lights, true).with_viewpoint(EYE);
+        let c = shade(&lit, &other_points(s.b, lit.lattice().r()), 1);
+        assert_eq!(c.lit_classes, 0, "light at y = {y}: {c:?}");
+        assert!(c.parity_segments > 100, "{c:?}");
+    }
 }
