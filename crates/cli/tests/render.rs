@@ -161,6 +161,50 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
     );
 }
 
+/// `--lit-classes off` casts a parity segment for every class `on` takes
+/// from a seen light; the image is the same byte for byte.
+#[test]
+fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
+    let tmp = temp("lit");
+    let dir = tmp.path();
+    let run = |lit: &str| {
+        let out = dir.join(format!("g-{lit}.png"));
+        let o = lmm(&[
+            "render",
+            "scenes/paper/gazebo.toml",
+            "--width",
+            "40",
+            "--height",
+            "40",
+            "--method",
+            "lmm",
+            "--cc",
+            "50",
+            "--local-vis",
+            "ct",
+            "--lit-classes",
+            lit,
+            "--json",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+        let count = |x: &serde_json::Value| x.as_u64().expect("a count");
+        (
+            std::fs::read(&out).expect("image"),
+            count(&v["rays"]["parity_segments"]),
+            count(&v["lit_classes"]),
+        )
+    };
+    let (on, segments_on, lit_on) = run("on");
+    let (off, segments_off, lit_off) = run("off");
+    assert_eq!(lit_off, 0);
+    assert!(lit_on > segments_on, "{lit_on} lit, {segments_on} segments");
+    assert_eq!(segments_on + lit_on, segments_off);
+    assert!(on == off, "the images differ");
+}
+
 #[test]
 fn a_missing_scene_is_an_error_naming_it() {
     let o = lmm(&["render", "scenes/no-such-scene.toml", "--out", "/dev/null"]);
