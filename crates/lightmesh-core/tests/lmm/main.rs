@@ -9,6 +9,7 @@ mod convergence;
 mod ct_ot;
 mod determinism;
 mod leaks;
+mod lit;
 mod memory;
 mod numerics;
 mod open_geometry;
