@@ -136,11 +136,11 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
     )?;
     writeln!(
         md,
-        "| CC | kI | RT (s) | no shadows (s) | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | vis/RT | light points init. | short rays (ot) | parity segments (ct) | mean set (ct) |"
+        "| CC | kI | RT (s) | no shadows (s) | none (s) | ct (s) | ot (s) | ct/none | ot/ct | ct/RT | vis/RT | light points init. | short rays (ot) | parity segments (ct) | classes by a seen light (ct) | mean set (ct) |"
     )?;
     writeln!(
         md,
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )?;
     for &cc in &args.cc {
         for &ki in &args.ki {
@@ -162,7 +162,7 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
             let s = |r: &Run| r.time.as_secs_f64();
             writeln!(
                 md,
-                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
+                "| {cc} | {ki} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {:.1} |",
                 s(rt),
                 s(floor),
                 s(none),
@@ -175,6 +175,7 @@ fn bench_scene(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> anyh
                 ct.initialised,
                 ot.counters.short_rays,
                 ct.counters.parity_segments,
+                ct.counters.lit_classes,
                 ct.counters.set_size_sum as f64 / ct.counters.sets.max(1) as f64,
             )?;
             eprintln!("{} {size} cc {cc} ki {ki}: done", scene.display());

@@ -129,8 +129,8 @@ pub struct RenderArgs {
     /// LMM: local visibility of light points from the shaded point. none: no
     /// test (light leaks through thin walls); ot: a short ray per light
     /// point per shaded point (the original method, exact); ct: each light
-    /// point's inside-an-object bit, found once by crossing parity (fast;
-    /// falls back to ot near open geometry).
+    /// point's inside-an-object bit, found once, from a light it sees or by
+    /// crossing parity (fast; falls back to ot near open geometry).
     #[arg(long, value_enum, default_value_t = LocalVisArg::Ct)]
     pub local_vis: LocalVisArg,
     /// LMM: interpolation-sphere templates (the paper's acceleration T). on:

@@ -184,6 +184,10 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
             "ct",
             "--lit-classes",
             lit,
+            // One thread: two threads racing on a light point may both
+            // classify it, and the counts would not add up exactly.
+            "--threads",
+            "1",
             "--json",
             "--out",
             out.to_str().expect("utf8"),

@@ -112,7 +112,9 @@ fn interpolation(c: &mut Criterion) {
                 vec![false; n_tris],
                 template,
             )
-            .expect("valid light mesh");
+            .expect("valid light mesh")
+            // A camera above the field, as for the renderer.
+            .with_viewpoint(Vec3::new(0.0, 12.0, 14.0));
             let run = |vis: &LmmVisibility<'_>| {
                 let mut counters = Counters::default();
                 let mut out = [0.0f32; 2];

@@ -122,6 +122,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         w,
         h,
     )?;
+    // As the renderer does: `ct` takes contact-line parity and the lights'
+    // classes against the eye.
+    let vis = vis.with_viewpoint(camera.eye);
 
     let threads = match std::env::var("LMM_THREADS") {
         Ok(v) => v.parse()?,

@@ -306,20 +306,30 @@ impl<'a> LmmVisibility<'a> {
     /// a light point first met by a shaded point on another solid's surface
     /// (a contact line) takes its inside bit from the parity of the segment
     /// to `eye` instead. Without it the eye is taken to be outside every
-    /// closed object. An eye that is not finite or lies within the rounding
-    /// margin of a closed surface is not used (with a warning): its own
-    /// side of that surface is a guess.
+    /// closed object. The eye also gives each light its class, so that
+    /// light points that see a light can take that class
+    /// (`LmmParams::lit_classes`). An eye that is not finite or lies within
+    /// the rounding margin of a closed surface is not used (with a
+    /// warning): its own side of that surface is a guess; the default
+    /// viewpoint stays and no light decides a class.
+    ///
+    /// Call it before the first query: classes decided earlier were taken
+    /// against the previous viewpoint.
     pub fn with_viewpoint(mut self, eye: Vec3) -> Self {
         if let Filter::Ct(ct) = &mut self.filter {
             let tris = self.accel.triangles().as_slice();
+            (ct.lit_outside, ct.lit_inside) = (0, 0);
             if eye.is_finite() && !ct.closed.any_within(tris, eye, ct.surface_eps) {
                 ct.viewpoint = eye;
-                (ct.lit_outside, ct.lit_inside) =
-                    light_classes(self.accel, ct, self.lights.positions(), self.mesh.lattice());
+                if self.params.lit_classes {
+                    (ct.lit_outside, ct.lit_inside) =
+                        light_classes(self.accel, ct, self.lights.positions(), self.mesh.lattice());
+                }
             } else {
+                ct.viewpoint = ct.far[0];
                 tracing::warn!(
                     ?eye,
-                    "ct: the eye lies on a closed surface; contact-line parity assumes an eye outside every object"
+                    "ct: the eye is not finite or lies on a closed surface; contact-line parity assumes an eye outside every object, and no light decides a class"
                 );
             }
         }
@@ -720,12 +730,13 @@ impl<'a> LmmVisibility<'a> {
     /// first time.
     ///
     /// The decision must not depend on `origin` (which shaded point came
-    /// first): the open-near and surface-near tests look at `x` only, and
-    /// parity is taken on the segment from `origin` when it is clear of
-    /// closed surfaces, where it is the same for every shaded point, and
-    /// otherwise on the segment from `x` to the viewpoint, which every
-    /// shaded point's origin shares a parity class with (docs/lmm.md,
-    /// "Determinism").
+    /// first): the open-near and surface-near tests look at `x` only; a
+    /// light that `x` sees gives its class, a function of `x` and the
+    /// viewpoint alone; else parity is taken on the segment from `origin`
+    /// when it is clear of closed surfaces, where it is the same for every
+    /// shaded point, and otherwise on the segment from `x` to the
+    /// viewpoint, which every shaded point's origin shares a parity class
+    /// with (docs/lmm.md, "Why parity from the first P is safe").
     #[cold]
     #[inline(never)]
     fn classify(
@@ -770,7 +781,8 @@ impl<'a> LmmVisibility<'a> {
     /// margins) from its own visibility bits, computed here if they are
     /// not yet: a clear shadow segment crosses no triangle, so the light
     /// point is in the parity class of a light it sees. `None` when it sees
-    /// no light of known class (or, against all geometry, lights of both).
+    /// no light of known class, or lights of both classes (possible only
+    /// through a degenerate segment).
     ///
     /// Most light points of a scene see some light, so this saves most
     /// parity segments; the visibility bits are needed anyway by every
@@ -888,7 +900,7 @@ fn light_classes(
     let [nx, ny, nz] = lattice.dims();
     let (lo, hi) = (lattice.origin(), lattice.point([nx - 1, ny - 1, nz - 1]));
     let v = ct.viewpoint;
-    let mut masks = (0, 0);
+    let (mut outside, mut inside) = (0, 0);
     for (i, &light) in lights.iter().enumerate().take(32 - FLAG_BITS) {
         let reach = (light - lo).abs().max((light - hi).abs()).length();
         let margin = 2.0 * (1.0 - SEGMENT_END) * reach + ct.surface_eps;
@@ -904,12 +916,12 @@ fn light_classes(
         }
         let bit = 1 << (FLAG_BITS + i);
         if direct {
-            masks.1 |= bit;
+            inside |= bit;
         } else {
-            masks.0 |= bit;
+            outside |= bit;
         }
     }
-    masks
+    (outside, inside)
 }
 
 fn ct_support(
@@ -1037,6 +1049,34 @@ mod tests {
             }
         }
         tie
+    }
+
+    /// The margin around a light covers the untested end of a light
+    /// point's shadow segment, 1e-5 of its length, up to the farthest light
+    /// point: with the rounding margin eps set to 0, a light a hair above
+    /// the ground (closer than 2e-5 times that distance) decides nothing,
+    /// and one clear of it, or shut inside the ground slab, does.
+    #[test]
+    fn a_light_closer_to_a_surface_than_the_untested_end_decides_nothing() {
+        let ground = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0));
+        let tris = ground.surface_triangles().to_vec();
+        let accel = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
+        let bounds = ground.union(Aabb::new(Vec3::splat(-2.0), Vec3::splat(2.0)));
+        let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
+        let mut ct = ct_support(&tris, vec![false; tris.len()], &lattice, bounds);
+        ct.surface_eps = 0.0;
+        ct.viewpoint = Vec3::new(0.5, 2.0, 1.9);
+        // The farthest light point from (1.7, y, 1.6) is the corner
+        // (-2, -2, -2): 2e-5 of that distance is about 1.2e-4.
+        let lights = [
+            Vec3::new(1.7, 5e-5, 1.6),
+            Vec3::new(1.7, 1e-3, 1.6),
+            Vec3::new(0.3, -0.15, 0.2),
+        ];
+        let (outside, inside) = light_classes(&accel, &ct, &lights, &lattice);
+        let bit = |i: usize| 1u32 << (FLAG_BITS + i);
+        assert_eq!(outside, bit(1), "{outside:#b}");
+        assert_eq!(inside, bit(2), "{inside:#b}");
     }
 
     /// At subgrid points the snap moves nothing, so the template set must be

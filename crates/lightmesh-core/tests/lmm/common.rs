@@ -3,7 +3,8 @@
 use accel_grid::BruteForce;
 use geometry::{check_closed, Aabb, Triangles, Vec3};
 use lightmesh_core::{
-    Counters, HardShadows, LmmParams, LmmVisibility, LocalVisibility, ShadePoint, Visibility,
+    Counters, HardShadows, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ShadePoint,
+    Visibility,
 };
 
 /// A triangle soup with, per triangle, whether its object is open.
@@ -133,3 +134,17 @@ pub fn rt(accel: &BruteForce, s: &ShadePoint, light: Vec3) -> f32 {
 }
 
 pub const UP: Vec3 = Vec3::Y;
+
+/// The class of every light point, in the lattice's x-fastest order.
+pub fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {
+    let [nx, ny, nz] = vis.lattice().dims();
+    let mut out = Vec::new();
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                out.push(vis.mesh().point_state([i, j, k]).class);
+            }
+        }
+    }
+    out
+}

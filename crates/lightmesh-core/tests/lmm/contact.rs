@@ -132,19 +132,6 @@ fn shade(vis: &LmmVisibility<'_>, points: &[ShadePoint], n_lights: usize) -> Cou
     c
 }
 
-fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {
-    let [nx, ny, nz] = vis.lattice().dims();
-    let mut out = Vec::new();
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                out.push(vis.mesh().point_state([i, j, k]).class);
-            }
-        }
-    }
-    out
-}
-
 fn strictly_inside(b: Aabb, x: Vec3) -> bool {
     x.cmpgt(b.min).all() && x.cmplt(b.max).all()
 }
@@ -283,8 +270,9 @@ fn an_eye_on_a_closed_surface_is_not_used() {
 }
 
 /// Contact points first or last: the same value at every shaded point and
-/// the same class at every light point, and each class agrees with the
-/// closed form (inside the ground slab or the box).
+/// the same class at every light point, by parity segments and with
+/// classes from the light, and each class agrees with the closed form
+/// (inside the ground slab or the box).
 #[test]
 fn contact_line_points_do_not_change_classes_or_results() {
     let s = contact_scene();
@@ -309,6 +297,25 @@ fn contact_line_points_do_not_change_classes_or_results() {
     assert!(c.parity_segments > 500, "{c:?}");
 
     let (inside, outside) = audit(ct_vis(&accel, &s, &lights).lattice(), &classes_first, &s);
+    let lit_order = |order: &[&[ShadePoint]]| {
+        let vis = ct_vis_with(&accel, &s, &lights, true).with_viewpoint(EYE);
+        let values: Vec<Vec<Vec<f32>>> = order
+            .iter()
+            .map(|part| {
+                part.iter()
+                    .map(|p| all(&vis, p, 1, &mut Counters::default()))
+                    .collect()
+            })
+            .collect();
+        (values, classes(&vis))
+    };
+    // With classes from the light, contact points first or last still
+    // give the same values and classes, and those of the parity route.
+    let (lit_first, lit_classes_first) = lit_order(&[&contact, &others]);
+    let (lit_last, lit_classes_last) = lit_order(&[&others, &contact]);
+    assert_eq!(lit_first[0], lit_last[1], "contact points, lit");
+    assert_eq!(lit_first[1], lit_last[0], "other points, lit");
+    assert!(lit_classes_first == lit_classes_last && lit_classes_first == classes_first);
     assert!(
         inside > 20 && outside > 200,
         "{inside} inside, {outside} outside"
@@ -399,7 +406,6 @@ fn a_light_shut_in_a_closed_box_gives_its_points_the_inside_class() {
     let lights = [Vec3::new(-1.1, 0.45, -1.2)];
     let accel = s.scene.accel();
     let lit = ct_vis_with(&accel, &s, &lights, true).with_viewpoint(EYE);
-    let r = lit.lattice().r();
     let mut ground = Vec::new();
     for i in 0..12 {
         for k in 0..12 {
@@ -428,7 +434,6 @@ fn a_light_shut_in_a_closed_box_gives_its_points_the_inside_class() {
         }
     }
     assert!(in_lantern >= 5 && c.lit_classes >= 5, "{in_lantern}, {c:?}");
-    assert!(ground.len() > 50 && r > 0.0);
 }
 
 /// A light on the ground's top face, or a hair above it, is closer to the

@@ -96,6 +96,7 @@ fn any_thread_count_and_order_gives_identical_results_and_states() {
     let mut shuffled = forward.clone();
     shuffled.shuffle(&mut Pcg64::seed_from_u64(9));
     for mode in LocalVisibility::ALL {
+        // With the eye, `ct` also takes classes from the lights.
         let fresh = || {
             lmm(
                 &accel,
@@ -104,6 +105,7 @@ fn any_thread_count_and_order_gives_identical_results_and_states() {
                 scene.bounds(),
                 params(60, 2.5, mode),
             )
+            .with_viewpoint(Vec3::new(0.4, 4.0, 5.0))
         };
         let (a, b, c, d) = (fresh(), fresh(), fresh(), fresh());
         let seq = evaluate(&a, &probes, &forward, 1);

@@ -7,7 +7,7 @@
 
 use accel_grid::{Accelerator, BruteForce};
 use geometry::{Aabb, Ray, Vec3};
-use lightmesh_core::{Counters, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ShadePoint};
+use lightmesh_core::{Counters, LmmParams, LocalClass, LocalVisibility, ShadePoint};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -105,17 +105,53 @@ fn seen_points(s: &RandomScene, accel: &BruteForce, n: usize, seed: u64) -> Vec<
     out
 }
 
-fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {
-    let [nx, ny, nz] = vis.lattice().dims();
-    let mut out = Vec::new();
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                out.push(vis.mesh().point_state([i, j, k]).class);
-            }
-        }
-    }
-    out
+/// Shades `points` with classes from seen lights and with parity segments
+/// only; asserts the same classes and values. Returns the first run's
+/// counters and how many light points inside a box see its lantern.
+fn compare_routes(s: &RandomScene, points: &[ShadePoint], what: &str) -> (Counters, usize) {
+    let accel = s.scene.accel();
+    let run = |lit_classes| {
+        let p = LmmParams {
+            lit_classes,
+            ..params(40, 2.0, LocalVisibility::Ct)
+        };
+        let vis = lmm(&accel, &s.scene, &s.lights, s.bounds, p).with_viewpoint(s.eye);
+        let mut c = Counters::default();
+        let values: Vec<Vec<f32>> = points
+            .iter()
+            .map(|q| all(&vis, q, s.lights.len(), &mut c))
+            .collect();
+        let [nx, ny, _] = vis.lattice().dims();
+        let in_lantern = (0..vis.lattice().points_total() as u32)
+            .filter(|&n| {
+                let state = vis
+                    .mesh()
+                    .point_state([n % nx, (n / nx) % ny, n / (nx * ny)]);
+                state.class == LocalClass::Inside && state.visibility.is_some_and(|v| v[LANTERN])
+            })
+            .count();
+        (values, classes(&vis), c, in_lantern)
+    };
+    let (lit_values, lit_classes, lit, in_lantern) = run(true);
+    let (values, parity_classes, parity, _) = run(false);
+    let differ = lit_classes
+        .iter()
+        .zip(&parity_classes)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(differ, 0, "{what}: classes differ at {differ} light points");
+    let off = lit_values
+        .iter()
+        .zip(&values)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(off, 0, "{what}: {off} shaded points differ");
+    assert_eq!(
+        lit.lit_classes + lit.parity_segments,
+        parity.parity_segments,
+        "{what}"
+    );
+    (lit, in_lantern)
 }
 
 #[test]
@@ -124,56 +160,10 @@ fn classes_from_seen_lights_equal_parity_classes_on_random_scenes() {
     let mut lantern_points = 0;
     for seed in 0..6 {
         let s = random_scene(seed);
-        let accel = s.scene.accel();
-        let points = seen_points(&s, &accel, 600, 100 + seed);
-        let run = |lit_classes| {
-            let p = LmmParams {
-                lit_classes,
-                ..params(40, 2.0, LocalVisibility::Ct)
-            };
-            let vis = lmm(&accel, &s.scene, &s.lights, s.bounds, p).with_viewpoint(s.eye);
-            let mut c = Counters::default();
-            let values: Vec<Vec<f32>> = points
-                .iter()
-                .map(|q| all(&vis, q, s.lights.len(), &mut c))
-                .collect();
-            let lit_inside = (0..vis.lattice().points_total())
-                .filter(|&n| {
-                    let [nx, ny, _] = vis.lattice().dims();
-                    let n = n as u32;
-                    let state = vis
-                        .mesh()
-                        .point_state([n % nx, (n / nx) % ny, n / (nx * ny)]);
-                    state.class == LocalClass::Inside
-                        && state.visibility.is_some_and(|v| v[LANTERN])
-                })
-                .count();
-            (values, classes(&vis), c, lit_inside)
-        };
-        let (lit_values, lit_classes, lit, in_lantern) = run(true);
-        let (values, parity_classes, parity, _) = run(false);
-        lantern_points += in_lantern;
-        let differ = lit_classes
-            .iter()
-            .zip(&parity_classes)
-            .filter(|(a, b)| a != b)
-            .count();
-        assert_eq!(
-            differ, 0,
-            "seed {seed}: classes differ at {differ} light points"
-        );
-        let off = lit_values
-            .iter()
-            .zip(&values)
-            .filter(|(a, b)| a != b)
-            .count();
-        assert_eq!(off, 0, "seed {seed}: {off} shaded points differ");
-        assert_eq!(
-            lit.lit_classes + lit.parity_segments,
-            parity.parity_segments,
-            "seed {seed}"
-        );
+        let points = seen_points(&s, &s.scene.accel(), 600, 100 + seed);
+        let (lit, in_lantern) = compare_routes(&s, &points, &format!("seed {seed}"));
         total += lit;
+        lantern_points += in_lantern;
     }
     assert!(
         total.lit_classes > 4 * total.parity_segments,
@@ -183,4 +173,23 @@ fn classes_from_seen_lights_equal_parity_classes_on_random_scenes() {
         lantern_points > 0,
         "no light point inside a box saw its lantern"
     );
+}
+
+/// 30 lights: the first 27 have their bits in the flag word and decide
+/// classes, the last three (bits in the next word) take no part.
+#[test]
+fn lights_past_the_flag_word_decide_no_class() {
+    let mut s = random_scene(0);
+    let mut rng = Pcg64::seed_from_u64(5);
+    while s.lights.len() < 30 {
+        let l = Vec3::new(
+            rng.gen_range(-3.0..3.0),
+            rng.gen_range(2.0..5.0),
+            rng.gen_range(-3.0..3.0),
+        );
+        s.lights.push(l);
+    }
+    let points = seen_points(&s, &s.scene.accel(), 200, 7);
+    let (lit, _) = compare_routes(&s, &points, "30 lights");
+    assert!(lit.lit_classes > 0, "{lit:?}");
 }
