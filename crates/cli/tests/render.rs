@@ -137,6 +137,8 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
         "2",
         "--local-vis",
         "ct",
+        "--templates-dir",
+        dir.join("templates").to_str().expect("utf8"),
         "--json",
         "--out",
         out.to_str().expect("utf8"),
@@ -167,6 +169,7 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
 fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
     let tmp = temp("lit");
     let dir = tmp.path();
+    let templates = dir.join("templates");
     let run = |lit: &str| {
         let out = dir.join(format!("g-{lit}.png"));
         let o = lmm(&[
@@ -188,6 +191,8 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
             // classify it, and the counts would not add up exactly.
             "--threads",
             "1",
+            "--templates-dir",
+            templates.to_str().expect("utf8"),
             "--json",
             "--out",
             out.to_str().expect("utf8"),
