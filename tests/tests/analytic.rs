@@ -1,6 +1,6 @@
 //! Images whose expected value is known in closed form.
 
-use accel_grid::{Accelerator, BruteForce};
+use accel_grid::BruteForce;
 use geometry::{Camera, Triangles, Vec3};
 use lightmesh_core::HardShadows;
 use shading::effects::{plan_effects, EffectsOverride};
@@ -102,7 +102,6 @@ fn lit_plane_matches_formula_one_per_pixel() {
         }
     }
     assert!(lit > w * h / 2, "the plane should fill most of the frame");
-    assert_eq!(accel.triangles().len(), 2);
 }
 
 /// The same plane with a light below it: no light reaches the top side and

@@ -478,7 +478,8 @@ fn exercise(scene: Scene, templates_dir: &Path, tally: &Tally) -> Result<(), Tes
 }
 
 /// Runs `case` for the configured number of cases, then reports how many
-/// loaded and rendered.
+/// loaded and rendered; some must have, or the properties "renders when it
+/// loads" and "every set can be read" were never checked.
 fn fuzz<S: Strategy>(
     name: &str,
     strategy: &S,
@@ -489,12 +490,18 @@ fn fuzz<S: Strategy>(
     runner()
         .run(strategy, |v| case(v, &tally))
         .unwrap_or_else(|e| panic!("{name} fuzzing failed: {e}"));
+    let (loaded, rendered) = (
+        tally.loaded.load(Ordering::Relaxed),
+        tally.rendered.load(Ordering::Relaxed),
+    );
     eprintln!(
-        "{name}: {} cases in {:.1?}, {} loaded, {} renders",
+        "{name}: {} cases in {:.1?}, {loaded} loaded, {rendered} renders",
         cases(),
         start.elapsed(),
-        tally.loaded.load(Ordering::Relaxed),
-        tally.rendered.load(Ordering::Relaxed)
+    );
+    assert!(
+        loaded > 0 && rendered > 0,
+        "{name}: no case loaded and rendered ({loaded} loaded, {rendered} renders)"
     );
 }
 
@@ -1014,13 +1021,11 @@ fn fuzz_template_reader() {
 #[test]
 fn regression_inputs_load_or_fail_cleanly() {
     let dir = workspace().join("tests/data/fuzz");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!("no regression inputs at {}", dir.display());
-        return;
-    };
+    let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     let tmp = TempDir::new("regressions");
     let templates = tmp.path("templates");
     let tally = Tally::default();
+    let mut checked = 0;
     for e in entries {
         let p = e.expect("entry").path();
         if matches!(
@@ -1028,6 +1033,8 @@ fn regression_inputs_load_or_fail_cleanly() {
             Some("obj" | "gltf" | "glb" | "toml")
         ) {
             check_load(&p, &templates, &tally).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            checked += 1;
         }
     }
+    assert!(checked >= 8, "{checked} regression inputs checked");
 }

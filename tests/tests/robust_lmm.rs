@@ -403,6 +403,7 @@ fn face_points(t: &[Vec3; 3]) -> Vec<ShadePoint> {
 fn classify(
     keep: impl Fn(f64) -> bool,
     extra: &dyn Fn(&[Solid]) -> Vec<ShadePoint>,
+    eye: Option<Vec3>,
 ) -> (usize, usize, Vec<String>, usize, Counters) {
     let bounds = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 1.3, 2.0));
     let l = Lattice::new(bounds, 20, 2.0).expect("lattice");
@@ -435,10 +436,17 @@ fn classify(
         None,
     )
     .expect("light mesh");
+    let vis = match eye {
+        Some(eye) => vis.with_viewpoint(eye),
+        None => vis,
+    };
     assert_eq!(*vis.lattice(), l);
     // The solids' own faces, and the ground around and under each solid
     // (within r of it), where light points inside the solid are in reach.
-    let mut points: Vec<ShadePoint> = tris.iter().flat_map(face_points).collect();
+    // The extra points first: they are the first to reach the light points
+    // around them.
+    let mut points = extra(&solids);
+    points.extend(tris.iter().flat_map(face_points));
     for s in &solids[1..] {
         let b = Aabb::from_points(s.tris.iter().flatten().copied()).padded(l.r());
         let step = 0.25 * l.h();
@@ -454,7 +462,6 @@ fn classify(
             }
         }
     }
-    points.extend(extra(&solids));
     let mut c = Counters::default();
     let mut shaded = 0;
     for sp in points {
@@ -491,17 +498,19 @@ fn assert_no_misclassified(failures: &[String]) {
 /// are not used.
 #[test]
 fn inside_bit_near_edges_corners_and_thin_features_is_right() {
-    let (inside, outside, failures, shaded, c) = classify(|d| d > 1e-6, &|_| Vec::new());
-    assert_no_misclassified(&failures);
-    eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
-    assert!(
-        shaded > 500 && c.parity_segments > 1000,
-        "{shaded} points, {c:?}"
-    );
-    assert!(
-        inside > 100 && outside > 1000,
-        "{inside} inside, {outside} outside"
-    );
+    // By parity segments only, and with the eye, by classes from the light.
+    for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
+        let (inside, outside, failures, shaded, c) = classify(|d| d > 1e-6, &|_| Vec::new(), eye);
+        assert_no_misclassified(&failures);
+        eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
+        let decided = c.parity_segments + c.lit_classes;
+        assert!(shaded > 500 && decided > 1000, "{shaded} points, {c:?}");
+        assert_eq!(eye.is_some(), c.lit_classes > c.parity_segments, "{c:?}");
+        assert!(
+            inside > 100 && outside > 1000,
+            "{inside} inside, {outside} outside"
+        );
+    }
 }
 
 /// Shaded points on the ground exactly along the standing box's base edges
@@ -533,9 +542,14 @@ fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
         }
         pts
     };
-    let (inside, outside, failures, shaded, c) = classify(|d| d >= -1e-6, &contact);
+    let (inside, outside, failures, shaded, c) = classify(|d| d >= -1e-6, &contact, None);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
+    assert!(c.ambiguous_parity > 50, "{c:?}");
+    assert!(
+        inside > 100 && outside > 1000,
+        "{inside} inside, {outside} outside"
+    );
 }
 
 /// Compares every classified light point with the solids; returns the
@@ -782,9 +796,10 @@ fn ground_only() -> Scene {
 
 /// kI = 16 (the largest accepted: the sphere spans the whole scene) and
 /// CC = 1 (one step across the scene): an unoccluded ground is lit exactly
-/// everywhere, with and without templates; with an occluder every value is
-/// a fraction in [0, 1]. (`ot` at kI = 16 would cast ~8000 scene-long short
-/// rays per pixel; it is left out there.)
+/// everywhere, with and without templates (the same visibility as RT, pixel
+/// for pixel: 1 on the ground, 0 on the background); with an occluder every
+/// value is a fraction in [0, 1]. (`ot` at kI = 16 would cast ~8000
+/// scene-long short rays per pixel; it is left out there.)
 #[test]
 fn extreme_ki_and_cc_keep_an_unoccluded_ground_fully_lit() {
     let tmp = TempDir::new("extreme");
@@ -795,23 +810,24 @@ fn extreme_ki_and_cc_keep_an_unoccluded_ground_fully_lit() {
             LocalVisibility::ALL.to_vec()
         }
     };
+    let (exact, _) = render(ground_only(), Method::Rt);
+    let lit = exact.visibility.iter().filter(|&&v| v == 1.0).count();
+    assert!(lit > 200, "{lit} ground pixels");
     for (cc, ki) in [(8, lightmesh_core::MAX_KI), (2, 16.0), (1, 2.0), (1, 0.5)] {
         for mode in modes(ki > 4.0) {
             for method in [lmm(cc, ki, mode), lmm_t(cc, ki, mode, 4)] {
                 let (frame, _) = render_with(ground_only(), method, |j| {
                     j.templates_dir = tmp.root().to_path_buf()
                 });
-                let hit: Vec<f32> = frame
+                let wrong = frame
                     .visibility
                     .iter()
-                    .copied()
-                    .filter(|&v| v != 0.0)
-                    .collect();
-                assert!(hit.len() > 200, "cc {cc} ki {ki} {mode}: {}", hit.len());
-                assert!(
-                    hit.iter().all(|&v| v == 1.0),
-                    "cc {cc} ki {ki} {mode}: {:?}",
-                    &hit[..8]
+                    .zip(&exact.visibility)
+                    .filter(|(a, b)| a != b)
+                    .count();
+                assert_eq!(
+                    wrong, 0,
+                    "cc {cc} ki {ki} {mode}: {wrong} pixels differ from RT"
                 );
                 let s = ShadowScene::new(1.0, Vec3::ZERO, NEAR_LIGHT);
                 let (frame, _) = render_with(s.scene((32, 24)), method, |j| {

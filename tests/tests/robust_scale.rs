@@ -117,31 +117,30 @@ fn scaled_and_translated_scenes_render_the_same_image_without_acne_or_leaks() {
             report.push(format!("{mname:>17} {vname:>15}: {d:?}"));
             let (max_colour, max_mean) = tolerance(vname);
             assert!(
-                d.colour <= max_colour && d.vis_mean <= max_mean && d.vis_max <= 1.0,
+                d.colour <= max_colour && d.vis_mean <= max_mean,
                 "{mname} {vname}: {d:?}"
             );
+            // RT's hard boundary may flip a pixel from 0 to 1; LMM's soft
+            // values move by at most 0.1 (measured), 0.25 with slack.
+            if mname != "rt" {
+                assert!(d.vis_max <= 0.25, "{mname} {vname}: {d:?}");
+            }
         }
     }
     eprintln!("{}", report.join("\n"));
 }
 
 /// A wall 0.8 units high on the ground, lit from a low angle: ground points
-/// behind it are in its shadow, analytically. The shadow ray's origin is
-/// lifted 8 ulps of the largest coordinate (about 0.05 units at a 1e5
-/// offset); with Waechter and Binder's 256 ulps it was 1.5 units, above the
-/// wall, and the shadow vanished. Checked through `segment_blocked`, the
-/// shadow ray RT and LMM's empty-set fallback both use.
+/// behind it are in its shadow, analytically, and those farther out are
+/// lit. The shadow ray's origin is lifted 8 ulps of the largest coordinate
+/// (about 0.05 units at a 1e5 offset); with Waechter and Binder's 256 ulps
+/// it was 1.5 units, above the wall, and the shadow vanished. Checked
+/// through `segment_blocked`, the shadow ray RT and LMM's empty-set
+/// fallback both use, at the origin (offset 2^-16) and 1e5 from it.
 #[test]
 fn low_occluders_keep_their_shadow_at_a_1e5_offset() {
     check_low_wall(Vec3::ZERO);
     check_low_wall(Vec3::splat(1e5));
-}
-
-/// The wall's shadow at the origin, where the offset is 2^-16: the same
-/// check passes.
-#[test]
-fn low_occluders_keep_their_shadow_near_the_origin() {
-    check_low_wall(Vec3::ZERO);
 }
 
 fn check_low_wall(offset: Vec3) {
@@ -162,30 +161,35 @@ fn check_low_wall(offset: Vec3) {
     )
     .expect("accel");
     let light = Vec3::new(-30.0, 17.0, 0.0);
-    let (mut shadowed, mut leaks) = (0, 0);
-    for i in 0..40 {
+    let (mut shadowed, mut leaks, mut clear, mut acne) = (0, 0, 0, 0);
+    for i in 0..80 {
         for k in 0..20 {
             let p = Vec3::new(half + 0.05 + 0.04 * i as f32, 0.0, -5.0 + 0.5 * k as f32);
             // Height of the segment to the light where it crosses the wall's
             // far face, in f64.
             let t = (f64::from(half) - f64::from(p.x)) / f64::from(light.x - p.x);
             let y = t * f64::from(light.y);
-            if y > f64::from(height) - 0.05 {
-                continue;
+            let blocked = || {
+                lightmesh_core::segment_blocked(accel.as_ref(), offset + p, Vec3::Y, offset + light)
+            };
+            // The segment rises towards the light, so clearing the far
+            // face's top clears the wall.
+            if y > f64::from(height) + 0.05 {
+                clear += 1;
+                acne += usize::from(blocked());
+            } else if y < f64::from(height) - 0.05 {
+                shadowed += 1;
+                leaks += usize::from(!blocked());
             }
-            shadowed += 1;
-            let blocked = lightmesh_core::segment_blocked(
-                accel.as_ref(),
-                offset + p,
-                Vec3::Y,
-                offset + light,
-            );
-            leaks += usize::from(!blocked);
         }
     }
-    assert!(shadowed > 300, "{shadowed}");
+    assert!(
+        shadowed > 300 && clear > 300,
+        "{shadowed} shadowed, {clear} clear"
+    );
     assert_eq!(
-        leaks, 0,
-        "offset {offset:?}: {leaks} of {shadowed} shadowed ground points lit"
+        (leaks, acne),
+        (0, 0),
+        "offset {offset:?}: {leaks} of {shadowed} shadowed ground points lit, {acne} of {clear} lit ones shadowed"
     );
 }

@@ -71,7 +71,11 @@ fn a_missing_template_is_generated_announced_and_then_loaded() {
         "{:?}",
         second.notes
     );
-    render(&second, lmm(true, 8));
+    // The loaded template gives the image the generated one gave.
+    assert_eq!(
+        render(&second, lmm(true, 8)).visibility,
+        render(&first, lmm(true, 8)).visibility
+    );
 }
 
 #[test]

@@ -105,8 +105,10 @@ mod tests {
         let top = cam.ray(100.0, 0.0);
         // 45 degrees up at the top edge for a 90 degree vertical fov.
         assert!((top.dir.y - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-5);
-        let left = cam.ray(0.0, 50.0);
-        assert!(left.dir.x < 0.0);
+        // At the left edge, x = -aspect * tan(45 degrees) = -2 at depth 1.
+        let left = cam.ray(0.0, 50.0).dir.normalize();
+        let want = Vec3::new(-2.0, 0.0, -1.0).normalize();
+        assert!((left - want).length() < 1e-5, "{left:?}");
     }
 
     #[test]

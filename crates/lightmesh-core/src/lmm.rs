@@ -1077,6 +1077,15 @@ mod tests {
         let bit = |i: usize| 1u32 << (FLAG_BITS + i);
         assert_eq!(outside, bit(1), "{outside:#b}");
         assert_eq!(inside, bit(2), "{inside:#b}");
+
+        // 30 lights clear above the ground: the 27 whose bits are in the
+        // flag word are classed, the rest not.
+        let many: Vec<Vec3> = (0..30)
+            .map(|i| Vec3::new(-1.5 + 0.1 * i as f32, 2.0, 0.3))
+            .collect();
+        let (outside, inside) = light_classes(&accel, &ct, &many, &lattice);
+        assert_eq!(outside, !0 << FLAG_BITS, "{outside:#b}");
+        assert_eq!(inside, 0);
     }
 
     /// At subgrid points the snap moves nothing, so the template set must be

@@ -714,7 +714,9 @@ mod tests {
             1.0,
         )
         .unwrap();
-        assert_eq!(map[0], INFERNO[16]);
+        // Inferno's top colour, #FCFFA4, written out rather than read
+        // from the table under test.
+        assert_eq!(map[0], [0xFC, 0xFF, 0xA4]);
     }
 
     #[test]

@@ -190,7 +190,8 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];
     assert!((0.0..=1.0).contains(&v));
     // Far outside the lattice: an empty set, answered exactly.
-    let v = all(&vis, &sp(Vec3::new(1e6, 0.0, 0.0), UP), 1, &mut c)[0];
-    assert!((0.0..=1.0).contains(&v));
+    let far = sp(Vec3::new(1e6, 0.0, 0.0), UP);
+    let v = all(&vis, &far, 1, &mut c)[0];
+    assert_eq!(v, rt(&accel, &far, Vec3::new(0.0, 3.0, 0.0)));
     assert_eq!(c.empty_set_fallbacks, 2);
 }
