@@ -54,6 +54,18 @@ fn the_cornell_box_renders_with_a_summary() {
     }
     let img = shading::output::read_image(&out).expect("png written");
     assert_eq!((img.width, img.height), (48, 48));
+    // The same job through the library, written by the same PNG writer:
+    // the CLI passed the scene, size and samples through unchanged.
+    let mut job = shading::pipeline::RenderJob::new(workspace().join("scenes/cornell.toml"));
+    (job.width, job.height, job.spp) = (Some(48), Some(48), Some(1));
+    let (_, frame) = shading::pipeline::run(&job, &shading::pipeline::NoProgress).expect("render");
+    let direct = dir.join("direct.png");
+    shading::output::write_frame(&frame, shading::output::Aov::Color, &direct).expect("write");
+    let want = shading::output::read_image(&direct).expect("read");
+    assert!(
+        img.pixels == want.pixels,
+        "the CLI's image differs from the library's"
+    );
     assert!(
         img.pixels.iter().any(|p| p.x > 0.05),
         "the image is not black"
