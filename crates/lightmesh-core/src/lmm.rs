@@ -288,6 +288,7 @@ impl<'a> LmmVisibility<'a> {
                 open_prims,
                 &lattice,
                 bounds,
+                params.snap_bound(lattice.h()),
             ))),
         };
         let mesh = LightMesh::new(lattice, lights.len());
@@ -924,11 +925,14 @@ fn light_classes(
     (outside, inside)
 }
 
+/// `snap` is how far the template snap can move a shaded point (0 without
+/// templates): a candidate can lie that much farther than r from it.
 fn ct_support(
     tris: &[[Vec3; 3]],
     open_prims: Vec<bool>,
     lattice: &Lattice,
     bounds: Aabb,
+    snap: f32,
 ) -> CtSupport {
     let _span = tracing::info_span!("ct_range_grids", n_tris = tris.len()).entered();
     let open = TriangleBuckets::new(tris, |t| open_prims[t]);
@@ -943,8 +947,9 @@ fn ct_support(
         all.min.abs().max(all.max.abs()).max_element() + all.extent().max_element()
     };
     // The segment from the offset origin may be longer than r by the
-    // origin's offset (`geometry::ray_offset_bound`) and a hair of rounding.
-    let open_radius = r * (1.0 + 1e-3) + 2.0 * ray_offset_bound(magnitude);
+    // template snap, the origin's offset (`geometry::ray_offset_bound`) and
+    // a hair of rounding.
+    let open_radius = (r + snap) * (1.0 + 1e-3) + 2.0 * ray_offset_bound(magnitude);
     // Far above the rounding of a crossing's t near the segment's end
     // (ulps of the coordinates and of triangle sizes up to the scene
     // extent), and above the 1e-5 end gap of `ot`'s short rays, so that
@@ -1063,7 +1068,7 @@ mod tests {
         let accel = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
         let bounds = ground.union(Aabb::new(Vec3::splat(-2.0), Vec3::splat(2.0)));
         let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
-        let mut ct = ct_support(&tris, vec![false; tris.len()], &lattice, bounds);
+        let mut ct = ct_support(&tris, vec![false; tris.len()], &lattice, bounds, 0.0);
         ct.surface_eps = 0.0;
         ct.viewpoint = Vec3::new(0.5, 2.0, 1.9);
         // The farthest light point from (1.7, y, 1.6) is the corner

@@ -142,6 +142,17 @@ impl LmmParams {
         Ok(())
     }
 
+    /// How far the template snap can move a shaded point, for mesh step
+    /// `h`: sqrt(3)/2 h / ns with templates, 0 without. A template's
+    /// candidates lie up to r plus this from the shaded point.
+    pub fn snap_bound(&self, h: f32) -> f32 {
+        if self.templates {
+            0.5 * 3f32.sqrt() * h / self.ns as f32
+        } else {
+            0.0
+        }
+    }
+
     /// The template parameters (ns, kI) these parameters call for.
     pub fn template_params(&self) -> Result<TemplateParams, LmmError> {
         Ok(TemplateParams::new(self.ns, self.ki)?)

@@ -63,3 +63,63 @@ fn ct_does_not_leak_through_a_single_sided_wall() {
     assert!(counters[1].open_fallbacks > 0);
     assert_eq!(counters[0].open_fallbacks + counters[2].open_fallbacks, 0);
 }
+
+/// With templates a candidate can lie up to sqrt(3)/2 h / ns farther from
+/// P than r (P is snapped to a subgrid point), so the segment P -> x can
+/// cross an open wall that is more than r from x. Such an x must still be
+/// filtered by a short ray. On a ground with one open wall and the light
+/// low on P's side, `ct` equals `ot` at every shaded point before the
+/// wall. With ns = 1 and kI = 2.3 a candidate two steps from the snapped
+/// point lies up to 2.5 h from P; before the open radius counted the snap,
+/// 56 of the 700 points next to the wall at x = 0.9 differed (ct 0.76,
+/// ot 1).
+#[test]
+fn ct_filters_points_an_open_wall_hides_beyond_r_with_templates() {
+    let light = [Vec3::new(-6.0, 1.5, 0.0)];
+    for w in [0.1f32, 0.3, 0.5, 0.7, 0.9] {
+        let scene = Scene::default()
+            .closed(cuboid(
+                Vec3::new(-10.0, -1.0, -10.0),
+                Vec3::new(10.0, 0.0, 10.0),
+            ))
+            .open(quad(
+                Vec3::new(w, 0.0, -6.0),
+                Vec3::new(w, 0.0, 6.0),
+                Vec3::new(w, 3.0, 6.0),
+                Vec3::new(w, 3.0, -6.0),
+            ));
+        let accel = scene.accel();
+        for (ns, ki) in [(1, 2.3), (2, 2.3), (1, 3.4), (16, 2.0)] {
+            let make = |mode| {
+                lmm(
+                    &accel,
+                    &scene,
+                    &light,
+                    scene.bounds(),
+                    params_t(20, ki, mode, ns),
+                )
+            };
+            let (ct, ot) = (make(LocalVisibility::Ct), make(LocalVisibility::Ot));
+            let mut differ = Vec::new();
+            for i in 0..100 {
+                for k in 0..7 {
+                    let p = Vec3::new(w - 0.01 * (i + 1) as f32, 0.0, -1.0 + 0.31 * k as f32);
+                    let s = sp(p, UP);
+                    let (a, b) = (
+                        all(&ct, &s, 1, &mut Counters::default()),
+                        all(&ot, &s, 1, &mut Counters::default()),
+                    );
+                    if a != b {
+                        differ.push((p, a[0], b[0]));
+                    }
+                }
+            }
+            assert!(
+                differ.is_empty(),
+                "wall at {w}, ns {ns}, kI {ki}: ct and ot differ at {} of 700 points, e.g. {:?}",
+                differ.len(),
+                &differ[..differ.len().min(3)]
+            );
+        }
+    }
+}
