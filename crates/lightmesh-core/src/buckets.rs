@@ -275,7 +275,11 @@ impl TriangleBuckets {
         let side = (ext.x * ext.y * ext.z / chosen.len() as f32).cbrt();
         let dims = [0, 1, 2].map(|k| (ext[k] / side).ceil().clamp(1.0, MAX_AXIS_CELLS) as u32);
         let cell = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
-        let lattice = CellLattice::new(bounds.min, cell, dims);
+        let mut lattice = CellLattice::new(bounds.min, cell, dims);
+        // origin + cell * dims can round below the bounds' maximum; a
+        // triangle lying in that face (a box's top) would then miss the
+        // grid, and so would a query at it.
+        lattice.top = lattice.top.max(bounds.max);
         let member_tris: Vec<&[Vec3; 3]> = chosen.iter().map(|&t| &tris[t]).collect();
         let boxes: Vec<Aabb> = member_tris
             .iter()
@@ -283,9 +287,9 @@ impl TriangleBuckets {
             .collect();
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         for (m, tri) in member_tris.iter().enumerate() {
-            let Some(range) = lattice.range(boxes[m].min, boxes[m].max) else {
-                continue;
-            };
+            // Every member lies in the bounds: clamped, a triangle on the
+            // top faces lands in the last cells.
+            let range = lattice.clamped_range(boxes[m].min, boxes[m].max);
             lattice.cells_of_triangle(tri, range, |c| pairs.push((c as u32, m as u32)));
         }
         let top = Level::new(lattice, pairs);
@@ -314,6 +318,45 @@ impl TriangleBuckets {
             planes: member_tris.iter().map(|t| plane(t)).collect(),
             plane_slack: 1e-12 * f64::from(bounds.min.abs().max(bounds.max.abs()).max_element()),
         }
+    }
+
+    /// Whether `hit(t)` holds for some selected triangle `t` whose box
+    /// meets the box [lo, hi]; stops at the first. Every triangle with a
+    /// point in the box is offered (some more than once, and some whose box
+    /// only comes near it): a segment's test against them equals its test
+    /// against all triangles, when the box holds the segment with a margin
+    /// above its hit points' rounding.
+    pub(crate) fn any_in_box(
+        &self,
+        lo: Vec3,
+        hi: Vec3,
+        mut hit: impl FnMut(usize) -> bool,
+    ) -> bool {
+        if self.members.is_empty() {
+            return false;
+        }
+        let pad = lo.abs().max(hi.abs()).max_element() * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
+        let (lo, hi) = (Vec3A::from(lo) - pad, Vec3A::from(hi) + pad);
+        let Some(range) = self.top.lattice.range(lo.into(), hi.into()) else {
+            return false;
+        };
+        let mut any = |refs: &[u32]| {
+            refs.iter().any(|&m| {
+                let b = &self.boxes[m as usize];
+                (b.min.cmple(hi) & b.max.cmpge(lo)).all() && hit(self.members[m as usize] as usize)
+            })
+        };
+        self.top.lattice.any_cell(range, |c| {
+            let split = self.split[c];
+            if split != NO_SPLIT {
+                let sub = &self.subs[split as usize];
+                if (hi - lo).cmple(sub.lattice.cell.into()).all() {
+                    let range = sub.lattice.clamped_range(lo.into(), hi.into());
+                    return sub.lattice.any_cell(range, |c| any(sub.cell(c)));
+                }
+            }
+            any(self.top.cell(c))
+        })
     }
 
     pub(crate) fn memory_bytes(&self) -> usize {
@@ -560,6 +603,26 @@ mod tests {
         let line = [Vec3::ZERO, Vec3::X, Vec3::splat(2.0) * Vec3::X];
         let d = point_triangle_distance2(DVec3::new(0.5, 1.0, 0.0), &line);
         assert!((d - 1.0).abs() < 1e-12);
+    }
+
+    /// A box whose top corner the grid's f32 arithmetic rounds below
+    /// (origin + cell * dims gave z = 1.0999999 for a top face at 1.1):
+    /// the triangles of its max faces are found too, by `any_within` and
+    /// `any_in_box`, at every face's centre.
+    #[test]
+    fn triangles_on_the_grids_max_faces_are_found() {
+        let b = Aabb::new(Vec3::new(-2.0, 0.0, -1.0), Vec3::new(2.5, 0.8, 1.1));
+        let tris = b.surface_triangles().to_vec();
+        let grid = TriangleBuckets::new(&tris, |_| true);
+        let c = b.center();
+        for k in 0..3 {
+            for end in [b.min[k], b.max[k]] {
+                let mut x = c;
+                x[k] = end;
+                assert!(grid.any_within(&tris, x, 1e-6), "face at {x:?}");
+                assert!(grid.any_in_box(x, x, |_| true), "face at {x:?}");
+            }
+        }
     }
 
     #[test]

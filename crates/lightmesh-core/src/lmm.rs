@@ -5,7 +5,9 @@ use std::cell::RefCell;
 use std::sync::Arc;
 
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, ray_offset_bound, Aabb, Ray, Vec3};
+use geometry::{
+    offset_ray_origin, ray_offset_bound, Aabb, PackedTriangle, Ray, Vec3, WatertightRay,
+};
 use glam::Vec4;
 use templates_gen::{SubgridSet, Template};
 
@@ -698,7 +700,7 @@ impl<'a> LmmVisibility<'a> {
                 } else {
                     c.surface_fallbacks += 1;
                 }
-                self.short_ray_clear(origin, idx, c)
+                self.local_ray_clear(ct, origin, idx, c)
             }
         }
     }
@@ -708,6 +710,28 @@ impl<'a> LmmVisibility<'a> {
     fn short_ray_clear(&self, origin: Origin, idx: LatticeIndex, c: &mut Counters) -> bool {
         c.short_rays += 1;
         !blocked_from(self.accel, origin.at, self.mesh.lattice().point(idx))
+    }
+
+    /// [`Self::short_ray_clear`] tested against only the triangles near
+    /// the segment, found in `ct`'s range grids, with the accelerators'
+    /// watertight test and range: the same answer (every triangle the
+    /// test could report is offered), without a walk through the whole
+    /// accelerator's cells. A short segment next to open geometry meets a
+    /// few triangles, where the walk sets up and steps a DDA in two levels.
+    fn local_ray_clear(
+        &self,
+        ct: &CtSupport,
+        origin: Origin,
+        idx: LatticeIndex,
+        c: &mut Counters,
+    ) -> bool {
+        c.short_rays += 1;
+        let x = self.mesh.lattice().point(idx);
+        let w = WatertightRay::new(&Ray::segment(origin.at, x));
+        let tris = self.accel.triangles().as_slice();
+        let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
+        let (lo, hi) = (origin.at.min(x), origin.at.max(x));
+        !(ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit))
     }
 
     /// The light point's class bits, deciding them on first use.
@@ -1054,6 +1078,105 @@ mod tests {
             }
         }
         tie
+    }
+
+    /// The range-grid short test of `ct`'s fallbacks gives the answer of
+    /// every accelerator's `occluded` (and of brute force) on segments
+    /// among open quads, closed boxes and a random soup: random ones, ones
+    /// from and to triangle vertices and edge midpoints (where rounding
+    /// decides), and ones lying in a face's plane.
+    #[test]
+    fn range_grid_short_rays_equal_the_accelerators() {
+        let mut rng = Pcg64::seed_from_u64(21);
+        let mut tris: Vec<[Vec3; 3]> = Vec::new();
+        let mut open = Vec::new();
+        for i in 0..6 {
+            let at = Vec3::new(-2.0 + 0.8 * i as f32, 0.0, -1.0 + 0.3 * i as f32);
+            let b = Aabb::new(at, at + Vec3::new(0.5, 0.3 + 0.1 * i as f32, 0.6));
+            tris.extend(b.surface_triangles());
+            open.extend([false; 12]);
+            let (a, c) = (at + Vec3::new(0.0, 0.0, 1.0), at + Vec3::new(0.7, 0.9, 1.0));
+            let (q0, q1, q2, q3) = (a, Vec3::new(c.x, a.y, a.z), c, Vec3::new(a.x, c.y, a.z));
+            tris.extend([[q0, q1, q2], [q0, q2, q3]]);
+            open.extend([true; 2]);
+        }
+        for _ in 0..200 {
+            let p = Vec3::new(
+                rng.gen_range(-2.5..2.5),
+                rng.gen_range(0.0..1.5),
+                rng.gen_range(-1.5..2.5),
+            );
+            let mut e = || {
+                Vec3::new(
+                    rng.gen_range(-0.3..0.3),
+                    rng.gen_range(-0.3..0.3),
+                    rng.gen_range(-0.3..0.3),
+                )
+            };
+            let tri = [p, p + e(), p + e()];
+            tris.push(tri);
+            open.push(true);
+        }
+        let bounds = Aabb::from_points(tris.iter().flatten().copied());
+        let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
+        let ct = ct_support(&tris, open, &lattice, bounds, 0.0);
+        let brute = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
+        let accels: Vec<Box<dyn Accelerator>> = accel_grid::AccelKind::ALL
+            .iter()
+            .map(|&k| {
+                accel_grid::build_accelerator(
+                    k,
+                    geometry::Triangles::new(tris.clone()),
+                    &accel_grid::AccelConfig::default(),
+                )
+                .expect("builds")
+            })
+            .collect();
+        let local = |a: Vec3, b: Vec3| {
+            let w = WatertightRay::new(&Ray::segment(a, b));
+            let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
+            let (lo, hi) = (a.min(b), a.max(b));
+            ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit)
+        };
+        let corners: Vec<Vec3> = tris
+            .iter()
+            .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
+            .collect();
+        let mut blocked = 0;
+        for n in 0..20_000 {
+            let pick = |rng: &mut Pcg64| -> Vec3 {
+                if n % 3 == 0 {
+                    corners[rng.gen_range(0..corners.len())]
+                } else {
+                    bounds.min + bounds.extent() * Vec3::new(rng.gen(), rng.gen(), rng.gen())
+                }
+            };
+            let a = pick(&mut rng);
+            let b = if n % 5 == 0 {
+                // In the plane of a box face: y stays on a box top.
+                Vec3::new(
+                    a.x + rng.gen_range(-0.4..0.4),
+                    a.y,
+                    a.z + rng.gen_range(-0.4..0.4),
+                )
+            } else {
+                a + Vec3::new(
+                    rng.gen_range(-0.6..0.6),
+                    rng.gen_range(-0.6..0.6),
+                    rng.gen_range(-0.6..0.6),
+                )
+            };
+            let want = brute.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END);
+            assert_eq!(local(a, b), want, "segment {a:?} -> {b:?}");
+            for accel in &accels {
+                assert_eq!(accel.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END), want);
+            }
+            blocked += usize::from(want);
+        }
+        assert!(
+            blocked > 2000 && blocked < 18_000,
+            "{blocked} of 20000 blocked"
+        );
     }
 
     /// The margin around a light covers the untested end of a light
