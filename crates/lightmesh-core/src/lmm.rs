@@ -727,11 +727,7 @@ impl<'a> LmmVisibility<'a> {
     ) -> bool {
         c.short_rays += 1;
         let x = self.mesh.lattice().point(idx);
-        let w = WatertightRay::new(&Ray::segment(origin.at, x));
-        let tris = self.accel.triangles().as_slice();
-        let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
-        let (lo, hi) = (origin.at.min(x), origin.at.max(x));
-        !(ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit))
+        !blocked_near(ct, self.accel.triangles().as_slice(), origin.at, x)
     }
 
     /// The light point's class bits, deciding them on first use.
@@ -949,6 +945,15 @@ fn light_classes(
     (outside, inside)
 }
 
+/// [`blocked_from`]'s answer for the segment `a` -> `b`, from the triangles
+/// of `ct`'s range grids near it (see `LmmVisibility::local_ray_clear`).
+fn blocked_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> bool {
+    let w = WatertightRay::new(&Ray::segment(a, b));
+    let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
+    let (lo, hi) = (a.min(b), a.max(b));
+    ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit)
+}
+
 /// `snap` is how far the template snap can move a shaded point (0 without
 /// templates): a candidate can lie that much farther than r from it.
 fn ct_support(
@@ -1132,12 +1137,6 @@ mod tests {
                 .expect("builds")
             })
             .collect();
-        let local = |a: Vec3, b: Vec3| {
-            let w = WatertightRay::new(&Ray::segment(a, b));
-            let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
-            let (lo, hi) = (a.min(b), a.max(b));
-            ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit)
-        };
         let corners: Vec<Vec3> = tris
             .iter()
             .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
@@ -1167,7 +1166,11 @@ mod tests {
                 )
             };
             let want = brute.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END);
-            assert_eq!(local(a, b), want, "segment {a:?} -> {b:?}");
+            assert_eq!(
+                blocked_near(&ct, &tris, a, b),
+                want,
+                "segment {a:?} -> {b:?}"
+            );
             for accel in &accels {
                 assert_eq!(accel.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END), want);
             }
