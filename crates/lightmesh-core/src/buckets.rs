@@ -207,14 +207,10 @@ struct LaneBox {
     max: Vec3A,
 }
 
-/// One query: a point, its distance, and the box that bounds the triangles
-/// worth an exact test.
+/// One range query: a point and its distance.
 struct Query {
     x: Vec3,
     d: f32,
-    /// The query box, padded for the f32 box test.
-    lo: Vec3A,
-    hi: Vec3A,
 }
 
 pub(crate) struct TriangleBuckets {
@@ -332,31 +328,9 @@ impl TriangleBuckets {
         hi: Vec3,
         mut hit: impl FnMut(usize) -> bool,
     ) -> bool {
-        if self.members.is_empty() {
-            return false;
-        }
         let pad = lo.abs().max(hi.abs()).max_element() * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
         let (lo, hi) = (Vec3A::from(lo) - pad, Vec3A::from(hi) + pad);
-        let Some(range) = self.top.lattice.range(lo.into(), hi.into()) else {
-            return false;
-        };
-        let mut any = |refs: &[u32]| {
-            refs.iter().any(|&m| {
-                let b = &self.boxes[m as usize];
-                (b.min.cmple(hi) & b.max.cmpge(lo)).all() && hit(self.members[m as usize] as usize)
-            })
-        };
-        self.top.lattice.any_cell(range, |c| {
-            let split = self.split[c];
-            if split != NO_SPLIT {
-                let sub = &self.subs[split as usize];
-                if (hi - lo).cmple(sub.lattice.cell.into()).all() {
-                    let range = sub.lattice.clamped_range(lo.into(), hi.into());
-                    return sub.lattice.any_cell(range, |c| any(sub.cell(c)));
-                }
-            }
-            any(self.top.cell(c))
-        })
+        self.any_member(lo, hi, |m| hit(self.members[m] as usize))
     }
 
     pub(crate) fn memory_bytes(&self) -> usize {
@@ -370,65 +344,93 @@ impl TriangleBuckets {
     /// Whether some selected triangle has a point at distance <= `d` from
     /// `x` (exact, in f64; deterministic for given inputs).
     pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
-        if self.members.is_empty() {
-            return false;
-        }
-        let lattice = &self.top.lattice;
         // The box tests run in f32: pad the box by a few ulps of the
         // operands so that they never reject a triangle the exact test
         // would accept.
         let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
-        let q = Query {
-            x,
-            d,
-            lo: (x - Vec3::splat(pad)).into(),
-            hi: (x + Vec3::splat(pad)).into(),
-        };
-        // Nearly every query has a radius far below a cell (the origin check
-        // and the surface margin): that path stays small.
-        if let Some(c) = lattice.single_cell(q.lo, q.hi) {
-            return self.cell_has_near(tris, c, &q);
+        let q = Query { x, d };
+        let (lo, hi) = ((x - Vec3::splat(pad)).into(), (x + Vec3::splat(pad)).into());
+        self.any_member(lo, hi, |m| self.near(tris, m, &q))
+    }
+
+    /// Whether `test(m)` holds for some member `m` whose box meets the
+    /// (padded) box [lo, hi]; stops at the first. The walk both queries
+    /// share.
+    #[inline(always)]
+    fn any_member(&self, lo: Vec3A, hi: Vec3A, mut test: impl FnMut(usize) -> bool) -> bool {
+        if self.members.is_empty() {
+            return false;
         }
-        let Some(range) = lattice.range(q.lo.into(), q.hi.into()) else {
+        let lattice = &self.top.lattice;
+        // Nearly every range query has a radius far below a cell (the
+        // origin check and the surface margin): that path stays small.
+        if let Some(c) = lattice.single_cell(lo, hi) {
+            return self.cell_any(c, lo, hi, &mut test);
+        }
+        let Some(range) = lattice.range(lo.into(), hi.into()) else {
             return false;
         };
-        self.cells_have_near(tris, range, &q)
+        self.cells_any(range, lo, hi, &mut test)
     }
 
     #[inline(never)]
-    fn cells_have_near(&self, tris: &[[Vec3; 3]], range: ([u32; 3], [u32; 3]), q: &Query) -> bool {
+    fn cells_any(
+        &self,
+        range: ([u32; 3], [u32; 3]),
+        lo: Vec3A,
+        hi: Vec3A,
+        test: &mut impl FnMut(usize) -> bool,
+    ) -> bool {
         let lattice = &self.top.lattice;
-        lattice.any_cell(range, |c| self.cell_has_near(tris, c, q))
+        lattice.any_cell(range, |c| self.cell_any(c, lo, hi, test))
     }
 
-    /// Whether top cell `c` holds a triangle within the query's distance:
-    /// through its finer grid when the query box is no larger than a
-    /// sub-cell (larger boxes would meet a triangle in many sub-cells).
+    /// [`Self::any_member`] in top cell `c`: through its finer grid when
+    /// the box is no larger than a sub-cell (larger boxes would meet a
+    /// triangle in many sub-cells).
     #[inline(always)]
-    fn cell_has_near(&self, tris: &[[Vec3; 3]], c: usize, q: &Query) -> bool {
+    fn cell_any(
+        &self,
+        c: usize,
+        lo: Vec3A,
+        hi: Vec3A,
+        test: &mut impl FnMut(usize) -> bool,
+    ) -> bool {
         let split = self.split[c];
         if split != NO_SPLIT {
             let sub = &self.subs[split as usize];
-            if (q.hi - q.lo).cmple(sub.lattice.cell.into()).all() {
-                return self.sub_has_near(tris, sub, q);
+            if (hi - lo).cmple(sub.lattice.cell.into()).all() {
+                return self.sub_any(sub, lo, hi, test);
             }
         }
-        self.any_near(tris, self.top.cell(c), q)
+        self.refs_any(self.top.cell(c), lo, hi, test)
     }
 
     #[inline(never)]
-    fn sub_has_near(&self, tris: &[[Vec3; 3]], sub: &Level, q: &Query) -> bool {
-        let range = sub.lattice.clamped_range(q.lo.into(), q.hi.into());
+    fn sub_any(
+        &self,
+        sub: &Level,
+        lo: Vec3A,
+        hi: Vec3A,
+        test: &mut impl FnMut(usize) -> bool,
+    ) -> bool {
+        let range = sub.lattice.clamped_range(lo.into(), hi.into());
         sub.lattice
-            .any_cell(range, |c| self.any_near(tris, sub.cell(c), q))
+            .any_cell(range, |c| self.refs_any(sub.cell(c), lo, hi, test))
     }
 
-    /// The box test on every reference, the exact test on those it keeps.
+    /// The box test on every reference, `test` on those it keeps.
     #[inline(always)]
-    fn any_near(&self, tris: &[[Vec3; 3]], refs: &[u32], q: &Query) -> bool {
+    fn refs_any(
+        &self,
+        refs: &[u32],
+        lo: Vec3A,
+        hi: Vec3A,
+        test: &mut impl FnMut(usize) -> bool,
+    ) -> bool {
         refs.iter().any(|&m| {
             let b = &self.boxes[m as usize];
-            (b.min.cmple(q.hi) & b.max.cmpge(q.lo)).all() && self.near(tris, m as usize, q)
+            (b.min.cmple(hi) & b.max.cmpge(lo)).all() && test(m as usize)
         })
     }
 
