@@ -148,3 +148,44 @@ pub fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {
     }
     out
 }
+
+/// How many positions of `a` and `b` hold different values.
+pub fn count_differing<T: PartialEq>(a: &[T], b: &[T]) -> usize {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).filter(|(x, y)| x != y).count()
+}
+
+/// Shades `points` for `n_lights` lights with `make(true)` (classes from
+/// seen lights) and `make(false)` (parity segments only) and asserts that
+/// both give the same class at every light point and the same values at
+/// every shaded point, and that every class the second run decided by a
+/// segment the first decided by a segment or a light. Returns the first
+/// run's visibility and counters.
+pub fn assert_class_routes_agree<'a>(
+    make: impl Fn(bool) -> LmmVisibility<'a>,
+    points: &[ShadePoint],
+    n_lights: usize,
+    what: &str,
+) -> (LmmVisibility<'a>, Counters) {
+    let run = |lit| {
+        let vis = make(lit);
+        let mut c = Counters::default();
+        let values: Vec<Vec<f32>> = points
+            .iter()
+            .map(|p| all(&vis, p, n_lights, &mut c))
+            .collect();
+        (values, vis, c)
+    };
+    let (lit_values, lit_vis, lit) = run(true);
+    let (values, parity_vis, parity) = run(false);
+    let differ = count_differing(&classes(&lit_vis), &classes(&parity_vis));
+    assert_eq!(differ, 0, "{what}: classes differ at {differ} light points");
+    let off = count_differing(&lit_values, &values);
+    assert_eq!(off, 0, "{what}: {off} shaded points differ");
+    assert_eq!(
+        lit.lit_classes + lit.parity_segments,
+        parity.parity_segments,
+        "{what}: {lit:?}"
+    );
+    (lit_vis, lit)
+}

@@ -229,11 +229,7 @@ fn contact_line_parity_goes_to_the_eye_inside_a_closed_room() {
     // room's air taken for the inside of an object).
     let blind = ct_vis(&accel, &s, &lights);
     shade(&blind, &contact, 1);
-    let flipped = classes(&blind)
-        .iter()
-        .zip(&classes(&ct))
-        .filter(|(a, b)| a != b)
-        .count();
+    let flipped = count_differing(&classes(&blind), &classes(&ct));
     assert_eq!(flipped, inside + outside);
 }
 
@@ -332,26 +328,13 @@ fn lit_and_parity_agree(s: &Contact, lights: &[Vec3], eye: Vec3) -> Counters {
         .into_iter()
         .chain(other_points(s.b, r))
         .collect();
-    let run = |lit| {
-        let vis = ct_vis_with(&accel, s, lights, lit).with_viewpoint(eye);
-        let mut c = Counters::default();
-        let values: Vec<Vec<f32>> = points
-            .iter()
-            .map(|p| all(&vis, p, lights.len(), &mut c))
-            .collect();
-        (values, classes(&vis), c)
-    };
-    let (lit_values, lit_classes, lit) = run(true);
-    let (values, parity_classes, parity) = run(false);
-    let differ = lit_classes
-        .iter()
-        .zip(&parity_classes)
-        .filter(|(a, b)| a != b)
-        .count();
-    assert_eq!(differ, 0, "classes differ at {differ} light points");
-    assert!(lit_values == values, "values differ");
-    let decided = parity.parity_segments;
-    assert_eq!(lit.lit_classes + lit.parity_segments, decided, "{lit:?}");
+    let (_, lit) = assert_class_routes_agree(
+        |lit| ct_vis_with(&accel, s, lights, lit).with_viewpoint(eye),
+        &points,
+        lights.len(),
+        "contact scene",
+    );
+    let decided = lit.lit_classes + lit.parity_segments;
     assert!(lit.parity_segments * 4 < decided, "{lit:?}");
     lit
 }

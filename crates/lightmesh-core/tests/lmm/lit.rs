@@ -110,47 +110,23 @@ fn seen_points(s: &RandomScene, accel: &BruteForce, n: usize, seed: u64) -> Vec<
 /// counters and how many light points inside a box see its lantern.
 fn compare_routes(s: &RandomScene, points: &[ShadePoint], what: &str) -> (Counters, usize) {
     let accel = s.scene.accel();
-    let run = |lit_classes| {
+    let make = |lit_classes| {
         let p = LmmParams {
             lit_classes,
             ..params(40, 2.0, LocalVisibility::Ct)
         };
-        let vis = lmm(&accel, &s.scene, &s.lights, s.bounds, p).with_viewpoint(s.eye);
-        let mut c = Counters::default();
-        let values: Vec<Vec<f32>> = points
-            .iter()
-            .map(|q| all(&vis, q, s.lights.len(), &mut c))
-            .collect();
-        let [nx, ny, _] = vis.lattice().dims();
-        let in_lantern = (0..vis.lattice().points_total() as u32)
-            .filter(|&n| {
-                let state = vis
-                    .mesh()
-                    .point_state([n % nx, (n / nx) % ny, n / (nx * ny)]);
-                state.class == LocalClass::Inside && state.visibility.is_some_and(|v| v[LANTERN])
-            })
-            .count();
-        (values, classes(&vis), c, in_lantern)
+        lmm(&accel, &s.scene, &s.lights, s.bounds, p).with_viewpoint(s.eye)
     };
-    let (lit_values, lit_classes, lit, in_lantern) = run(true);
-    let (values, parity_classes, parity, _) = run(false);
-    let differ = lit_classes
-        .iter()
-        .zip(&parity_classes)
-        .filter(|(a, b)| a != b)
+    let (vis, lit) = assert_class_routes_agree(make, points, s.lights.len(), what);
+    let [nx, ny, _] = vis.lattice().dims();
+    let in_lantern = (0..vis.lattice().points_total() as u32)
+        .filter(|&n| {
+            let state = vis
+                .mesh()
+                .point_state([n % nx, (n / nx) % ny, n / (nx * ny)]);
+            state.class == LocalClass::Inside && state.visibility.is_some_and(|v| v[LANTERN])
+        })
         .count();
-    assert_eq!(differ, 0, "{what}: classes differ at {differ} light points");
-    let off = lit_values
-        .iter()
-        .zip(&values)
-        .filter(|(a, b)| a != b)
-        .count();
-    assert_eq!(off, 0, "{what}: {off} shaded points differ");
-    assert_eq!(
-        lit.lit_classes + lit.parity_segments,
-        parity.parity_segments,
-        "{what}"
-    );
     (lit, in_lantern)
 }
 
