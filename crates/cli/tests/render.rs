@@ -129,12 +129,12 @@ fn a_traced_lmm_render_records_every_stage() {
     );
 }
 
-#[test]
-fn lmm_json_summary_has_the_light_mesh_figures() {
-    let tmp = temp("json");
-    let dir = tmp.path();
-    let out = dir.join("g.png");
-    let o = lmm(&[
+/// The gazebo at 40x40 by LMM (CC 50, kI 2, `ct`) with `extra` options,
+/// its template in `dir/templates`, written to `out`: the `--json`
+/// summary.
+fn gazebo_ct_json(dir: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let templates = dir.join("templates");
+    let mut args = vec![
         "render",
         "scenes/paper/gazebo.toml",
         "--width",
@@ -150,13 +150,21 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
         "--local-vis",
         "ct",
         "--templates-dir",
-        dir.join("templates").to_str().expect("utf8"),
+        templates.to_str().expect("utf8"),
         "--json",
         "--out",
         out.to_str().expect("utf8"),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = lmm(&args);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+    serde_json::from_slice(&o.stdout).expect("json on stdout")
+}
+
+#[test]
+fn lmm_json_summary_has_the_light_mesh_figures() {
+    let tmp = temp("json");
+    let v = gazebo_ct_json(tmp.path(), &tmp.path().join("g.png"), &[]);
     assert_eq!(v["method"], "lmm");
     let mesh = &v["light_mesh"];
     let total = mesh["points_total"].as_u64().expect("points_total");
@@ -181,36 +189,11 @@ fn lmm_json_summary_has_the_light_mesh_figures() {
 fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
     let tmp = temp("lit");
     let dir = tmp.path();
-    let templates = dir.join("templates");
     let run = |lit: &str| {
         let out = dir.join(format!("g-{lit}.png"));
-        let o = lmm(&[
-            "render",
-            "scenes/paper/gazebo.toml",
-            "--width",
-            "40",
-            "--height",
-            "40",
-            "--method",
-            "lmm",
-            "--cc",
-            "50",
-            "--local-vis",
-            "ct",
-            "--lit-classes",
-            lit,
-            // One thread: two threads racing on a light point may both
-            // classify it, and the counts would not add up exactly.
-            "--threads",
-            "1",
-            "--templates-dir",
-            templates.to_str().expect("utf8"),
-            "--json",
-            "--out",
-            out.to_str().expect("utf8"),
-        ]);
-        assert!(o.status.success(), "{}", text(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+        // One thread: two threads racing on a light point may both
+        // classify it, and the counts would not add up exactly.
+        let v = gazebo_ct_json(dir, &out, &["--lit-classes", lit, "--threads", "1"]);
         let count = |x: &serde_json::Value| x.as_u64().expect("a count");
         (
             std::fs::read(&out).expect("image"),
