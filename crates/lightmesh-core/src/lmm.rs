@@ -774,28 +774,38 @@ impl<'a> LmmVisibility<'a> {
             OPEN_NEAR
         } else if ct.closed.any_within(tris, x, ct.surface_eps) {
             SURFACE_NEAR
-        } else if let Some(inside) = self.class_by_light(ct, slot, idx, c) {
-            c.lit_classes += 1;
-            if inside {
-                INSIDE
-            } else {
-                0
-            }
+        } else if self.inside(ct, slot, idx, x, origin, c) {
+            INSIDE
         } else {
-            c.parity_segments += 1;
-            let odd = if ct.closed.any_within(tris, origin.at, origin.gap) {
-                c.ambiguous_parity += 1;
-                closed_parity(self.accel, ct, x, ct.viewpoint)
-            } else {
-                closed_parity(self.accel, ct, origin.at, x)
-            };
-            if odd {
-                INSIDE
-            } else {
-                0
-            }
+            0
         };
         slot.publish_flags(CLASS_KNOWN | class)
+    }
+
+    /// Whether light point `idx` at `x`, clear of every surface by the
+    /// margins, is inside a closed object: from a light it sees if one
+    /// decides, else by the parity of a segment.
+    fn inside(
+        &self,
+        ct: &CtSupport,
+        slot: PointSlot<'_>,
+        idx: LatticeIndex,
+        x: Vec3,
+        origin: Origin,
+        c: &mut Counters,
+    ) -> bool {
+        if let Some(inside) = self.class_by_light(ct, slot, idx, c) {
+            c.lit_classes += 1;
+            return inside;
+        }
+        c.parity_segments += 1;
+        let tris = self.accel.triangles().as_slice();
+        if ct.closed.any_within(tris, origin.at, origin.gap) {
+            c.ambiguous_parity += 1;
+            closed_parity(self.accel, ct, x, ct.viewpoint)
+        } else {
+            closed_parity(self.accel, ct, origin.at, x)
+        }
     }
 
     /// The class of light point `idx` (clear of every surface by the
@@ -816,7 +826,8 @@ impl<'a> LmmVisibility<'a> {
         idx: LatticeIndex,
         c: &mut Counters,
     ) -> Option<bool> {
-        if !self.params.lit_classes || ct.lit_outside | ct.lit_inside == 0 {
+        // Both masks stay 0 without an eye or with `lit_classes` off.
+        if ct.lit_outside | ct.lit_inside == 0 {
             return None;
         }
         let flags = self.ensure_visibility(slot, idx, c);
