@@ -1,37 +1,16 @@
 //! Scenes and probes shared by the reference tests.
 
 use accel_grid::BruteForce;
-use geometry::{Triangles, Vec3};
+use geometry::{Aabb, Triangles, Vec3};
 use lightmesh_core::{Counters, HardShadows, ShadePoint, Visibility};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 pub const UP: Vec3 = Vec3::Y;
 
-/// The triangles of an axis-aligned box (12, winding irrelevant to
-/// occlusion).
+/// The triangles of an axis-aligned box (12).
 pub fn cuboid(min: Vec3, max: Vec3) -> Vec<[Vec3; 3]> {
-    let c = |i: u32| {
-        Vec3::new(
-            if i & 1 == 0 { min.x } else { max.x },
-            if i & 2 == 0 { min.y } else { max.y },
-            if i & 4 == 0 { min.z } else { max.z },
-        )
-    };
-    [
-        [0, 2, 6, 4],
-        [1, 5, 7, 3],
-        [0, 4, 5, 1],
-        [2, 3, 7, 6],
-        [0, 1, 3, 2],
-        [4, 6, 7, 5],
-    ]
-    .into_iter()
-    .flat_map(|f| {
-        let [a, b, cc, d] = f.map(c);
-        [[a, b, cc], [a, cc, d]]
-    })
-    .collect()
+    Aabb::new(min, max).surface_triangles().to_vec()
 }
 
 pub fn accel(boxes: &[(Vec3, Vec3)]) -> BruteForce {
