@@ -6,9 +6,11 @@
 # Usage: bench/lmm_instructions.sh [SCENE] [SIZE] [CC] [KI...]
 #   defaults: scenes/generated/childpark_2l.toml 1024 100 1.1 2 3
 #
-# Counts the instructions of the render stage (`Integrator::trace`,
-# inclusive: every pixel's rays, shading and visibility) on one thread for
-# RT, RT with shadows off, and LMM none / ct at each kI, two runs at a time.
+# Counts the instructions of the render stage (`Integrator::render_tile`
+# and `TileBins::build`, inclusive: every pixel's rays, shading and
+# visibility, and the binning of the camera rays' triangles) on one thread
+# for RT, RT with shadows off, RT with camera rays through the accelerator
+# (`--primary accel`), and LMM none / ct at each kI, two runs at a time.
 # The ratios are the issue's: ct/none, ct/RT, and the shadow work alone,
 # vis/RT = (ct - no shadows) / (RT - no shadows).
 set -euo pipefail
@@ -25,7 +27,8 @@ bin=target/release/lmm-cli
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 
-configs=("rt|--method rt" "noshadow|--method rt --effects shadows=none")
+configs=("rt|--method rt" "noshadow|--method rt --effects shadows=none"
+    "rtaccel|--method rt --primary accel")
 for ki in "${kis[@]}"; do
     for m in none ct; do
         configs+=("$m-$ki|--method lmm --cc $cc --ki $ki --local-vis $m")
@@ -39,8 +42,10 @@ run() {
         "$bin" render "$scene" --width "$size" --height "$size" --threads 1 -q \
         --out "$out/$name.png" $args >/dev/null 2>&1
     callgrind_annotate --inclusive=yes "$out/$name.cg" 2>/dev/null |
-        awk '/render.rs:shading::render::Integrator::trace /{gsub(",", "", $1); print $1; exit}' \
-            >"$out/$name.ir"
+        awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
+             /tile_bins.rs:accel_grid::tile_bins::TileBins::build \[/ {
+                 gsub(",", "", $1); sum += $1 }
+             END { printf "%d\n", sum }' >"$out/$name.ir"
 }
 export -f run
 export bin scene size out
@@ -50,7 +55,8 @@ ir() { cat "$out/$1.ir"; }
 rt=$(ir rt)
 base=$(ir noshadow)
 echo "Instructions of the render stage, $scene at ${size}x${size}, CC $cc, one thread"
-echo "(bench/lmm_instructions.sh; RT $rt, RT without shadows $base)"
+echo "(bench/lmm_instructions.sh; RT $rt, RT without shadows $base,"
+echo " RT with camera rays through the accelerator $(ir rtaccel))"
 echo
 echo "| kI | none (M) | ct (M) | ct/none | ct/RT | vis/RT |"
 echo "|---:|---:|---:|---:|---:|---:|"

@@ -5,7 +5,7 @@ use geometry::{Camera, Triangles, Vec3};
 use lightmesh_core::HardShadows;
 use shading::effects::{plan_effects, EffectsOverride};
 use shading::output::linear_to_srgb8;
-use shading::render::{Integrator, Region, RenderOptions};
+use shading::render::{Integrator, PrimaryRays, Region, RenderOptions};
 use shading::{Material, Object, PointLight, RenderSettings, Scene};
 
 fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3) -> Scene {
@@ -71,6 +71,7 @@ fn lit_plane_matches_formula_one_per_pixel() {
             max_depth: 0,
             background,
             region: Region::full(w, h),
+            primary: PrimaryRays::default(),
         },
     };
     let (frame, counters) = integrator.render(&|_| {});
@@ -125,6 +126,7 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
             max_depth: 0,
             background: Vec3::ZERO,
             region: Region::full(16, 16),
+            primary: PrimaryRays::default(),
         },
     };
     let (frame, counters) = integrator.render(&|_| {});

@@ -39,12 +39,14 @@ mod registry;
 mod sat;
 #[cfg(test)]
 mod testutil;
+mod tile_bins;
 mod uniform;
 
 pub use brute::BruteForce;
 pub use cells::{CellRef, GridDefect};
 pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL, PAPER_MAX_PRIMS_PER_CELL};
 pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
+pub use tile_bins::{TileBins, TileGrid};
 pub use uniform::UniformGrid;
 
 use geometry::{Ray, Triangles, Vec3};

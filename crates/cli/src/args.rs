@@ -7,7 +7,7 @@ use lightmesh_core::{LmmParams, LocalVisibility, DEFAULT_NS};
 use shading::effects::{EffectsOverride, ShadowMode};
 use shading::output::Aov;
 use shading::pipeline::{Method, RenderJob};
-use shading::render::Region;
+use shading::render::{PrimaryRays, Region};
 
 /// Soft shadows from point lights by the Light Meshes Method.
 #[derive(Debug, Parser)]
@@ -175,6 +175,12 @@ pub struct RenderArgs {
     /// (the paper's two-level grid).
     #[arg(long, default_value = "nested", value_parser = parse_accel)]
     pub accel: AccelKind,
+    /// How camera rays find their first hit: tile-bins (the triangles
+    /// binned by image tile, nearest first) or accel (through the
+    /// accelerator, like every other ray). The same hits, bit for bit;
+    /// accel measures what the bins save (docs/results.md).
+    #[arg(long, value_enum, default_value_t = PrimaryArg::TileBins)]
+    pub primary: PrimaryArg,
     /// First-level grid resolution, e.g. 81 or 81,40,81 (default: automatic).
     #[arg(long, value_parser = parse_resolution)]
     pub grid_res: Option<[u32; 3]>,
@@ -241,6 +247,12 @@ impl OnOff {
     }
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrimaryArg {
+    TileBins,
+    Accel,
+}
+
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum AovArg {
     Color,
@@ -288,6 +300,10 @@ impl RenderArgs {
         };
         job.templates_dir = self.templates_dir.clone();
         job.accel = self.accel;
+        job.primary = match self.primary {
+            PrimaryArg::TileBins => PrimaryRays::TileBins,
+            PrimaryArg::Accel => PrimaryRays::Accelerator,
+        };
         job.region = self.region;
         job.effects = self.effects.unwrap_or_default();
         job.accel_config = AccelConfig {

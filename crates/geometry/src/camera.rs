@@ -81,13 +81,26 @@ impl Camera {
         self.forward
     }
 
+    /// The orthonormal frame `(right, up, forward)` the rays are built in.
+    pub fn frame(&self) -> (Vec3, Vec3, Vec3) {
+        (self.right, self.up, self.forward)
+    }
+
+    /// The slopes `(sx, sy)` of the ray through image position `(x, y)`:
+    /// its direction is `forward + sx * right + sy * up`, normalised. `sx`
+    /// grows with `x` and `sy` falls with `y`, both linearly.
+    pub fn slopes(&self, x: f32, y: f32) -> (f32, f32) {
+        let aspect = self.width as f32 / self.height as f32;
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_fov * aspect;
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_fov;
+        (sx, sy)
+    }
+
     /// The primary ray through image position `(x, y)` in pixels, with
     /// `(0, 0)` the top-left corner of the image and `(0.5, 0.5)` the centre
     /// of the first pixel. The direction is normalised.
     pub fn ray(&self, x: f32, y: f32) -> Ray {
-        let aspect = self.width as f32 / self.height as f32;
-        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_fov * aspect;
-        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_fov;
+        let (sx, sy) = self.slopes(x, y);
         let dir = (self.forward + sx * self.right + sy * self.up).normalize();
         Ray::new(self.eye, dir)
     }

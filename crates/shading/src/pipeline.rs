@@ -18,7 +18,7 @@ use lightmesh_core::{
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
 use crate::output::{write_frame, Aov, OutputError, PartInfo};
-use crate::render::{Frame, Integrator, Region, RenderCounters, RenderOptions};
+use crate::render::{Frame, Integrator, PrimaryRays, Region, RenderCounters, RenderOptions};
 use crate::{load_scene, Scene, SceneError};
 
 /// How visibility is computed.
@@ -68,6 +68,8 @@ pub struct RenderJob {
     pub method: Method,
     pub accel: AccelKind,
     pub accel_config: AccelConfig,
+    /// How camera rays find their first hit (the same hits either way).
+    pub primary: PrimaryRays,
     /// Render only this part of the image (full-image pixel coordinates).
     pub region: Option<Region>,
     pub effects: EffectsOverride,
@@ -90,6 +92,7 @@ impl RenderJob {
             method: Method::Rt,
             accel: AccelKind::Nested,
             accel_config: AccelConfig::default(),
+            primary: PrimaryRays::default(),
             region: None,
             effects: EffectsOverride::default(),
             templates_dir: PathBuf::from(DEFAULT_TEMPLATES_DIR),
@@ -269,6 +272,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         max_depth: plan.reflection_depth,
         background: scene.settings.background,
         region,
+        primary: job.primary,
     };
     Ok(Prepared {
         scene,

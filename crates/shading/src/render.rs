@@ -2,7 +2,7 @@
 //! local illumination per light scaled by a pluggable visibility factor,
 //! mirror reflection to a bounded depth; tiles rendered in parallel.
 
-use accel_grid::{Accelerator, Hit};
+use accel_grid::{Accelerator, Hit, TileBins, TileGrid};
 use geometry::{offset_ray_origin, Camera, Ray, Vec3};
 use lightmesh_core::{Counters, ShadePoint, Visibility};
 use rayon::prelude::*;
@@ -12,6 +12,11 @@ use crate::Scene;
 
 /// Side of the square tiles the image is cut into for parallel rendering.
 const TILE: u32 = 16;
+
+/// Side of the squares the camera rays' triangles are binned by
+/// ([`TileBins`]): smaller bins hold fewer triangles per ray, at more
+/// references per triangle.
+const BIN_TILE: u32 = 8;
 
 /// Lights whose visibility fits in a stack buffer per shaded point.
 const STACK_LIGHTS: usize = 32;
@@ -25,6 +30,18 @@ pub struct RenderOptions {
     pub background: Vec3,
     /// The pixels to render, in full-image coordinates.
     pub region: Region,
+    pub primary: PrimaryRays,
+}
+
+/// How camera rays find their first hit. Both give the same hits, bit for
+/// bit; `Accelerator` is kept for measuring the other against.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PrimaryRays {
+    /// Through the triangles binned by image tile ([`TileBins`]).
+    #[default]
+    TileBins,
+    /// Through the scene's accelerator, like every other ray.
+    Accelerator,
 }
 
 /// A half-open rectangle of pixels `[x0, x1) x [y0, y1)` of the full image.
@@ -132,6 +149,17 @@ impl Integrator<'_> {
     /// every pixel is computed from its own coordinates only.
     pub fn render(&self, progress: &(dyn Fn(u64) + Sync)) -> (Frame, RenderCounters) {
         let r = self.options.region;
+        let bins = (self.options.primary == PrimaryRays::TileBins).then(|| {
+            let grid = TileGrid {
+                x0: r.x0,
+                y0: r.y0,
+                x1: r.x1,
+                y1: r.y1,
+                tile: BIN_TILE,
+            };
+            TileBins::build(self.accel.triangles(), &self.camera, grid)
+        });
+        let bins = bins.as_ref();
         let tiles: Vec<Region> = (r.y0..r.y1)
             .step_by(TILE as usize)
             .flat_map(|y0| {
@@ -150,7 +178,7 @@ impl Integrator<'_> {
         let results: Vec<_> = tiles
             .par_iter()
             .map(|tile| {
-                let out = self.render_tile(tile, &parent);
+                let out = self.render_tile(tile, bins, &parent);
                 progress(out.0.len() as u64);
                 out
             })
@@ -180,9 +208,13 @@ impl Integrator<'_> {
         (frame, counters)
     }
 
+    // Never inlined: its inclusive count is the render stage's per-pixel
+    // work in callgrind (bench/lmm_instructions.sh).
+    #[inline(never)]
     fn render_tile(
         &self,
         tile: &Region,
+        bins: Option<&TileBins>,
         parent: &tracing::Span,
     ) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
         let _span =
@@ -193,7 +225,7 @@ impl Integrator<'_> {
         let mut c = RenderCounters::default();
         for y in tile.y0..tile.y1 {
             for x in tile.x0..tile.x1 {
-                let (p, v) = self.pixel(x, y, &mut c);
+                let (p, v) = self.pixel(x, y, bins, &mut c);
                 px.push(p);
                 vis.push(v);
             }
@@ -203,7 +235,13 @@ impl Integrator<'_> {
 
     /// One pixel: `spp` stratified samples, jittered by a hash of
     /// (pixel, sample) so the image is reproducible; one sample is the centre.
-    pub fn pixel(&self, x: u32, y: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+    fn pixel(
+        &self,
+        x: u32,
+        y: u32,
+        bins: Option<&TileBins>,
+        c: &mut RenderCounters,
+    ) -> (Vec3, f32) {
         let spp = self.options.spp.max(1);
         let side = (spp as f32).sqrt().ceil() as u32;
         let mut sum = Vec3::ZERO;
@@ -221,7 +259,10 @@ impl Integrator<'_> {
             };
             let ray = self.camera.ray(x as f32 + jx, y as f32 + jy);
             c.primary_rays += 1;
-            let (l, v) = self.trace(&ray, 0, c);
+            let hit = bins
+                .and_then(|b| b.nearest(x, y, &ray))
+                .unwrap_or_else(|| self.accel.intersect(&ray, 0.0, f32::INFINITY));
+            let (l, v) = self.shade_first(&ray, hit, 0, c);
             sum += l;
             vis_sum += v;
         }
@@ -230,10 +271,22 @@ impl Integrator<'_> {
 
     /// Radiance along `ray`, and the light visibility averaged over lights at its hit.
     fn trace(&self, ray: &Ray, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
-        let Some(hit) = self.accel.intersect(ray, 0.0, f32::INFINITY) else {
-            return (self.options.background, 0.0);
-        };
-        self.shade(ray, &hit, depth, c)
+        let hit = self.accel.intersect(ray, 0.0, f32::INFINITY);
+        self.shade_first(ray, hit, depth, c)
+    }
+
+    /// Radiance along `ray` whose first hit is `hit`.
+    fn shade_first(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        depth: u32,
+        c: &mut RenderCounters,
+    ) -> (Vec3, f32) {
+        match hit {
+            Some(hit) => self.shade(ray, &hit, depth, c),
+            None => (self.options.background, 0.0),
+        }
     }
 
     fn shade(&self, ray: &Ray, hit: &Hit, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {

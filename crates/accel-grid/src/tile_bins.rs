@@ -1,0 +1,502 @@
+//! First hits of a pinhole camera's rays, from the triangles binned by the
+//! image tile whose view frustum they may enter.
+//!
+//! Camera rays are the one query whose rays are known before the render:
+//! all leave the eye, and a tile's rays fill one narrow frustum. Binning
+//! every triangle into the tiles it may cover, nearest first, lets a ray
+//! test its tile's triangles in order and stop at the first triangle that
+//! starts beyond its best hit, instead of walking the grid from the eye.
+//! The answers are [`crate::Accelerator::intersect`]'s exactly (same
+//! watertight test, same range, same tie rule), so an image does not change
+//! by a bit; `tests/` checks that against brute force.
+//!
+//! Written here because it must reproduce this crate's test and tie rule
+//! bit for bit, which no rasteriser or ray-tracing crate does.
+
+use geometry::{Aabb, Camera, PackedTriangle, Ray, Triangles, WatertightRay};
+use glam::DVec3;
+
+use crate::Hit;
+
+/// The tiles of a render: `[x0, x1) x [y0, y1)` in full-image pixels, cut
+/// into squares of side `tile` from `(x0, y0)` (the last row and column
+/// may be narrower).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TileGrid {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+    pub tile: u32,
+}
+
+impl TileGrid {
+    fn cols(&self) -> u32 {
+        (self.x1 - self.x0).div_ceil(self.tile)
+    }
+
+    fn rows(&self) -> u32 {
+        (self.y1 - self.y0).div_ceil(self.tile)
+    }
+}
+
+/// One triangle of a tile's bin: `lb` is at most the t of any hit of a
+/// camera ray on it (t is distance, camera rays being normalised), and no
+/// ray through a pixel outside `[x_lo, x_hi] x [y_lo, y_hi]` (pixel
+/// coordinates, margin included) hits it.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    lb: f32,
+    prim: u32,
+    x_lo: f32,
+    x_hi: f32,
+    y_lo: f32,
+    y_hi: f32,
+}
+
+impl Entry {
+    /// Whether the rays of pixel `(px, py)` (its whole square) may hit it.
+    #[inline(always)]
+    fn may_cover(&self, px: f32, py: f32) -> bool {
+        px + 1.0 >= self.x_lo && px <= self.x_hi && py + 1.0 >= self.y_lo && py <= self.y_hi
+    }
+}
+
+/// The scene's triangles binned by the tiles of a [`TileGrid`] they may be
+/// seen in, each bin sorted by distance from the eye.
+#[derive(Debug)]
+pub struct TileBins {
+    grid: TileGrid,
+    cols: u32,
+    /// Bin k is `entries[offsets[k]..offsets[k + 1]]`, tiles row-major.
+    offsets: Vec<u32>,
+    entries: Vec<Entry>,
+    tris: Vec<PackedTriangle>,
+}
+
+/// Fills the entry array before the counting sort writes every slot.
+const PLACEHOLDER: Entry = Entry {
+    lb: 0.0,
+    prim: 0,
+    x_lo: 0.0,
+    x_hi: 0.0,
+    y_lo: 0.0,
+    y_hi: 0.0,
+};
+
+/// Frustum margin in pixels on every side of a tile: covers the f32
+/// rounding of the rays' directions, which is far below a pixel.
+const MARGIN_PX: f64 = 1.0;
+
+/// Relative slack of the distance bound: above the rounding of the
+/// watertight test's t (a few ulps of the vertices' distance) and of the
+/// rays' unit length.
+const LB_SLACK: f64 = 2e-5;
+
+impl TileBins {
+    /// Bins `tris` for the rays of `camera` through the pixels of `grid`.
+    #[inline(never)]
+    pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> TileBins {
+        let _span = tracing::info_span!("tile_bins", triangles = tris.len()).entered();
+        let view = View::new(camera, grid);
+        let mut order: Vec<(f32, u32)> = (0..tris.len() as u32)
+            .filter_map(|prim| Some((distance_bound(view.eye, tris.get(prim))?, prim)))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+
+        // (tile, entry) pairs in distance order, then a stable counting
+        // sort by tile keeps each bin in distance order.
+        let mut pairs: Vec<(u32, Entry)> = Vec::with_capacity(order.len() * 2);
+        let mut cols = Vec::new();
+        let mut rows = Vec::new();
+        for (lb, prim) in order {
+            let Some([x_lo, x_hi, y_lo, y_hi]) =
+                view.tiles_of(tris.get(prim), &mut cols, &mut rows)
+            else {
+                continue;
+            };
+            let e = Entry {
+                lb,
+                prim,
+                x_lo: x_lo as f32,
+                x_hi: x_hi as f32,
+                y_lo: y_lo as f32,
+                y_hi: y_hi as f32,
+            };
+            for &r in &rows {
+                for &c in &cols {
+                    pairs.push((r * view.cols + c, e));
+                }
+            }
+        }
+        let n_tiles = (view.cols * view.rows) as usize;
+        let mut offsets = vec![0u32; n_tiles + 1];
+        for &(t, _) in &pairs {
+            offsets[t as usize + 1] += 1;
+        }
+        for k in 0..n_tiles {
+            offsets[k + 1] += offsets[k];
+        }
+        let mut fill = offsets.clone();
+        let mut entries = vec![PLACEHOLDER; pairs.len()];
+        for (t, e) in pairs {
+            let at = &mut fill[t as usize];
+            entries[*at as usize] = e;
+            *at += 1;
+        }
+        TileBins {
+            grid,
+            cols: view.cols,
+            offsets,
+            entries,
+            tris: tris.packed(),
+        }
+    }
+
+    /// The nearest hit with `0 < t` of `ray`, which must be the camera's
+    /// ray through a point of pixel `(px, py)`; `None` when the pixel is
+    /// outside the grid (the caller asks the accelerator instead).
+    #[inline]
+    pub fn nearest(&self, px: u32, py: u32, ray: &Ray) -> Option<Option<Hit>> {
+        let g = &self.grid;
+        if !(g.x0..g.x1).contains(&px) || !(g.y0..g.y1).contains(&py) {
+            return None;
+        }
+        let tile = (py - g.y0) / g.tile * self.cols + (px - g.x0) / g.tile;
+        let bin = &self.entries
+            [self.offsets[tile as usize] as usize..self.offsets[tile as usize + 1] as usize];
+        let w = WatertightRay::new(ray);
+        let (fx, fy) = (px as f32, py as f32);
+        let mut best: Option<Hit> = None;
+        for e in bin {
+            // A triangle starting beyond the best hit cannot beat it or tie.
+            if best.is_some_and(|b| e.lb > b.t) {
+                break;
+            }
+            if !e.may_cover(fx, fy) {
+                continue;
+            }
+            let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY)
+            else {
+                continue;
+            };
+            let better = match best {
+                None => true,
+                Some(b) => h.t < b.t || (h.t == b.t && e.prim < b.prim),
+            };
+            if better {
+                best = Some(Hit {
+                    t: h.t,
+                    prim: e.prim,
+                    u: h.u,
+                    v: h.v,
+                });
+            }
+        }
+        Some(best)
+    }
+
+    /// Triangle references over all bins.
+    pub fn references(&self) -> usize {
+        self.entries.len()
+    }
+}
+
+/// A lower bound on the distance from `eye` to the triangle (its box's
+/// distance, less the slack); `None` for a triangle with a non-finite
+/// vertex, which no ray hits.
+fn distance_bound(eye: DVec3, tri: &[glam::Vec3; 3]) -> Option<f32> {
+    let b = Aabb::from_points(tri.iter().copied());
+    let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let gap = (lo - eye).max(eye - hi).max(DVec3::ZERO).length();
+    let far = tri
+        .iter()
+        .map(|v| (v.as_dvec3() - eye).length())
+        .fold(0.0, f64::max);
+    Some((gap - LB_SLACK * far).max(0.0) as f32)
+}
+
+/// The camera's frame in f64 and the slopes of the tile boundaries.
+struct View {
+    eye: DVec3,
+    right: DVec3,
+    up: DVec3,
+    forward: DVec3,
+    /// `sx(x) = (2 x / width - 1) * half_x`, `sy(y) = (1 - 2 y / height) * half_y`.
+    half_x: f64,
+    half_y: f64,
+    width: f64,
+    height: f64,
+    grid: TileGrid,
+    cols: u32,
+    rows: u32,
+}
+
+/// A vertex in the camera frame: `c` across the axis being binned, `z` along
+/// the view direction.
+#[derive(Clone, Copy)]
+struct Axial {
+    c: f64,
+    z: f64,
+}
+
+impl View {
+    fn new(camera: &Camera, grid: TileGrid) -> View {
+        let (right, up, forward) = camera.frame();
+        let (sx0, sy0) = camera.slopes(0.0, 0.0);
+        View {
+            eye: camera.eye.as_dvec3(),
+            right: right.as_dvec3(),
+            up: up.as_dvec3(),
+            forward: forward.as_dvec3(),
+            half_x: -f64::from(sx0),
+            half_y: f64::from(sy0),
+            width: f64::from(camera.width()),
+            height: f64::from(camera.height()),
+            grid,
+            cols: grid.cols(),
+            rows: grid.rows(),
+        }
+    }
+
+    fn sx(&self, x: f64) -> f64 {
+        (2.0 * x / self.width - 1.0) * self.half_x
+    }
+
+    fn sy(&self, y: f64) -> f64 {
+        (1.0 - 2.0 * y / self.height) * self.half_y
+    }
+
+    /// Fills `cols` and `rows` with the tile columns and rows whose frusta
+    /// the triangle may enter, and returns the pixel box it may be seen in
+    /// (`[x_lo, x_hi, y_lo, y_hi]`, margin included); `None` if it enters
+    /// no tile.
+    fn tiles_of(
+        &self,
+        tri: &[glam::Vec3; 3],
+        cols: &mut Vec<u32>,
+        rows: &mut Vec<u32>,
+    ) -> Option<[f64; 4]> {
+        let rel = tri.map(|v| v.as_dvec3() - self.eye);
+        let z = rel.map(|r| r.dot(self.forward));
+        let tol = rel.map(|r| 1e-6 * r.length());
+        // Camera rays only reach points in front of the eye.
+        if (0..3).all(|i| z[i] < -tol[i]) {
+            return None;
+        }
+        let in_front = (0..3).all(|i| z[i] > tol[i]);
+        let g = self.grid;
+        let xs = rel.map(|r| r.dot(self.right));
+        let ys = rel.map(|r| r.dot(self.up));
+        let col_edge = |k: u32| f64::from(g.x0 + k * g.tile).min(f64::from(g.x1));
+        let row_edge = |k: u32| f64::from(g.y0 + k * g.tile).min(f64::from(g.y1));
+        let ax = |c: [f64; 3]| [0, 1, 2].map(|i| Axial { c: c[i], z: z[i] });
+        // Triangles reaching behind the eye project without bound.
+        let mut box_px = [
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        ];
+        if in_front {
+            let (x_lo, x_hi) =
+                projected_range(ax(xs), |s| (s / self.half_x + 1.0) * 0.5 * self.width);
+            // sy falls with y: the largest slope is the smallest y.
+            let (y_lo, y_hi) =
+                projected_range(ax(ys), |s| (1.0 - s / self.half_y) * 0.5 * self.height);
+            range_tiles(x_lo, x_hi, g.x0, g.tile, self.cols, cols);
+            range_tiles(y_lo, y_hi, g.y0, g.tile, self.rows, rows);
+            box_px = [x_lo, x_hi, y_lo, y_hi];
+        } else {
+            cols.clear();
+            cols.extend((0..self.cols).filter(|&k| {
+                let lo = self.sx(col_edge(k) - MARGIN_PX);
+                let hi = self.sx(col_edge(k + 1) + MARGIN_PX);
+                may_enter(ax(xs), lo, hi)
+            }));
+            rows.clear();
+            rows.extend((0..self.rows).filter(|&k| {
+                let lo = self.sy(row_edge(k + 1) + MARGIN_PX);
+                let hi = self.sy(row_edge(k) - MARGIN_PX);
+                may_enter(ax(ys), lo, hi)
+            }));
+        }
+        (!cols.is_empty() && !rows.is_empty()).then_some(box_px)
+    }
+}
+
+/// The pixel range `[lo, hi]` (margin included) covered by a triangle wholly
+/// in front of the eye, on one axis: `to_px` maps a slope to pixels.
+fn projected_range(v: [Axial; 3], to_px: impl Fn(f64) -> f64) -> (f64, f64) {
+    let px = v.map(|a| to_px(a.c / a.z));
+    let lo = px.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = px.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (lo - MARGIN_PX, hi + MARGIN_PX)
+}
+
+/// The tiles of side `tile` from `origin` (`n` of them) that meet pixel
+/// range `[lo, hi]`.
+fn range_tiles(lo: f64, hi: f64, origin: u32, tile: u32, n: u32, out: &mut Vec<u32>) {
+    out.clear();
+    let to_tile = |p: f64| ((p - f64::from(origin)) / f64::from(tile)).floor();
+    let (a, b) = (to_tile(lo), to_tile(hi));
+    if b < 0.0 || a >= f64::from(n) {
+        return;
+    }
+    out.extend(a.max(0.0) as u32..=(b.min(f64::from(n - 1)) as u32));
+}
+
+/// Whether a triangle may meet the wedge of rays with slopes in `[lo, hi]`
+/// on one axis: it cannot when all its vertices lie beyond one of the
+/// wedge's two planes through the eye (a point at `(c, z)` is below slope
+/// s when `c < s z`). Right for vertices behind the eye too.
+fn may_enter(v: [Axial; 3], lo: f64, hi: f64) -> bool {
+    let below = v.iter().all(|a| a.c - lo * a.z < 0.0);
+    let above = v.iter().all(|a| a.c - hi * a.z > 0.0);
+    !below && !above
+}
+
+#[cfg(test)]
+mod tests {
+    use geometry::{Camera, Triangles, Vec3};
+    use rand::Rng;
+
+    use super::{TileBins, TileGrid};
+    use crate::testutil::{closed_box, point, rng, soup};
+    use crate::{Accelerator, BruteForce};
+
+    /// Every pixel's centre and `extra` jittered samples per pixel through
+    /// the bins against brute force: the same hit, bit for bit.
+    fn assert_bins_agree(tris: Triangles, camera: &Camera, grid: TileGrid, seed: u64, extra: u32) {
+        let brute = BruteForce::new(tris.clone());
+        let bins = TileBins::build(&tris, camera, grid);
+        let mut r = rng(seed);
+        let mut hits = 0;
+        for py in grid.y0..grid.y1 {
+            for px in grid.x0..grid.x1 {
+                let mut at = vec![(0.5, 0.5), (0.0, 0.0), (1.0, 1.0)];
+                at.extend((0..extra).map(|_| (r.gen_range(0.0..1.0), r.gen_range(0.0..1.0))));
+                for (jx, jy) in at {
+                    let ray = camera.ray(px as f32 + jx, py as f32 + jy);
+                    let want = brute.intersect(&ray, 0.0, f32::INFINITY);
+                    let got = bins.nearest(px, py, &ray).expect("pixel inside the grid");
+                    assert_eq!(got, want, "pixel ({px}, {py}) + ({jx}, {jy})");
+                    hits += usize::from(want.is_some());
+                }
+            }
+        }
+        assert!(hits > 0, "the camera sees nothing: the test proves nothing");
+        assert!(bins
+            .nearest(grid.x1, grid.y0, &camera.ray(0.5, 0.5))
+            .is_none());
+    }
+
+    fn full(camera: &Camera, tile: u32) -> TileGrid {
+        TileGrid {
+            x0: 0,
+            y0: 0,
+            x1: camera.width(),
+            y1: camera.height(),
+            tile,
+        }
+    }
+
+    #[test]
+    fn a_soup_seen_from_outside_gives_brute_forces_hits() {
+        let tris = soup(11, 400, 0.2);
+        let cam = Camera::look_at(
+            Vec3::new(2.5, 1.8, 3.0),
+            Vec3::splat(0.5),
+            Vec3::Y,
+            45.0,
+            40,
+            30,
+        )
+        .expect("camera");
+        assert_bins_agree(tris, &cam, full(&cam, 8), 1, 2);
+    }
+
+    /// The eye inside the soup: triangles behind it, beside it and through
+    /// its plane, which project without bound.
+    #[test]
+    fn a_soup_around_the_eye_gives_brute_forces_hits() {
+        for (seed, fov) in [(2, 30.0), (3, 90.0), (4, 150.0)] {
+            let tris = soup(seed, 600, 0.5);
+            let cam = Camera::look_at(
+                Vec3::splat(0.5),
+                Vec3::new(0.9, 0.4, 0.2),
+                Vec3::Y,
+                fov,
+                33,
+                27,
+            )
+            .expect("camera");
+            assert_bins_agree(tris, &cam, full(&cam, 5), seed, 2);
+        }
+    }
+
+    /// Huge ground triangles under the camera reaching far behind it, boxes
+    /// with shared edges and vertices (ties between triangles), and the eye
+    /// exactly in the plane of a box face.
+    #[test]
+    fn a_ground_with_boxes_gives_brute_forces_hits_on_shared_edges() {
+        let mut tris = vec![
+            [
+                Vec3::new(-1e3, 0.0, -1e3),
+                Vec3::new(1e3, 0.0, -1e3),
+                Vec3::new(-1e3, 0.0, 1e3),
+            ],
+            [
+                Vec3::new(1e3, 0.0, -1e3),
+                Vec3::new(1e3, 0.0, 1e3),
+                Vec3::new(-1e3, 0.0, 1e3),
+            ],
+        ];
+        let mut r = rng(5);
+        for _ in 0..30 {
+            let lo = point(&mut r, -4.0, 4.0) * Vec3::new(1.0, 0.0, 1.0);
+            tris.extend(closed_box(lo, lo + Vec3::new(0.5, 1.0, 0.5)));
+        }
+        tris.extend(closed_box(
+            Vec3::new(-1.0, 0.0, 5.0),
+            Vec3::new(1.0, 2.0, 6.0),
+        ));
+        let tris = Triangles::new(tris);
+        for (eye, target) in [
+            (Vec3::new(0.0, 2.0, 9.0), Vec3::ZERO),
+            // In the plane y = 2 of the last box's top, looking along it.
+            (Vec3::new(0.0, 2.0, 7.0), Vec3::new(0.0, 2.0, 0.0)),
+            (Vec3::new(0.3, 0.5, 0.2), Vec3::new(3.0, 0.2, -3.0)),
+        ] {
+            let cam = Camera::look_at(eye, target, Vec3::Y, 60.0, 48, 36).expect("camera");
+            assert_bins_agree(tris.clone(), &cam, full(&cam, 8), 6, 1);
+        }
+    }
+
+    /// A grid that covers only part of the image, with tiles that do not
+    /// divide it, bins for its own pixels only.
+    #[test]
+    fn a_region_grid_gives_brute_forces_hits() {
+        let tris = soup(7, 300, 0.3);
+        let cam = Camera::look_at(
+            Vec3::new(0.5, 0.5, 2.5),
+            Vec3::splat(0.5),
+            Vec3::Y,
+            50.0,
+            64,
+            48,
+        )
+        .expect("camera");
+        let grid = TileGrid {
+            x0: 13,
+            y0: 7,
+            x1: 50,
+            y1: 31,
+            tile: 6,
+        };
+        assert_bins_agree(tris, &cam, grid, 8, 2);
+    }
+}
