@@ -19,12 +19,13 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator};
+use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator, TileBins, TileGrid};
 use anyhow::Context;
 use cpu_time::ThreadTime;
 use geometry::{offset_ray_origin, Ray, Vec3};
 use rayon::prelude::*;
 use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
+use shading::render::BIN_TILE;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -128,6 +129,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             mrays(shadow.len(), tl.cpu),
         );
     }
+    tile_bins_row(
+        &args,
+        &prepared.camera,
+        prepared.accel.as_ref(),
+        &rays.primary,
+    )?;
     println!();
     println!(
         "| RT render | wall time (s), nested, median of {} | CPU time (s) \
@@ -167,6 +174,58 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cpu_without.as_secs_f64()
         );
     }
+    Ok(())
+}
+
+/// The camera rays through [`TileBins`] (what the renderer casts them
+/// with), checked hit for hit against `accel`.
+fn tile_bins_row(
+    args: &Args,
+    camera: &geometry::Camera,
+    accel: &dyn Accelerator,
+    primary: &[Ray],
+) -> anyhow::Result<()> {
+    let grid = TileGrid {
+        x0: 0,
+        y0: 0,
+        x1: camera.width(),
+        y1: camera.height(),
+        tile: BIN_TILE,
+    };
+    let mut builds = Vec::new();
+    let mut bins = None;
+    for _ in 0..args.runs.max(1) {
+        let t = Instant::now();
+        bins = Some(TileBins::build(accel.triangles(), camera, grid));
+        builds.push(t.elapsed());
+    }
+    let bins = bins.context("no run")?;
+    let w = camera.width() as usize;
+    let nearest = |i: usize, r: &Ray| bins.nearest((i % w) as u32, (i / w) as u32, r).flatten();
+    let tp = median(args.runs, || {
+        timed(|| {
+            let hits: usize = primary
+                .par_iter()
+                .enumerate()
+                .with_min_len(256)
+                .filter(|(i, r)| nearest(*i, r).is_some())
+                .count();
+            std::hint::black_box(hits);
+        })
+    })?;
+    if let Some(i) = (0..primary.len())
+        .find(|&i| nearest(i, &primary[i]) != accel.intersect(&primary[i], 0.0, f32::INFINITY))
+    {
+        anyhow::bail!("tile bins and the accelerator disagree on camera ray {i}");
+    }
+    let mrays = |d: Duration| primary.len() as f64 / d.as_secs_f64() / 1e6;
+    println!(
+        "| tile bins (camera rays only; {} references) | {:.1} | | {:.4} | {:.4} | | | | |",
+        bins.references(),
+        ms(median_of(builds)),
+        mrays(tp.wall),
+        mrays(tp.cpu),
+    );
     Ok(())
 }
 

@@ -16,7 +16,7 @@ const TILE: u32 = 16;
 /// Side of the squares the camera rays' triangles are binned by
 /// ([`TileBins`]): smaller bins hold fewer triangles per ray, at more
 /// references per triangle.
-const BIN_TILE: u32 = 8;
+pub const BIN_TILE: u32 = 8;
 
 /// Lights whose visibility fits in a stack buffer per shaded point.
 const STACK_LIGHTS: usize = 32;
