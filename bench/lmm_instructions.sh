@@ -41,11 +41,13 @@ run() {
     valgrind --tool=callgrind --callgrind-out-file="$out/$name.cg" \
         "$bin" render "$scene" --width "$size" --height "$size" --threads 1 -q \
         --out "$out/$name.png" $args >/dev/null 2>&1
-    callgrind_annotate --inclusive=yes "$out/$name.cg" 2>/dev/null |
+    callgrind_annotate --inclusive=yes --threshold=100 "$out/$name.cg" 2>/dev/null |
+        # render_tile's total is its line with the binary's name; the
+        # binning's (inlined from another crate) is its own file's line.
         awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::TileBins::build \[/ {
+             /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ {
                  gsub(",", "", $1); sum += $1 }
-             END { printf "%d\n", sum }' >"$out/$name.ir"
+             END { printf "%.0f\n", sum }' >"$out/$name.ir"
 }
 export -f run
 export bin scene size out

@@ -22,12 +22,18 @@
 //! through empty cells only, and ends such a walk there (the `reach`
 //! module). Same answers as `occluded`, in fewer steps.
 //!
+//! Camera rays are answered apart: [`TileBins`] bins the triangles by the
+//! image tiles whose view frusta they may enter, nearest first, and a
+//! camera ray tests only its tile's bin, stopping at the first triangle
+//! that starts beyond its best hit. Its answers are `intersect`'s exactly.
+//!
 //! Exactness holds for ray origins within about a hundred scene sizes of
 //! the scene: farther away, the rounding of the triangle test itself exceeds
 //! the cell epsilon.
 //!
-//! Architecture invariant: this crate knows triangles and rays only; it knows
-//! nothing of lights, materials, light meshes or file formats.
+//! Architecture invariant: this crate knows triangles, rays and the pinhole
+//! camera's rays only; it knows nothing of lights, materials, light meshes
+//! or file formats.
 
 mod brute;
 mod cells;
