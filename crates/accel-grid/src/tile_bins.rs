@@ -15,6 +15,7 @@
 
 use geometry::{Aabb, Camera, PackedTriangle, Ray, Triangles, WatertightRay};
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::Hit;
 
@@ -74,6 +75,54 @@ pub struct TileBins {
     tris: Vec<PackedTriangle>,
 }
 
+/// The largest tile side [`TileBins::build`] coarsens to.
+pub const MAX_TILE: u32 = 128;
+
+/// The tile columns or rows a triangle may be seen in.
+#[derive(Clone, Debug)]
+enum Lanes {
+    /// `lo..hi`.
+    Range(u32, u32),
+    /// Those of a triangle that reaches behind the eye (rare).
+    List(Vec<u32>),
+}
+
+impl Lanes {
+    fn len(&self) -> u64 {
+        match self {
+            Lanes::Range(lo, hi) => u64::from(hi - lo),
+            Lanes::List(v) => v.len() as u64,
+        }
+    }
+
+    fn for_each(&self, mut f: impl FnMut(u32)) {
+        match self {
+            Lanes::Range(lo, hi) => (*lo..*hi).for_each(f),
+            Lanes::List(v) => v.iter().for_each(|&k| f(k)),
+        }
+    }
+}
+
+/// Where one triangle is binned: its entry, in every tile of `rows` x `cols`.
+#[derive(Clone, Debug)]
+struct Footprint {
+    entry: Entry,
+    cols: Lanes,
+    rows: Lanes,
+}
+
+impl Footprint {
+    fn tiles(&self) -> u64 {
+        self.cols.len() * self.rows.len()
+    }
+
+    /// Calls `f` with the row-major index of each of its tiles.
+    fn for_each_tile(&self, n_cols: u32, mut f: impl FnMut(usize)) {
+        self.rows
+            .for_each(|r| self.cols.for_each(|c| f((r * n_cols + c) as usize)));
+    }
+}
+
 /// Fills the entry array before the counting sort writes every slot.
 const PLACEHOLDER: Entry = Entry {
     lb: 0.0,
@@ -95,62 +144,75 @@ const LB_SLACK: f64 = 2e-5;
 
 impl TileBins {
     /// Bins `tris` for the rays of `camera` through the pixels of `grid`.
+    /// Tiles are `grid.tile` pixels wide unless the bins would then hold
+    /// more references than [`Self::reference_budget`] (large triangles
+    /// over a large image): the tiles double until they fit, up to
+    /// [`MAX_TILE`] pixels.
     #[inline(never)]
     pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> TileBins {
         let _span = tracing::info_span!("tile_bins", triangles = tris.len()).entered();
-        let view = View::new(camera, grid);
+        let eye = camera.eye.as_dvec3();
         let mut order: Vec<(f32, u32)> = (0..tris.len() as u32)
-            .filter_map(|prim| Some((distance_bound(view.eye, tris.get(prim))?, prim)))
+            .into_par_iter()
+            .filter_map(|prim| Some((distance_bound(eye, tris.get(prim))?, prim)))
             .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-
-        // (tile, entry) pairs in distance order, then a stable counting
-        // sort by tile keeps each bin in distance order.
-        let mut pairs: Vec<(u32, Entry)> = Vec::with_capacity(order.len() * 2);
-        let mut cols = Vec::new();
-        let mut rows = Vec::new();
-        for (lb, prim) in order {
-            let Some([x_lo, x_hi, y_lo, y_hi]) =
-                view.tiles_of(tris.get(prim), &mut cols, &mut rows)
-            else {
-                continue;
-            };
-            let e = Entry {
-                lb,
-                prim,
-                x_lo: x_lo as f32,
-                x_hi: x_hi as f32,
-                y_lo: y_lo as f32,
-                y_hi: y_hi as f32,
-            };
-            for &r in &rows {
-                for &c in &cols {
-                    pairs.push((r * view.cols + c, e));
-                }
+        order.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let budget = Self::reference_budget(grid, tris.len());
+        let mut grid = grid;
+        loop {
+            let view = View::new(camera, grid);
+            let prints: Vec<Footprint> = order
+                .par_iter()
+                .filter_map(|&(lb, prim)| view.footprint(lb, prim, tris.get(prim)))
+                .collect();
+            let refs: u64 = prints.iter().map(Footprint::tiles).sum();
+            if refs <= budget || grid.tile >= MAX_TILE {
+                return Self::fill(grid, view.cols, view.rows, &prints, tris);
             }
+            grid.tile *= 2;
         }
-        let n_tiles = (view.cols * view.rows) as usize;
+    }
+
+    /// The references the bins may hold: half a reference per pixel plus
+    /// four per triangle, some ten times what the scenes shipped here need
+    /// at 8-pixel tiles.
+    fn reference_budget(grid: TileGrid, triangles: usize) -> u64 {
+        let pixels = u64::from(grid.x1 - grid.x0) * u64::from(grid.y1 - grid.y0);
+        pixels / 2 + 4 * triangles as u64
+    }
+
+    /// The bins of `prints` (in distance order), by a counting sort on the
+    /// tile that keeps each bin in distance order.
+    fn fill(grid: TileGrid, cols: u32, rows: u32, prints: &[Footprint], tris: &Triangles) -> Self {
+        let n_tiles = (cols * rows) as usize;
         let mut offsets = vec![0u32; n_tiles + 1];
-        for &(t, _) in &pairs {
-            offsets[t as usize + 1] += 1;
+        for p in prints {
+            p.for_each_tile(cols, |t| offsets[t + 1] += 1);
         }
         for k in 0..n_tiles {
             offsets[k + 1] += offsets[k];
         }
         let mut fill = offsets.clone();
-        let mut entries = vec![PLACEHOLDER; pairs.len()];
-        for (t, e) in pairs {
-            let at = &mut fill[t as usize];
-            entries[*at as usize] = e;
-            *at += 1;
+        let mut entries = vec![PLACEHOLDER; offsets[n_tiles] as usize];
+        for p in prints {
+            p.for_each_tile(cols, |t| {
+                entries[fill[t] as usize] = p.entry;
+                fill[t] += 1;
+            });
         }
         TileBins {
             grid,
-            cols: view.cols,
+            cols,
             offsets,
             entries,
             tris: tris.packed(),
         }
+    }
+
+    /// The side of the tiles, in pixels (the grid's, or coarser: see
+    /// [`Self::build`]).
+    pub fn tile(&self) -> u32 {
+        self.grid.tile
     }
 
     /// The nearest hit with `0 < t` of `ray`, which must be the camera's
@@ -270,16 +332,10 @@ impl View {
         (1.0 - 2.0 * y / self.height) * self.half_y
     }
 
-    /// Fills `cols` and `rows` with the tile columns and rows whose frusta
-    /// the triangle may enter, and returns the pixel box it may be seen in
-    /// (`[x_lo, x_hi, y_lo, y_hi]`, margin included); `None` if it enters
-    /// no tile.
-    fn tiles_of(
-        &self,
-        tri: &[glam::Vec3; 3],
-        cols: &mut Vec<u32>,
-        rows: &mut Vec<u32>,
-    ) -> Option<[f64; 4]> {
+    /// Where the triangle `prim` (at distance at least `lb`) is binned:
+    /// the tile columns and rows whose frusta it may enter, and the pixel
+    /// box it may be seen in; `None` if it enters no tile.
+    fn footprint(&self, lb: f32, prim: u32, tri: &[glam::Vec3; 3]) -> Option<Footprint> {
         let rel = tri.map(|v| v.as_dvec3() - self.eye);
         let z = rel.map(|r| r.dot(self.forward));
         let tol = rel.map(|r| 1e-6 * r.length());
@@ -291,40 +347,51 @@ impl View {
         let g = self.grid;
         let xs = rel.map(|r| r.dot(self.right));
         let ys = rel.map(|r| r.dot(self.up));
-        let col_edge = |k: u32| f64::from(g.x0 + k * g.tile).min(f64::from(g.x1));
-        let row_edge = |k: u32| f64::from(g.y0 + k * g.tile).min(f64::from(g.y1));
         let ax = |c: [f64; 3]| [0, 1, 2].map(|i| Axial { c: c[i], z: z[i] });
-        // Triangles reaching behind the eye project without bound.
-        let mut box_px = [
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-        ];
-        if in_front {
+        let (cols, rows, [x_lo, x_hi, y_lo, y_hi]) = if in_front {
             let (x_lo, x_hi) =
                 projected_range(ax(xs), |s| (s / self.half_x + 1.0) * 0.5 * self.width);
             // sy falls with y: the largest slope is the smallest y.
             let (y_lo, y_hi) =
                 projected_range(ax(ys), |s| (1.0 - s / self.half_y) * 0.5 * self.height);
-            range_tiles(x_lo, x_hi, g.x0, g.tile, self.cols, cols);
-            range_tiles(y_lo, y_hi, g.y0, g.tile, self.rows, rows);
-            box_px = [x_lo, x_hi, y_lo, y_hi];
+            (
+                range_tiles(x_lo, x_hi, g.x0, g.tile, self.cols)?,
+                range_tiles(y_lo, y_hi, g.y0, g.tile, self.rows)?,
+                [x_lo, x_hi, y_lo, y_hi],
+            )
         } else {
-            cols.clear();
-            cols.extend((0..self.cols).filter(|&k| {
-                let lo = self.sx(col_edge(k) - MARGIN_PX);
-                let hi = self.sx(col_edge(k + 1) + MARGIN_PX);
-                may_enter(ax(xs), lo, hi)
-            }));
-            rows.clear();
-            rows.extend((0..self.rows).filter(|&k| {
-                let lo = self.sy(row_edge(k + 1) + MARGIN_PX);
-                let hi = self.sy(row_edge(k) - MARGIN_PX);
-                may_enter(ax(ys), lo, hi)
-            }));
-        }
-        (!cols.is_empty() && !rows.is_empty()).then_some(box_px)
+            // Triangles reaching behind the eye project without bound.
+            let col_edge = |k: u32| f64::from(g.x0 + k * g.tile).min(f64::from(g.x1));
+            let row_edge = |k: u32| f64::from(g.y0 + k * g.tile).min(f64::from(g.y1));
+            let cols: Vec<u32> = (0..self.cols)
+                .filter(|&k| {
+                    let lo = self.sx(col_edge(k) - MARGIN_PX);
+                    let hi = self.sx(col_edge(k + 1) + MARGIN_PX);
+                    may_enter(ax(xs), lo, hi)
+                })
+                .collect();
+            let rows: Vec<u32> = (0..self.rows)
+                .filter(|&k| {
+                    let lo = self.sy(row_edge(k + 1) + MARGIN_PX);
+                    let hi = self.sy(row_edge(k) - MARGIN_PX);
+                    may_enter(ax(ys), lo, hi)
+                })
+                .collect();
+            if cols.is_empty() || rows.is_empty() {
+                return None;
+            }
+            let all = f64::INFINITY;
+            (Lanes::List(cols), Lanes::List(rows), [-all, all, -all, all])
+        };
+        let entry = Entry {
+            lb,
+            prim,
+            x_lo: x_lo as f32,
+            x_hi: x_hi as f32,
+            y_lo: y_lo as f32,
+            y_hi: y_hi as f32,
+        };
+        Some(Footprint { entry, cols, rows })
     }
 }
 
@@ -338,15 +405,17 @@ fn projected_range(v: [Axial; 3], to_px: impl Fn(f64) -> f64) -> (f64, f64) {
 }
 
 /// The tiles of side `tile` from `origin` (`n` of them) that meet pixel
-/// range `[lo, hi]`.
-fn range_tiles(lo: f64, hi: f64, origin: u32, tile: u32, n: u32, out: &mut Vec<u32>) {
-    out.clear();
+/// range `[lo, hi]`; `None` if none does.
+fn range_tiles(lo: f64, hi: f64, origin: u32, tile: u32, n: u32) -> Option<Lanes> {
     let to_tile = |p: f64| ((p - f64::from(origin)) / f64::from(tile)).floor();
     let (a, b) = (to_tile(lo), to_tile(hi));
-    if b < 0.0 || a >= f64::from(n) {
-        return;
+    if !(b >= 0.0 && a < f64::from(n)) {
+        return None;
     }
-    out.extend(a.max(0.0) as u32..=(b.min(f64::from(n - 1)) as u32));
+    Some(Lanes::Range(
+        a.max(0.0) as u32,
+        b.min(f64::from(n - 1)) as u32 + 1,
+    ))
 }
 
 /// Whether a triangle may meet the wedge of rays with slopes in `[lo, hi]`
@@ -474,6 +543,33 @@ mod tests {
             let cam = Camera::look_at(eye, target, Vec3::Y, 60.0, 48, 36).expect("camera");
             assert_bins_agree(tris.clone(), &cam, full(&cam, 8), 6, 1);
         }
+    }
+
+    /// Large triangles that each cover most of the image would put a
+    /// reference in nearly every small tile: the tiles coarsen until the
+    /// bins fit the budget, and the hits stay brute force's.
+    #[test]
+    fn large_overlapping_triangles_coarsen_the_tiles() {
+        let mut r = rng(9);
+        let tris: Vec<[Vec3; 3]> = (0..200)
+            .map(|_| {
+                let z = -r.gen_range(1.0..5.0);
+                let o = point(&mut r, -0.2, 0.2);
+                [
+                    Vec3::new(-9.0, -9.0, z) + o,
+                    Vec3::new(9.0, -9.0, z + 0.5) + o,
+                    Vec3::new(0.0, 9.0, z - 0.5) + o,
+                ]
+            })
+            .collect();
+        let tris = Triangles::new(tris);
+        let cam = Camera::look_at(Vec3::ZERO, -Vec3::Z, Vec3::Y, 60.0, 64, 48).expect("camera");
+        let grid = full(&cam, 2);
+        let bins = TileBins::build(&tris, &cam, grid);
+        assert!(bins.tile() > 2, "tiles were not coarsened");
+        let budget = TileBins::reference_budget(grid, tris.len()) as usize;
+        assert!(bins.references() <= budget || bins.tile() == super::MAX_TILE);
+        assert_bins_agree(tris, &cam, grid, 10, 1);
     }
 
     /// A grid that covers only part of the image, with tiles that do not
