@@ -7,7 +7,7 @@
 #   defaults: scenes/generated/childpark_2l.toml 1024 100 1.1 2 3
 #
 # Counts the instructions of the render stage (`Integrator::render_tile`
-# and `TileBins::build`, inclusive: every pixel's rays, shading and
+# and the binning, `TileBins::build`, inclusive: every pixel's rays, shading and
 # visibility, and the binning of the camera rays' triangles) on one thread
 # for RT, RT with shadows off, RT with camera rays through the accelerator
 # (`--primary accel`), and LMM none / ct at each kI, two runs at a time.
@@ -43,9 +43,12 @@ run() {
         --out "$out/$name.png" $args >/dev/null 2>&1
     callgrind_annotate --inclusive=yes --threshold=100 "$out/$name.cg" 2>/dev/null |
         # render_tile's total is its line with the binary's name; the
-        # binning's (inlined from another crate) is its own file's line.
+        # binning's (inlined from another crate) is its own file's line,
+        # plus the two per-triangle functions it runs on the pool.
         awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ {
+             /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ ||
+             /tile_bins.rs:accel_grid::tile_bins::View::footprint \[/ ||
+             /tile_bins.rs:accel_grid::tile_bins::distance_bound \[/ {
                  gsub(",", "", $1); sum += $1 }
              END { printf "%.0f\n", sum }' >"$out/$name.ir"
 }

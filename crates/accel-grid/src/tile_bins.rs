@@ -156,7 +156,7 @@ impl TileBins {
             .into_par_iter()
             .filter_map(|prim| Some((distance_bound(eye, tris.get(prim))?, prim)))
             .collect();
-        order.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let budget = Self::reference_budget(grid, tris.len());
         let mut grid = grid;
         loop {
@@ -267,6 +267,7 @@ impl TileBins {
 /// A lower bound on the distance from `eye` to the triangle (its box's
 /// distance, less the slack); `None` for a triangle with a non-finite
 /// vertex, which no ray hits.
+#[inline(never)]
 fn distance_bound(eye: DVec3, tri: &[glam::Vec3; 3]) -> Option<f32> {
     let b = Aabb::from_points(tri.iter().copied());
     let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
@@ -335,6 +336,9 @@ impl View {
     /// Where the triangle `prim` (at distance at least `lb`) is binned:
     /// the tile columns and rows whose frusta it may enter, and the pixel
     /// box it may be seen in; `None` if it enters no tile.
+    // Never inlined, like `distance_bound`: they run on the pool's threads,
+    // where bench/lmm_instructions.sh finds them by name.
+    #[inline(never)]
     fn footprint(&self, lb: f32, prim: u32, tri: &[glam::Vec3; 3]) -> Option<Footprint> {
         let rel = tri.map(|v| v.as_dvec3() - self.eye);
         let z = rel.map(|r| r.dot(self.forward));
