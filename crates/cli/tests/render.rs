@@ -111,6 +111,7 @@ fn a_traced_lmm_render_records_every_stage() {
         "shading::pipeline::load_template",
         "lightmesh_core::lmm::light_mesh",
         "shading::pipeline::render",
+        "shading::pipeline::render; accel_grid::tile_bins::tile_bins",
         "shading::render::render_tile",
         "shading::output::write_image",
     ] {
@@ -207,6 +208,25 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
     assert!(lit_on > segments_on, "{lit_on} lit, {segments_on} segments");
     assert_eq!(segments_on + lit_on, segments_off);
     assert!(on == off, "the images differ");
+}
+
+/// `--primary accel` sends camera rays through the accelerator instead of
+/// the tile bins: the same image byte for byte, the same primary rays.
+#[test]
+fn primary_accel_changes_no_pixel() {
+    let tmp = temp("primary");
+    let dir = tmp.path();
+    let run = |primary: &str| {
+        let out = dir.join(format!("g-{primary}.png"));
+        let v = gazebo_ct_json(dir, &out, &["--primary", primary]);
+        let primary_rays = v["rays"]["primary"].as_u64().expect("a count");
+        (std::fs::read(&out).expect("image"), primary_rays)
+    };
+    let (bins, rays_bins) = run("tile-bins");
+    let (accel, rays_accel) = run("accel");
+    assert!(rays_bins > 0);
+    assert_eq!(rays_bins, rays_accel);
+    assert!(bins == accel, "the images differ");
 }
 
 #[test]
