@@ -211,19 +211,26 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
 }
 
 /// `--primary accel` sends camera rays through the accelerator instead of
-/// the tile bins: the same image byte for byte, the same primary rays.
+/// the tile bins (no binning span in the trace): the same image byte for
+/// byte, the same primary rays.
 #[test]
 fn primary_accel_changes_no_pixel() {
     let tmp = temp("primary");
     let dir = tmp.path();
     let run = |primary: &str| {
         let out = dir.join(format!("g-{primary}.png"));
-        let v = gazebo_ct_json(dir, &out, &["--primary", primary]);
+        let folded = dir.join(format!("g-{primary}.folded"));
+        let trace = folded.to_str().expect("utf8");
+        let v = gazebo_ct_json(dir, &out, &["--primary", primary, "--trace", trace]);
         let primary_rays = v["rays"]["primary"].as_u64().expect("a count");
-        (std::fs::read(&out).expect("image"), primary_rays)
+        let binned = std::fs::read_to_string(&folded)
+            .expect("trace")
+            .contains("tile_bins::tile_bins");
+        (std::fs::read(&out).expect("image"), primary_rays, binned)
     };
-    let (bins, rays_bins) = run("tile-bins");
-    let (accel, rays_accel) = run("accel");
+    let (bins, rays_bins, binned) = run("tile-bins");
+    let (accel, rays_accel, accel_binned) = run("accel");
+    assert!(binned && !accel_binned, "--primary did not choose the path");
     assert!(rays_bins > 0);
     assert_eq!(rays_bins, rays_accel);
     assert!(bins == accel, "the images differ");
