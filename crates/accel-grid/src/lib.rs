@@ -69,6 +69,27 @@ pub struct Hit {
     pub v: f32,
 }
 
+impl Hit {
+    /// Keeps in `best` the nearer of it and the hit `h` on triangle `prim`:
+    /// the smaller t, and between equal t the smaller id, as brute force
+    /// (which tests in id order) decides.
+    #[inline(always)]
+    pub(crate) fn keep_nearest(best: &mut Option<Hit>, h: geometry::TriHit, prim: u32) {
+        let nearer = match *best {
+            None => true,
+            Some(b) => h.t < b.t || (h.t == b.t && prim < b.prim),
+        };
+        if nearer {
+            *best = Some(Hit {
+                t: h.t,
+                prim,
+                u: h.u,
+                v: h.v,
+            });
+        }
+    }
+}
+
 /// Build-time figures reported in the render summary.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AccelStats {

@@ -106,23 +106,11 @@ impl CellVisitor for Nearest<'_> {
             }
             // The full range, not the best t so far: an equal t with a
             // smaller id must still win, as it does in brute force.
-            let Some(h) = self
+            if let Some(h) = self
                 .w
                 .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max)
-            else {
-                continue;
-            };
-            let better = match self.best {
-                None => true,
-                Some(b) => h.t < b.t || (h.t == b.t && p < b.prim),
-            };
-            if better {
-                self.best = Some(Hit {
-                    t: h.t,
-                    prim: p,
-                    u: h.u,
-                    v: h.v,
-                });
+            {
+                Hit::keep_nearest(&mut self.best, h, p);
             }
         }
         match self.best {

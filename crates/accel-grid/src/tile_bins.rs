@@ -238,21 +238,8 @@ impl TileBins {
             if !e.may_cover(fx, fy) {
                 continue;
             }
-            let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY)
-            else {
-                continue;
-            };
-            let better = match best {
-                None => true,
-                Some(b) => h.t < b.t || (h.t == b.t && e.prim < b.prim),
-            };
-            if better {
-                best = Some(Hit {
-                    t: h.t,
-                    prim: e.prim,
-                    u: h.u,
-                    v: h.v,
-                });
+            if let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY) {
+                Hit::keep_nearest(&mut best, h, e.prim);
             }
         }
         Some(best)
