@@ -202,13 +202,14 @@ fn tile_bins_row(
     let bins = bins.context("no run")?;
     let w = camera.width() as usize;
     let nearest = |i: usize, r: &Ray| bins.nearest((i % w) as u32, (i / w) as u32, r).flatten();
+    // In the renderer's order, tile by tile: rays of one tile share a bin.
+    let order = tile_order(camera.width(), camera.height(), BIN_TILE);
     let tp = median(args.runs, || {
         timed(|| {
-            let hits: usize = primary
+            let hits: usize = order
                 .par_iter()
-                .enumerate()
                 .with_min_len(256)
-                .filter(|(i, r)| nearest(*i, r).is_some())
+                .filter(|&&i| nearest(i, &primary[i]).is_some())
                 .count();
             std::hint::black_box(hits);
         })
@@ -220,13 +221,26 @@ fn tile_bins_row(
     }
     let mrays = |d: Duration| primary.len() as f64 / d.as_secs_f64() / 1e6;
     println!(
-        "| tile bins (camera rays only; {} references) | {:.1} | | {:.4} | {:.4} | | | | |",
+        "| tile bins (camera rays only, in tile order; {} references) | {:.1} | | {:.4} | {:.4} | | | | |",
         bins.references(),
         ms(median_of(builds)),
         mrays(tp.wall),
         mrays(tp.cpu),
     );
     Ok(())
+}
+
+/// Pixel indices (row-major) of a `w` x `h` image, tile by tile.
+fn tile_order(w: u32, h: u32, tile: u32) -> Vec<usize> {
+    let mut order = Vec::with_capacity((w * h) as usize);
+    for y0 in (0..h).step_by(tile as usize) {
+        for x0 in (0..w).step_by(tile as usize) {
+            for y in y0..(y0 + tile).min(h) {
+                order.extend((x0..(x0 + tile).min(w)).map(|x| (y * w + x) as usize));
+            }
+        }
+    }
+    order
 }
 
 fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::Scene) -> RaySet {
