@@ -7,7 +7,8 @@
 //! Architecture invariant: shading decides what light reaches the eye; it
 //! never decides *how* visibility is computed (that is a
 //! `lightmesh_core::Visibility`) nor how rays are cast (an
-//! `accel_grid::Accelerator`).
+//! `accel_grid::Accelerator`, and `accel_grid::TileBins` for the camera's
+//! rays; the integrator only picks which of the two answers them).
 
 pub mod effects;
 pub mod load;
