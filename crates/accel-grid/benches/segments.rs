@@ -1,18 +1,23 @@
-//! Occlusion cost against segment length, and build times, on a procedural
-//! scene shaped like the paper's: ~30k triangles of small closed objects
+//! Occlusion cost against segment length, camera rays through the nested
+//! grid and through the tile bins, and build times, on a procedural scene
+//! shaped like the paper's: ~30k triangles of small closed objects
 //! scattered on a ground plane.
 //!
 //! Short segments are a few first-level cells of the nested grid long (LMM's
 //! local visibility); long ones cross the scene to a light (shadow rays).
-//! Throughput is reported in rays per second.
+//! Camera rays are a 256x256 image's, cast tile by tile as the renderer
+//! does. Throughput is reported in rays per second.
 //!
-//! Run: `cargo bench -p accel-grid --bench segments`
+//! Run: `cargo bench -p accel-grid --bench segments` (`-- camera_rays` for
+//! the camera rays alone)
 
 use std::time::Duration;
 
-use accel_grid::{AccelConfig, Accelerator, BruteForce, NestedGrid, UniformGrid};
+use accel_grid::{
+    AccelConfig, Accelerator, BruteForce, NestedGrid, TileBins, TileGrid, UniformGrid,
+};
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use geometry::{Aabb, Ray, Triangles, Vec3};
+use geometry::{Aabb, Camera, Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -127,6 +132,64 @@ fn occluded_all(a: &dyn Accelerator, rays: &[Ray]) -> usize {
         .count()
 }
 
+/// The pixels of a `side` x `side` image, 8-pixel tile by tile, with the
+/// camera's ray through each centre.
+fn camera_rays(camera: &Camera, side: u32) -> Vec<(u32, u32, Ray)> {
+    let mut out = Vec::new();
+    for y0 in (0..side).step_by(8) {
+        for x0 in (0..side).step_by(8) {
+            for y in y0..(y0 + 8).min(side) {
+                for x in x0..(x0 + 8).min(side) {
+                    out.push((x, y, camera.ray(x as f32 + 0.5, y as f32 + 0.5)));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
+    const SIDE: u32 = 256;
+    let eye = Vec3::new(-0.1 * SCENE_SIZE, 0.15 * SCENE_SIZE, -0.1 * SCENE_SIZE);
+    let target = Vec3::new(0.5 * SCENE_SIZE, 0.0, 0.5 * SCENE_SIZE);
+    let camera = Camera::look_at(eye, target, Vec3::Y, 50.0, SIDE, SIDE).expect("camera");
+    let grid = TileGrid {
+        x0: 0,
+        y0: 0,
+        x1: SIDE,
+        y1: SIDE,
+        tile: 8,
+    };
+    let bins = TileBins::build(tris, &camera, grid);
+    let rays = camera_rays(&camera, SIDE);
+    let through_bins = |rays: &[(u32, u32, Ray)]| {
+        rays.iter()
+            .filter(|(x, y, r)| bins.nearest(*x, *y, r).flatten().is_some())
+            .count()
+    };
+    let through_grid = |rays: &[(u32, u32, Ray)]| {
+        rays.iter()
+            .filter(|(_, _, r)| nested.intersect(r, 0.0, f32::INFINITY).is_some())
+            .count()
+    };
+    assert_eq!(
+        through_bins(&rays),
+        through_grid(&rays),
+        "the bins and the grid disagree"
+    );
+
+    let mut g = c.benchmark_group("camera_rays");
+    g.throughput(Throughput::Elements(rays.len() as u64));
+    g.bench_function("nested", |bch| bch.iter(|| through_grid(black_box(&rays))));
+    g.bench_function("tile_bins", |bch| {
+        bch.iter(|| through_bins(black_box(&rays)))
+    });
+    g.finish();
+    c.bench_function("build/tile_bins", |bch| {
+        bch.iter(|| TileBins::build(black_box(tris), &camera, grid))
+    });
+}
+
 fn benches(c: &mut Criterion) {
     let tris = park(1, 30_000);
     let config = AccelConfig::default();
@@ -185,6 +248,7 @@ fn benches(c: &mut Criterion) {
         );
         g.finish();
     }
+    camera_benches(c, &tris, &nested);
 }
 
 criterion_group! {
