@@ -196,10 +196,10 @@ fn tile_bins_row(
     let mut bins = None;
     for _ in 0..args.runs.max(1) {
         let t = Instant::now();
-        bins = Some(TileBins::build(accel.triangles(), camera, grid));
+        bins = TileBins::build(accel.triangles(), camera, grid);
         builds.push(t.elapsed());
     }
-    let bins = bins.context("no run")?;
+    let bins = bins.context("the scene's camera rays exceed the tile bins' budget")?;
     let w = camera.width() as usize;
     let nearest = |i: usize, r: &Ray| bins.nearest((i % w) as u32, (i / w) as u32, r).flatten();
     // In the renderer's order, tile by tile: rays of one tile share a bin.

@@ -160,7 +160,7 @@ fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
         y1: SIDE,
         tile: 8,
     };
-    let bins = TileBins::build(tris, &camera, grid);
+    let bins = TileBins::build(tris, &camera, grid).expect("within the budget");
     let rays = camera_rays(&camera, SIDE);
     let through_bins = |rays: &[(u32, u32, Ray)]| {
         rays.iter()

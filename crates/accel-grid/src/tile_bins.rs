@@ -147,9 +147,10 @@ impl TileBins {
     /// Tiles are `grid.tile` pixels wide unless the bins would then hold
     /// more references than [`Self::reference_budget`] (large triangles
     /// over a large image): the tiles double until they fit, up to
-    /// [`MAX_TILE`] pixels.
+    /// [`MAX_TILE`] pixels. `None` if even those do not fit: the camera
+    /// rays then go through the accelerator, which needs no more memory.
     #[inline(never)]
-    pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> TileBins {
+    pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> Option<TileBins> {
         let _span = tracing::info_span!("tile_bins", triangles = tris.len()).entered();
         let eye = camera.eye.as_dvec3();
         let mut order: Vec<(f32, u32)> = (0..tris.len() as u32)
@@ -166,8 +167,16 @@ impl TileBins {
                 .filter_map(|&(lb, prim)| view.footprint(lb, prim, tris.get(prim)))
                 .collect();
             let refs: u64 = prints.iter().map(Footprint::tiles).sum();
-            if refs <= budget || grid.tile >= MAX_TILE {
-                return Self::fill(grid, view.cols, view.rows, &prints, tris);
+            if refs <= budget {
+                return Some(Self::fill(grid, view.cols, view.rows, &prints, tris));
+            }
+            if grid.tile >= MAX_TILE {
+                tracing::warn!(
+                    "camera rays go through the accelerator: binning {} triangles would take \
+                     {refs} references even at {MAX_TILE}-pixel tiles (budget {budget})",
+                    tris.len()
+                );
+                return None;
             }
             grid.tile *= 2;
         }
@@ -432,7 +441,7 @@ mod tests {
     /// the bins against brute force: the same hit, bit for bit.
     fn assert_bins_agree(tris: Triangles, camera: &Camera, grid: TileGrid, seed: u64, extra: u32) {
         let brute = BruteForce::new(tris.clone());
-        let bins = TileBins::build(&tris, camera, grid);
+        let bins = TileBins::build(&tris, camera, grid).expect("within the budget");
         let mut r = rng(seed);
         let mut hits = 0;
         for py in grid.y0..grid.y1 {
@@ -556,11 +565,31 @@ mod tests {
         let tris = Triangles::new(tris);
         let cam = Camera::look_at(Vec3::ZERO, -Vec3::Z, Vec3::Y, 60.0, 64, 48).expect("camera");
         let grid = full(&cam, 2);
-        let bins = TileBins::build(&tris, &cam, grid);
+        let bins = TileBins::build(&tris, &cam, grid).expect("within the budget");
         assert!(bins.tile() > 2, "tiles were not coarsened");
         let budget = TileBins::reference_budget(grid, tris.len()) as usize;
-        assert!(bins.references() <= budget || bins.tile() == super::MAX_TILE);
+        assert!(bins.references() <= budget);
         assert_bins_agree(tris, &cam, grid, 10, 1);
+    }
+
+    /// So many image-filling triangles that even the coarsest tiles would
+    /// exceed the budget: no bins (the renderer then asks the accelerator).
+    #[test]
+    fn bins_over_budget_at_the_coarsest_tiles_are_not_built() {
+        let big = |z: f32| {
+            [
+                Vec3::new(-90.0, -90.0, z),
+                Vec3::new(90.0, -90.0, z),
+                Vec3::new(0.0, 90.0, z),
+            ]
+        };
+        let cam = Camera::look_at(Vec3::ZERO, -Vec3::Z, Vec3::Y, 60.0, 512, 512).expect("camera");
+        let grid = full(&cam, 8);
+        // 16 tiles of 128 pixels each: 16 references per triangle.
+        let few = Triangles::new((0..1_000).map(|i| big(-1.0 - i as f32 * 1e-3)).collect());
+        assert!(TileBins::build(&few, &cam, grid).is_some());
+        let many = Triangles::new((0..20_000).map(|i| big(-1.0 - i as f32 * 1e-4)).collect());
+        assert!(TileBins::build(&many, &cam, grid).is_none());
     }
 
     /// A grid that covers only part of the image, with tiles that do not

@@ -159,6 +159,7 @@ impl Integrator<'_> {
             };
             TileBins::build(self.accel.triangles(), &self.camera, grid)
         });
+        let bins = bins.flatten();
         let bins = bins.as_ref();
         let tiles: Vec<Region> = (r.y0..r.y1)
             .step_by(TILE as usize)
