@@ -203,7 +203,10 @@ fn tile_bins_row(
     let w = camera.width() as usize;
     let nearest = |i: usize, r: &Ray| bins.nearest((i % w) as u32, (i / w) as u32, r).flatten();
     // In the renderer's order, tile by tile: rays of one tile share a bin.
-    let order = tile_order(camera.width(), camera.height(), BIN_TILE);
+    let order: Vec<usize> = grid
+        .pixels()
+        .map(|(x, y)| y as usize * w + x as usize)
+        .collect();
     let tp = median(args.runs, || {
         timed(|| {
             let hits: usize = order
@@ -228,19 +231,6 @@ fn tile_bins_row(
         mrays(tp.cpu),
     );
     Ok(())
-}
-
-/// Pixel indices (row-major) of a `w` x `h` image, tile by tile.
-fn tile_order(w: u32, h: u32, tile: u32) -> Vec<usize> {
-    let mut order = Vec::with_capacity((w * h) as usize);
-    for y0 in (0..h).step_by(tile as usize) {
-        for x0 in (0..w).step_by(tile as usize) {
-            for y in y0..(y0 + tile).min(h) {
-                order.extend((x0..(x0 + tile).min(w)).map(|x| (y * w + x) as usize));
-            }
-        }
-    }
-    order
 }
 
 fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::Scene) -> RaySet {

@@ -132,22 +132,6 @@ fn occluded_all(a: &dyn Accelerator, rays: &[Ray]) -> usize {
         .count()
 }
 
-/// The pixels of a `side` x `side` image, 8-pixel tile by tile, with the
-/// camera's ray through each centre.
-fn camera_rays(camera: &Camera, side: u32) -> Vec<(u32, u32, Ray)> {
-    let mut out = Vec::new();
-    for y0 in (0..side).step_by(8) {
-        for x0 in (0..side).step_by(8) {
-            for y in y0..(y0 + 8).min(side) {
-                for x in x0..(x0 + 8).min(side) {
-                    out.push((x, y, camera.ray(x as f32 + 0.5, y as f32 + 0.5)));
-                }
-            }
-        }
-    }
-    out
-}
-
 fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
     const SIDE: u32 = 256;
     let eye = Vec3::new(-0.1 * SCENE_SIZE, 0.15 * SCENE_SIZE, -0.1 * SCENE_SIZE);
@@ -161,7 +145,10 @@ fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
         tile: 8,
     };
     let bins = TileBins::build(tris, &camera, grid).expect("within the budget");
-    let rays = camera_rays(&camera, SIDE);
+    let rays: Vec<(u32, u32, Ray)> = grid
+        .pixels()
+        .map(|(x, y)| (x, y, camera.ray(x as f32 + 0.5, y as f32 + 0.5)))
+        .collect();
     let through_bins = |rays: &[(u32, u32, Ray)]| {
         rays.iter()
             .filter(|(x, y, r)| bins.nearest(*x, *y, r).flatten().is_some())

@@ -32,6 +32,18 @@ pub struct TileGrid {
 }
 
 impl TileGrid {
+    /// Its pixels tile by tile, row-major within a tile (the order a
+    /// renderer of these tiles casts them in).
+    pub fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        let t = self.tile as usize;
+        (self.y0..self.y1).step_by(t).flat_map(move |ty| {
+            (self.x0..self.x1).step_by(t).flat_map(move |tx| {
+                (ty..(ty + self.tile).min(self.y1))
+                    .flat_map(move |y| (tx..(tx + self.tile).min(self.x1)).map(move |x| (x, y)))
+            })
+        })
+    }
+
     fn cols(&self) -> u32 {
         (self.x1 - self.x0).div_ceil(self.tile)
     }
@@ -361,22 +373,8 @@ impl View {
             )
         } else {
             // Triangles reaching behind the eye project without bound.
-            let col_edge = |k: u32| f64::from(g.x0 + k * g.tile).min(f64::from(g.x1));
-            let row_edge = |k: u32| f64::from(g.y0 + k * g.tile).min(f64::from(g.y1));
-            let cols: Vec<u32> = (0..self.cols)
-                .filter(|&k| {
-                    let lo = self.sx(col_edge(k) - MARGIN_PX);
-                    let hi = self.sx(col_edge(k + 1) + MARGIN_PX);
-                    may_enter(ax(xs), lo, hi)
-                })
-                .collect();
-            let rows: Vec<u32> = (0..self.rows)
-                .filter(|&k| {
-                    let lo = self.sy(row_edge(k + 1) + MARGIN_PX);
-                    let hi = self.sy(row_edge(k) - MARGIN_PX);
-                    may_enter(ax(ys), lo, hi)
-                })
-                .collect();
+            let cols = wedge_tiles(ax(xs), g.x0, g.x1, g.tile, |x| self.sx(x));
+            let rows = wedge_tiles(ax(ys), g.y0, g.y1, g.tile, |y| self.sy(y));
             if cols.is_empty() || rows.is_empty() {
                 return None;
             }
@@ -416,6 +414,25 @@ fn range_tiles(lo: f64, hi: f64, origin: u32, tile: u32, n: u32) -> Option<Lanes
         a.max(0.0) as u32,
         b.min(f64::from(n - 1)) as u32 + 1,
     ))
+}
+
+/// The tiles of side `tile` over pixels `origin..end` of one axis whose
+/// wedge of rays (margin included) a triangle may enter; `slope` maps a
+/// pixel coordinate to the rays' slope on that axis, rising or falling.
+fn wedge_tiles(
+    v: [Axial; 3],
+    origin: u32,
+    end: u32,
+    tile: u32,
+    slope: impl Fn(f64) -> f64,
+) -> Vec<u32> {
+    let edge = |k: u32| f64::from(origin + k * tile).min(f64::from(end));
+    (0..(end - origin).div_ceil(tile))
+        .filter(|&k| {
+            let (a, b) = (slope(edge(k) - MARGIN_PX), slope(edge(k + 1) + MARGIN_PX));
+            may_enter(v, a.min(b), a.max(b))
+        })
+        .collect()
 }
 
 /// Whether a triangle may meet the wedge of rays with slopes in `[lo, hi]`
@@ -590,6 +607,25 @@ mod tests {
         assert!(TileBins::build(&few, &cam, grid).is_some());
         let many = Triangles::new((0..20_000).map(|i| big(-1.0 - i as f32 * 1e-4)).collect());
         assert!(TileBins::build(&many, &cam, grid).is_none());
+    }
+
+    #[test]
+    fn a_grids_pixels_come_once_each_tile_by_tile() {
+        let g = TileGrid {
+            x0: 3,
+            y0: 2,
+            x1: 13,
+            y1: 9,
+            tile: 4,
+        };
+        let px: Vec<(u32, u32)> = g.pixels().collect();
+        let mut sorted = px.clone();
+        sorted.sort_by_key(|&(x, y)| (y, x));
+        let want: Vec<(u32, u32)> = (2..9).flat_map(|y| (3..13).map(move |x| (x, y))).collect();
+        assert_eq!(sorted, want);
+        // The first tile's 16 pixels, row by row, then the next tile's.
+        assert_eq!(&px[..5], &[(3, 2), (4, 2), (5, 2), (6, 2), (3, 3)]);
+        assert_eq!(px[16], (7, 2));
     }
 
     /// A grid that covers only part of the image, with tiles that do not
