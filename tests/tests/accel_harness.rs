@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use accel_grid::{
     build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce, NestedGrid, UniformGrid,
+    WithLightBins,
 };
 use geometry::{Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
@@ -642,24 +643,34 @@ fn segments_towards_targets_match_brute_force() {
             resolution: Some([12, 4, 12]),
             ..AccelConfig::default()
         };
-        for kind in AccelKind::ALL {
+        // Every kind, and every kind behind the lights' cube-face bins.
+        for (kind, binned) in AccelKind::ALL
+            .into_iter()
+            .flat_map(|k| [(k, false), (k, true)])
+        {
             let mut a = build_accelerator(kind, tris.clone(), &config).expect("builds");
-            a.set_targets(&points);
+            if binned {
+                let all = vec![true; points.len()];
+                a = Box::new(WithLightBins::new(a, &points, &all, 16));
+                assert!(a.stats().light_bin_references > 0, "{name}");
+            } else {
+                a.set_targets(&points);
+            }
             if kind == AccelKind::Nested {
                 // Every target but the far one gets a table.
                 assert_eq!(a.stats().target_tables, points.len() - 1, "{name}");
             }
             for ((ray, t0, t1), target) in &segments {
                 let want = brute.occluded(ray, *t0, *t1);
-                if kind == AccelKind::Nested {
+                if kind == AccelKind::Nested && !binned {
                     queries += 1;
                     blocked += usize::from(want);
                 }
                 let got = a.occluded_towards(ray, *t0, *t1, *target);
                 if got != want && failures.len() < 20 {
                     failures.push(format!(
-                        "{name}, {kind}: occluded_towards {got}, brute force {want}; \
-                         origin {:?} dir {:?} t_max {t1} target {target}",
+                        "{name}, {kind} (light bins {binned}): occluded_towards {got}, \
+                         brute force {want}; origin {:?} dir {:?} t_max {t1} target {target}",
                         ray.origin, ray.dir
                     ));
                 }

@@ -38,6 +38,7 @@
 mod brute;
 mod cells;
 mod lattice;
+mod light_bins;
 mod nested;
 mod query;
 mod reach;
@@ -50,6 +51,7 @@ mod uniform;
 
 pub use brute::BruteForce;
 pub use cells::{CellRef, GridDefect};
+pub use light_bins::{LightBins, WithLightBins};
 pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL, PAPER_MAX_PRIMS_PER_CELL};
 pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
 pub use tile_bins::{TileBins, TileGrid};
@@ -106,6 +108,9 @@ pub struct AccelStats {
     /// Targets of `set_targets` with a table of the cells that see them
     /// through empty space (nested grid only).
     pub target_tables: usize,
+    /// Triangle references in the lights' cube-face bins
+    /// ([`WithLightBins`] only).
+    pub light_bin_references: usize,
     pub memory_bytes: usize,
 }
 

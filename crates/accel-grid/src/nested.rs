@@ -401,6 +401,7 @@ impl Accelerator for NestedGrid {
             subgrids: self.subs.len(),
             references: self.top_cells.prims.len() + self.sub_cells.prims.len(),
             target_tables: self.reach.iter().flatten().count(),
+            light_bin_references: 0,
             memory_bytes: self.top_cells.memory_bytes()
                 + self.sub_cells.memory_bytes()
                 + self.sub_of.capacity() * std::mem::size_of::<u32>()

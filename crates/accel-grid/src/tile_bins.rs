@@ -53,14 +53,14 @@ impl TileGrid {
     }
 }
 
-/// One triangle of a tile's bin: `lb` is at most the t of any hit of a
-/// camera ray on it (t is distance, camera rays being normalised), and no
-/// ray through a pixel outside `[x_lo, x_hi] x [y_lo, y_hi]` (pixel
-/// coordinates, margin included) hits it.
+/// One triangle of a tile's bin: `lb` is at most the distance from the eye
+/// of any point of it a ray from the eye can hit, and no ray through a pixel
+/// point outside `[x_lo, x_hi] x [y_lo, y_hi]` (pixel coordinates, margin
+/// included) hits it.
 #[derive(Clone, Copy, Debug)]
-struct Entry {
-    lb: f32,
-    prim: u32,
+pub(crate) struct Entry {
+    pub lb: f32,
+    pub prim: u32,
     x_lo: f32,
     x_hi: f32,
     y_lo: f32,
@@ -73,17 +73,32 @@ impl Entry {
     fn may_cover(&self, px: f32, py: f32) -> bool {
         px + 1.0 >= self.x_lo && px <= self.x_hi && py + 1.0 >= self.y_lo && py <= self.y_hi
     }
+
+    /// Whether the ray through pixel point `(x, y)` may hit it.
+    #[inline(always)]
+    pub(crate) fn may_contain(&self, x: f32, y: f32) -> bool {
+        x >= self.x_lo && x <= self.x_hi && y >= self.y_lo && y <= self.y_hi
+    }
+}
+
+/// Triangles binned by the tiles of a [`TileGrid`] of one view whose
+/// frusta they may enter, each bin sorted by distance from the eye: the
+/// part the camera's [`TileBins`] and the lights' cube faces
+/// ([`crate::LightBins`]) share.
+#[derive(Debug)]
+pub(crate) struct Bins {
+    grid: TileGrid,
+    cols: u32,
+    /// Bin k is `entries[offsets[k]..offsets[k + 1]]`, tiles row-major.
+    offsets: Vec<u32>,
+    entries: Vec<Entry>,
 }
 
 /// The scene's triangles binned by the tiles of a [`TileGrid`] they may be
 /// seen in, each bin sorted by distance from the eye.
 #[derive(Debug)]
 pub struct TileBins {
-    grid: TileGrid,
-    cols: u32,
-    /// Bin k is `entries[offsets[k]..offsets[k + 1]]`, tiles row-major.
-    offsets: Vec<u32>,
-    entries: Vec<Entry>,
+    bins: Bins,
     tris: Vec<PackedTriangle>,
 }
 
@@ -147,7 +162,7 @@ const PLACEHOLDER: Entry = Entry {
 
 /// Frustum margin in pixels on every side of a tile: covers the f32
 /// rounding of the rays' directions, which is far below a pixel.
-const MARGIN_PX: f64 = 1.0;
+pub(crate) const MARGIN_PX: f64 = 1.0;
 
 /// Relative slack of the distance bound: above the rounding of the
 /// watertight test's t (a few ulps of the vertices' distance) and of the
@@ -164,34 +179,20 @@ impl TileBins {
     #[inline(never)]
     pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> Option<TileBins> {
         let _span = tracing::info_span!("tile_bins", triangles = tris.len()).entered();
-        let eye = camera.eye.as_dvec3();
-        let mut order: Vec<(f32, u32)> = (0..tris.len() as u32)
-            .into_par_iter()
-            .filter_map(|prim| Some((distance_bound(eye, tris.get(prim))?, prim)))
-            .collect();
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order = distance_order(camera.eye.as_dvec3(), tris);
         let budget = Self::reference_budget(grid, tris.len());
-        let mut grid = grid;
-        loop {
-            let view = View::new(camera, grid);
-            let prints: Vec<Footprint> = order
-                .par_iter()
-                .filter_map(|&(lb, prim)| view.footprint(lb, prim, tris.get(prim)))
-                .collect();
-            let refs: u64 = prints.iter().map(Footprint::tiles).sum();
-            if refs <= budget {
-                return Some(Self::fill(grid, view.cols, view.rows, &prints, tris));
-            }
-            if grid.tile >= MAX_TILE {
-                tracing::warn!(
-                    "camera rays go through the accelerator: binning {} triangles would take \
-                     {refs} references even at {MAX_TILE}-pixel tiles (budget {budget})",
-                    tris.len()
-                );
-                return None;
-            }
-            grid.tile *= 2;
-        }
+        let Some(bins) = Bins::build(tris, &order, grid, budget, |g| View::new(camera, g)) else {
+            tracing::warn!(
+                "camera rays go through the accelerator: binning {} triangles would take \
+                 more than {budget} references even at {MAX_TILE}-pixel tiles",
+                tris.len()
+            );
+            return None;
+        };
+        Some(TileBins {
+            bins,
+            tris: tris.packed(),
+        })
     }
 
     /// The references the bins may hold: half a reference per pixel plus
@@ -202,38 +203,10 @@ impl TileBins {
         pixels / 2 + 4 * triangles as u64
     }
 
-    /// The bins of `prints` (in distance order), by a counting sort on the
-    /// tile that keeps each bin in distance order.
-    fn fill(grid: TileGrid, cols: u32, rows: u32, prints: &[Footprint], tris: &Triangles) -> Self {
-        let n_tiles = (cols * rows) as usize;
-        let mut offsets = vec![0u32; n_tiles + 1];
-        for p in prints {
-            p.for_each_tile(cols, |t| offsets[t + 1] += 1);
-        }
-        for k in 0..n_tiles {
-            offsets[k + 1] += offsets[k];
-        }
-        let mut fill = offsets.clone();
-        let mut entries = vec![PLACEHOLDER; offsets[n_tiles] as usize];
-        for p in prints {
-            p.for_each_tile(cols, |t| {
-                entries[fill[t] as usize] = p.entry;
-                fill[t] += 1;
-            });
-        }
-        TileBins {
-            grid,
-            cols,
-            offsets,
-            entries,
-            tris: tris.packed(),
-        }
-    }
-
     /// The side of the tiles, in pixels (the grid's, or coarser: see
     /// [`Self::build`]).
     pub fn tile(&self) -> u32 {
-        self.grid.tile
+        self.bins.tile()
     }
 
     /// The nearest hit with `0 < t` of `ray`, which must be the camera's
@@ -241,13 +214,7 @@ impl TileBins {
     /// outside the grid (the caller asks the accelerator instead).
     #[inline]
     pub fn nearest(&self, px: u32, py: u32, ray: &Ray) -> Option<Option<Hit>> {
-        let g = &self.grid;
-        if !(g.x0..g.x1).contains(&px) || !(g.y0..g.y1).contains(&py) {
-            return None;
-        }
-        let tile = (py - g.y0) / g.tile * self.cols + (px - g.x0) / g.tile;
-        let bin = &self.entries
-            [self.offsets[tile as usize] as usize..self.offsets[tile as usize + 1] as usize];
+        let bin = self.bins.bin(px, py)?;
         let w = WatertightRay::new(ray);
         let (fx, fy) = (px as f32, py as f32);
         let mut best: Option<Hit> = None;
@@ -268,8 +235,97 @@ impl TileBins {
 
     /// Triangle references over all bins.
     pub fn references(&self) -> usize {
+        self.bins.references()
+    }
+}
+
+impl Bins {
+    /// Bins the triangles of `order` (`(distance bound, prim)`, ascending)
+    /// for the view `view(grid)`, doubling the tiles of `grid` while the
+    /// bins would hold more than `budget` references, up to [`MAX_TILE`];
+    /// `None` if even those do not fit.
+    pub(crate) fn build(
+        tris: &Triangles,
+        order: &[(f32, u32)],
+        grid: TileGrid,
+        budget: u64,
+        view: impl Fn(TileGrid) -> View,
+    ) -> Option<Bins> {
+        let mut grid = grid;
+        loop {
+            let view = view(grid);
+            let prints: Vec<Footprint> = order
+                .par_iter()
+                .filter_map(|&(lb, prim)| view.footprint(lb, prim, tris.get(prim)))
+                .collect();
+            let refs: u64 = prints.iter().map(Footprint::tiles).sum();
+            if refs <= budget {
+                return Some(Self::fill(grid, view.cols, view.rows, &prints));
+            }
+            if grid.tile >= MAX_TILE {
+                return None;
+            }
+            grid.tile *= 2;
+        }
+    }
+
+    /// The bins of `prints` (in distance order), by a counting sort on the
+    /// tile that keeps each bin in distance order.
+    fn fill(grid: TileGrid, cols: u32, rows: u32, prints: &[Footprint]) -> Self {
+        let n_tiles = (cols * rows) as usize;
+        let mut offsets = vec![0u32; n_tiles + 1];
+        for p in prints {
+            p.for_each_tile(cols, |t| offsets[t + 1] += 1);
+        }
+        for k in 0..n_tiles {
+            offsets[k + 1] += offsets[k];
+        }
+        let mut fill = offsets.clone();
+        let mut entries = vec![PLACEHOLDER; offsets[n_tiles] as usize];
+        for p in prints {
+            p.for_each_tile(cols, |t| {
+                entries[fill[t] as usize] = p.entry;
+                fill[t] += 1;
+            });
+        }
+        Bins {
+            grid,
+            cols,
+            offsets,
+            entries,
+        }
+    }
+
+    /// The bin of pixel `(px, py)`, `None` outside the grid.
+    #[inline(always)]
+    pub(crate) fn bin(&self, px: u32, py: u32) -> Option<&[Entry]> {
+        let g = &self.grid;
+        if !(g.x0..g.x1).contains(&px) || !(g.y0..g.y1).contains(&py) {
+            return None;
+        }
+        let tile = ((py - g.y0) / g.tile * self.cols + (px - g.x0) / g.tile) as usize;
+        Some(&self.entries[self.offsets[tile] as usize..self.offsets[tile + 1] as usize])
+    }
+
+    pub(crate) fn references(&self) -> usize {
         self.entries.len()
     }
+
+    pub(crate) fn tile(&self) -> u32 {
+        self.grid.tile
+    }
+}
+
+/// `(distance bound, prim)` of every triangle with finite vertices,
+/// nearest to `eye` first (ties by id, so the order is reproducible).
+pub(crate) fn distance_order(eye: DVec3, tris: &Triangles) -> Vec<(f32, u32)> {
+    let mut order: Vec<(f32, u32)> = (0..tris.len() as u32)
+        .into_par_iter()
+        .filter_map(|prim| Some((distance_bound(eye, tris.get(prim))?, prim)))
+        .collect();
+    // The bounds are at least 0, where an f32's bits order as it does.
+    order.sort_unstable_by_key(|&(lb, prim)| (u64::from(lb.to_bits()) << 32) | u64::from(prim));
+    order
 }
 
 /// A lower bound on the distance from `eye` to the triangle (its box's
@@ -290,8 +346,8 @@ fn distance_bound(eye: DVec3, tri: &[glam::Vec3; 3]) -> Option<f32> {
     Some((gap - LB_SLACK * far).max(0.0) as f32)
 }
 
-/// The camera's frame in f64 and the slopes of the tile boundaries.
-struct View {
+/// A pinhole view's frame in f64 and the slopes of the tile boundaries.
+pub(crate) struct View {
     eye: DVec3,
     right: DVec3,
     up: DVec3,
@@ -327,6 +383,30 @@ impl View {
             half_y: f64::from(sy0),
             width: f64::from(camera.width()),
             height: f64::from(camera.height()),
+            grid,
+            cols: grid.cols(),
+            rows: grid.rows(),
+        }
+    }
+
+    /// A square view of `size` pixels a side with a 90-degree field of
+    /// view from `eye` along `forward` (a light's cube face): the pixel
+    /// point of slopes `(sx, sy)` is `((sx + 1) size / 2, (1 - sy) size / 2)`.
+    pub(crate) fn face(
+        eye: DVec3,
+        [right, up, forward]: [DVec3; 3],
+        size: u32,
+        grid: TileGrid,
+    ) -> View {
+        View {
+            eye,
+            right,
+            up,
+            forward,
+            half_x: 1.0,
+            half_y: 1.0,
+            width: f64::from(size),
+            height: f64::from(size),
             grid,
             cols: grid.cols(),
             rows: grid.rows(),

@@ -157,6 +157,7 @@ impl Accelerator for UniformGrid {
             subgrids: 0,
             references: self.cells.prims.len(),
             target_tables: 0,
+            light_bin_references: 0,
             memory_bytes: self.cells.memory_bytes()
                 + self.tris.len() * std::mem::size_of::<[geometry::Vec3; 3]>()
                 + self.packed.capacity() * std::mem::size_of::<PackedTriangle>(),

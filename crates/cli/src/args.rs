@@ -6,7 +6,7 @@ use lightmesh_core::templates::DEFAULT_TEMPLATES_DIR;
 use lightmesh_core::{LmmParams, LocalVisibility, DEFAULT_NS};
 use shading::effects::{EffectsOverride, ShadowMode};
 use shading::output::Aov;
-use shading::pipeline::{Method, RenderJob};
+use shading::pipeline::{Method, RenderJob, ShadowRays};
 use shading::render::{PrimaryRays, Region};
 
 /// Soft shadows from point lights by the Light Meshes Method.
@@ -181,6 +181,12 @@ pub struct RenderArgs {
     /// accel measures what the bins save (docs/results.md).
     #[arg(long, value_enum, default_value_t = PrimaryArg::TileBins)]
     pub primary: PrimaryArg,
+    /// How shadow rays towards the lights are answered: light-bins (the
+    /// triangles binned by the tiles of each light's cube faces, when
+    /// enough rays are cast to pay for it) or accel (through the
+    /// accelerator). The same answers, bit for bit.
+    #[arg(long, value_enum, default_value_t = ShadowArg::LightBins)]
+    pub shadow_rays: ShadowArg,
     /// First-level grid resolution, e.g. 81 or 81,40,81 (default: automatic).
     #[arg(long, value_parser = parse_resolution)]
     pub grid_res: Option<[u32; 3]>,
@@ -248,6 +254,12 @@ impl OnOff {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ShadowArg {
+    LightBins,
+    Accel,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrimaryArg {
     TileBins,
     Accel,
@@ -303,6 +315,10 @@ impl RenderArgs {
         job.primary = match self.primary {
             PrimaryArg::TileBins => PrimaryRays::TileBins,
             PrimaryArg::Accel => PrimaryRays::Accelerator,
+        };
+        job.shadow_rays = match self.shadow_rays {
+            ShadowArg::LightBins => ShadowRays::LightBins,
+            ShadowArg::Accel => ShadowRays::Accelerator,
         };
         job.region = self.region;
         job.effects = self.effects.unwrap_or_default();

@@ -37,13 +37,14 @@ pub fn print(r: &RenderReport) {
         println!("plan     {line}");
     }
     println!(
-        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {} light tables, {:.1} MiB",
+        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {} light tables, {} light-bin refs, {:.1} MiB",
         r.accel.kind,
         r.accel.resolution,
         r.accel.cells,
         r.accel.subgrids,
         r.accel.references,
         r.accel.target_tables,
+        r.accel.light_bin_references,
         r.accel.memory_bytes as f64 / (1 << 20) as f64
     );
     println!(
@@ -136,6 +137,7 @@ pub fn json(r: &RenderReport) -> Value {
             "subgrids": r.accel.subgrids,
             "references": r.accel.references,
             "light_tables": r.accel.target_tables,
+            "light_bin_references": r.accel.light_bin_references,
             "memory_bytes": r.accel.memory_bytes,
         },
         "times_s": {

@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use accel_grid::{build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator};
+use accel_grid::{
+    build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator, WithLightBins,
+};
 use geometry::{Camera, CameraError, Vec3};
 use lightmesh_core::templates::{
     load_or_generate, Origin, Template, TemplateError, DEFAULT_TEMPLATES_DIR,
@@ -54,6 +56,46 @@ impl Method {
     }
 }
 
+/// How shadow rays towards the point lights are answered. Both give the
+/// same answers, bit for bit; `Accelerator` is kept for measuring the
+/// other against.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ShadowRays {
+    /// Through the triangles binned by the tiles of each light's cube
+    /// faces ([`WithLightBins`]) when enough rays will be cast to pay for
+    /// the binning, else through the accelerator.
+    #[default]
+    LightBins,
+    /// Through the scene's accelerator (and its light tables).
+    Accelerator,
+}
+
+/// Face tiles a side of each light's cube faces, at most: on the child
+/// park at 1024², 64 and 256 cost 2 % and 1 % more instructions than 128,
+/// binning included (docs/perf-notes-rays.md). Fewer rays get fewer
+/// tiles, about one per 24 rays over the six faces.
+const LIGHT_FACE_TILES: u32 = 128;
+
+/// A light is binned when at least this many shadow rays per triangle
+/// are expected towards it (one per sample): on the child park (27 k
+/// triangles, 2 lights) the bins cost 5 % more instructions at 256² (2.5
+/// rays per triangle) and save 11 % at 512² (9.8), binning included
+/// (docs/perf-notes-rays.md).
+const LIGHT_BIN_RAYS_PER_TRIANGLE: u64 = 4;
+
+/// Which lights get cube-face bins: those with hard shadows (one ray per
+/// shaded point) when the render casts enough camera rays to pay for the
+/// binning. Soft lights' rays (LMM's light points, area samples) are far
+/// fewer, or do not end at the light.
+fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) -> Vec<bool> {
+    let enough = job.shadow_rays == ShadowRays::LightBins
+        && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris as u64;
+    plan.shadows
+        .iter()
+        .map(|&mode| enough && mode == ShadowMode::Hard)
+        .collect()
+}
+
 /// Everything a render needs besides the scene file's own contents. `None`
 /// fields keep the scene's value.
 #[derive(Clone, Debug, PartialEq)]
@@ -70,6 +112,9 @@ pub struct RenderJob {
     pub accel_config: AccelConfig,
     /// How camera rays find their first hit (the same hits either way).
     pub primary: PrimaryRays,
+    /// How shadow rays towards the lights are answered (the same answers
+    /// either way).
+    pub shadow_rays: ShadowRays,
     /// Render only this part of the image (full-image pixel coordinates).
     pub region: Option<Region>,
     pub effects: EffectsOverride,
@@ -93,6 +138,7 @@ impl RenderJob {
             accel: AccelKind::Nested,
             accel_config: AccelConfig::default(),
             primary: PrimaryRays::default(),
+            shadow_rays: ShadowRays::default(),
             region: None,
             effects: EffectsOverride::default(),
             templates_dir: PathBuf::from(DEFAULT_TEMPLATES_DIR),
@@ -249,15 +295,25 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     // Every shadow ray ends at a light; the visibility code names it by
     // its index in this order.
     let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
-    accel.set_targets(&lights);
-    times.build = t.elapsed();
     let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
     let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
+    let full = Region::full(scene.settings.width, scene.settings.height);
+    let region = job.region.unwrap_or(full);
+    // Saturating: an invalid region is reported after the build.
+    let pixels = |a: u32, b: u32| u64::from(b.saturating_sub(a));
+    let rays =
+        pixels(region.x0, region.x1) * pixels(region.y0, region.y1) * u64::from(scene.settings.spp);
+    let binned = lights_to_bin(job, &plan, rays, scene.triangles.len());
+    if binned.contains(&true) {
+        let tiles = (((rays / 24) as f64).sqrt() as u32).clamp(8, LIGHT_FACE_TILES);
+        accel = Box::new(WithLightBins::new(accel, &lights, &binned, tiles));
+    } else {
+        accel.set_targets(&lights);
+    }
+    times.build = t.elapsed();
     let t = Instant::now();
     let template = load_template(job, &plan, &mut notes)?;
     times.setup = t.elapsed();
-    let full = Region::full(scene.settings.width, scene.settings.height);
-    let region = job.region.unwrap_or(full);
     if !region.fits(full.x1, full.y1) {
         return Err(PipelineError::Settings {
             path: job.scene.clone(),

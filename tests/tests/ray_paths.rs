@@ -1,37 +1,73 @@
-//! Camera rays through the tile bins give the accelerator's first hits, so
-//! the image is the same bit for bit: on the shipped scenes
-//! (RT and LMM, one and four samples per pixel, a region), and on the
-//! shared scene files when they are there.
+//! Camera rays through the tile bins give the accelerator's first hits,
+//! and shadow rays through the lights' cube-face bins its answers, so the
+//! image is the same bit for bit with either path taken away: on the
+//! shipped scenes (RT and LMM, one and four samples per pixel, a region),
+//! and on the shared scene files when they are there.
 
 use std::path::{Path, PathBuf};
 
-use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
+use shading::pipeline::{
+    make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob, ShadowRays,
+};
 use shading::render::{Frame, PrimaryRays, Region, RenderCounters};
 
 fn workspace(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
 }
 
-fn render(job: &RenderJob, primary: PrimaryRays) -> (Frame, RenderCounters) {
+/// The render, and whether some light's shadow rays went through bins.
+fn render(
+    job: &RenderJob,
+    primary: PrimaryRays,
+    shadow: ShadowRays,
+) -> (Frame, RenderCounters, bool) {
     let mut job = job.clone();
     job.primary = primary;
+    job.shadow_rays = shadow;
     let prepared = prepare(&job).unwrap_or_else(|e| panic!("{}: {e}", job.scene.display()));
+    let light_binned = prepared.accel.stats().light_bin_references > 0;
     let vis = make_visibility(job.method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &NoProgress)
+    let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
+    (frame, counters, light_binned)
 }
 
-fn assert_same_image(job: &RenderJob) {
-    let (bins, cb) = render(job, PrimaryRays::TileBins);
-    let (accel, ca) = render(job, PrimaryRays::Accelerator);
+/// Renders `job` with both kinds of bins, and with each taken away in
+/// turn; returns whether the shadow rays went through light bins.
+fn assert_same_image(job: &RenderJob) -> bool {
+    let (bins, cb, light_binned) = render(job, PrimaryRays::TileBins, ShadowRays::LightBins);
     let lit = bins.pixels.iter().filter(|p| p.max_element() > 0.0).count();
     assert!(
         lit > 0,
         "{}: a black image proves nothing",
         job.scene.display()
     );
+    for (primary, shadow, what) in [
+        (
+            PrimaryRays::Accelerator,
+            ShadowRays::LightBins,
+            "the tile bins",
+        ),
+        (
+            PrimaryRays::TileBins,
+            ShadowRays::Accelerator,
+            "the light bins",
+        ),
+    ] {
+        let (accel, ca, _) = render(job, primary, shadow);
+        assert_same_render(job, (&bins, &cb), (&accel, &ca), what);
+    }
+    light_binned
+}
+
+fn assert_same_render(
+    job: &RenderJob,
+    (bins, cb): (&Frame, &RenderCounters),
+    (accel, ca): (&Frame, &RenderCounters),
+    what: &str,
+) {
     assert!(
         bins == accel,
-        "{}: the tile bins changed the image",
+        "{}: {what} changed the image",
         job.scene.display()
     );
     // LMM's light-point counts move by a ray or two where threads race to
@@ -47,9 +83,13 @@ fn assert_same_image(job: &RenderJob) {
         )
     };
     let name = job.scene.display();
-    assert_eq!(per_pixel(&cb), per_pixel(&ca), "{name}: and the counters");
+    assert_eq!(
+        per_pixel(cb),
+        per_pixel(ca),
+        "{name}: {what} changed the counters"
+    );
     if job.method == Method::Rt {
-        assert_eq!(cb, ca, "{name}: and every counter");
+        assert_eq!(cb, ca, "{name}: {what} changed a counter");
     }
 }
 
@@ -61,23 +101,29 @@ fn job(scene: PathBuf, size: (u32, u32)) -> RenderJob {
 }
 
 #[test]
-fn the_shipped_scenes_render_the_same_through_the_tile_bins() {
+fn the_shipped_scenes_render_the_same_through_the_bins() {
+    let mut light_binned = 0;
     for scene in [
         "scenes/cornell.toml",
         "scenes/spot.toml",
         "scenes/paper/gazebo.toml",
         "scenes/box/Box.glb",
     ] {
-        assert_same_image(&job(workspace(scene), (72, 54)));
+        light_binned += usize::from(assert_same_image(&job(workspace(scene), (72, 54))));
     }
+    // The cow has too many triangles for so few pixels to pay for bins.
+    assert_eq!(
+        light_binned, 3,
+        "the light bins were not built where they pay"
+    );
 }
 
 #[test]
-fn supersampled_region_and_lmm_renders_are_the_same_through_the_tile_bins() {
+fn supersampled_region_and_lmm_renders_are_the_same_through_the_bins() {
     let dir = lightmesh_tests::TempDir::new("primary-rays");
     let mut j = job(workspace("scenes/paper/gazebo.toml"), (61, 47));
     j.spp = Some(4);
-    assert_same_image(&j);
+    assert!(assert_same_image(&j));
     j.spp = Some(1);
     j.region = Some(Region {
         x0: 9,
@@ -89,12 +135,12 @@ fn supersampled_region_and_lmm_renders_are_the_same_through_the_tile_bins() {
     j.region = None;
     j.templates_dir = dir.path("templates");
     j.method = Method::Lmm(Default::default());
-    assert_same_image(&j);
+    assert!(!assert_same_image(&j), "LMM's soft lights were binned");
 }
 
 /// Real files: obj and glTF, open meshes, cameras inside rooms.
 #[test]
-fn the_shared_scenes_render_the_same_through_the_tile_bins() {
+fn the_shared_scenes_render_the_same_through_the_bins() {
     let Some(dir) = lightmesh_tests::shared_scenes("skipping the shared-scene comparison") else {
         return;
     };

@@ -1,0 +1,572 @@
+//! Shadow rays towards point lights, answered from the triangles binned by
+//! the tiles of each light's six cube faces.
+//!
+//! All the shadow rays of a point light meet at the light, as all camera
+//! rays meet at the eye: seen from the light, a segment is one direction,
+//! and only the triangles binned for that direction's tile, nearer to the
+//! light than the segment's far end, can block it. [`WithLightBins`] puts
+//! this in front of any accelerator for the segments of
+//! [`Accelerator::occluded_towards`]; every other query goes to the
+//! accelerator.
+//!
+//! The answers are the accelerator's exactly: the same watertight test on
+//! the same ray and range, offered every triangle that test could report.
+//! A triangle hit at X lies, seen from the light, within a rounding of the
+//! segment's own direction, as the segment's line passes within a rounding
+//! of the light; the bins' one-pixel margin covers that whenever X is at
+//! least [`NEAR_FRACTION`] of the light's reach away from it. Triangles
+//! nearer than that are tested by every segment of the light, and a
+//! segment whose line misses the light by more than the margin covers is
+//! left to the accelerator.
+//!
+//! Written here for the reason [`crate::TileBins`] is: it must reproduce
+//! this crate's test bit for bit.
+
+use geometry::{PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::tile_bins::{distance_order, Bins, TileGrid, View, MARGIN_PX};
+use crate::{AccelStats, Accelerator, Hit};
+
+/// Face pixels per tile side: as the camera's bins, the pixel boxes of the
+/// entries then prefilter within a tile.
+const FACE_TILE: u32 = 8;
+
+/// Triangles within this fraction of a light's reach (the farthest scene
+/// point from it) are tested by every segment towards it: see the module
+/// text. Scenes seldom have any; a light on a surface has that surface's.
+const NEAR_FRACTION: f64 = 1e-2;
+
+/// The references all lights' bins may hold together (24 bytes each, some
+/// 200 MB): past it, further lights are not binned and their shadow rays
+/// go to the accelerator.
+pub const MAX_REFERENCES: usize = 1 << 23;
+
+/// The lights' bins: per binned light (an accelerator target), six faces
+/// of `face_tiles` x `face_tiles` tiles.
+#[derive(Debug)]
+pub struct LightBins {
+    lights: Vec<Option<LightFaces>>,
+    tris: Vec<PackedTriangle>,
+    face_tiles: u32,
+    /// Which targets are binned (by index; missing ones are not).
+    binned: Vec<bool>,
+}
+
+#[derive(Debug)]
+struct LightFaces {
+    at: DVec3,
+    /// Face `2 axis + (direction < 0)`; `None` when its bins would exceed
+    /// the budget (its segments go to the accelerator).
+    faces: [Option<Bins>; 6],
+    /// Triangles too near the light for the faces' margin.
+    near: Vec<u32>,
+    /// A segment's line must pass this close to the light (in each
+    /// coordinate) for its direction to find its blockers' tile.
+    line_tolerance: f64,
+    /// Face pixels per side.
+    size: u32,
+}
+
+impl LightBins {
+    /// Bins `tris` for segments towards each light `i` of `targets` with
+    /// `binned[i]`: six faces of `face_tiles` tiles a side per light (the
+    /// tiles coarsen per face when its references would exceed four per
+    /// triangle plus two per tile), while all lights' bins stay within
+    /// [`MAX_REFERENCES`].
+    pub fn build(
+        tris: &Triangles,
+        targets: &[Vec3],
+        binned: &[bool],
+        face_tiles: u32,
+    ) -> LightBins {
+        let _span = tracing::info_span!("light_bins", lights = targets.len()).entered();
+        let face_tiles = face_tiles.max(1);
+        let mut total = 0;
+        let mut lights = Vec::with_capacity(targets.len());
+        for (i, &at) in targets.iter().enumerate() {
+            let wanted = binned.get(i).copied().unwrap_or(false);
+            if wanted && total >= MAX_REFERENCES {
+                tracing::warn!(
+                    "light {i}'s shadow rays go through the accelerator: the lights before it \
+                     fill the light bins' budget of {MAX_REFERENCES} references"
+                );
+            }
+            let faces = (wanted && total < MAX_REFERENCES)
+                .then(|| LightFaces::build(tris, at.as_dvec3(), face_tiles))
+                .flatten();
+            total += faces.as_ref().map_or(0, LightFaces::references);
+            lights.push(faces);
+        }
+        LightBins {
+            lights,
+            tris: tris.packed(),
+            face_tiles,
+            binned: binned.to_vec(),
+        }
+    }
+
+    /// Lights with bins.
+    pub fn lights_binned(&self) -> usize {
+        self.lights.iter().flatten().count()
+    }
+
+    /// Whether the segment `ray` with `t_min < t < t_max` towards light
+    /// `light` is blocked, `None` when it is not one these bins answer
+    /// (unknown light, a range beyond the segment, a line that misses the
+    /// light, a face without bins): the accelerator answers it then.
+    #[inline]
+    pub fn occluded(&self, light: usize, ray: &Ray, t_min: f32, t_max: f32) -> Option<bool> {
+        let l = self.lights.get(light)?.as_ref()?;
+        if !(t_min >= 0.0 && t_max <= 1.0) {
+            return None;
+        }
+        // Compared per lane, so that a NaN coordinate fails too.
+        let miss = (ray.origin.as_dvec3() + ray.dir.as_dvec3() - l.at).abs();
+        if !miss.cmple(DVec3::splat(l.line_tolerance)).all() {
+            return None;
+        }
+        let (face, x, y) = l.project(-ray.dir)?;
+        let bins = l.faces[face].as_ref()?;
+        let bin = bins.bin(x as u32, y as u32)?;
+        let w = WatertightRay::new(ray);
+        let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
+        if l.near.iter().any(|&p| hits(p)) {
+            return Some(true);
+        }
+        // A hit lies within the segment's length (plus the line's miss) of
+        // the light; triangles starting beyond cannot block it.
+        let reach = ray.dir.length() * (1.0 + 1e-5) + l.line_tolerance as f32;
+        for e in bin {
+            if e.lb > reach {
+                break;
+            }
+            if e.may_contain(x, y) && hits(e.prim) {
+                return Some(true);
+            }
+        }
+        Some(false)
+    }
+
+    /// Triangle references over all lights' faces.
+    pub fn references(&self) -> usize {
+        self.lights
+            .iter()
+            .flatten()
+            .map(LightFaces::references)
+            .sum()
+    }
+
+    /// Faces (over all lights) that were not binned, over budget.
+    pub fn faces_unbinned(&self) -> usize {
+        let faces = self.lights.iter().flatten();
+        faces
+            .map(|l| l.faces.iter().filter(|f| f.is_none()).count())
+            .sum()
+    }
+
+    /// Bytes held: the entries and the packed triangles.
+    pub fn memory_bytes(&self) -> usize {
+        self.references() * std::mem::size_of::<crate::tile_bins::Entry>()
+            + self.tris.len() * std::mem::size_of::<PackedTriangle>()
+    }
+}
+
+impl LightFaces {
+    fn references(&self) -> usize {
+        let binned: usize = self.faces.iter().flatten().map(Bins::references).sum();
+        binned + self.near.len()
+    }
+
+    fn build(tris: &Triangles, at: DVec3, face_tiles: u32) -> Option<LightFaces> {
+        if !at.is_finite() {
+            return None;
+        }
+        let b = tris.bounds();
+        let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+        let reach = (lo - at).abs().max((hi - at).abs()).length();
+        if !reach.is_finite() {
+            return None;
+        }
+        let near_radius = NEAR_FRACTION * reach;
+        let order = distance_order(at, tris);
+        let split = order.partition_point(|&(lb, _)| f64::from(lb) < near_radius);
+        let (near, far) = order.split_at(split);
+        let size = face_tiles * FACE_TILE;
+        let grid = TileGrid {
+            x0: 0,
+            y0: 0,
+            x1: size,
+            y1: size,
+            tile: FACE_TILE,
+        };
+        let budget = 4 * far.len() as u64 + 2 * u64::from(face_tiles).pow(2);
+        // Cone planes tilted out by two pixels at the face's edge: past
+        // the margin of the bins and the line tolerance of the queries.
+        let slope = 1.0 + 4.0 * MARGIN_PX / f64::from(size);
+        let faces = std::array::from_fn(|face| {
+            let frame = face_frame(face);
+            let seen: Vec<(f32, u32)> = far
+                .par_iter()
+                .copied()
+                .filter(|&(_, p)| may_touch_face(face, tris.get(p), at, slope))
+                .collect();
+            Bins::build(tris, &seen, grid, budget, |g| {
+                View::face(at, frame, size, g)
+            })
+        });
+        Some(LightFaces {
+            at,
+            faces,
+            near: near.iter().map(|&(_, p)| p).collect(),
+            // A point of the line `near_radius` from the light is seen off
+            // its direction by at most tolerance / near_radius (radians),
+            // which moves it by at most size * tolerance / near_radius
+            // pixels (the slope's derivative is at most 2 on a face): half
+            // the margin.
+            line_tolerance: 0.5 * MARGIN_PX * near_radius / f64::from(size),
+            size,
+        })
+    }
+
+    /// The face and the face pixel point that direction `d` (from the
+    /// light) passes through; `None` for a zero or non-finite `d`.
+    #[inline(always)]
+    fn project(&self, d: Vec3) -> Option<(usize, f32, f32)> {
+        let a = d.abs();
+        let axis = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let along = a[axis];
+        if !(along > 0.0 && along < f32::INFINITY) {
+            return None;
+        }
+        let face = 2 * axis + usize::from(d[axis] < 0.0);
+        let half = 0.5 * self.size as f32;
+        let (sx, sy) = (d[(axis + 1) % 3] / along, d[(axis + 2) % 3] / along);
+        // On the face's edge (a slope of exactly 1) the point is in its
+        // last tile, which holds what lies beyond the edge.
+        let last = self.size as f32 - 0.5;
+        let x = ((sx + 1.0) * half).min(last);
+        let y = ((1.0 - sy) * half).min(last);
+        Some((face, x, y))
+    }
+}
+
+/// Whether a triangle may reach into the cone of directions from `at` of
+/// face `face`, widened to slopes up to `slope`: it cannot when all its
+/// vertices lie beyond one of the cone's four planes through `at` (right
+/// for vertices behind the light too). Spares most triangles the full
+/// footprint on the faces they are not seen on.
+fn may_touch_face(face: usize, tri: &[Vec3; 3], at: DVec3, slope: f64) -> bool {
+    let axis = face / 2;
+    let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+    let rel = tri.map(|v| v.as_dvec3() - at);
+    let z = rel.map(|r| sign * slope * r[axis]);
+    [(axis + 1) % 3, (axis + 2) % 3].into_iter().all(|k| {
+        let above = (0..3).all(|i| rel[i][k] > z[i]);
+        let below = (0..3).all(|i| rel[i][k] < -z[i]);
+        !above && !below
+    })
+}
+
+/// Face `2 axis + (direction < 0)`: right, up and forward, where right and
+/// up are the next two axes (a face need not be right-handed; the query
+/// projects with the same frame).
+fn face_frame(face: usize) -> [DVec3; 3] {
+    let axis = face / 2;
+    let unit = |k: usize| DVec3::from_array(std::array::from_fn(|i| f64::from(u8::from(i == k))));
+    let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+    [
+        unit((axis + 1) % 3),
+        unit((axis + 2) % 3),
+        sign * unit(axis),
+    ]
+}
+
+/// An accelerator whose segments towards its targets go through
+/// [`LightBins`] (built for the targets given to `set_targets`); every
+/// other query, and every segment the bins do not answer, goes to `inner`.
+#[derive(Debug)]
+pub struct WithLightBins {
+    inner: Box<dyn Accelerator>,
+    bins: LightBins,
+}
+
+impl WithLightBins {
+    /// `inner` with bins of `face_tiles` tiles a face side for each target
+    /// `i` with `binned[i]`; `inner` is given all of `targets`. A later
+    /// `set_targets` bins the new targets of the same indices.
+    pub fn new(
+        mut inner: Box<dyn Accelerator>,
+        targets: &[Vec3],
+        binned: &[bool],
+        face_tiles: u32,
+    ) -> Self {
+        inner.set_targets(targets);
+        let bins = LightBins::build(inner.triangles(), targets, binned, face_tiles);
+        WithLightBins { inner, bins }
+    }
+
+    pub fn bins(&self) -> &LightBins {
+        &self.bins
+    }
+}
+
+impl Accelerator for WithLightBins {
+    fn triangles(&self) -> &Triangles {
+        self.inner.triangles()
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        self.inner.intersect(ray, t_min, t_max)
+    }
+
+    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        self.inner.occluded(ray, t_min, t_max)
+    }
+
+    fn set_targets(&mut self, targets: &[Vec3]) {
+        self.inner.set_targets(targets);
+        let (binned, tiles) = (std::mem::take(&mut self.bins.binned), self.bins.face_tiles);
+        self.bins = LightBins::build(self.inner.triangles(), targets, &binned, tiles);
+    }
+
+    #[inline]
+    fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, target: usize) -> bool {
+        match self.bins.occluded(target, ray, t_min, t_max) {
+            Some(blocked) => blocked,
+            None => self.inner.occluded_towards(ray, t_min, t_max, target),
+        }
+    }
+
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+        self.inner.crossings(ray, t_min, t_max, visit);
+    }
+
+    fn count_crossings(&self, ray: &Ray, t_min: f32, t_max: f32) -> u32 {
+        self.inner.count_crossings(ray, t_min, t_max)
+    }
+
+    fn stats(&self) -> AccelStats {
+        let mut s = self.inner.stats();
+        s.light_bin_references = self.bins.references();
+        s.memory_bytes += self.bins.memory_bytes();
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use geometry::{Ray, Triangles, Vec3};
+    use rand::Rng;
+
+    use super::{LightBins, WithLightBins};
+    use crate::testutil::{closed_box, point, rng, soup, vertex_or_midpoint};
+    use crate::{build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce};
+
+    /// The far end of the renderer's shadow segments.
+    const END: f32 = 1.0 - 1e-5;
+
+    /// Segments towards each light from random points, scene vertices and
+    /// edge midpoints, and points on the face edges' diagonal directions,
+    /// over three ranges: the bins' answer, when they give one, is brute
+    /// force's; they give one for nearly all, and both answers occur.
+    fn assert_segments_agree(tris: &Triangles, lights: &[Vec3], face_tiles: u32, seed: u64) {
+        let brute = BruteForce::new(tris.clone());
+        let bins = LightBins::build(tris, lights, &vec![true; lights.len()], face_tiles);
+        let mut r = rng(seed);
+        let (mut asked, mut answered, mut blocked) = (0, 0, 0);
+        for (i, &light) in lights.iter().enumerate() {
+            for k in 0..600 {
+                let origin = match k % 3 {
+                    0 => point(&mut r, -0.2, 1.2),
+                    1 => vertex_or_midpoint(&mut r, tris),
+                    // Directions from the light with two equal components:
+                    // on the edge between two faces.
+                    _ => {
+                        let s = r.gen_range(-0.7f32..0.7);
+                        let z = r.gen_range(-0.7f32..0.7);
+                        let v = [Vec3::new(s, s, z), Vec3::new(z, s, -s), Vec3::new(s, z, s)];
+                        light + v[k % 9 / 3]
+                    }
+                };
+                let ray = Ray::segment(origin, light);
+                for (t0, t1) in [(0.0, END), (0.0, 1.0), (0.4, 0.9)] {
+                    let want = brute.occluded(&ray, t0, t1);
+                    asked += 1;
+                    if let Some(got) = bins.occluded(i, &ray, t0, t1) {
+                        assert_eq!(got, want, "light {i} from {origin:?}, t in ({t0}, {t1})");
+                        answered += 1;
+                        blocked += usize::from(got);
+                    }
+                }
+            }
+        }
+        assert!(
+            answered * 100 >= asked * 95,
+            "{answered} of {asked} answered"
+        );
+        assert!(
+            blocked > 0 && blocked < answered,
+            "{blocked} of {answered} blocked"
+        );
+    }
+
+    #[test]
+    fn segments_towards_lights_in_and_around_a_soup_are_brute_forces() {
+        let tris = soup(21, 500, 0.25);
+        let lights = [
+            Vec3::new(0.5, 0.5, 0.5),
+            Vec3::new(0.13, 0.9, 0.31),
+            Vec3::new(2.0, 3.0, -1.5),
+        ];
+        for (face_tiles, seed) in [(1, 1), (6, 2), (32, 3)] {
+            assert_segments_agree(&tris, &lights, face_tiles, seed);
+        }
+    }
+
+    /// A ground reaching far beyond the lights, closed boxes with shared
+    /// edges, a light exactly on a box's top (its triangles are near the
+    /// light) and one in the plane of a box face.
+    #[test]
+    fn segments_over_a_ground_with_boxes_are_brute_forces() {
+        let mut tris = vec![
+            [
+                Vec3::new(-1e2, 0.0, -1e2),
+                Vec3::new(1e2, 0.0, -1e2),
+                Vec3::new(-1e2, 0.0, 1e2),
+            ],
+            [
+                Vec3::new(1e2, 0.0, -1e2),
+                Vec3::new(1e2, 0.0, 1e2),
+                Vec3::new(-1e2, 0.0, 1e2),
+            ],
+        ];
+        let mut r = rng(4);
+        for _ in 0..40 {
+            let lo = point(&mut r, 0.0, 1.0) * Vec3::new(1.0, 0.0, 1.0);
+            tris.extend(closed_box(lo, lo + Vec3::new(0.1, 0.3, 0.1)));
+        }
+        tris.extend(closed_box(
+            Vec3::new(0.4, 0.0, 0.4),
+            Vec3::new(0.6, 0.5, 0.6),
+        ));
+        let tris = Triangles::new(tris);
+        let lights = [
+            Vec3::new(0.5, 1.5, 0.5),
+            Vec3::new(0.5, 0.5, 0.5),
+            Vec3::new(0.6, 0.25, 0.9),
+        ];
+        let bins = LightBins::build(&tris, &lights, &[true; 3], 16);
+        assert!(
+            !bins.lights[1].as_ref().expect("binned").near.is_empty(),
+            "the light on the box has no near triangles: the test misses that path"
+        );
+        assert_segments_agree(&tris, &lights, 16, 5);
+    }
+
+    /// A segment that does not end at the light is not the bins' to
+    /// answer, and neither is a range beyond the segment.
+    #[test]
+    fn segments_that_break_the_contract_are_left_to_the_accelerator() {
+        let tris = soup(8, 100, 0.2);
+        let light = Vec3::new(0.5, 0.5, 0.5);
+        let bins = LightBins::build(&tris, &[light, light], &[true, false], 8);
+        let origin = Vec3::new(0.1, 0.2, 0.9);
+        let ray = Ray::segment(origin, light);
+        assert!(bins.occluded(0, &ray, 0.0, END).is_some());
+        let off = Ray::segment(origin, light + Vec3::new(0.0, 1e-3, 0.0));
+        assert_eq!(bins.occluded(0, &off, 0.0, END), None);
+        assert_eq!(bins.occluded(0, &ray, 0.0, 1.5), None);
+        assert_eq!(bins.occluded(0, &ray, -0.1, END), None);
+        assert_eq!(bins.occluded(1, &ray, 0.0, END), None);
+        let nan = Ray::segment(Vec3::new(f32::NAN, 0.0, 0.0), light);
+        assert_eq!(bins.occluded(0, &nan, 0.0, END), None);
+    }
+
+    /// Triangles filling a light's view would overflow every face's budget
+    /// at the coarsest tiles: those faces are not binned, and the wrapper's
+    /// answers stay brute force's through the accelerator.
+    #[test]
+    fn faces_over_budget_fall_back_to_the_accelerator() {
+        let mut r = rng(12);
+        let mut tris: Vec<[Vec3; 3]> = (0..1500)
+            .map(|_| {
+                let y = r.gen_range(1.0..3.0);
+                [
+                    Vec3::new(-50.0, y, -50.0),
+                    Vec3::new(50.0, y + 0.1, -50.0),
+                    Vec3::new(0.0, y - 0.1, 50.0),
+                ]
+            })
+            .collect();
+        tris.extend(closed_box(Vec3::splat(-0.5), Vec3::splat(0.5)));
+        let tris = Triangles::new(tris);
+        let lights = [Vec3::ZERO, Vec3::new(0.0, 0.7, 0.0)];
+        let inner = Box::new(BruteForce::new(tris.clone()));
+        let accel = WithLightBins::new(inner, &lights, &[true, true], 64);
+        assert!(
+            accel.bins().faces_unbinned() > 0,
+            "every face fit: the test proves nothing"
+        );
+        let brute = BruteForce::new(tris);
+        let mut r = rng(13);
+        for (i, &light) in lights.iter().enumerate() {
+            for _ in 0..300 {
+                let ray = Ray::segment(point(&mut r, -3.0, 3.0), light);
+                assert_eq!(
+                    accel.occluded_towards(&ray, 0.0, END, i),
+                    brute.occluded(&ray, 0.0, END)
+                );
+            }
+        }
+    }
+
+    /// The wrapper answers every query as brute force does, before and
+    /// after its targets change.
+    #[test]
+    fn the_wrapper_answers_every_query_as_brute_force() {
+        let tris = soup(30, 400, 0.2);
+        let inner = build_accelerator(AccelKind::Grid, tris.clone(), &AccelConfig::default())
+            .expect("builds");
+        let mut accel = WithLightBins::new(inner, &[Vec3::splat(0.5)], &[true, true], 16);
+        let brute = BruteForce::new(tris.clone());
+        let mut r = rng(31);
+        for round in 0..2 {
+            let lights = [point(&mut r, 0.0, 1.0), point(&mut r, -1.0, 2.0)];
+            accel.set_targets(&lights);
+            assert_eq!(
+                accel.stats().light_bin_references,
+                accel.bins().references()
+            );
+            for (i, &light) in lights.iter().enumerate() {
+                for _ in 0..300 {
+                    let o = if round == 0 {
+                        point(&mut r, -0.5, 1.5)
+                    } else {
+                        vertex_or_midpoint(&mut r, &tris)
+                    };
+                    let ray = Ray::segment(o, light);
+                    assert_eq!(
+                        accel.occluded_towards(&ray, 0.0, END, i),
+                        brute.occluded(&ray, 0.0, END)
+                    );
+                    assert_eq!(
+                        accel.intersect(&ray, 0.0, 1.0),
+                        brute.intersect(&ray, 0.0, 1.0)
+                    );
+                    assert_eq!(
+                        accel.count_crossings(&ray, 0.0, 1.0),
+                        brute.count_crossings(&ray, 0.0, 1.0)
+                    );
+                }
+            }
+        }
+    }
+}
