@@ -7,10 +7,12 @@
 #   defaults: scenes/generated/childpark_2l.toml 1024 100 1.1 2 3
 #
 # Counts the instructions of the render stage (`Integrator::render_tile`
-# and the binning, `TileBins::build`, inclusive: every pixel's rays, shading and
-# visibility, and the binning of the camera rays' triangles) on one thread
-# for RT, RT with shadows off, RT with camera rays through the accelerator
-# (`--primary accel`), and LMM none / ct at each kI, two runs at a time.
+# and the binning, `TileBins::build` and `LightBins::build`, inclusive:
+# every pixel's rays, shading and visibility, and the binning of the
+# camera rays' and the hard shadow rays' triangles) on one thread for RT,
+# RT with shadows off, RT with camera rays through the accelerator
+# (`--primary accel`), RT with shadow rays through the accelerator
+# (`--shadow-rays accel`), and LMM none / ct at each kI, two runs at a time.
 # The ratios are the issue's: ct/none, ct/RT, and the shadow work alone,
 # vis/RT = (ct - no shadows) / (RT - no shadows).
 set -euo pipefail
@@ -28,7 +30,7 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 
 configs=("rt|--method rt" "noshadow|--method rt --effects shadows=none"
-    "rtaccel|--method rt --primary accel")
+    "rtaccel|--method rt --primary accel" "rtnolight|--method rt --shadow-rays accel")
 for ki in "${kis[@]}"; do
     for m in none ct; do
         configs+=("$m-$ki|--method lmm --cc $cc --ki $ki --local-vis $m")
@@ -44,11 +46,13 @@ run() {
     callgrind_annotate --inclusive=yes --threshold=100 "$out/$name.cg" 2>/dev/null |
         # render_tile's total is its line with the binary's name; the
         # binning's (inlined from another crate) is its own file's line,
-        # plus the two per-triangle functions it runs on the pool.
+        # plus the per-triangle functions both binnings run on the pool.
         awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
              /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ ||
+             /light_bins.rs:accel_grid::light_bins::LightBins::build \[/ ||
              /tile_bins.rs:accel_grid::tile_bins::View::footprint \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::distance_bound \[/ {
+             /tile_bins.rs:accel_grid::tile_bins::distance_bound \[/ ||
+             /light_bins.rs:accel_grid::light_bins::may_touch_face \[/ {
                  gsub(",", "", $1); sum += $1 }
              END { printf "%.0f\n", sum }' >"$out/$name.ir"
 }
@@ -61,7 +65,8 @@ rt=$(ir rt)
 base=$(ir noshadow)
 echo "Instructions of the render stage, $scene at ${size}x${size}, CC $cc, one thread"
 echo "(bench/lmm_instructions.sh; RT $rt, RT without shadows $base,"
-echo " RT with camera rays through the accelerator $(ir rtaccel))"
+echo " RT with camera rays through the accelerator $(ir rtaccel),"
+echo " RT with shadow rays through the accelerator $(ir rtnolight))"
 echo
 echo "| kI | none (M) | ct (M) | ct/none | ct/RT | vis/RT |"
 echo "|---:|---:|---:|---:|---:|---:|"

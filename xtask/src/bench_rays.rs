@@ -19,12 +19,16 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator, TileBins, TileGrid};
+use accel_grid::{
+    build_accelerator, AccelConfig, AccelKind, Accelerator, TileBins, TileGrid, WithLightBins,
+};
 use anyhow::Context;
 use cpu_time::ThreadTime;
 use geometry::{offset_ray_origin, Ray, Vec3};
 use rayon::prelude::*;
-use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
+use shading::pipeline::{
+    make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob, LIGHT_FACE_TILES,
+};
 use shading::render::BIN_TILE;
 
 #[derive(Debug, clap::Args)]
@@ -135,10 +139,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         prepared.accel.as_ref(),
         &rays.primary,
     )?;
+    light_bins_row(&args, scene, &lights, &rays)?;
     println!();
     println!(
         "| RT render | wall time (s), nested, median of {} | CPU time (s) \
-         | CPU time without light targets (s) |",
+         | CPU time without light targets (no light tables or bins) (s) |",
         args.runs
     );
     println!("|---|---:|---:|---:|");
@@ -174,6 +179,48 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cpu_without.as_secs_f64()
         );
     }
+    Ok(())
+}
+
+/// The shadow rays through the nested grid behind [`WithLightBins`] (what
+/// the renderer casts hard shadow rays with), checked answer for answer
+/// against the nested grid alone; at the renderer's largest face tiles.
+fn light_bins_row(
+    args: &Args,
+    scene: &shading::Scene,
+    lights: &[Vec3],
+    rays: &RaySet,
+) -> anyhow::Result<()> {
+    let grid = || {
+        build_accelerator(
+            AccelKind::Nested,
+            scene.triangles.clone(),
+            &AccelConfig::default(),
+        )
+    };
+    let mut builds = Vec::new();
+    let mut accel = None;
+    let binned = vec![true; lights.len()];
+    for _ in 0..args.runs.max(1) {
+        let inner = grid()?;
+        let t = Instant::now();
+        accel = Some(WithLightBins::new(inner, lights, &binned, LIGHT_FACE_TILES));
+        builds.push(t.elapsed());
+    }
+    let accel = accel.context("no run")?;
+    let tl = median(args.runs, || {
+        cast_to_lights(&accel, &rays.shadow, &rays.light)
+    })?;
+    // `occluded` goes to the nested grid, `occluded_towards` to the bins.
+    check_same_answers(&accel, &rays.shadow, &rays.light)?;
+    let mrays = |d: Duration| rays.shadow.len() as f64 / d.as_secs_f64() / 1e6;
+    println!(
+        "| nested + light bins (to-light only; {} references) | | {:.1} | | | | | {:.4} | {:.4} |",
+        accel.bins().references(),
+        ms(median_of(builds)),
+        mrays(tl.wall),
+        mrays(tl.cpu),
+    );
     Ok(())
 }
 

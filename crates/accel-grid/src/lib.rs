@@ -26,6 +26,9 @@
 //! image tiles whose view frusta they may enter, nearest first, and a
 //! camera ray tests only its tile's bin, stopping at the first triangle
 //! that starts beyond its best hit. Its answers are `intersect`'s exactly.
+//! [`WithLightBins`] does the same from each target point for the
+//! segments of `occluded_towards`, on the tiles of six cube faces, in front
+//! of any accelerator ([`LightBins`]).
 //!
 //! Exactness holds for ray origins within about a hundred scene sizes of
 //! the scene: farther away, the rounding of the triangle test itself exceeds

@@ -263,6 +263,9 @@ impl LightFaces {
 /// vertices lie beyond one of the cone's four planes through `at` (right
 /// for vertices behind the light too). Spares most triangles the full
 /// footprint on the faces they are not seen on.
+// Never inlined: it runs on the pool, where bench/lmm_instructions.sh
+// finds it by name.
+#[inline(never)]
 fn may_touch_face(face: usize, tri: &[Vec3; 3], at: DVec3, slope: f64) -> bool {
     let axis = face / 2;
     let sign = if face % 2 == 0 { 1.0 } else { -1.0 };

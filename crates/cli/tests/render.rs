@@ -236,6 +236,54 @@ fn primary_accel_changes_no_pixel() {
     assert!(bins == accel, "the images differ");
 }
 
+/// `--shadow-rays accel` casts RT's shadow rays through the accelerator
+/// instead of the lights' bins: the same bytes, the same ray counts, and
+/// no binning span in the trace.
+#[test]
+fn shadow_rays_accel_changes_no_pixel() {
+    let tmp = temp("shadow-rays");
+    let dir = tmp.path();
+    let run = |mode: &str| {
+        let out = dir.join(format!("g-{mode}.png"));
+        let folded = dir.join(format!("g-{mode}.folded"));
+        let o = lmm(&[
+            "render",
+            "scenes/paper/gazebo.toml",
+            "--width",
+            "64",
+            "--height",
+            "48",
+            "--shadow-rays",
+            mode,
+            "--trace",
+            folded.to_str().expect("utf8"),
+            "--json",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let refs = v["accel"]["light_bin_references"]
+            .as_u64()
+            .expect("a count");
+        let shadow = v["rays"]["shadow"].as_u64().expect("a count");
+        let binned = std::fs::read_to_string(&folded)
+            .expect("trace")
+            .contains("light_bins::light_bins");
+        (std::fs::read(&out).expect("image"), shadow, refs, binned)
+    };
+    let (bins, rays_bins, refs, binned) = run("light-bins");
+    let (accel, rays_accel, accel_refs, accel_binned) = run("accel");
+    assert!(binned && refs > 0, "the light bins were not built");
+    assert!(
+        !accel_binned && accel_refs == 0,
+        "--shadow-rays accel built them"
+    );
+    assert!(rays_bins > 0);
+    assert_eq!(rays_bins, rays_accel);
+    assert!(bins == accel, "the images differ");
+}
+
 #[test]
 fn a_missing_scene_is_an_error_naming_it() {
     let o = lmm(&["render", "scenes/no-such-scene.toml", "--out", "/dev/null"]);

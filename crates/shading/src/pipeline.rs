@@ -74,7 +74,7 @@ pub enum ShadowRays {
 /// park at 1024², 64 and 256 cost 2 % and 1 % more instructions than 128,
 /// binning included (docs/perf-notes-rays.md). Fewer rays get fewer
 /// tiles, about one per 24 rays over the six faces.
-const LIGHT_FACE_TILES: u32 = 128;
+pub const LIGHT_FACE_TILES: u32 = 128;
 
 /// A light is binned when at least this many shadow rays per triangle
 /// are expected towards it (one per sample): on the child park (27 k
