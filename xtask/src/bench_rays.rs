@@ -59,6 +59,8 @@ struct RaySet {
     shadow: Vec<Ray>,
     /// The light each shadow segment ends at.
     light: Vec<usize>,
+    /// The primary ray (pixel) each shadow segment starts from.
+    pixel: Vec<usize>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -139,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         prepared.accel.as_ref(),
         &rays.primary,
     )?;
-    light_bins_row(&args, scene, &lights, &rays)?;
+    light_bins_row(&args, scene, &prepared.camera, &lights, &rays)?;
     println!();
     println!(
         "| RT render | wall time (s), nested, median of {} | CPU time (s) \
@@ -185,9 +187,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// The shadow rays through the nested grid behind [`WithLightBins`] (what
 /// the renderer casts hard shadow rays with), checked answer for answer
 /// against the nested grid alone; at the renderer's largest face tiles.
+/// In image rows (the dump's order, as for every other row) and in the
+/// renderer's order, tile by tile, where the rays of one tile share the
+/// bins' cache lines; the nested grid in tile order too, for the ratio.
 fn light_bins_row(
     args: &Args,
     scene: &shading::Scene,
+    camera: &geometry::Camera,
     lights: &[Vec3],
     rays: &RaySet,
 ) -> anyhow::Result<()> {
@@ -208,20 +214,68 @@ fn light_bins_row(
         builds.push(t.elapsed());
     }
     let accel = accel.context("no run")?;
-    let tl = median(args.runs, || {
-        cast_to_lights(&accel, &rays.shadow, &rays.light)
-    })?;
     // `occluded` goes to the nested grid, `occluded_towards` to the bins.
     check_same_answers(&accel, &rays.shadow, &rays.light)?;
+    let (shadow, light) = in_tile_order(camera, rays);
+    let mut plain = grid()?;
+    plain.set_targets(lights);
+    let rows = median(args.runs, || {
+        cast_to_lights(&accel, &rays.shadow, &rays.light)
+    })?;
+    let tiles = median(args.runs, || cast_to_lights(&accel, &shadow, &light))?;
+    let nested_tiles = median(args.runs, || {
+        cast_to_lights(plain.as_ref(), &shadow, &light)
+    })?;
     let mrays = |d: Duration| rays.shadow.len() as f64 / d.as_secs_f64() / 1e6;
-    println!(
-        "| nested + light bins (to-light only; {} references) | | {:.1} | | | | | {:.4} | {:.4} |",
-        accel.bins().references(),
-        ms(median_of(builds)),
-        mrays(tl.wall),
-        mrays(tl.cpu),
-    );
+    let refs = accel.bins().references();
+    let build = format!("{:.1}", ms(median_of(builds)));
+    for (what, t, build) in [
+        (
+            format!("nested + light bins (to-light only, image rows; {refs} references)"),
+            rows,
+            build.as_str(),
+        ),
+        (
+            "nested + light bins (to-light only, tile by tile)".to_string(),
+            tiles,
+            "",
+        ),
+        (
+            "nested (to-light only, tile by tile)".to_string(),
+            nested_tiles,
+            "",
+        ),
+    ] {
+        println!(
+            "| {what} | | {build} | | | | | {:.4} | {:.4} |",
+            mrays(t.wall),
+            mrays(t.cpu),
+        );
+    }
     Ok(())
+}
+
+/// The shadow rays and their lights in the renderer's order: by pixel,
+/// render tile by render tile.
+fn in_tile_order(camera: &geometry::Camera, rays: &RaySet) -> (Vec<Ray>, Vec<usize>) {
+    let tiles = TileGrid {
+        x0: 0,
+        y0: 0,
+        x1: camera.width(),
+        y1: camera.height(),
+        tile: shading::render::TILE,
+    };
+    let w = camera.width() as usize;
+    let mut rank = vec![0usize; rays.primary.len()];
+    for (k, (x, y)) in tiles.pixels().enumerate() {
+        rank[y as usize * w + x as usize] = k;
+    }
+    let mut order: Vec<usize> = (0..rays.shadow.len()).collect();
+    order.sort_by_key(|&i| rank[rays.pixel[i]]);
+    (
+        order.iter().map(|&i| rays.shadow[i]).collect(),
+        order.iter().map(|&i| rays.light[i]).collect(),
+    )
 }
 
 /// The camera rays through [`TileBins`] (what the renderer casts them
@@ -285,9 +339,10 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
     let primary: Vec<Ray> = (0..h)
         .flat_map(|y| (0..w).map(move |x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)))
         .collect();
-    let (shadow, light) = primary
+    let (shadow, (light, pixel)): (Vec<Ray>, (Vec<usize>, Vec<usize>)) = primary
         .par_iter()
-        .flat_map_iter(|ray| {
+        .enumerate()
+        .flat_map_iter(|(px, ray)| {
             let hit = accel.intersect(ray, 0.0, f32::INFINITY);
             let mut out = Vec::new();
             if let Some(hit) = hit {
@@ -301,7 +356,7 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
                 }
                 for (i, l) in scene.lights.iter().enumerate() {
                     if n.dot(l.position - p) > 0.0 {
-                        out.push((Ray::segment(offset_ray_origin(p, n), l.position), i));
+                        out.push((Ray::segment(offset_ray_origin(p, n), l.position), (i, px)));
                     }
                 }
             }
@@ -312,6 +367,7 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
         primary,
         shadow,
         light,
+        pixel,
     }
 }
 

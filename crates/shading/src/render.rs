@@ -11,7 +11,7 @@ use crate::effects::{EffectsPlan, ShadowMode};
 use crate::Scene;
 
 /// Side of the square tiles the image is cut into for parallel rendering.
-const TILE: u32 = 16;
+pub const TILE: u32 = 16;
 
 /// Side of the squares the camera rays' triangles are binned by
 /// ([`TileBins`]): smaller bins hold fewer triangles per ray, at more
