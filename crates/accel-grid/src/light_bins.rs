@@ -73,7 +73,7 @@ impl LightBins {
     /// Bins `tris` for segments towards each light `i` of `targets` with
     /// `binned[i]`: six faces of `face_tiles` tiles a side per light (the
     /// tiles coarsen per face when its references would exceed four per
-    /// triangle plus two per tile), while all lights' bins stay within
+    /// triangle plus two per tile), until all lights' bins reach
     /// [`MAX_REFERENCES`].
     pub fn build(
         tris: &Triangles,
@@ -81,23 +81,54 @@ impl LightBins {
         binned: &[bool],
         face_tiles: u32,
     ) -> LightBins {
+        Self::build_capped(tris, targets, binned, face_tiles, MAX_REFERENCES)
+    }
+
+    /// [`Self::build`] with a reference budget of `cap` (tests use a small
+    /// one).
+    fn build_capped(
+        tris: &Triangles,
+        targets: &[Vec3],
+        binned: &[bool],
+        face_tiles: u32,
+        cap: usize,
+    ) -> LightBins {
         let _span = tracing::info_span!("light_bins", lights = targets.len()).entered();
         let face_tiles = face_tiles.max(1);
+        let wanted = |i: usize| binned.get(i).copied().unwrap_or(false);
         let mut total = 0;
-        let mut lights = Vec::with_capacity(targets.len());
-        for (i, &at) in targets.iter().enumerate() {
-            let wanted = binned.get(i).copied().unwrap_or(false);
-            if wanted && total >= MAX_REFERENCES {
+        let mut lights: Vec<Option<LightFaces>> = Vec::with_capacity(targets.len());
+        // A pool's worth of lights at a time: each light's sort and fills
+        // run on one thread, so lights side by side keep the pool busy,
+        // and the budget is checked between batches (a batch may pass it
+        // by its own references, never by more).
+        let batch = rayon::current_num_threads().max(1);
+        for (b, chunk) in targets.chunks(batch).enumerate() {
+            let first = b * batch;
+            let over = total >= cap;
+            let built: Vec<Option<LightFaces>> = chunk
+                .par_iter()
+                .enumerate()
+                .map(|(k, &at)| {
+                    let build = wanted(first + k) && !over;
+                    build
+                        .then(|| LightFaces::build(tris, at.as_dvec3(), face_tiles))
+                        .flatten()
+                })
+                .collect();
+            for k in (0..chunk.len()).filter(|&k| over && wanted(first + k)) {
                 tracing::warn!(
-                    "light {i}'s shadow rays go through the accelerator: the lights before it \
-                     fill the light bins' budget of {MAX_REFERENCES} references"
+                    "light {}'s shadow rays go through the accelerator: the lights before it \
+                     fill the light bins' budget of {cap} references",
+                    first + k
                 );
             }
-            let faces = (wanted && total < MAX_REFERENCES)
-                .then(|| LightFaces::build(tris, at.as_dvec3(), face_tiles))
-                .flatten();
-            total += faces.as_ref().map_or(0, LightFaces::references);
-            lights.push(faces);
+            total += built
+                .iter()
+                .flatten()
+                .map(LightFaces::references)
+                .sum::<usize>();
+            lights.extend(built);
         }
         LightBins {
             lights,
@@ -529,6 +560,24 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Past the reference budget, further lights are not binned (their
+    /// segments go to the accelerator); the first batch always is.
+    #[test]
+    fn lights_past_the_reference_budget_are_not_binned() {
+        let tris = soup(40, 200, 0.2);
+        let lights: Vec<Vec3> = (0..6)
+            .map(|i| Vec3::new(0.1 + 0.15 * i as f32, 0.5, 0.5))
+            .collect();
+        let bins = LightBins::build_capped(&tris, &lights, &[true; 6], 8, 1);
+        let binned = bins.lights_binned();
+        assert!((1..6).contains(&binned), "{binned} of 6 lights binned");
+        assert!(bins.lights[binned..].iter().all(Option::is_none));
+        let ray = Ray::segment(Vec3::new(0.5, 0.9, 0.2), lights[5]);
+        assert_eq!(bins.occluded(5, &ray, 0.0, END), None);
+        let all = LightBins::build(&tris, &lights, &[true; 6], 8);
+        assert_eq!(all.lights_binned(), 6);
     }
 
     /// The wrapper answers every query as brute force does, before and
