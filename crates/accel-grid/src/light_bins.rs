@@ -38,6 +38,11 @@ const FACE_TILE: u32 = 8;
 /// text. Scenes seldom have any; a light on a surface has that surface's.
 const NEAR_FRACTION: f64 = 1e-2;
 
+/// A light with more near triangles than this (a light inside a finely
+/// meshed lamp) is not binned: every one of its segments would test them
+/// all.
+const MAX_NEAR: usize = 64;
+
 /// The references all lights' bins may hold together (24 bytes each, some
 /// 200 MB): past it, further lights are not binned and their shadow rays
 /// go to the accelerator.
@@ -210,6 +215,8 @@ impl LightFaces {
         binned + self.near.len()
     }
 
+    /// The faces of the light at `at`; `None` for a light or scene that
+    /// is not finite, or one with more than [`MAX_NEAR`] near triangles.
     fn build(tris: &Triangles, at: DVec3, face_tiles: u32) -> Option<LightFaces> {
         if !at.is_finite() {
             return None;
@@ -224,6 +231,9 @@ impl LightFaces {
         let order = distance_order(at, tris);
         let split = order.partition_point(|&(lb, _)| f64::from(lb) < near_radius);
         let (near, far) = order.split_at(split);
+        if near.len() > MAX_NEAR {
+            return None;
+        }
         let size = face_tiles * FACE_TILE;
         let grid = TileGrid {
             x0: 0,
@@ -578,6 +588,26 @@ mod tests {
         assert_eq!(bins.occluded(5, &ray, 0.0, END), None);
         let all = LightBins::build(&tris, &lights, &[true; 6], 8);
         assert_eq!(all.lights_binned(), 6);
+    }
+
+    /// A light wrapped in many tiny triangles (a finely meshed lamp) would
+    /// make every segment test them all: it is left to the accelerator.
+    #[test]
+    fn a_light_in_a_fine_mesh_is_not_binned() {
+        let mut tris: Vec<[Vec3; 3]> = soup(41, 50, 0.2).as_slice().to_vec();
+        let light = Vec3::splat(0.5);
+        let mut r = rng(42);
+        for _ in 0..100 {
+            let c = light + 0.004 * crate::testutil::direction(&mut r).normalize();
+            tris.push([
+                c,
+                c + Vec3::new(1e-3, 0.0, 0.0),
+                c + Vec3::new(0.0, 1e-3, 0.0),
+            ]);
+        }
+        let tris = Triangles::new(tris);
+        let bins = LightBins::build(&tris, &[light, Vec3::new(0.1, 0.9, 0.1)], &[true; 2], 8);
+        assert!(bins.lights[0].is_none() && bins.lights[1].is_some());
     }
 
     /// The wrapper answers every query as brute force does, before and
