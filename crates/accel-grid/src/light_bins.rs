@@ -36,7 +36,13 @@ const FACE_TILE: u32 = 8;
 /// Triangles within this fraction of a light's reach (the farthest scene
 /// point from it) are tested by every segment towards it: see the module
 /// text. Scenes seldom have any; a light on a surface has that surface's.
-const NEAR_FRACTION: f64 = 1e-2;
+/// It sets the line tolerance (0.5 NEAR_FRACTION reach / face pixels, at
+/// least 5e-7 of the reach), which must exceed the miss of a segment made
+/// by `Ray::segment` (half an ulp of its length per coordinate, 6e-8 of
+/// the reach at most for a segment from within the scene); a smaller
+/// fraction would refuse real segments, a larger one would, with a large
+/// ground, put whole objects in the near list.
+const NEAR_FRACTION: f64 = 1e-3;
 
 /// A light with more near triangles than this (a light inside a finely
 /// meshed lamp) is not binned: every one of its segments would test them
@@ -598,11 +604,11 @@ mod tests {
         let light = Vec3::splat(0.5);
         let mut r = rng(42);
         for _ in 0..100 {
-            let c = light + 0.004 * crate::testutil::direction(&mut r).normalize();
+            let c = light + 5e-4 * crate::testutil::direction(&mut r).normalize();
             tris.push([
                 c,
-                c + Vec3::new(1e-3, 0.0, 0.0),
-                c + Vec3::new(0.0, 1e-3, 0.0),
+                c + Vec3::new(1e-4, 0.0, 0.0),
+                c + Vec3::new(0.0, 1e-4, 0.0),
             ]);
         }
         let tris = Triangles::new(tris);
