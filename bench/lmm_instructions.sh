@@ -7,7 +7,7 @@
 #   defaults: scenes/generated/childpark_2l.toml 1024 100 1.1 2 3
 #
 # Counts the instructions of the render stage (`Integrator::render_tile`
-# and the binning, `TileBins::build` and `LightBins::build`, inclusive:
+# and the binning, `TileBins::build` inclusive and the light bins' cost:
 # every pixel's rays, shading and visibility, and the binning of the
 # camera rays' and the hard shadow rays' triangles) on one thread for RT,
 # RT with shadows off, RT with camera rays through the accelerator
@@ -43,30 +43,44 @@ run() {
     valgrind --tool=callgrind --callgrind-out-file="$out/$name.cg" \
         "$bin" render "$scene" --width "$size" --height "$size" --threads 1 -q \
         --out "$out/$name.png" $args >/dev/null 2>&1
-    callgrind_annotate --inclusive=yes --threshold=100 "$out/$name.cg" 2>/dev/null |
-        # render_tile's total is its line with the binary's name; the
-        # binning's (inlined from another crate) is its own file's line,
-        # plus the per-triangle functions both binnings run on the pool.
-        awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ ||
-             /light_bins.rs:accel_grid::light_bins::LightBins::build \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::View::footprint \[/ ||
-             /tile_bins.rs:accel_grid::tile_bins::distance_bound \[/ ||
-             /light_bins.rs:accel_grid::light_bins::may_touch_face \[/ {
-                 gsub(",", "", $1); sum += $1 }
-             END { printf "%.0f\n", sum }' >"$out/$name.ir"
+    local ann
+    ann=$(callgrind_annotate --inclusive=yes --threshold=100 "$out/$name.cg" 2>/dev/null)
+    # Three figures: render_tile (its line with the binary's name); that
+    # plus the camera rays' binning (inlined from another crate, so its own
+    # file's line, plus the per-triangle functions it runs on the pool);
+    # and the whole program.
+    awk '/render.rs:shading::render::Integrator::render_tile \[/ {
+             gsub(",", "", $1); print $1 }' <<<"$ann" | head -1 >"$out/$name.tile"
+    awk '/render.rs:shading::render::Integrator::render_tile \[/ ||
+         /tile_bins.rs:accel_grid::tile_bins::TileBins::build$/ ||
+         /tile_bins.rs:accel_grid::tile_bins::View::footprint \[/ ||
+         /tile_bins.rs:accel_grid::tile_bins::distance_bound \[/ {
+             gsub(",", "", $1); sum += $1 }
+         END { printf "%.0f\n", sum }' <<<"$ann" >"$out/$name.ir"
+    awk '/PROGRAM TOTALS/ { gsub(",", "", $1); print $1 }' <<<"$ann" >"$out/$name.total"
 }
 export -f run
 export bin scene size out
 printf '%s\n' "${configs[@]}" | xargs -d '\n' -P 2 -I{} bash -c 'run "$@"' _ {}
 
 ir() { cat "$out/$1.ir"; }
+# The light bins (RT's hard shadow rays) share the binning functions with
+# the camera rays' bins and run partly on the pool, so their cost is taken
+# from the whole program instead: what RT costs beyond RT with
+# `--shadow-rays accel`, less what its render_tile saves. RT's render
+# stage is then its render_tile, the camera binning (as in the run without
+# light bins) and that cost.
+num() { cat "$out/$1.$2"; }
+light=$(( $(num rt total) - $(num rtnolight total) - $(num rt tile) + $(num rtnolight tile) ))
+echo "$(( $(num rt tile) + $(num rtnolight ir) - $(num rtnolight tile) + light ))" >"$out/rt.ir"
+echo "$(( $(num rtaccel tile) + light ))" >"$out/rtaccel.ir"
 rt=$(ir rt)
 base=$(ir noshadow)
 echo "Instructions of the render stage, $scene at ${size}x${size}, CC $cc, one thread"
 echo "(bench/lmm_instructions.sh; RT $rt, RT without shadows $base,"
 echo " RT with camera rays through the accelerator $(ir rtaccel),"
-echo " RT with shadow rays through the accelerator $(ir rtnolight))"
+echo " RT with shadow rays through the accelerator $(ir rtnolight);"
+echo " the light binning in RT: $light)"
 echo
 echo "| kI | none (M) | ct (M) | ct/none | ct/RT | vis/RT |"
 echo "|---:|---:|---:|---:|---:|---:|"

@@ -651,8 +651,24 @@ fn segments_towards_targets_match_brute_force() {
             let mut a = build_accelerator(kind, tris.clone(), &config).expect("builds");
             if binned {
                 let all = vec![true; points.len()];
-                a = Box::new(WithLightBins::new(a, &points, &all, 16));
-                assert!(a.stats().light_bin_references > 0, "{name}");
+                let with = WithLightBins::new(a, &points, &all, 16);
+                // Not vacuous: the bins answer most segments named after
+                // the target they end at.
+                let named = segments.iter().filter(|((r, _, _), i)| {
+                    let end = r.origin + r.dir;
+                    (end - points[*i]).length() <= 1e-6 * points[*i].length().max(1.0)
+                });
+                let (total, answered) = named.fold((0, 0), |(n, k), ((r, t0, t1), i)| {
+                    (
+                        n + 1,
+                        k + usize::from(with.bins().occluded(*i, r, *t0, *t1).is_some()),
+                    )
+                });
+                assert!(
+                    answered * 10 >= total * 8,
+                    "{name}: {answered} of {total} answered"
+                );
+                a = Box::new(with);
             } else {
                 a.set_targets(&points);
             }

@@ -13,11 +13,12 @@
 //! the same ray and range, offered every triangle that test could report.
 //! A triangle hit at X lies, seen from the light, within a rounding of the
 //! segment's own direction, as the segment's line passes within a rounding
-//! of the light; the bins' one-pixel margin covers that whenever X is at
-//! least [`NEAR_FRACTION`] of the light's reach away from it. Triangles
-//! nearer than that are tested by every segment of the light, and a
-//! segment whose line misses the light by more than the margin covers is
-//! left to the accelerator.
+//! of the light: [`MISS`] of the segment's length at most, or the
+//! accelerator answers. The bins' one-pixel margin holds that (at most
+//! 0.31 pixel) and the watertight test's own f32 slack (a fraction of a
+//! pixel) whenever X is at least a multiple of the miss away from the
+//! light; the triangles nearer than that to the light, in a short list
+//! nearest first, are tested too.
 //!
 //! Written here for the reason [`crate::TileBins`] is: it must reproduce
 //! this crate's test bit for bit.
@@ -33,26 +34,32 @@ use crate::{AccelStats, Accelerator, Hit};
 /// entries then prefilter within a tile.
 const FACE_TILE: u32 = 8;
 
-/// Triangles within this fraction of a light's reach (the farthest scene
-/// point from it) are tested by every segment towards it: see the module
-/// text. Scenes seldom have any; a light on a surface has that surface's.
-/// It sets the line tolerance (0.5 NEAR_FRACTION reach / face pixels, at
-/// least 5e-7 of the reach), which must exceed the miss of a segment made
-/// by `Ray::segment` (half an ulp of its length per coordinate, 6e-8 of
-/// the reach at most for a segment from within the scene); a smaller
-/// fraction would refuse real segments, a larger one would, with a large
-/// ground, put whole objects in the near list.
-const NEAR_FRACTION: f64 = 1e-3;
+/// How far a segment's line may pass from the light, relative to the
+/// segment's length: twice what `Ray::segment` leaves (half an ulp of the
+/// direction per coordinate, 1.03e-7 of the length).
+const MISS: f64 = 2e-7;
 
-/// A light with more near triangles than this (a light inside a finely
-/// meshed lamp) is not binned: every one of its segments would test them
-/// all.
-const MAX_NEAR: usize = 64;
+/// A point seen off a segment's direction by `MISS` length / distance
+/// radians moves by sqrt(6) / 2 face pixels per radian and pixel of face
+/// (the slopes' derivatives at a face's corner): triangles nearer to the
+/// light than `near_factor = sqrt(6) / 2 size MISS / NEAR_SHIFT` times
+/// the segment's length (some 8e-4 at 1,024 pixels) could move by more
+/// than this part of a pixel and are tested from the near list.
+const NEAR_SHIFT: f64 = 0.31;
 
-/// The references all lights' bins may hold together (24 bytes each, some
-/// 200 MB): past it, further lights are not binned and their shadow rays
-/// go to the accelerator.
-pub const MAX_REFERENCES: usize = 1 << 23;
+/// A light with more triangles within the near distance of its longest
+/// segment (a light inside a finely meshed lamp, or a large ground that
+/// makes every segment long) is not binned: short segments still test
+/// only their own near triangles, but the list would have no bound.
+const MAX_NEAR: usize = 4096;
+
+/// The bytes all lights' bins may hold together: past it, further lights
+/// are not binned and their shadow rays go to the accelerator.
+pub const MAX_BYTES: usize = 200 << 20;
+
+/// The largest face tiles a side [`LightBins::build`] takes (a face's tile
+/// count must stay far inside `u32`).
+pub const MAX_FACE_TILES: u32 = 1024;
 
 /// The lights' bins: per binned light (an accelerator target), six faces
 /// of `face_tiles` x `face_tiles` tiles.
@@ -71,11 +78,12 @@ struct LightFaces {
     /// Face `2 axis + (direction < 0)`; `None` when its bins would exceed
     /// the budget (its segments go to the accelerator).
     faces: [Option<Bins>; 6],
-    /// Triangles too near the light for the faces' margin.
-    near: Vec<u32>,
-    /// A segment's line must pass this close to the light (in each
-    /// coordinate) for its direction to find its blockers' tile.
-    line_tolerance: f64,
+    /// The triangles within `near_factor` times the light's reach,
+    /// `(distance bound, prim)` nearest first: a segment tests those
+    /// within `near_factor` times its own length, which the faces' margin
+    /// may miss.
+    near: Vec<(f32, u32)>,
+    near_factor: f32,
     /// Face pixels per side.
     size: u32,
 }
@@ -85,61 +93,67 @@ impl LightBins {
     /// `binned[i]`: six faces of `face_tiles` tiles a side per light (the
     /// tiles coarsen per face when its references would exceed four per
     /// triangle plus two per tile), until all lights' bins reach
-    /// [`MAX_REFERENCES`].
+    /// [`MAX_BYTES`].
     pub fn build(
         tris: &Triangles,
         targets: &[Vec3],
         binned: &[bool],
         face_tiles: u32,
     ) -> LightBins {
-        Self::build_capped(tris, targets, binned, face_tiles, MAX_REFERENCES)
+        let threads = rayon::current_num_threads();
+        Self::build_capped(tris, targets, binned, face_tiles, MAX_BYTES, threads)
     }
 
-    /// [`Self::build`] with a reference budget of `cap` (tests use a small
-    /// one).
+    /// [`Self::build`] with a budget of `cap` bytes, at most `threads`
+    /// lights at a time (tests fix both).
     fn build_capped(
         tris: &Triangles,
         targets: &[Vec3],
         binned: &[bool],
         face_tiles: u32,
         cap: usize,
+        threads: usize,
     ) -> LightBins {
         let _span = tracing::info_span!("light_bins", lights = targets.len()).entered();
-        let face_tiles = face_tiles.max(1);
+        let face_tiles = face_tiles.clamp(1, MAX_FACE_TILES);
         let wanted = |i: usize| binned.get(i).copied().unwrap_or(false);
-        let mut total = 0;
+        let (mut total, mut largest) = (0usize, 0usize);
         let mut lights: Vec<Option<LightFaces>> = Vec::with_capacity(targets.len());
-        // A pool's worth of lights at a time: each light's sort and fills
-        // run on one thread, so lights side by side keep the pool busy,
-        // and the budget is checked between batches (a batch may pass it
-        // by its own references, never by more).
-        let batch = rayon::current_num_threads().max(1);
-        for (b, chunk) in targets.chunks(batch).enumerate() {
-            let first = b * batch;
+        // Several lights at a time: each light's sort and fills run on one
+        // thread, so lights side by side keep the pool busy. A batch is at
+        // most what the budget left holds of the largest light so far
+        // (one light while none is known), so that it passes the budget by
+        // at most one light's bins.
+        let mut next = 0;
+        while next < targets.len() {
+            let room = cap.saturating_sub(total);
+            let batch = match largest {
+                0 => 1,
+                l => (room / l).clamp(1, threads.max(1)),
+            };
+            let end = (next + batch).min(targets.len());
             let over = total >= cap;
-            let built: Vec<Option<LightFaces>> = chunk
-                .par_iter()
-                .enumerate()
-                .map(|(k, &at)| {
-                    let build = wanted(first + k) && !over;
+            let built: Vec<Option<LightFaces>> = (next..end)
+                .into_par_iter()
+                .map(|i| {
+                    let build = wanted(i) && !over;
                     build
-                        .then(|| LightFaces::build(tris, at.as_dvec3(), face_tiles))
+                        .then(|| LightFaces::build(tris, targets[i].as_dvec3(), face_tiles, i))
                         .flatten()
                 })
                 .collect();
-            for k in (0..chunk.len()).filter(|&k| over && wanted(first + k)) {
+            for i in (next..end).filter(|&i| over && wanted(i)) {
                 tracing::warn!(
-                    "light {}'s shadow rays go through the accelerator: the lights before it \
-                     fill the light bins' budget of {cap} references",
-                    first + k
+                    "light {i}'s shadow rays go through the accelerator: the lights before it \
+                     fill the light bins' budget of {cap} bytes"
                 );
             }
-            total += built
-                .iter()
-                .flatten()
-                .map(LightFaces::references)
-                .sum::<usize>();
+            for l in built.iter().flatten() {
+                total += l.memory_bytes();
+                largest = largest.max(l.memory_bytes());
+            }
             lights.extend(built);
+            next = end;
         }
         LightBins {
             lights,
@@ -164,22 +178,30 @@ impl LightBins {
         if !(t_min >= 0.0 && t_max <= 1.0) {
             return None;
         }
-        // Compared per lane, so that a NaN coordinate fails too.
-        let miss = (ray.origin.as_dvec3() + ray.dir.as_dvec3() - l.at).abs();
-        if !miss.cmple(DVec3::splat(l.line_tolerance)).all() {
+        let len = ray.dir.as_dvec3().length();
+        let miss = ray.origin.as_dvec3() + ray.dir.as_dvec3() - l.at;
+        // A NaN miss is not within it either.
+        let within = miss.length() <= MISS * len;
+        if !within {
             return None;
         }
         let (face, x, y) = l.project(-ray.dir)?;
         let bins = l.faces[face].as_ref()?;
-        let bin = bins.bin(x as u32, y as u32)?;
+        // On the face's edge (a slope of exactly 1) the point is in the
+        // last tile, which holds what lies beyond the edge; the pixel box
+        // test keeps the point itself.
+        let last = l.size - 1;
+        let bin = bins.bin((x as u32).min(last), (y as u32).min(last))?;
         let w = WatertightRay::new(ray);
         let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
-        if l.near.iter().any(|&p| hits(p)) {
+        let near = l.near_factor * len as f32;
+        let close = l.near.iter().take_while(|&&(lb, _)| lb < near);
+        if close.into_iter().any(|&(_, p)| hits(p)) {
             return Some(true);
         }
         // A hit lies within the segment's length (plus the line's miss) of
         // the light; triangles starting beyond cannot block it.
-        let reach = ray.dir.length() * (1.0 + 1e-5) + l.line_tolerance as f32;
+        let reach = (len * (1.0 + 1e-5 + MISS)) as f32;
         for e in bin {
             if e.lb > reach {
                 break;
@@ -201,17 +223,23 @@ impl LightBins {
     }
 
     /// Faces (over all lights) that were not binned, over budget.
-    pub fn faces_unbinned(&self) -> usize {
+    #[cfg(test)]
+    fn faces_unbinned(&self) -> usize {
         let faces = self.lights.iter().flatten();
         faces
             .map(|l| l.faces.iter().filter(|f| f.is_none()).count())
             .sum()
     }
 
-    /// Bytes held: the entries and the packed triangles.
+    /// Bytes held: the lights' bins and the packed triangles.
     pub fn memory_bytes(&self) -> usize {
-        self.references() * std::mem::size_of::<crate::tile_bins::Entry>()
-            + self.tris.len() * std::mem::size_of::<PackedTriangle>()
+        let lights: usize = self
+            .lights
+            .iter()
+            .flatten()
+            .map(LightFaces::memory_bytes)
+            .sum();
+        lights + self.tris.len() * std::mem::size_of::<PackedTriangle>()
     }
 }
 
@@ -221,9 +249,18 @@ impl LightFaces {
         binned + self.near.len()
     }
 
-    /// The faces of the light at `at`; `None` for a light or scene that
-    /// is not finite, or one with more than [`MAX_NEAR`] near triangles.
-    fn build(tris: &Triangles, at: DVec3, face_tiles: u32) -> Option<LightFaces> {
+    fn memory_bytes(&self) -> usize {
+        let binned: usize = self.faces.iter().flatten().map(Bins::memory_bytes).sum();
+        binned + self.near.len() * std::mem::size_of::<(f32, u32)>()
+    }
+
+    /// The faces of light `light` at `at`; `None` for a light or scene
+    /// that is not finite, or one with more than [`MAX_NEAR`] near
+    /// triangles (said in a warning).
+    // Never inlined: it runs on the pool, where bench/lmm_instructions.sh
+    // could find it by name.
+    #[inline(never)]
+    fn build(tris: &Triangles, at: DVec3, face_tiles: u32, light: usize) -> Option<LightFaces> {
         if !at.is_finite() {
             return None;
         }
@@ -233,14 +270,21 @@ impl LightFaces {
         if !reach.is_finite() {
             return None;
         }
-        let near_radius = NEAR_FRACTION * reach;
+        let size = face_tiles * FACE_TILE;
+        let near_factor = 0.5 * 6f64.sqrt() * f64::from(size) * MISS / NEAR_SHIFT;
+        // Every segment from the scene is at most `reach` long; the slack
+        // covers the offset origins just outside its box.
+        let near_radius = 1.01 * near_factor * reach;
         let order = distance_order(at, tris);
-        let split = order.partition_point(|&(lb, _)| f64::from(lb) < near_radius);
-        let (near, far) = order.split_at(split);
+        let near = &order[..order.partition_point(|&(lb, _)| f64::from(lb) < near_radius)];
         if near.len() > MAX_NEAR {
+            tracing::warn!(
+                "light {light}'s shadow rays go through the accelerator: {} triangles lie \
+                 within {near_radius:.3e} of it (binned lights allow {MAX_NEAR})",
+                near.len()
+            );
             return None;
         }
-        let size = face_tiles * FACE_TILE;
         let grid = TileGrid {
             x0: 0,
             y0: 0,
@@ -248,13 +292,13 @@ impl LightFaces {
             y1: size,
             tile: FACE_TILE,
         };
-        let budget = 4 * far.len() as u64 + 2 * u64::from(face_tiles).pow(2);
+        let budget = 4 * order.len() as u64 + 2 * u64::from(face_tiles).pow(2);
         // Cone planes tilted out by two pixels at the face's edge: past
         // the margin of the bins and the line tolerance of the queries.
         let slope = 1.0 + 4.0 * MARGIN_PX / f64::from(size);
         let faces = std::array::from_fn(|face| {
             let frame = face_frame(face);
-            let seen: Vec<(f32, u32)> = far
+            let seen: Vec<(f32, u32)> = order
                 .par_iter()
                 .copied()
                 .filter(|&(_, p)| may_touch_face(face, tris.get(p), at, slope))
@@ -266,13 +310,8 @@ impl LightFaces {
         Some(LightFaces {
             at,
             faces,
-            near: near.iter().map(|&(_, p)| p).collect(),
-            // A point of the line `near_radius` from the light is seen off
-            // its direction by at most tolerance / near_radius (radians),
-            // which moves it by at most size * tolerance / near_radius
-            // pixels (the slope's derivative is at most 2 on a face): half
-            // the margin.
-            line_tolerance: 0.5 * MARGIN_PX * near_radius / f64::from(size),
+            near: near.to_vec(),
+            near_factor: near_factor as f32,
             size,
         })
     }
@@ -296,12 +335,7 @@ impl LightFaces {
         let face = 2 * axis + usize::from(d[axis] < 0.0);
         let half = 0.5 * self.size as f32;
         let (sx, sy) = (d[(axis + 1) % 3] / along, d[(axis + 2) % 3] / along);
-        // On the face's edge (a slope of exactly 1) the point is in its
-        // last tile, which holds what lies beyond the edge.
-        let last = self.size as f32 - 0.5;
-        let x = ((sx + 1.0) * half).min(last);
-        let y = ((1.0 - sy) * half).min(last);
-        Some((face, x, y))
+        Some((face, (sx + 1.0) * half, (1.0 - sy) * half))
     }
 }
 
@@ -365,6 +399,12 @@ impl WithLightBins {
 
     pub fn bins(&self) -> &LightBins {
         &self.bins
+    }
+
+    /// The wrapped accelerator, with its targets (when no light could be
+    /// binned, the wrapper only costs the triangles' copy).
+    pub fn into_inner(self) -> Box<dyn Accelerator> {
+        self.inner
     }
 }
 
@@ -521,6 +561,84 @@ mod tests {
         assert_segments_agree(&tris, &lights, 16, 5);
     }
 
+    /// Segments whose far end misses the light by up to [`super::MISS`]
+    /// of their length (the worst the bins accept), from points in every
+    /// direction and on
+    /// the faces' edges and corners (two or three equal components): still
+    /// brute force's answers.
+    #[test]
+    fn segments_missing_the_light_by_the_tolerance_are_brute_forces() {
+        let tris = soup(50, 800, 0.15);
+        let light = Vec3::new(0.45, 0.55, 0.5);
+        let bins = LightBins::build(&tris, &[light], &[true], 32);
+        let brute = BruteForce::new(tris.clone());
+        let mut r = rng(51);
+        let (mut answered, mut blocked) = (0, 0);
+        for k in 0..6000 {
+            let s = r.gen_range(-0.6f32..0.6);
+            let t = r.gen_range(-0.6f32..0.6);
+            let d = match k % 4 {
+                0 => point(&mut r, -0.6, 0.6),
+                1 => Vec3::new(s, s, t),
+                2 => Vec3::new(s, -s, s),
+                _ => Vec3::splat(s),
+            };
+            let miss = crate::testutil::direction(&mut r).normalize();
+            let miss = miss * 0.99 * super::MISS as f32 * d.length();
+            let ray = Ray::segment(light + d, light + miss);
+            if let Some(got) = bins.occluded(0, &ray, 0.0, END) {
+                assert_eq!(
+                    got,
+                    brute.occluded(&ray, 0.0, END),
+                    "from {d:?}, miss {miss:?}"
+                );
+                answered += 1;
+                blocked += usize::from(got);
+            }
+        }
+        // The rounding of the end point itself refuses some of them.
+        assert!(answered > 2000, "{answered} answered");
+        assert!(
+            blocked > 0 && blocked < answered,
+            "{blocked} of {answered} blocked"
+        );
+    }
+
+    /// A sliver just beside the light, crossed by segments whose lines
+    /// miss the light by nearly [`super::MISS`]: seen from the light, the
+    /// crossing lies pixels away from the segment's own direction, outside
+    /// the sliver's margin. Only the near list finds it.
+    #[test]
+    fn slivers_beside_the_light_are_found_by_the_near_list() {
+        // A box away from the segments gives the scene its reach.
+        let mut tris = closed_box(Vec3::splat(-1.0), Vec3::splat(-0.9));
+        // In the plane x = 1e-5, thin along y, long along z.
+        let (dx, hy, hz) = (1e-5f32, 7e-8f32, 1e-6f32);
+        tris.push([
+            Vec3::new(dx, -hy, -hz),
+            Vec3::new(dx, hy, -hz),
+            Vec3::new(dx, 0.0, hz),
+        ]);
+        let tris = Triangles::new(tris);
+        let light = Vec3::ZERO;
+        let bins = LightBins::build(&tris, &[light], &[true], 128);
+        let brute = BruteForce::new(tris.clone());
+        let mut r = rng(61);
+        let mut blocked = 0;
+        for _ in 0..2000 {
+            let w = Vec3::new(0.0, r.gen_range(1.2e-7f32..1.8e-7), 0.0);
+            let x = Vec3::new(dx, r.gen_range(-hy..hy), r.gen_range(-0.5 * hz..0.0));
+            let origin = w + (x - w).normalize();
+            let ray = Ray::segment(origin, w);
+            let want = brute.occluded(&ray, 0.0, END);
+            if let Some(got) = bins.occluded(0, &ray, 0.0, END) {
+                assert_eq!(got, want, "from {origin:?} to {w:?}");
+                blocked += usize::from(got);
+            }
+        }
+        assert!(blocked > 10, "{blocked} blocked: the test proves nothing");
+    }
+
     /// A segment that does not end at the light is not the bins' to
     /// answer, and neither is a range beyond the segment.
     #[test]
@@ -578,18 +696,18 @@ mod tests {
         }
     }
 
-    /// Past the reference budget, further lights are not binned (their
-    /// segments go to the accelerator); the first batch always is.
+    /// Past the budget, further lights are not binned (their segments go
+    /// to the accelerator); the first light always is.
     #[test]
     fn lights_past_the_reference_budget_are_not_binned() {
         let tris = soup(40, 200, 0.2);
         let lights: Vec<Vec3> = (0..6)
             .map(|i| Vec3::new(0.1 + 0.15 * i as f32, 0.5, 0.5))
             .collect();
-        let bins = LightBins::build_capped(&tris, &lights, &[true; 6], 8, 1);
-        let binned = bins.lights_binned();
-        assert!((1..6).contains(&binned), "{binned} of 6 lights binned");
-        assert!(bins.lights[binned..].iter().all(Option::is_none));
+        let bins = LightBins::build_capped(&tris, &lights, &[true; 6], 8, 1, 4);
+        // The first light alone (no size is known before it), then none.
+        assert_eq!(bins.lights_binned(), 1);
+        assert!(bins.lights[0].is_some());
         let ray = Ray::segment(Vec3::new(0.5, 0.9, 0.2), lights[5]);
         assert_eq!(bins.occluded(5, &ray, 0.0, END), None);
         let all = LightBins::build(&tris, &lights, &[true; 6], 8);
@@ -603,16 +721,18 @@ mod tests {
         let mut tris: Vec<[Vec3; 3]> = soup(41, 50, 0.2).as_slice().to_vec();
         let light = Vec3::splat(0.5);
         let mut r = rng(42);
-        for _ in 0..100 {
-            let c = light + 5e-4 * crate::testutil::direction(&mut r).normalize();
+        // Within 1e-4 of the light, inside the near distance (8e-4 of the
+        // reach, about 1.2, at 128 face tiles).
+        for _ in 0..super::MAX_NEAR + 10 {
+            let c = light + 1e-4 * crate::testutil::direction(&mut r).normalize();
             tris.push([
                 c,
-                c + Vec3::new(1e-4, 0.0, 0.0),
-                c + Vec3::new(0.0, 1e-4, 0.0),
+                c + Vec3::new(1e-5, 0.0, 0.0),
+                c + Vec3::new(0.0, 1e-5, 0.0),
             ]);
         }
         let tris = Triangles::new(tris);
-        let bins = LightBins::build(&tris, &[light, Vec3::new(0.1, 0.9, 0.1)], &[true; 2], 8);
+        let bins = LightBins::build(&tris, &[light, Vec3::new(0.1, 0.9, 0.1)], &[true; 2], 128);
         assert!(bins.lights[0].is_none() && bins.lights[1].is_some());
     }
 

@@ -262,7 +262,9 @@ impl Bins {
             if refs <= budget {
                 return Some(Self::fill(grid, view.cols, view.rows, &prints));
             }
-            if grid.tile >= MAX_TILE {
+            // Past one tile for the whole grid, coarser tiles change nothing.
+            let whole = (grid.x1 - grid.x0).max(grid.y1 - grid.y0);
+            if grid.tile >= MAX_TILE || grid.tile >= whole {
                 return None;
             }
             grid.tile *= 2;
@@ -309,6 +311,11 @@ impl Bins {
 
     pub(crate) fn references(&self) -> usize {
         self.entries.len()
+    }
+
+    pub(crate) fn memory_bytes(&self) -> usize {
+        self.entries.len() * std::mem::size_of::<Entry>()
+            + self.offsets.len() * std::mem::size_of::<u32>()
     }
 
     pub(crate) fn tile(&self) -> u32 {

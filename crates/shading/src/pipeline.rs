@@ -73,7 +73,7 @@ pub enum ShadowRays {
 /// Face tiles a side of each light's cube faces, at most: on the child
 /// park at 1024², 64 and 256 cost 2 % and 1 % more instructions than 128,
 /// binning included (docs/perf-notes-rays.md). Fewer rays get fewer
-/// tiles, about one per 24 rays over the six faces.
+/// tiles, about one tile a face per 24 rays.
 pub const LIGHT_FACE_TILES: u32 = 128;
 
 /// A light is binned when at least this many shadow rays per triangle
@@ -306,7 +306,12 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let binned = lights_to_bin(job, &plan, rays, scene.triangles.len());
     if binned.contains(&true) {
         let tiles = (((rays / 24) as f64).sqrt() as u32).clamp(8, LIGHT_FACE_TILES);
-        accel = Box::new(WithLightBins::new(accel, &lights, &binned, tiles));
+        let with = WithLightBins::new(accel, &lights, &binned, tiles);
+        accel = if with.bins().lights_binned() > 0 {
+            Box::new(with)
+        } else {
+            with.into_inner()
+        };
     } else {
         accel.set_targets(&lights);
     }
