@@ -210,6 +210,48 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
     assert!(on == off, "the images differ");
 }
 
+/// A render by `render` (given the image path and extra arguments, it
+/// returns the `--json` summary) with `flag value` and a trace: the image's
+/// bytes, the summary and the folded trace.
+fn traced(
+    dir: &Path,
+    flag: &str,
+    value: &str,
+    render: impl Fn(&Path, &[&str]) -> serde_json::Value,
+) -> (Vec<u8>, serde_json::Value, String) {
+    let out = dir.join(format!("g-{value}.png"));
+    let folded = dir.join(format!("g-{value}.folded"));
+    let v = render(
+        &out,
+        &[flag, value, "--trace", folded.to_str().expect("utf8")],
+    );
+    let trace = std::fs::read_to_string(&folded).expect("trace");
+    (std::fs::read(&out).expect("image"), v, trace)
+}
+
+/// The gazebo by RT at 64x48, `--json`.
+fn gazebo_rt_json(out: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "render",
+        "scenes/paper/gazebo.toml",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--json",
+        "--out",
+        out.to_str().expect("utf8"),
+    ];
+    args.extend_from_slice(extra);
+    let o = lmm(&args);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
+fn count(v: &serde_json::Value, group: &str, key: &str) -> u64 {
+    v[group][key].as_u64().expect("a count")
+}
+
 /// `--primary accel` sends camera rays through the accelerator instead of
 /// the tile bins (no binning span in the trace): the same image byte for
 /// byte, the same primary rays.
@@ -217,22 +259,23 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
 fn primary_accel_changes_no_pixel() {
     let tmp = temp("primary");
     let dir = tmp.path();
-    let run = |primary: &str| {
-        let out = dir.join(format!("g-{primary}.png"));
-        let folded = dir.join(format!("g-{primary}.folded"));
-        let trace = folded.to_str().expect("utf8");
-        let v = gazebo_ct_json(dir, &out, &["--primary", primary, "--trace", trace]);
-        let primary_rays = v["rays"]["primary"].as_u64().expect("a count");
-        let binned = std::fs::read_to_string(&folded)
-            .expect("trace")
-            .contains("tile_bins::tile_bins");
-        (std::fs::read(&out).expect("image"), primary_rays, binned)
+    let run = |v: &str| {
+        traced(dir, "--primary", v, |out, extra| {
+            gazebo_ct_json(dir, out, extra)
+        })
     };
-    let (bins, rays_bins, binned) = run("tile-bins");
-    let (accel, rays_accel, accel_binned) = run("accel");
-    assert!(binned && !accel_binned, "--primary did not choose the path");
-    assert!(rays_bins > 0);
-    assert_eq!(rays_bins, rays_accel);
+    let (bins, v_bins, trace_bins) = run("tile-bins");
+    let (accel, v_accel, trace_accel) = run("accel");
+    let span = "tile_bins::tile_bins";
+    assert!(
+        trace_bins.contains(span) && !trace_accel.contains(span),
+        "--primary did not choose the path"
+    );
+    assert!(count(&v_bins, "rays", "primary") > 0);
+    assert_eq!(
+        count(&v_bins, "rays", "primary"),
+        count(&v_accel, "rays", "primary")
+    );
     assert!(bins == accel, "the images differ");
 }
 
@@ -243,44 +286,23 @@ fn primary_accel_changes_no_pixel() {
 fn shadow_rays_accel_changes_no_pixel() {
     let tmp = temp("shadow-rays");
     let dir = tmp.path();
-    let run = |mode: &str| {
-        let out = dir.join(format!("g-{mode}.png"));
-        let folded = dir.join(format!("g-{mode}.folded"));
-        let o = lmm(&[
-            "render",
-            "scenes/paper/gazebo.toml",
-            "--width",
-            "64",
-            "--height",
-            "48",
-            "--shadow-rays",
-            mode,
-            "--trace",
-            folded.to_str().expect("utf8"),
-            "--json",
-            "--out",
-            out.to_str().expect("utf8"),
-        ]);
-        assert!(o.status.success(), "{}", text(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-        let refs = v["accel"]["light_bin_references"]
-            .as_u64()
-            .expect("a count");
-        let shadow = v["rays"]["shadow"].as_u64().expect("a count");
-        let binned = std::fs::read_to_string(&folded)
-            .expect("trace")
-            .contains("light_bins::light_bins");
-        (std::fs::read(&out).expect("image"), shadow, refs, binned)
-    };
-    let (bins, rays_bins, refs, binned) = run("light-bins");
-    let (accel, rays_accel, accel_refs, accel_binned) = run("accel");
-    assert!(binned && refs > 0, "the light bins were not built");
+    let run = |v: &str| traced(dir, "--shadow-rays", v, gazebo_rt_json);
+    let (bins, v_bins, trace_bins) = run("light-bins");
+    let (accel, v_accel, trace_accel) = run("accel");
+    let span = "light_bins::light_bins";
     assert!(
-        !accel_binned && accel_refs == 0,
+        trace_bins.contains(span) && count(&v_bins, "accel", "light_bin_references") > 0,
+        "the light bins were not built"
+    );
+    assert!(
+        !trace_accel.contains(span) && count(&v_accel, "accel", "light_bin_references") == 0,
         "--shadow-rays accel built them"
     );
-    assert!(rays_bins > 0);
-    assert_eq!(rays_bins, rays_accel);
+    assert!(count(&v_bins, "rays", "shadow") > 0);
+    assert_eq!(
+        count(&v_bins, "rays", "shadow"),
+        count(&v_accel, "rays", "shadow")
+    );
     assert!(bins == accel, "the images differ");
 }
 
