@@ -135,7 +135,7 @@ fn a_traced_lmm_render_records_every_stage() {
 /// summary.
 fn gazebo_ct_json(dir: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     let templates = dir.join("templates");
-    let mut args = vec![
+    let args = vec![
         "render",
         "scenes/paper/gazebo.toml",
         "--width",
@@ -152,11 +152,17 @@ fn gazebo_ct_json(dir: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
         "ct",
         "--templates-dir",
         templates.to_str().expect("utf8"),
-        "--json",
         "--out",
         out.to_str().expect("utf8"),
     ];
+    json_render(args, extra)
+}
+
+/// Runs `lmm-cli` with `args`, `extra` and `--json`, which must succeed:
+/// the summary.
+fn json_render<'a>(mut args: Vec<&'a str>, extra: &[&'a str]) -> serde_json::Value {
     args.extend_from_slice(extra);
+    args.push("--json");
     let o = lmm(&args);
     assert!(o.status.success(), "{}", text(&o.stderr));
     serde_json::from_slice(&o.stdout).expect("json on stdout")
@@ -231,25 +237,33 @@ fn traced(
 
 /// The gazebo by RT at 64x48, `--json`.
 fn gazebo_rt_json(out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec![
+    let args = vec![
         "render",
         "scenes/paper/gazebo.toml",
         "--width",
         "64",
         "--height",
         "48",
-        "--json",
         "--out",
         out.to_str().expect("utf8"),
     ];
-    args.extend_from_slice(extra);
-    let o = lmm(&args);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    serde_json::from_slice(&o.stdout).expect("json")
+    json_render(args, extra)
 }
 
 fn count(v: &serde_json::Value, group: &str, key: &str) -> u64 {
     v[group][key].as_u64().expect("a count")
+}
+
+/// Two renders of one scene by two paths: the same image bytes and the
+/// same, non-zero count of `rays`.
+fn assert_same_render(
+    (a, va): (&[u8], &serde_json::Value),
+    (b, vb): (&[u8], &serde_json::Value),
+    rays: &str,
+) {
+    assert!(count(va, "rays", rays) > 0);
+    assert_eq!(count(va, "rays", rays), count(vb, "rays", rays));
+    assert!(a == b, "the images differ");
 }
 
 /// `--primary accel` sends camera rays through the accelerator instead of
@@ -271,12 +285,7 @@ fn primary_accel_changes_no_pixel() {
         trace_bins.contains(span) && !trace_accel.contains(span),
         "--primary did not choose the path"
     );
-    assert!(count(&v_bins, "rays", "primary") > 0);
-    assert_eq!(
-        count(&v_bins, "rays", "primary"),
-        count(&v_accel, "rays", "primary")
-    );
-    assert!(bins == accel, "the images differ");
+    assert_same_render((&bins, &v_bins), (&accel, &v_accel), "primary");
 }
 
 /// `--shadow-rays accel` casts RT's shadow rays through the accelerator
@@ -298,12 +307,7 @@ fn shadow_rays_accel_changes_no_pixel() {
         !trace_accel.contains(span) && count(&v_accel, "accel", "light_bin_references") == 0,
         "--shadow-rays accel built them"
     );
-    assert!(count(&v_bins, "rays", "shadow") > 0);
-    assert_eq!(
-        count(&v_bins, "rays", "shadow"),
-        count(&v_accel, "rays", "shadow")
-    );
-    assert!(bins == accel, "the images differ");
+    assert_same_render((&bins, &v_bins), (&accel, &v_accel), "shadow");
 }
 
 #[test]
