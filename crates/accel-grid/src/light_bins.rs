@@ -178,13 +178,14 @@ impl LightBins {
         if !(t_min >= 0.0 && t_max <= 1.0) {
             return None;
         }
-        let len = ray.dir.as_dvec3().length();
-        let miss = ray.origin.as_dvec3() + ray.dir.as_dvec3() - l.at;
-        // A NaN miss is not within it either.
-        let within = miss.length() <= MISS * len;
+        let dir = ray.dir.as_dvec3();
+        let miss = ray.origin.as_dvec3() + dir - l.at;
+        // Squared, both sides: no root. A NaN miss is not within it either.
+        let within = miss.length_squared() <= MISS * MISS * dir.length_squared();
         if !within {
             return None;
         }
+        let len = ray.dir.length();
         let (face, x, y) = l.project(-ray.dir)?;
         let bins = l.faces[face].as_ref()?;
         // On the face's edge (a slope of exactly 1) the point is in the
@@ -194,14 +195,14 @@ impl LightBins {
         let bin = bins.bin((x as u32).min(last), (y as u32).min(last))?;
         let w = WatertightRay::new(ray);
         let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
-        let near = l.near_factor * len as f32;
+        let near = l.near_factor * len;
         let close = l.near.iter().take_while(|&&(lb, _)| lb < near);
         if close.into_iter().any(|&(_, p)| hits(p)) {
             return Some(true);
         }
         // A hit lies within the segment's length (plus the line's miss) of
         // the light; triangles starting beyond cannot block it.
-        let reach = (len * (1.0 + 1e-5 + MISS)) as f32;
+        let reach = len * (1.0 + 1e-5 + MISS as f32);
         for e in bin {
             if e.lb > reach {
                 break;

@@ -505,6 +505,20 @@ pub fn make_visibility<'a>(
     }
     let n_soft = soft_lights.len();
     let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..lights.len());
+    let plan = &prepared.plan;
+    let tested = if lights.len() <= 64 {
+        let needs =
+            |o: usize, i: usize| plan.shadows[i] != ShadowMode::None && plan.may_be_shadowed[o][i];
+        (0..plan.may_be_shadowed.len())
+            .map(|o| {
+                (0..lights.len())
+                    .filter(|&i| needs(o, i))
+                    .fold(0, |m, i| m | 1 << i)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     Ok(RoutedVisibility {
         hard: HardShadows::new(accel, lights),
         soft,
@@ -512,7 +526,8 @@ pub fn make_visibility<'a>(
         n_soft,
         all_soft,
         object_of: &scene.object_of,
-        plan: &prepared.plan,
+        plan,
+        tested,
     })
 }
 
@@ -551,6 +566,9 @@ pub struct RoutedVisibility<'a> {
     all_soft: bool,
     object_of: &'a [u32],
     plan: &'a EffectsPlan,
+    /// Per object, bit `i` for each light `i` that needs a test there
+    /// (scenes of up to 64 lights; empty for more, which ask the plan).
+    tested: Vec<u64>,
 }
 
 impl RoutedVisibility<'_> {
@@ -577,9 +595,15 @@ impl RoutedVisibility<'_> {
     }
 
     /// Whether light `i` needs a visibility test on the object `sp` lies on.
+    #[inline]
     fn needs_test(&self, sp: &ShadePoint, i: usize) -> bool {
         let object = self.object_of[sp.prim as usize] as usize;
-        self.plan.shadows[i] != ShadowMode::None && self.plan.may_be_shadowed[object][i]
+        match self.tested.get(object) {
+            Some(&mask) => mask >> i & 1 != 0,
+            None => {
+                self.plan.shadows[i] != ShadowMode::None && self.plan.may_be_shadowed[object][i]
+            }
+        }
     }
 
     fn in_front(&self, sp: &ShadePoint, i: usize) -> bool {
