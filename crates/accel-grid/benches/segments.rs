@@ -1,5 +1,7 @@
 //! Occlusion cost against segment length, camera rays through the nested
-//! grid and through the tile bins, and build times, on a procedural scene
+//! grid and through the tile bins, shadow rays to a light through the
+//! nested grid's light tables and through the light bins, and build times,
+//! on a procedural scene
 //! shaped like the paper's: ~30k triangles of small closed objects
 //! scattered on a ground plane.
 //!
@@ -8,13 +10,14 @@
 //! Camera rays are a 256x256 image's, cast tile by tile as the renderer
 //! does. Throughput is reported in rays per second.
 //!
-//! Run: `cargo bench -p accel-grid --bench segments` (`-- camera_rays` for
-//! the camera rays alone)
+//! Run: `cargo bench -p accel-grid --bench segments` (`-- camera_rays` or
+//! `-- light_rays` for those alone)
 
 use std::time::Duration;
 
 use accel_grid::{
     AccelConfig, Accelerator, BruteForce, NestedGrid, TileBins, TileGrid, UniformGrid,
+    WithLightBins,
 };
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use geometry::{Aabb, Camera, Ray, Triangles, Vec3};
@@ -110,10 +113,13 @@ fn short_segments(seed: u64, len: f32, n: usize) -> Vec<Ray> {
         .collect()
 }
 
-/// From points among the objects to a light beyond the scene's far corner.
+/// The light the shadow rays end at, beyond the scene's far corner.
+const LIGHT: Vec3 = Vec3::new(1.1 * SCENE_SIZE, 0.3 * SCENE_SIZE, 1.1 * SCENE_SIZE);
+
+/// From points among the objects to [`LIGHT`].
 fn shadow_rays(seed: u64, n: usize) -> Vec<Ray> {
     let mut r = Pcg64::seed_from_u64(seed);
-    let light = Vec3::new(1.1 * SCENE_SIZE, 0.3 * SCENE_SIZE, 1.1 * SCENE_SIZE);
+    let light = LIGHT;
     (0..n)
         .map(|_| {
             let a = Vec3::new(
@@ -177,6 +183,40 @@ fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
     });
 }
 
+/// The shadow rays as the renderer casts them (`occluded_towards` its
+/// light): through the nested grid's light tables and through the light
+/// bins in front of it, checked to agree.
+fn light_benches(c: &mut Criterion, tris: &Triangles, rays: &[Ray]) {
+    let build = || -> Box<dyn Accelerator> {
+        Box::new(NestedGrid::new(tris.clone(), &AccelConfig::default()).expect("nested builds"))
+    };
+    let mut tables = build();
+    tables.set_targets(&[LIGHT]);
+    let bins = WithLightBins::new(build(), &[LIGHT], &[true], 128);
+    let towards = |a: &dyn Accelerator, rays: &[Ray]| {
+        rays.iter()
+            .filter(|r| a.occluded_towards(r, 0.0, 1.0 - 1e-5, 0))
+            .count()
+    };
+    assert_eq!(
+        towards(tables.as_ref(), rays),
+        towards(&bins, rays),
+        "the bins and the grid disagree"
+    );
+    let mut g = c.benchmark_group("light_rays");
+    g.throughput(Throughput::Elements(rays.len() as u64));
+    g.bench_function("nested_tables", |bch| {
+        bch.iter(|| towards(tables.as_ref(), black_box(rays)))
+    });
+    g.bench_function("light_bins", |bch| {
+        bch.iter(|| towards(&bins, black_box(rays)))
+    });
+    g.finish();
+    c.bench_function("build/light_bins", |bch| {
+        bch.iter(|| accel_grid::LightBins::build(black_box(tris), &[LIGHT], &[true], 128))
+    });
+}
+
 fn benches(c: &mut Criterion) {
     let tris = park(1, 30_000);
     let config = AccelConfig::default();
@@ -236,6 +276,7 @@ fn benches(c: &mut Criterion) {
         g.finish();
     }
     camera_benches(c, &tris, &nested);
+    light_benches(c, &tris, &long);
 }
 
 criterion_group! {
