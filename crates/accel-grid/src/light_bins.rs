@@ -196,8 +196,8 @@ impl LightBins {
         let w = WatertightRay::new(ray);
         let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
         let near = l.near_factor * len;
-        let close = l.near.iter().take_while(|&&(lb, _)| lb < near);
-        if close.into_iter().any(|&(_, p)| hits(p)) {
+        let mut close = l.near.iter().take_while(|&&(lb, _)| lb < near);
+        if close.any(|&(_, p)| hits(p)) {
             return Some(true);
         }
         // A hit lies within the segment's length (plus the line's miss) of
@@ -258,9 +258,6 @@ impl LightFaces {
     /// The faces of light `light` at `at`; `None` for a light or scene
     /// that is not finite, or one with more than [`MAX_NEAR`] near
     /// triangles (said in a warning).
-    // Never inlined: it runs on the pool, where bench/lmm_instructions.sh
-    // could find it by name.
-    #[inline(never)]
     fn build(tris: &Triangles, at: DVec3, face_tiles: u32, light: usize) -> Option<LightFaces> {
         if !at.is_finite() {
             return None;
@@ -302,7 +299,7 @@ impl LightFaces {
             let seen: Vec<(f32, u32)> = order
                 .par_iter()
                 .copied()
-                .filter(|&(_, p)| may_touch_face(face, tris.get(p), at, slope))
+                .filter(|&(_, p)| may_touch_face(frame, tris.get(p), at, slope))
                 .collect();
             Bins::build(tris, &seen, grid, budget, |g| {
                 View::face(at, frame, size, g)
@@ -341,21 +338,23 @@ impl LightFaces {
 }
 
 /// Whether a triangle may reach into the cone of directions from `at` of
-/// face `face`, widened to slopes up to `slope`: it cannot when all its
-/// vertices lie beyond one of the cone's four planes through `at` (right
-/// for vertices behind the light too). Spares most triangles the full
-/// footprint on the faces they are not seen on.
-// Never inlined: it runs on the pool, where bench/lmm_instructions.sh
-// finds it by name.
-#[inline(never)]
-fn may_touch_face(face: usize, tri: &[Vec3; 3], at: DVec3, slope: f64) -> bool {
-    let axis = face / 2;
-    let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+/// the face with frame `[right, up, forward]`, widened to slopes up to
+/// `slope`: it cannot when all its vertices lie beyond one of the cone's
+/// four planes through `at` (right for vertices behind the light too).
+/// Spares most triangles the full footprint on the faces they are not
+/// seen on.
+fn may_touch_face(
+    [right, up, forward]: [DVec3; 3],
+    tri: &[Vec3; 3],
+    at: DVec3,
+    slope: f64,
+) -> bool {
     let rel = tri.map(|v| v.as_dvec3() - at);
-    let z = rel.map(|r| sign * slope * r[axis]);
-    [(axis + 1) % 3, (axis + 2) % 3].into_iter().all(|k| {
-        let above = (0..3).all(|i| rel[i][k] > z[i]);
-        let below = (0..3).all(|i| rel[i][k] < -z[i]);
+    let z = rel.map(|r| slope * r.dot(forward));
+    [right, up].into_iter().all(|across| {
+        let c = rel.map(|r| r.dot(across));
+        let above = (0..3).all(|i| c[i] > z[i]);
+        let below = (0..3).all(|i| c[i] < -z[i]);
         !above && !below
     })
 }

@@ -97,6 +97,12 @@ impl EffectsPlan {
         self.lights_with(ShadowMode::Soft)
     }
 
+    /// Whether light `light` needs a visibility test on object `object`:
+    /// it casts shadows, and some occluder may lie between them.
+    pub fn needs_test(&self, object: usize, light: usize) -> bool {
+        self.shadows[light] != ShadowMode::None && self.may_be_shadowed[object][light]
+    }
+
     pub fn lights_with(&self, mode: ShadowMode) -> Vec<usize> {
         (0..self.shadows.len())
             .filter(|&i| self.shadows[i] == mode)

@@ -507,12 +507,10 @@ pub fn make_visibility<'a>(
     let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..lights.len());
     let plan = &prepared.plan;
     let tested = if lights.len() <= 64 {
-        let needs =
-            |o: usize, i: usize| plan.shadows[i] != ShadowMode::None && plan.may_be_shadowed[o][i];
         (0..plan.may_be_shadowed.len())
             .map(|o| {
                 (0..lights.len())
-                    .filter(|&i| needs(o, i))
+                    .filter(|&i| plan.needs_test(o, i))
                     .fold(0, |m, i| m | 1 << i)
             })
             .collect()
@@ -600,9 +598,7 @@ impl RoutedVisibility<'_> {
         let object = self.object_of[sp.prim as usize] as usize;
         match self.tested.get(object) {
             Some(&mask) => mask >> i & 1 != 0,
-            None => {
-                self.plan.shadows[i] != ShadowMode::None && self.plan.may_be_shadowed[object][i]
-            }
+            None => self.plan.needs_test(object, i),
         }
     }
 

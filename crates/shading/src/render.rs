@@ -7,7 +7,7 @@ use geometry::{offset_ray_origin, Camera, Ray, Vec3};
 use lightmesh_core::{Counters, ShadePoint, Visibility};
 use rayon::prelude::*;
 
-use crate::effects::{EffectsPlan, ShadowMode};
+use crate::effects::EffectsPlan;
 use crate::Scene;
 
 /// Side of the square tiles the image is cut into for parallel rendering.
@@ -341,7 +341,7 @@ impl Integrator<'_> {
                 c.lights_culled += 1;
                 continue;
             }
-            if self.plan.shadows[i] == ShadowMode::None || !self.plan.may_be_shadowed[object][i] {
+            if !self.plan.needs_test(object, i) {
                 c.lights_unoccludable += 1;
             }
             // A light (almost) on the surface: I / d^2 overflows. The point
