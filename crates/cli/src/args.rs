@@ -166,6 +166,12 @@ pub struct RenderArgs {
     /// measures what it saves (docs/lmm.md).
     #[arg(long, value_enum, default_value_t = OnOff::On)]
     pub lit_classes: OnOff,
+    /// LMM with templates: count an interpolation set from bit masks of the
+    /// light points already met in the shaded point's cell when they hold
+    /// all of it, instead of reading each point. Same counts and images;
+    /// off measures what it saves (docs/lmm.md).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    pub cell_masks: OnOff,
     /// Directory of template files (lmm-template-ns{ns}-ki{kI}.bin),
     /// relative to the working directory. A missing file is generated and
     /// written there (and announced); a corrupt one is an error.
@@ -299,6 +305,7 @@ impl RenderArgs {
                 boundary_first: self.boundary_first.on(),
                 boundary_cut: self.boundary_cut.on(),
                 lit_classes: self.lit_classes.on(),
+                cell_masks: self.cell_masks.on(),
             }),
             MethodArg::LmmLimit => Method::LmmLimit {
                 cc: self.cc,

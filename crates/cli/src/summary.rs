@@ -83,11 +83,12 @@ pub fn print(r: &RenderReport) {
             Origin::Generated { written } => ("generated", written),
         };
         println!(
-            "template {how} {}; boundary-first shortcuts {} (of {} sets), tests saved {}",
+            "template {how} {}; boundary-first shortcuts {} (of {} sets), tests saved {}; sets from cell masks {}",
             path.display(),
             v.bf_shortcuts,
             v.sets,
-            v.bf_tests_saved
+            v.bf_tests_saved,
+            v.sets_from_masks
         );
     }
     if let Some(m) = &r.light_mesh {
@@ -166,6 +167,7 @@ pub fn json(r: &RenderReport) -> Value {
         "sets": v.sets,
         "bf_shortcuts": v.bf_shortcuts,
         "bf_tests_saved": v.bf_tests_saved,
+        "sets_from_masks": v.sets_from_masks,
         "template": r.template.as_ref().map(|o| match o {
             Origin::Loaded { path } => json!({ "file": path, "generated": false }),
             Origin::Generated { written } => json!({ "file": written, "generated": true }),

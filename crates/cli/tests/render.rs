@@ -216,6 +216,57 @@ fn lit_classes_off_casts_the_segments_and_changes_no_pixel() {
     assert!(on == off, "the images differ");
 }
 
+/// `--cell-masks off` reads every light point of every set; `on` counts
+/// most sets from the masks of what it already met in their cells. The
+/// image and every other count are the same, on two threads too.
+#[test]
+fn cell_masks_off_reads_every_set_and_changes_no_pixel() {
+    let tmp = temp("masks");
+    let dir = tmp.path();
+    let run = |masks: &str| {
+        let out = dir.join(format!("g-{masks}.png"));
+        let templates = dir.join("templates");
+        // CC 20: cells of the mesh hold a few pixels each at 64x64.
+        let args = vec![
+            "render",
+            "scenes/paper/gazebo.toml",
+            "--width",
+            "64",
+            "--height",
+            "64",
+            "--method",
+            "lmm",
+            "--cc",
+            "20",
+            "--ki",
+            "2",
+            "--local-vis",
+            "ct",
+            "--templates-dir",
+            templates.to_str().expect("utf8"),
+            "--out",
+            out.to_str().expect("utf8"),
+        ];
+        let v = json_render(args, &["--cell-masks", masks, "--threads", "2"]);
+        let count = |x: &serde_json::Value| x.as_u64().expect("a count");
+        (
+            std::fs::read(&out).expect("image"),
+            count(&v["sets_from_masks"]),
+            count(&v["sets"]),
+            v["mean_set_size"].clone(),
+        )
+    };
+    let (on, masks_on, sets_on, mean_on) = run("on");
+    let (off, masks_off, sets_off, mean_off) = run("off");
+    assert_eq!(masks_off, 0);
+    assert!(
+        4 * masks_on > sets_on,
+        "{masks_on} of {sets_on} sets from masks"
+    );
+    assert_eq!((sets_on, mean_on), (sets_off, mean_off));
+    assert!(on == off, "the images differ");
+}
+
 /// A render by `render` (given the image path and extra arguments, it
 /// returns the `--json` summary) with `flag value` and a trace: the image's
 /// bytes, the summary and the folded trace.

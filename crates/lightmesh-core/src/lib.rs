@@ -20,6 +20,7 @@
 
 mod area;
 mod buckets;
+mod cell_masks;
 mod hard;
 mod lattice;
 mod limit;
@@ -93,6 +94,9 @@ pub struct Counters {
     /// Boundary-first: sets in which interior points were accepted
     /// untested.
     pub bf_shortcuts: u64,
+    /// Sets counted from the cell masks (`LmmParams::cell_masks`) without
+    /// reading a light point (included in `sets`).
+    pub sets_from_masks: u64,
 }
 
 impl std::ops::AddAssign for Counters {
@@ -109,6 +113,7 @@ impl std::ops::AddAssign for Counters {
         self.sets += o.sets;
         self.bf_tests_saved += o.bf_tests_saved;
         self.bf_shortcuts += o.bf_shortcuts;
+        self.sets_from_masks += o.sets_from_masks;
     }
 }
 

@@ -2,16 +2,17 @@
 //! three local visibility modes.
 
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use accel_grid::Accelerator;
 use geometry::{
     offset_ray_origin, ray_offset_bound, Aabb, PackedTriangle, Ray, Vec3, WatertightRay,
 };
-use glam::Vec4;
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
+use crate::cell_masks::{CellEntry, CellMemo, OffsetBox};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
@@ -78,9 +79,9 @@ struct CtSupport {
     lit_inside: u32,
 }
 
-/// Zeros after the last offset's column entries, so that a group of four
-/// starting at any offset is in bounds.
-const COLUMN_PAD: usize = 3;
+/// Gives each [`LmmVisibility`] its own id, so that a thread's
+/// [`CellMemo`] never carries one light mesh's states into another's.
+static NEXT_ID: AtomicU64 = AtomicU64::new(0);
 
 /// A loaded template and its offset reach.
 #[derive(Debug)]
@@ -89,21 +90,16 @@ struct Templates {
     /// Every offset component lies in `lo..=hi` (`Params::offset_bounds`).
     lo: i64,
     hi: i64,
-    /// The template's offsets as three columns (x, y, z) of f32, aligned
-    /// with `Template::offsets` and padded by [`COLUMN_PAD`]: the
-    /// half-space test then runs on four offsets at a time (the last group
-    /// of a set reads into the next one and is masked).
-    columns: [Box<[f32]>; 3],
-    /// With the dense light-mesh layout, each offset's linear lattice
-    /// offset, dx + nx (dy + ny dz): a candidate's slot is then one add
-    /// from the placed base's.
-    linear: Option<Box<[i32]>>,
+    /// The sets as bit masks over the box `lo..=hi` of offsets.
+    boxed: OffsetBox,
 }
 
 /// A template set placed at a shaded point's snapped cell.
 struct Placed<'t> {
     base: [i64; 3],
     set: SubgridSet<'t>,
+    /// The subgrid point's index in the template's entry order.
+    sub_index: usize,
     /// The lattice's size, when the template's reach crosses its edge and
     /// each index must be checked (never for a point of the scene box: the
     /// lattice is padded for it).
@@ -111,19 +107,12 @@ struct Placed<'t> {
 }
 
 impl Templates {
+    /// With the dense light-mesh layout, each box offset's linear lattice
+    /// offset: a candidate's slot is then one add from the placed base's.
     fn with_linear_offsets(mut self, mesh: &LightMesh) -> Self {
-        let [nx, ny, _] = mesh.lattice().dims().map(i64::from);
-        self.linear = mesh.dense().map(|_| {
-            self.template
-                .offsets()
-                .iter()
-                .map(|d| {
-                    let [x, y, z] = d.map(i64::from);
-                    // A dense lattice has under 2^22 points, so this fits.
-                    (x + nx * (y + ny * z)) as i32
-                })
-                .collect()
-        });
+        if mesh.dense().is_some() {
+            self.boxed = self.boxed.with_linear(mesh.lattice().dims());
+        }
         self
     }
 
@@ -138,9 +127,12 @@ impl Templates {
         let dims = lattice.dims().map(i64::from);
         let inside =
             (0..3).all(|k| snap.base[k] + self.lo >= 0 && snap.base[k] + self.hi < dims[k]);
+        let ns = self.template.ns() as usize;
+        let [a, b, c] = snap.sub.map(|v| v as usize);
         Some(Placed {
             base: snap.base,
             set,
+            sub_index: (c * ns + b) * ns + a,
             clip: (!inside).then_some(dims),
         })
     }
@@ -216,6 +208,11 @@ impl<'o> Sums<'o> {
         self.run = 0;
     }
 
+    /// Adds a whole set counted from the cell masks.
+    fn add_counted(&mut self, entry: &CellEntry<'_>, kept: &[u64]) {
+        self.m += entry.counts(kept, self.first, self.out);
+    }
+
     /// The sums and the set size, with the last run added.
     fn finish(mut self) -> (&'o mut [f32], u32) {
         self.flush();
@@ -236,6 +233,8 @@ pub struct LmmVisibility<'a> {
     mesh: LightMesh,
     filter: Filter,
     templates: Option<Templates>,
+    /// This instance's [`CellMemo`] owner id.
+    id: u64,
 }
 
 impl<'a> LmmVisibility<'a> {
@@ -302,6 +301,7 @@ impl<'a> LmmVisibility<'a> {
             params,
             filter,
             templates,
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
         })
     }
 
@@ -464,22 +464,31 @@ impl<'a> LmmVisibility<'a> {
     #[inline(always)]
     fn decided(&self, slot: PointSlot<'_>, sums: &mut Sums<'_>) -> Option<bool> {
         let flags = slot.flags();
-        if matches!(self.filter, Filter::None) && flags & VIS_INIT != 0 {
+        let kept = self.fast_decision(flags)?;
+        if kept {
             sums.add(slot, flags);
-            return Some(true);
         }
-        if !matches!(self.filter, Filter::Ct(_)) {
-            return None;
+        Some(kept)
+    }
+
+    /// [`Self::decided`]'s answer from a flag word alone. A state it
+    /// decides is final: bits are only ever set.
+    #[inline(always)]
+    fn fast_decision(&self, flags: u32) -> Option<bool> {
+        match self.filter {
+            Filter::None => (flags & VIS_INIT != 0).then_some(true),
+            Filter::Ot => None,
+            Filter::Ct(_) => {
+                const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
+                if flags & KEY == VIS_INIT | CLASS_KNOWN {
+                    Some(true)
+                } else if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
+                    Some(false)
+                } else {
+                    None
+                }
+            }
         }
-        const KEY: u32 = VIS_INIT | CLASS_KNOWN | INSIDE | OPEN_NEAR | SURFACE_NEAR;
-        if flags & KEY == VIS_INIT | CLASS_KNOWN {
-            sums.add(slot, flags);
-            return Some(true);
-        }
-        if flags & (KEY & !VIS_INIT) == CLASS_KNOWN | INSIDE {
-            return Some(false);
-        }
-        None
     }
 
     #[inline(never)]
@@ -525,7 +534,7 @@ impl<'a> LmmVisibility<'a> {
             return;
         }
         match placed.clip {
-            None => self.gather_inside(t, &placed, sp, origin, sums, c),
+            None => self.gather_box(t, &placed, sp, origin, sums, c),
             Some(_) => {
                 let mut cursor = BrickCursor::default();
                 for &d in placed.set.all() {
@@ -538,11 +547,13 @@ impl<'a> LmmVisibility<'a> {
     }
 
     /// The template set of a shaded point whose whole template lies in the
-    /// lattice (every point of the scene box). The half-space test keeps
-    /// about half of the offsets in no predictable pattern, so it runs
-    /// without a branch, four offsets at a time into a bit mask per block
-    /// of 64, and only the kept light points are read.
-    fn gather_inside(
+    /// lattice (every point of the scene box), as a bit mask over the
+    /// template's offset box: the set's mask, cut by the half-space test
+    /// (four offsets at a time, without a branch). When this thread has
+    /// already met every kept light point in the same cell, formula (2) is
+    /// counted from its masks ([`CellEntry`]); otherwise the kept light
+    /// points are read one by one, and what they show is recorded.
+    fn gather_box(
         &self,
         t: &Templates,
         placed: &Placed<'_>,
@@ -551,64 +562,87 @@ impl<'a> LmmVisibility<'a> {
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
-        let offsets = placed.set.all();
         let lattice = self.mesh.lattice();
         let base = placed.base.map(|v| v as u32);
         // n . (x - P) for x = base + h d, split as n . (base - P) + h n . d:
         // equal to the direct path's n . (x - P) up to rounding, which can
         // only move light points within about 1e-7 h of the tangent plane.
-        let c0 = Vec4::splat(sp.n.dot(lattice.point(base) - sp.p));
-        let nh = sp.n * lattice.h();
-        let [nx, ny, nz] = nh.to_array().map(Vec4::splat);
-        let start = placed.set.start();
-        let [xs, ys, zs] = t.columns.each_ref().map(|col| &col[start..]);
-        let dense = t
-            .linear
-            .as_ref()
-            .zip(self.mesh.dense())
-            .map(|(linear, slots)| (&linear[start..start + offsets.len()], slots));
-        let base_linear = lattice.linear(base) as usize;
-        let mut cursor = BrickCursor::default();
-        const BLOCK: usize = 64;
-        // Plain loops: `step_by`'s setup cost more than the test of a
-        // whole small set.
-        let mut first = 0;
-        while first < offsets.len() {
-            let end = (first + BLOCK).min(offsets.len());
-            let mut kept = 0u64;
-            let mut j = first;
-            while j < end {
-                let col = |c: &[f32]| Vec4::from_slice(&c[j..j + 4]);
-                let t = c0 + nx * col(xs) + ny * col(ys) + nz * col(zs);
-                kept |= u64::from(t.cmpge(Vec4::ZERO).bitmask()) << (j - first);
-                j += 4;
+        let c0 = sp.n.dot(lattice.point(base) - sp.p);
+        let nh = (sp.n * lattice.h()).to_array();
+        let bx = &t.boxed;
+        let remember = self.params.cell_masks && !matches!(self.filter, Filter::Ot);
+        let n_lights = self.lights.len();
+        CellMemo::with(self.id, bx.words(), n_lights, remember, |memo| {
+            let base_linear = lattice.linear(base);
+            let (kept, mut entry) = memo.split(base_linear);
+            bx.half_space(c0, nh, kept);
+            for (k, &s) in kept.iter_mut().zip(bx.set(placed.sub_index)) {
+                *k &= s;
             }
-            if end - first < BLOCK {
-                kept &= (1u64 << (end - first)) - 1;
+            if let Some(e) = entry.as_ref().filter(|e| e.covers(kept)) {
+                sums.add_counted(e, kept);
+                c.sets_from_masks += 1;
+                return;
             }
-            let block = first;
-            first = end;
-            let idx = |i: usize| {
-                let d: [i8; 3] = offsets[i];
+            let idx = |bit: usize| {
+                let d = bx.offset(bit);
                 [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
             };
             // One loop per layout, so that the dense one has no match.
-            if let Some((linear, slots)) = dense {
-                while kept != 0 {
-                    let i = block + kept.trailing_zeros() as usize;
-                    kept &= kept - 1;
-                    let slot = slots.slot(base_linear.wrapping_add_signed(linear[i] as isize));
-                    if self.decided(slot, sums).is_none() {
-                        self.filter_and_add_slow(slot, idx(i), origin, sums, c);
-                    }
+            match bx.linear().zip(self.mesh.dense()) {
+                Some((linear, slots)) => {
+                    let at = base_linear as usize;
+                    self.gather_bits(kept, entry.as_mut(), origin, sums, c, idx, |bit| {
+                        slots.slot(at.wrapping_add_signed(linear[bit] as isize))
+                    });
+                }
+                None => {
+                    let mut cursor = BrickCursor::default();
+                    self.gather_bits(kept, entry.as_mut(), origin, sums, c, idx, |bit| {
+                        self.mesh.slot_via(idx(bit), &mut cursor)
+                    });
                 }
             }
-            while kept != 0 {
-                let i = block + kept.trailing_zeros() as usize;
-                kept &= kept - 1;
-                let slot = self.mesh.slot_via(idx(i), &mut cursor);
-                if self.decided(slot, sums).is_none() {
-                    self.filter_and_add_slow(slot, idx(i), origin, sums, c);
+        });
+    }
+
+    /// Adds the light points of `kept` that pass the filter, one by one,
+    /// and records in `entry` those whose state is now decided.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn gather_bits<'m>(
+        &'m self,
+        kept: &[u64],
+        mut entry: Option<&mut CellEntry<'_>>,
+        origin: Origin,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+        idx: impl Fn(usize) -> LatticeIndex,
+        mut slot_of: impl FnMut(usize) -> PointSlot<'m>,
+    ) {
+        for (word, &bits) in kept.iter().enumerate() {
+            let mut bits = bits;
+            while bits != 0 {
+                let bit = 64 * word + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let slot = slot_of(bit);
+                let mut flags = slot.flags();
+                let mut decision = self.fast_decision(flags);
+                match decision {
+                    Some(true) => sums.add(slot, flags),
+                    Some(false) => {}
+                    None => {
+                        self.filter_and_add_slow(slot, idx(bit), origin, sums, c);
+                        flags = slot.flags();
+                        decision = self.fast_decision(flags);
+                    }
+                }
+                if let Some(e) = entry.as_deref_mut() {
+                    match decision {
+                        Some(true) => e.record_pass(bit, flags),
+                        Some(false) => e.record_fail(bit),
+                        None => {}
+                    }
                 }
             }
         }
@@ -888,16 +922,11 @@ fn checked_template(
         });
     }
     let (lo, hi) = want.offset_bounds();
-    let columns = [0, 1, 2].map(|k| {
-        let col = template.offsets().iter().map(|d| f32::from(d[k]));
-        col.chain([0.0; COLUMN_PAD]).collect()
-    });
     Ok(Templates {
+        boxed: OffsetBox::new(&template, lo, hi),
         template,
         lo: i64::from(lo),
         hi: i64::from(hi),
-        columns,
-        linear: None,
     })
 }
 

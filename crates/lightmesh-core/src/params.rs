@@ -89,6 +89,12 @@ pub struct LmmParams {
     /// point, as the paper does; classes and images are the same either
     /// way, so the switch exists to measure what it saves.
     pub lit_classes: bool,
+    /// With `templates`: count a set from the bit masks of what the
+    /// thread already met in the shaded point's cell when they hold every
+    /// kept light point (`cell_masks.rs`), instead of reading the points.
+    /// The counts are the same integers, so images are the same either
+    /// way; the switch exists to measure what it saves.
+    pub cell_masks: bool,
 }
 
 /// Default subgrid divisions per cell edge (docs/templates.md, "Choosing ns").
@@ -110,6 +116,7 @@ impl Default for LmmParams {
             boundary_first: true,
             boundary_cut: false,
             lit_classes: true,
+            cell_masks: true,
         }
     }
 }

@@ -448,3 +448,168 @@ fn non_finite_and_far_points_fall_back_to_exact_rays_with_templates() {
     assert_eq!(all(&vis, &far, 1, &mut c)[0], rt(&accel, &far, light));
     assert_eq!(c.empty_set_fallbacks, 2);
 }
+
+/// Closed solids (light points inside them), an open wall (light points
+/// near it take exact short rays) and a ground: every kind of light point
+/// a set can hold.
+fn mixed_solids() -> Scene {
+    Scene::default()
+        .closed(cuboid(
+            Vec3::new(-2.0, -0.2, -2.0),
+            Vec3::new(2.0, 0.0, 2.0),
+        ))
+        .closed(cuboid(
+            Vec3::new(-0.9, 0.0, -0.7),
+            Vec3::new(-0.1, 0.6, 0.3),
+        ))
+        .closed(cuboid(Vec3::new(0.4, 0.5, -0.3), Vec3::new(1.1, 0.8, 0.9)))
+        .open(quad(
+            Vec3::new(0.2, 0.0, -1.5),
+            Vec3::new(0.2, 0.0, -0.9),
+            Vec3::new(0.2, 1.0, -0.9),
+            Vec3::new(0.2, 1.0, -1.5),
+        ))
+}
+
+/// Formula (2) over the template set of `s`, computed here from the
+/// template and the light points' final states: the set is the template's
+/// offsets at the snapped cell whose half-space value, summed in the order
+/// the renderer documents, is not negative; `none` keeps all of them, `ct`
+/// keeps the outside ones and, near open or closed surfaces, those an
+/// exact short segment reaches. `None` for an empty set.
+fn formula_2(
+    vis: &LmmVisibility<'_>,
+    template: &Template,
+    accel: &accel_grid::BruteForce,
+    lights: &[Vec3],
+    s: &lightmesh_core::ShadePoint,
+) -> Option<Vec<f32>> {
+    use lightmesh_core::{segment_blocked, LocalClass};
+    let l = vis.lattice();
+    let (o, h) = (l.origin(), f64::from(l.h()));
+    let q = [0, 1, 2].map(|k| (f64::from(s.p[k]) - f64::from(o[k])) / h);
+    let snap = template.snap(q)?;
+    let set = template.set_at(&snap)?;
+    let base = snap
+        .base
+        .map(|v| u32::try_from(v).expect("scene points are inside"));
+    let c0 = s.n.dot(l.point(base) - s.p);
+    let nh = s.n * l.h();
+    let (mut m, mut seen) = (0u32, vec![0u32; lights.len()]);
+    for d in set.all() {
+        let [x, y, z] = d.map(f32::from);
+        if ((c0 + nh.x * x) + nh.y * y) + nh.z * z < 0.0 {
+            continue;
+        }
+        let idx = [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])));
+        let state = vis.mesh().point_state(idx);
+        let keep = match (vis.params().local_vis, state.class) {
+            (LocalVisibility::None, _) | (_, LocalClass::Outside) => true,
+            (_, LocalClass::Inside) => false,
+            (_, LocalClass::OpenNear | LocalClass::SurfaceNear) => {
+                !segment_blocked(accel, s.p, s.n, l.point(idx))
+            }
+            (_, LocalClass::Unknown) => panic!("light point {idx:?} of a set left undecided"),
+        };
+        if !keep {
+            continue;
+        }
+        let sees = state
+            .visibility
+            .expect("a kept light point has its visibility");
+        m += 1;
+        for (n, &v) in seen.iter_mut().zip(&sees) {
+            *n += u32::from(v);
+        }
+    }
+    (m > 0).then(|| {
+        lights
+            .iter()
+            .zip(&seen)
+            .map(|(&light, &n)| {
+                if s.n.dot(light - s.p) > 0.0 {
+                    n as f32 / m as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    })
+}
+
+/// The sets as bit masks over the template's offset box, and the counts
+/// taken from the masks a thread recorded per cell, give formula (2) over
+/// the template set exactly, for boxes of one word (kI 2), of several (kI
+/// 3) and of rows longer than one test (kI 4.5, too large to remember),
+/// under `none` and `ct`: the same bits with the cell masks on and off,
+/// the same counters, and most sets counted from the masks.
+#[test]
+fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
+    let scene = mixed_solids();
+    let accel = scene.accel();
+    let lights = [
+        Vec3::new(0.3, 3.0, 0.2),
+        Vec3::new(-2.5, 1.5, 1.0),
+        Vec3::new(1.5, 0.4, -1.8),
+    ];
+    let mut rng = Pcg64::seed_from_u64(23);
+    // Runs of close points on one surface, as an image's pixels come: most
+    // sets then share their cell with sets before them.
+    let probes: Vec<(Vec3, Vec3)> = (0..60)
+        .flat_map(|_| {
+            let (p, n) = surface_point(&scene.tris, &mut rng);
+            let along = n.any_orthonormal_vector();
+            (0..8).map(move |k| (p + 0.004 * k as f32 * along, n))
+        })
+        .collect();
+    for mode in [LocalVisibility::None, LocalVisibility::Ct] {
+        for ki in [2.0, 3.0, 4.5] {
+            let p = params_t(30, ki, mode, 4);
+            let template = p
+                .generate_template()
+                .expect("valid parameters")
+                .expect("templates are on");
+            let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
+            let off_params = LmmParams {
+                cell_masks: false,
+                ..p
+            };
+            let off = lmm(&accel, &scene, &lights, scene.bounds(), off_params);
+            // Two passes over the probes, one light mesh at a time (a
+            // thread keeps the masks of one light mesh: the other's
+            // queries would clear them).
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let run = |vis: &LmmVisibility<'_>, c: &mut Counters| -> Vec<Vec<u32>> {
+                (0..2)
+                    .flat_map(|_| &probes)
+                    .map(|&(p, n)| bits(&all(vis, &sp(p, n), lights.len(), c)))
+                    .collect()
+            };
+            let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
+            let (a, b) = (run(&on, &mut c_on), run(&off, &mut c_off));
+            assert!(a == b, "{mode:?} ki {ki}: the cell masks changed a value");
+            let mut checked = 0;
+            for (&(p, n), got) in probes.iter().zip(&b) {
+                if let Some(want) = formula_2(&off, &template, &accel, &lights, &sp(p, n)) {
+                    assert_eq!(got, &bits(&want), "{mode:?} ki {ki} at {p} n {n}");
+                    checked += 1;
+                }
+            }
+            assert!(checked > 420, "{mode:?} ki {ki}: {checked} sets checked");
+            assert_eq!(c_off.sets_from_masks, 0);
+            // kI 4.5's box (19 words a mask) is too large to remember.
+            let remembered = c_on.sets_from_masks * 2 > c_on.sets;
+            assert!(
+                remembered == (ki <= 3.0) && (remembered || c_on.sets_from_masks == 0),
+                "{mode:?} ki {ki}: {} of {} sets from masks",
+                c_on.sets_from_masks,
+                c_on.sets
+            );
+            if mode == LocalVisibility::Ct {
+                assert!(c_off.open_fallbacks > 0, "{c_off:?}");
+            }
+            c_on.sets_from_masks = 0;
+            assert_eq!(c_on, c_off, "{mode:?} ki {ki}");
+        }
+    }
+}

@@ -1,0 +1,476 @@
+//! Interpolation sets as bit masks over the box of a template's offsets,
+//! and what each thread has learnt about the light points of a cell's box.
+//!
+//! Every template set of a snapped cell lies in the same box of offsets
+//! (`lo..=hi` on each axis), so a set, the half-space in front of a shaded
+//! point and the light points known to pass or fail the local filter are
+//! all bit masks over that box. Formula (2) is then a few popcounts: the
+//! set size is the kept points known to pass, and light i's count is those
+//! that also see it. That needs every kept point's state, which shaded
+//! points of the same cell met before: a thread records the decided states
+//! of the points it visits per cell, and a later set whose every point is
+//! recorded is counted from the masks, without reading a light point.
+//!
+//! The counts are the exact integers the point-by-point sum gives (f32
+//! holds them exactly), and a light point's decided state never changes
+//! (its bits are only ever set, `mesh.rs`), so an image does not depend on
+//! what a thread happened to record first: the same for any thread count.
+
+use std::cell::RefCell;
+
+use glam::Vec4;
+use templates_gen::Template;
+
+use crate::mesh::FLAG_BITS;
+
+/// Offsets per chunk: one `Vec4` of the half-space test, four mask bits.
+const LANES: usize = 4;
+
+/// Cells remembered per thread (direct-mapped).
+const MEMO_CELLS: usize = 1024;
+
+/// The largest memo entry, in words: 1024 of them are then 512 KiB per
+/// thread. kI = 2 with two lights takes 4 words; kI = 3 takes 5 words per
+/// mask, so up to 10 lights fit.
+const MEMO_ENTRY_WORDS: usize = 64;
+
+/// The box of template offsets as bits: x rows in chunks of four, so that a
+/// chunk's test result (`movmskps`) is four consecutive bits that never
+/// straddle a word.
+#[derive(Debug)]
+pub(crate) struct OffsetBox {
+    lo: i32,
+    side: usize,
+    chunks: usize,
+    words: usize,
+    /// Per chunk of a row, the four dx values.
+    dx: Box<[Vec4]>,
+    /// Each bit's offset; a padding bit (beyond `hi` in x) is in no set.
+    offsets: Box<[[i8; 3]]>,
+    /// Each bit's linear lattice offset, for the dense light-mesh layout.
+    linear: Option<Box<[i32]>>,
+    /// Per subgrid point, in the template's entry order, its set's words.
+    sets: Box<[u64]>,
+}
+
+impl OffsetBox {
+    /// The box of `template`, whose offsets lie in `lo..=hi`.
+    pub(crate) fn new(template: &Template, lo: i8, hi: i8) -> Self {
+        let side = (i32::from(hi) - i32::from(lo) + 1) as usize;
+        let chunks = side.div_ceil(LANES);
+        let bits = LANES * chunks * side * side;
+        let words = bits.div_ceil(64);
+        let lo = i32::from(lo);
+        let dx = (0..chunks)
+            .map(|k| Vec4::from_array([0, 1, 2, 3].map(|l| (lo + (LANES * k + l) as i32) as f32)))
+            .collect();
+        let mut offsets = vec![[0i8; 3]; words * 64];
+        for jz in 0..side {
+            for jy in 0..side {
+                for jx in 0..side {
+                    let d = [jx, jy, jz].map(|j| (lo + j as i32) as i8);
+                    offsets[bit_of(lo, side, chunks, d)] = d;
+                }
+            }
+        }
+        let ns = template.ns();
+        let mut sets = vec![0u64; words * (ns * ns * ns) as usize];
+        let mut at = 0;
+        for c in 0..ns {
+            for b in 0..ns {
+                for a in 0..ns {
+                    let set = template.set_for(a, b, c).map_or(&[][..], |s| s.all());
+                    for &d in set {
+                        let bit = bit_of(lo, side, chunks, d);
+                        sets[at + bit / 64] |= 1 << (bit % 64);
+                    }
+                    at += words;
+                }
+            }
+        }
+        OffsetBox {
+            lo,
+            side,
+            chunks,
+            words,
+            dx,
+            offsets: offsets.into(),
+            linear: None,
+            sets: sets.into(),
+        }
+    }
+
+    /// With each bit's linear offset in a dense lattice of `dims`.
+    pub(crate) fn with_linear(mut self, dims: [u32; 3]) -> Self {
+        let [nx, ny, _] = dims.map(i64::from);
+        self.linear = Some(
+            self.offsets
+                .iter()
+                .map(|d| {
+                    let [x, y, z] = d.map(i64::from);
+                    // A dense lattice has under 2^22 points, so this fits.
+                    (x + nx * (y + ny * z)) as i32
+                })
+                .collect(),
+        );
+        self
+    }
+
+    pub(crate) fn words(&self) -> usize {
+        self.words
+    }
+
+    pub(crate) fn offset(&self, bit: usize) -> [i8; 3] {
+        self.offsets[bit]
+    }
+
+    pub(crate) fn linear(&self) -> Option<&[i32]> {
+        self.linear.as_deref()
+    }
+
+    /// The set of subgrid point `index` (the template's entry order).
+    pub(crate) fn set(&self, index: usize) -> &[u64] {
+        &self.sets[index * self.words..(index + 1) * self.words]
+    }
+
+    /// `out` = the offsets d with `c0 + nh . d >= 0`, the half-space test
+    /// n . (x - P) >= 0 for x = base + h d with c0 = n . (base - P) and
+    /// nh = h n. The sum is taken as ((c0 + nh.x dx) + nh.y dy) + nh.z dz,
+    /// in f32, for every offset alike, so a light point's side of the
+    /// tangent plane does not depend on which set it is tested in.
+    pub(crate) fn half_space(&self, c0: f32, nh: [f32; 3], out: &mut [u64]) {
+        if self.side == LANES {
+            out[0] = self.half_space_word(c0, nh);
+            return;
+        }
+        // The y and z terms of every row, once per call; side <= 32.
+        let mut terms = [0.0f32; 64];
+        let (ty, tz) = terms.split_at_mut(32);
+        for j in 0..self.side {
+            let d = (self.lo + j as i32) as f32;
+            ty[j] = nh[1] * d;
+            tz[j] = nh[2] * d;
+        }
+        let (ty, tz) = (&ty[..self.side], &tz[..self.side]);
+        let mut rows = [Vec4::ZERO; 8];
+        let rows = &mut rows[..self.chunks];
+        for (r, &dx) in rows.iter_mut().zip(self.dx.iter()) {
+            *r = Vec4::splat(c0) + Vec4::splat(nh[0]) * dx;
+        }
+        let (mut word, mut shift, mut at) = (0u64, 0, 0);
+        for &z in tz {
+            let z = Vec4::splat(z);
+            for &y in ty {
+                let y = Vec4::splat(y);
+                for &r in rows.iter() {
+                    let t = (r + y) + z;
+                    word |= u64::from(t.cmpge(Vec4::ZERO).bitmask()) << shift;
+                    shift += LANES;
+                    if shift == 64 {
+                        out[at] = word;
+                        (word, shift, at) = (0, 0, at + 1);
+                    }
+                }
+            }
+        }
+        if shift > 0 {
+            out[at] = word;
+        }
+    }
+}
+
+impl OffsetBox {
+    /// [`Self::half_space`] of a box of side 4 (kI <= 2, the paper's
+    /// settings but one): one word of 16 rows, unrolled.
+    #[inline]
+    fn half_space_word(&self, c0: f32, nh: [f32; 3]) -> u64 {
+        let r = Vec4::splat(c0) + Vec4::splat(nh[0]) * self.dx[0];
+        let d: [f32; LANES] = [0, 1, 2, 3].map(|j| (self.lo + j) as f32);
+        let ty = d.map(|d| Vec4::splat(nh[1] * d));
+        let tz = d.map(|d| Vec4::splat(nh[2] * d));
+        let mut word = 0u64;
+        for (jz, &z) in tz.iter().enumerate() {
+            for (jy, &y) in ty.iter().enumerate() {
+                let t = (r + y) + z;
+                let bits = u64::from(t.cmpge(Vec4::ZERO).bitmask());
+                word |= bits << (LANES * (jy + LANES * jz));
+            }
+        }
+        word
+    }
+}
+
+/// Bit of offset `d` in the box: x in chunks of four, then y, then z.
+fn bit_of(lo: i32, side: usize, chunks: usize, d: [i8; 3]) -> usize {
+    let [jx, jy, jz] = d.map(|v| (i32::from(v) - lo) as usize);
+    LANES * (jx / LANES + chunks * (jy + side * jz)) + jx % LANES
+}
+
+/// Per thread: the masks of recently met cells, and the scratch words of
+/// the set being formed.
+pub(crate) struct CellMemo {
+    /// The [`crate::LmmVisibility`] the entries belong to.
+    owner: u64,
+    words: usize,
+    lights: usize,
+    /// Whether entries are kept at all (else only `kept` is used).
+    enabled: bool,
+    /// Per entry, its cell's linear lattice index plus one (0: empty).
+    keys: Vec<u64>,
+    /// Per entry: known-kept, known-dropped, then one mask per light.
+    masks: Vec<u64>,
+    kept: Vec<u64>,
+}
+
+thread_local! {
+    static MEMO: RefCell<CellMemo> = const { RefCell::new(CellMemo::empty()) };
+}
+
+impl CellMemo {
+    const fn empty() -> Self {
+        CellMemo {
+            owner: u64::MAX,
+            words: 0,
+            lights: 0,
+            enabled: false,
+            keys: Vec::new(),
+            masks: Vec::new(),
+            kept: Vec::new(),
+        }
+    }
+
+    /// Runs `f` with this thread's memo for `owner`, cleared first if it
+    /// held another owner's entries. Entries are kept only when `remember`
+    /// and the lights' masks fit in [`MEMO_ENTRY_WORDS`].
+    pub(crate) fn with<R>(
+        owner: u64,
+        words: usize,
+        lights: usize,
+        remember: bool,
+        f: impl FnOnce(&mut CellMemo) -> R,
+    ) -> R {
+        MEMO.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut memo) => {
+                memo.claim(owner, words, lights, remember);
+                f(&mut memo)
+            }
+            // Only reachable by re-entry from inside an accelerator call:
+            // correct, just not allocation-free.
+            Err(_) => {
+                let mut memo = CellMemo::empty();
+                memo.claim(owner, words, lights, false);
+                f(&mut memo)
+            }
+        })
+    }
+
+    #[inline]
+    fn claim(&mut self, owner: u64, words: usize, lights: usize, remember: bool) {
+        if self.owner != owner || self.words != words || self.lights != lights {
+            self.reset(owner, words, lights, remember);
+        }
+    }
+
+    #[cold]
+    fn reset(&mut self, owner: u64, words: usize, lights: usize, remember: bool) {
+        self.owner = owner;
+        self.words = words;
+        self.lights = lights;
+        self.enabled =
+            remember && lights < 32 - FLAG_BITS && words * (2 + lights) <= MEMO_ENTRY_WORDS;
+        self.kept = vec![0; words];
+        self.keys = vec![0; if self.enabled { MEMO_CELLS } else { 0 }];
+        self.masks = vec![0; self.keys.len() * words * (2 + lights)];
+    }
+
+    /// The set's scratch words and, when entries are kept, the entry of
+    /// the cell with linear index `cell` (emptied if it held another).
+    pub(crate) fn split(&mut self, cell: u64) -> (&mut [u64], Option<CellEntry<'_>>) {
+        if !self.enabled {
+            return (&mut self.kept, None);
+        }
+        // Fibonacci hashing: neighbouring cells land far apart.
+        let slot = (cell.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize % MEMO_CELLS;
+        let stride = self.words * (2 + self.lights);
+        let masks = &mut self.masks[slot * stride..(slot + 1) * stride];
+        if self.keys[slot] != cell + 1 {
+            self.keys[slot] = cell + 1;
+            masks.fill(0);
+        }
+        let entry = CellEntry {
+            words: self.words,
+            lights: self.lights,
+            masks,
+        };
+        (&mut self.kept, Some(entry))
+    }
+}
+
+/// What a thread knows of one cell's box of light points.
+pub(crate) struct CellEntry<'m> {
+    words: usize,
+    lights: usize,
+    masks: &'m mut [u64],
+}
+
+impl CellEntry<'_> {
+    /// Whether every point of `kept` is known to pass or fail the filter.
+    #[inline]
+    pub(crate) fn covers(&self, kept: &[u64]) -> bool {
+        if let [k] = kept {
+            return k & !(self.masks[0] | self.masks[1]) == 0;
+        }
+        let (known, _) = self.masks.split_at(2 * self.words);
+        let (pass, fail) = known.split_at(self.words);
+        kept.iter()
+            .zip(pass.iter().zip(fail))
+            .all(|(&k, (&p, &f))| k & !(p | f) == 0)
+    }
+
+    /// Formula (2)'s sums for a set it [`covers`](Self::covers): adds to
+    /// `out[i]` how many points of `kept` that pass see light `first + i`,
+    /// and returns how many pass.
+    #[inline]
+    pub(crate) fn counts(&self, kept: &[u64], first: usize, out: &mut [f32]) -> u32 {
+        if let [k] = *kept {
+            let sees = &self.masks[2 + first..2 + first + out.len()];
+            for (v, &s) in out.iter_mut().zip(sees) {
+                *v += (k & s).count_ones() as f32;
+            }
+            return (k & self.masks[0]).count_ones();
+        }
+        let w = self.words;
+        let ones = |mask: &[u64]| -> u32 {
+            kept.iter()
+                .zip(mask)
+                .map(|(&k, &s)| (k & s).count_ones())
+                .sum()
+        };
+        for (i, v) in out.iter_mut().enumerate() {
+            let light = first + i;
+            *v += ones(&self.masks[(2 + light) * w..(3 + light) * w]) as f32;
+        }
+        ones(&self.masks[..w])
+    }
+
+    /// Records that the point at `bit` passes the filter, with its flag
+    /// word's visibility bits.
+    #[inline]
+    pub(crate) fn record_pass(&mut self, bit: usize, flags: u32) {
+        let (word, b) = (bit / 64, 1u64 << (bit % 64));
+        self.masks[word] |= b;
+        let mut sees = (flags >> FLAG_BITS) & ((1u32 << self.lights) - 1);
+        while sees != 0 {
+            let light = sees.trailing_zeros() as usize;
+            sees &= sees - 1;
+            self.masks[(2 + light) * self.words + word] |= b;
+        }
+    }
+
+    /// Records that the point at `bit` fails the filter.
+    #[inline]
+    pub(crate) fn record_fail(&mut self, bit: usize) {
+        self.masks[self.words + bit / 64] |= 1u64 << (bit % 64);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use templates_gen::Params;
+
+    use super::*;
+
+    fn template(ki: f32) -> (Template, i8, i8) {
+        let params = Params::new(4, ki).expect("valid parameters");
+        let (lo, hi) = params.offset_bounds();
+        (Template::generate(params), lo, hi)
+    }
+
+    #[test]
+    fn every_set_offset_has_its_own_bit_and_the_set_masks_hold_exactly_the_sets() {
+        for ki in [1.1, 2.0, 3.0, 4.5] {
+            let (t, lo, hi) = template(ki);
+            let bx = OffsetBox::new(&t, lo, hi);
+            let mut seen = std::collections::HashSet::new();
+            for (i, &d) in bx.offsets.iter().enumerate() {
+                let inside = d.iter().all(|&v| (lo..=hi).contains(&v));
+                assert!(inside, "ki {ki}: bit {i} has {d:?}");
+                seen.insert(d);
+            }
+            let side = (hi - lo + 1) as usize;
+            assert_eq!(seen.len(), side * side * side, "ki {ki}");
+            for (index, (a, b, c)) in (0..4)
+                .flat_map(|c| (0..4).flat_map(move |b| (0..4).map(move |a| (a, b, c))))
+                .enumerate()
+            {
+                let want: std::collections::BTreeSet<_> = t
+                    .set_for(a, b, c)
+                    .expect("in range")
+                    .all()
+                    .iter()
+                    .copied()
+                    .collect();
+                let words = bx.set(index);
+                let got: std::collections::BTreeSet<_> = (0..words.len() * 64)
+                    .filter(|&bit| words[bit / 64] >> (bit % 64) & 1 == 1)
+                    .map(|bit| bx.offset(bit))
+                    .collect();
+                assert_eq!(got, want, "ki {ki}, subgrid point {index}");
+            }
+        }
+    }
+
+    #[test]
+    fn half_space_bits_match_the_scalar_test_of_each_offset() {
+        let (t, lo, hi) = template(3.0);
+        let bx = OffsetBox::new(&t, lo, hi);
+        let mut out = vec![0; bx.words()];
+        for (c0, nh) in [
+            (0.3f32, [0.0f32, 1.0, 0.0]),
+            (-0.7, [0.6, -0.48, 0.64]),
+            (0.0, [-0.2, 0.1, 0.97]),
+        ] {
+            bx.half_space(c0, nh, &mut out);
+            for jz in lo..=hi {
+                for jy in lo..=hi {
+                    for jx in lo..=hi {
+                        let d = [jx, jy, jz];
+                        let bit = bit_of(i32::from(lo), bx.side, bx.chunks, d);
+                        let [x, y, z] = d.map(f32::from);
+                        let t = ((c0 + nh[0] * x) + nh[1] * y) + nh[2] * z;
+                        let set = out[bit / 64] >> (bit % 64) & 1 == 1;
+                        assert_eq!(set, t >= 0.0, "c0 {c0}, nh {nh:?}, d {d:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_entry_counts_only_what_it_recorded() {
+        let mut memo = CellMemo::empty();
+        memo.claim(7, 1, 2, true);
+        let sees_first = 1 << FLAG_BITS;
+        {
+            let (_, entry) = memo.split(42);
+            let mut entry = entry.expect("entries are kept");
+            entry.record_pass(3, sees_first);
+            entry.record_pass(5, sees_first | (2 << FLAG_BITS));
+            entry.record_fail(9);
+            assert!(entry.covers(&[1 << 3 | 1 << 5 | 1 << 9]));
+            assert!(!entry.covers(&[1 << 3 | 1 << 4]));
+            let mut n = [0.0; 2];
+            let m = entry.counts(&[1 << 3 | 1 << 5 | 1 << 9], 0, &mut n);
+            assert_eq!((m, n), (2, [2.0, 1.0]));
+            let mut second = [0.0];
+            assert_eq!(entry.counts(&[1 << 5], 1, &mut second), 1);
+            assert_eq!(second, [1.0]);
+        }
+        // The same cell keeps what it learnt; another owner starts empty.
+        let (_, entry) = memo.split(42);
+        assert!(entry.expect("kept").covers(&[1 << 3]));
+        memo.claim(8, 1, 2, true);
+        let (_, entry) = memo.split(42);
+        assert!(!entry.expect("kept").covers(&[1 << 3]));
+    }
+}
