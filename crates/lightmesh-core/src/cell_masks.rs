@@ -30,9 +30,13 @@ const LANES: usize = 4;
 const MEMO_CELLS: usize = 1024;
 
 /// The largest memo entry, in words: 1024 of them are then 512 KiB per
-/// thread. kI = 2 with two lights takes 4 words; kI = 3 takes 5 words per
-/// mask, so up to 10 lights fit.
+/// thread. kI = 2 with two lights takes 8 words; kI = 3 takes 5 words per
+/// mask, so up to 9 lights fit.
 const MEMO_ENTRY_WORDS: usize = 64;
+
+/// Words of an entry's last half-space test: the three f32 of h n, and the
+/// interval of c0 over which its mask holds.
+const PLANE_WORDS: usize = 3;
 
 /// The box of template offsets as bits: x rows in chunks of four, so that a
 /// chunk's test result (`movmskps`) is four consecutive bits that never
@@ -207,7 +211,7 @@ fn bit_of(lo: i32, side: usize, chunks: usize, d: [i8; 3]) -> usize {
 }
 
 /// Per thread: the masks of recently met cells, and the scratch words of
-/// the set being formed.
+/// a set formed without them.
 pub(crate) struct CellMemo {
     /// The [`crate::LmmVisibility`] the entries belong to.
     owner: u64,
@@ -217,7 +221,9 @@ pub(crate) struct CellMemo {
     enabled: bool,
     /// Per entry, its cell's linear lattice index plus one (0: empty).
     keys: Vec<u64>,
-    /// Per entry: known-kept, known-dropped, then one mask per light.
+    /// Per entry: known-kept, known-dropped and the last half-space mask,
+    /// one mask per light, and the plane of that half-space test (see
+    /// [`CellEntry::half_space`]).
     masks: Vec<u64>,
     kept: Vec<u64>,
 }
@@ -225,6 +231,10 @@ pub(crate) struct CellMemo {
 thread_local! {
     static MEMO: RefCell<CellMemo> = const { RefCell::new(CellMemo::empty()) };
 }
+
+/// Box sizes whose entries are kept: one word (kI <= 2), five (kI <= 3)
+/// and eight (kI <= 4); a larger box's masks would not fit an entry.
+pub(crate) const REMEMBERED_WORDS: [usize; 3] = [1, 5, 8];
 
 impl CellMemo {
     const fn empty() -> Self {
@@ -241,7 +251,9 @@ impl CellMemo {
 
     /// Runs `f` with this thread's memo for `owner`, cleared first if it
     /// held another owner's entries. Entries are kept only when `remember`
-    /// and the lights' masks fit in [`MEMO_ENTRY_WORDS`].
+    /// and the lights' masks fit in [`MEMO_ENTRY_WORDS`]. A thread keeps
+    /// one owner's entries at a time: queries alternating between two
+    /// light meshes clear them each time (correct, without their gain).
     pub(crate) fn with<R>(
         owner: u64,
         words: usize,
@@ -276,101 +288,167 @@ impl CellMemo {
         self.owner = owner;
         self.words = words;
         self.lights = lights;
-        self.enabled =
-            remember && lights < 32 - FLAG_BITS && words * (2 + lights) <= MEMO_ENTRY_WORDS;
+        self.enabled = remember
+            && lights < 32 - FLAG_BITS
+            && REMEMBERED_WORDS.contains(&words)
+            && self.stride() <= MEMO_ENTRY_WORDS;
         self.kept = vec![0; words];
         self.keys = vec![0; if self.enabled { MEMO_CELLS } else { 0 }];
-        self.masks = vec![0; self.keys.len() * words * (2 + lights)];
+        self.masks = vec![0; self.keys.len() * self.stride()];
     }
 
-    /// The set's scratch words and, when entries are kept, the entry of
-    /// the cell with linear index `cell` (emptied if it held another).
-    pub(crate) fn split(&mut self, cell: u64) -> (&mut [u64], Option<CellEntry<'_>>) {
-        if !self.enabled {
-            return (&mut self.kept, None);
+    fn stride(&self) -> usize {
+        self.words * (3 + self.lights) + PLANE_WORDS
+    }
+
+    /// Whether entries are kept (with `W` = the box's words, one of
+    /// [`REMEMBERED_WORDS`]).
+    pub(crate) fn remembers(&self) -> bool {
+        self.enabled
+    }
+
+    /// Scratch words for a set formed without entries.
+    pub(crate) fn kept(&mut self) -> &mut [u64] {
+        &mut self.kept
+    }
+
+    /// The entry of the cell with linear index `cell`, emptied if it held
+    /// another; `None` unless entries are kept for boxes of `W` words.
+    #[inline]
+    pub(crate) fn entry<const W: usize>(&mut self, cell: u64) -> Option<CellEntry<'_, W>> {
+        if !self.enabled || self.words != W {
+            return None;
         }
         // Fibonacci hashing: neighbouring cells land far apart.
         let slot = (cell.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize % MEMO_CELLS;
-        let stride = self.words * (2 + self.lights);
-        let masks = &mut self.masks[slot * stride..(slot + 1) * stride];
+        let stride = self.stride();
+        let all = self.masks.get_mut(slot * stride..(slot + 1) * stride)?;
+        let (head, plane) = all.split_at_mut(stride - PLANE_WORDS);
+        let (pass, rest) = head.split_first_chunk_mut::<W>()?;
+        let (fail, rest) = rest.split_first_chunk_mut::<W>()?;
+        let (half, sees) = rest.split_first_chunk_mut::<W>()?;
+        let mut entry = CellEntry {
+            pass,
+            fail,
+            half,
+            sees,
+            plane: plane.try_into().ok()?,
+        };
         if self.keys[slot] != cell + 1 {
             self.keys[slot] = cell + 1;
-            masks.fill(0);
+            entry.clear();
         }
-        let entry = CellEntry {
-            words: self.words,
-            lights: self.lights,
-            masks,
-        };
-        (&mut self.kept, Some(entry))
+        Some(entry)
     }
 }
 
-/// What a thread knows of one cell's box of light points.
-pub(crate) struct CellEntry<'m> {
-    words: usize,
-    lights: usize,
-    masks: &'m mut [u64],
+/// Where the points of a set formed one by one report what they showed.
+pub(crate) trait Recorder {
+    /// The point at `bit` passes the filter, with flag word `flags`.
+    fn pass(&mut self, bit: usize, flags: u32);
+    /// The point at `bit` fails the filter.
+    fn fail(&mut self, bit: usize);
 }
 
-impl CellEntry<'_> {
+/// No entry: nothing recorded.
+impl Recorder for () {
+    fn pass(&mut self, _: usize, _: u32) {}
+    fn fail(&mut self, _: usize) {}
+}
+
+/// What a thread knows of one cell's box of light points (`W` words a
+/// mask).
+pub(crate) struct CellEntry<'m, const W: usize> {
+    pass: &'m mut [u64; W],
+    fail: &'m mut [u64; W],
+    half: &'m mut [u64; W],
+    /// Per light, `W` words: the recorded passing points that see it.
+    sees: &'m mut [u64],
+    /// h n's x and y bits, its z bits and the interval's low end, its high
+    /// end.
+    plane: &'m mut [u64; PLANE_WORDS],
+}
+
+impl<const W: usize> CellEntry<'_, W> {
+    fn clear(&mut self) {
+        *self.pass = [0; W];
+        *self.fail = [0; W];
+        *self.half = [0; W];
+        self.sees.fill(0);
+        // An empty interval, c0 in [1, 0]: no test is reused from it.
+        *self.plane = [0, u64::from(1.0f32.to_bits()), 0];
+    }
+
+    /// [`OffsetBox::half_space`] into `out`, reusing this cell's last test
+    /// when `nh` is the same and `c0` lies in the interval over which that
+    /// test's mask was found: every bit of the mask is a monotone function
+    /// of c0 (the sign of c0 plus fixed terms, and rounded addition is
+    /// monotone), so a mask found at both ends of an interval holds inside
+    /// it. On a surface of one normal the shaded points of a cell differ
+    /// in c0 by rounding only.
+    #[inline]
+    pub(crate) fn half_space(&mut self, bx: &OffsetBox, c0: f32, nh: [f32; 3], out: &mut [u64; W]) {
+        let [xy, z_lo, hi] = *self.plane;
+        let (lo, hi) = (f32::from_bits(z_lo as u32), f32::from_bits(hi as u32));
+        let nxy = u64::from(nh[0].to_bits()) << 32 | u64::from(nh[1].to_bits());
+        let nz = u64::from(nh[2].to_bits()) << 32;
+        // An empty entry's interval is [1, 0]: never the same plane.
+        let same_plane = lo <= hi && xy == nxy && z_lo >> 32 << 32 == nz;
+        if same_plane && lo <= c0 && c0 <= hi {
+            *out = *self.half;
+            return;
+        }
+        bx.half_space(c0, nh, out);
+        let (lo, hi) = if same_plane && *out == *self.half {
+            (lo.min(c0), hi.max(c0))
+        } else {
+            *self.half = *out;
+            (c0, c0)
+        };
+        *self.plane = [nxy, nz | u64::from(lo.to_bits()), u64::from(hi.to_bits())];
+    }
+
     /// Whether every point of `kept` is known to pass or fail the filter.
     #[inline]
-    pub(crate) fn covers(&self, kept: &[u64]) -> bool {
-        if let [k] = kept {
-            return k & !(self.masks[0] | self.masks[1]) == 0;
-        }
-        let (known, _) = self.masks.split_at(2 * self.words);
-        let (pass, fail) = known.split_at(self.words);
-        kept.iter()
-            .zip(pass.iter().zip(fail))
-            .all(|(&k, (&p, &f))| k & !(p | f) == 0)
+    pub(crate) fn covers(&self, kept: &[u64; W]) -> bool {
+        (0..W).all(|i| kept[i] & !(self.pass[i] | self.fail[i]) == 0)
     }
 
     /// Formula (2)'s sums for a set it [`covers`](Self::covers): adds to
     /// `out[i]` how many points of `kept` that pass see light `first + i`,
     /// and returns how many pass.
     #[inline]
-    pub(crate) fn counts(&self, kept: &[u64], first: usize, out: &mut [f32]) -> u32 {
-        if let [k] = *kept {
-            let sees = &self.masks[2 + first..2 + first + out.len()];
-            for (v, &s) in out.iter_mut().zip(sees) {
-                *v += (k & s).count_ones() as f32;
-            }
-            return (k & self.masks[0]).count_ones();
-        }
-        let w = self.words;
+    pub(crate) fn counts(&self, kept: &[u64; W], first: usize, out: &mut [f32]) -> u32 {
         let ones = |mask: &[u64]| -> u32 {
             kept.iter()
                 .zip(mask)
-                .map(|(&k, &s)| (k & s).count_ones())
+                .map(|(&k, &m)| (k & m).count_ones())
                 .sum()
         };
-        for (i, v) in out.iter_mut().enumerate() {
-            let light = first + i;
-            *v += ones(&self.masks[(2 + light) * w..(3 + light) * w]) as f32;
+        for (v, sees) in out.iter_mut().zip(self.sees.chunks_exact(W).skip(first)) {
+            *v += ones(sees) as f32;
         }
-        ones(&self.masks[..w])
+        ones(self.pass)
     }
+}
 
-    /// Records that the point at `bit` passes the filter, with its flag
-    /// word's visibility bits.
+impl<const W: usize> Recorder for CellEntry<'_, W> {
     #[inline]
-    pub(crate) fn record_pass(&mut self, bit: usize, flags: u32) {
+    fn pass(&mut self, bit: usize, flags: u32) {
         let (word, b) = (bit / 64, 1u64 << (bit % 64));
-        self.masks[word] |= b;
-        let mut sees = (flags >> FLAG_BITS) & ((1u32 << self.lights) - 1);
+        self.pass[word] |= b;
+        let lights = self.sees.len() / W;
+        let mut sees = (flags >> FLAG_BITS) & ((1u32 << lights) - 1);
         while sees != 0 {
             let light = sees.trailing_zeros() as usize;
             sees &= sees - 1;
-            self.masks[(2 + light) * self.words + word] |= b;
+            self.sees[light * W + word] |= b;
         }
     }
 
-    /// Records that the point at `bit` fails the filter.
     #[inline]
-    pub(crate) fn record_fail(&mut self, bit: usize) {
-        self.masks[self.words + bit / 64] |= 1u64 << (bit % 64);
+    fn fail(&mut self, bit: usize) {
+        self.fail[bit / 64] |= 1u64 << (bit % 64);
     }
 }
 
@@ -452,11 +530,10 @@ mod tests {
         memo.claim(7, 1, 2, true);
         let sees_first = 1 << FLAG_BITS;
         {
-            let (_, entry) = memo.split(42);
-            let mut entry = entry.expect("entries are kept");
-            entry.record_pass(3, sees_first);
-            entry.record_pass(5, sees_first | (2 << FLAG_BITS));
-            entry.record_fail(9);
+            let mut entry = memo.entry::<1>(42).expect("entries are kept");
+            entry.pass(3, sees_first);
+            entry.pass(5, sees_first | (2 << FLAG_BITS));
+            entry.fail(9);
             assert!(entry.covers(&[1 << 3 | 1 << 5 | 1 << 9]));
             assert!(!entry.covers(&[1 << 3 | 1 << 4]));
             let mut n = [0.0; 2];
@@ -466,11 +543,71 @@ mod tests {
             assert_eq!(entry.counts(&[1 << 5], 1, &mut second), 1);
             assert_eq!(second, [1.0]);
         }
+        assert!(
+            memo.entry::<5>(42).is_none(),
+            "a one-word memo has no 5-word entries"
+        );
         // The same cell keeps what it learnt; another owner starts empty.
-        let (_, entry) = memo.split(42);
-        assert!(entry.expect("kept").covers(&[1 << 3]));
+        assert!(memo.entry::<1>(42).expect("kept").covers(&[1 << 3]));
         memo.claim(8, 1, 2, true);
-        let (_, entry) = memo.split(42);
-        assert!(!entry.expect("kept").covers(&[1 << 3]));
+        assert!(!memo.entry::<1>(42).expect("kept").covers(&[1 << 3]));
+    }
+
+    #[test]
+    fn a_reused_half_space_test_is_the_one_computed() {
+        let (t, lo, hi) = template(2.0);
+        let bx = OffsetBox::new(&t, lo, hi);
+        let mut memo = CellMemo::empty();
+        memo.claim(1, 1, 1, true);
+        let mut rng = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        // Runs of shaded points on one of a few planes, their c0 close
+        // together, the runs in a mixed order, some c0 far apart: whatever
+        // the entry reuses must equal a fresh test.
+        let planes = [
+            [0.0f32, 0.3, 0.0],
+            [0.1, -0.2, 0.25],
+            [0.1, -0.2, -0.25],
+            [0.0; 3],
+        ];
+        let (mut widened, mut fresh) = (0, [0u64]);
+        for run in 0..300 {
+            let nh = planes[run % 7 % 4];
+            let start = next();
+            for k in 0..10 {
+                let c0 = if run % 5 == 0 {
+                    next()
+                } else {
+                    start + 1e-7 * k as f32
+                };
+                let mut entry = memo.entry::<1>(5).expect("kept");
+                let mut out = [0u64];
+                entry.half_space(&bx, c0, nh, &mut out);
+                bx.half_space(c0, nh, &mut fresh);
+                assert_eq!(out, fresh, "nh {nh:?}, c0 {c0}");
+            }
+            let plane = *memo.entry::<1>(5).expect("kept").plane;
+            let (lo, hi) = (
+                f32::from_bits(plane[1] as u32),
+                f32::from_bits(plane[2] as u32),
+            );
+            widened += usize::from(lo < hi);
+        }
+        assert!(widened > 100, "{widened} of 300 runs widened the interval");
+        // Two planes that differ in z alone, met at the same c0.
+        let (a, b) = (planes[1], planes[2]);
+        let mut out = [0u64];
+        for (nh, c0) in [(a, 0.05), (a, 0.050_001), (b, 0.050_000_5), (a, 0.05)] {
+            memo.entry::<1>(6)
+                .expect("kept")
+                .half_space(&bx, c0, nh, &mut out);
+            bx.half_space(c0, nh, &mut fresh);
+            assert_eq!(out, fresh, "nh {nh:?}, c0 {c0}");
+        }
     }
 }

@@ -12,7 +12,7 @@ use geometry::{
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::cell_masks::{CellEntry, CellMemo, OffsetBox};
+use crate::cell_masks::{CellEntry, CellMemo, OffsetBox, Recorder};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
@@ -152,6 +152,19 @@ impl Placed<'_> {
     }
 }
 
+/// A template set placed at a cell of the light mesh, as box masks.
+struct BoxAt<'t> {
+    bx: &'t OffsetBox,
+    /// The set's mask.
+    set: &'t [u64],
+    base: LatticeIndex,
+    /// `base`'s linear lattice index (the memo's key).
+    linear: u64,
+    /// n . (base - P) and h n: the half-space test's terms.
+    c0: f32,
+    nh: [f32; 3],
+}
+
 /// Where a shaded point's segments start.
 #[derive(Clone, Copy)]
 struct Origin {
@@ -209,7 +222,7 @@ impl<'o> Sums<'o> {
     }
 
     /// Adds a whole set counted from the cell masks.
-    fn add_counted(&mut self, entry: &CellEntry<'_>, kept: &[u64]) {
+    fn add_counted<const W: usize>(&mut self, entry: &CellEntry<'_, W>, kept: &[u64; W]) {
         self.m += entry.counts(kept, self.first, self.out);
     }
 
@@ -382,11 +395,11 @@ impl<'a> LmmVisibility<'a> {
     /// `out`. Lights behind the surface get 0.
     fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
         out.fill(0.0);
-        let origin = self.origin(sp);
         let mut sums = Sums::new(first, out);
         match &self.templates {
-            Some(t) => self.gather_template(t, sp, origin, &mut sums, c),
+            Some(t) => self.gather_template(t, sp, &mut sums, c),
             None => self.with_scratch(|scratch| {
+                let origin = self.origin(sp);
                 let cands = &mut scratch.candidates;
                 self.mesh.lattice().sphere_candidates(sp.p, cands);
                 let mut cursor = BrickCursor::default();
@@ -401,6 +414,7 @@ impl<'a> LmmVisibility<'a> {
         let lights = &self.lights.positions()[first..first + out.len()];
         if m == 0 {
             c.empty_set_fallbacks += 1;
+            let origin = self.origin(sp);
             for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
                 if sp.n.dot(light - sp.p) > 0.0 {
                     *v = self.lights.lit_from(self.accel, origin.at, first + i, c);
@@ -520,7 +534,6 @@ impl<'a> LmmVisibility<'a> {
         &self,
         t: &Templates,
         sp: &ShadePoint,
-        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
@@ -529,13 +542,15 @@ impl<'a> LmmVisibility<'a> {
         let Some(placed) = t.place(self.mesh.lattice(), sp.p) else {
             return;
         };
+        let origin = || self.origin(sp);
         if self.params.boundary_first_active() {
-            self.gather_boundary_first(&placed, sp, origin, sums, c);
+            self.gather_boundary_first(&placed, sp, origin(), sums, c);
             return;
         }
         match placed.clip {
-            None => self.gather_box(t, &placed, sp, origin, sums, c),
+            None => self.gather_box(t, &placed, sp, sums, c),
             Some(_) => {
+                let origin = origin();
                 let mut cursor = BrickCursor::default();
                 for &d in placed.set.all() {
                     if let Some(idx) = placed.index(d) {
@@ -558,7 +573,6 @@ impl<'a> LmmVisibility<'a> {
         t: &Templates,
         placed: &Placed<'_>,
         sp: &ShadePoint,
-        origin: Origin,
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
@@ -567,54 +581,100 @@ impl<'a> LmmVisibility<'a> {
         // n . (x - P) for x = base + h d, split as n . (base - P) + h n . d:
         // equal to the direct path's n . (x - P) up to rounding, which can
         // only move light points within about 1e-7 h of the tangent plane.
-        let c0 = sp.n.dot(lattice.point(base) - sp.p);
-        let nh = (sp.n * lattice.h()).to_array();
-        let bx = &t.boxed;
+        let at = BoxAt {
+            bx: &t.boxed,
+            set: t.boxed.set(placed.sub_index),
+            base,
+            linear: lattice.linear(base),
+            c0: sp.n.dot(lattice.point(base) - sp.p),
+            nh: (sp.n * lattice.h()).to_array(),
+        };
         let remember = self.params.cell_masks && !matches!(self.filter, Filter::Ot);
-        let n_lights = self.lights.len();
-        CellMemo::with(self.id, bx.words(), n_lights, remember, |memo| {
-            let base_linear = lattice.linear(base);
-            let (kept, mut entry) = memo.split(base_linear);
-            bx.half_space(c0, nh, kept);
-            for (k, &s) in kept.iter_mut().zip(bx.set(placed.sub_index)) {
+        let words = at.bx.words();
+        CellMemo::with(self.id, words, self.lights.len(), remember, |memo| {
+            if memo.remembers() {
+                match words {
+                    1 => return self.gather_remembered::<1>(memo, &at, sp, sums, c),
+                    5 => return self.gather_remembered::<5>(memo, &at, sp, sums, c),
+                    8 => return self.gather_remembered::<8>(memo, &at, sp, sums, c),
+                    _ => {}
+                }
+            }
+            let kept = memo.kept();
+            at.bx.half_space(at.c0, at.nh, kept);
+            for (k, &s) in kept.iter_mut().zip(at.set) {
                 *k &= s;
             }
-            if let Some(e) = entry.as_ref().filter(|e| e.covers(kept)) {
-                sums.add_counted(e, kept);
-                c.sets_from_masks += 1;
-                return;
-            }
-            let idx = |bit: usize| {
-                let d = bx.offset(bit);
-                [0, 1, 2].map(|k| base[k].wrapping_add_signed(i32::from(d[k])))
-            };
-            // One loop per layout, so that the dense one has no match.
-            match bx.linear().zip(self.mesh.dense()) {
-                Some((linear, slots)) => {
-                    let at = base_linear as usize;
-                    self.gather_bits(kept, entry.as_mut(), origin, sums, c, idx, |bit| {
-                        slots.slot(at.wrapping_add_signed(linear[bit] as isize))
-                    });
-                }
-                None => {
-                    let mut cursor = BrickCursor::default();
-                    self.gather_bits(kept, entry.as_mut(), origin, sums, c, idx, |bit| {
-                        self.mesh.slot_via(idx(bit), &mut cursor)
-                    });
-                }
-            }
+            self.read_points(kept, &mut (), &at, sp, sums, c);
         });
     }
 
+    /// [`Self::gather_box`] with this thread's entry for the cell.
+    #[inline(always)]
+    fn gather_remembered<const W: usize>(
+        &self,
+        memo: &mut CellMemo,
+        at: &BoxAt<'_>,
+        sp: &ShadePoint,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        let Some(mut entry) = memo.entry::<W>(at.linear) else {
+            return;
+        };
+        let mut kept = [0u64; W];
+        entry.half_space(at.bx, at.c0, at.nh, &mut kept);
+        for (k, &s) in kept.iter_mut().zip(at.set) {
+            *k &= s;
+        }
+        if entry.covers(&kept) {
+            sums.add_counted(&entry, &kept);
+            c.sets_from_masks += 1;
+            return;
+        }
+        self.read_points(&kept, &mut entry, at, sp, sums, c);
+    }
+
     /// Adds the light points of `kept` that pass the filter, one by one,
-    /// and records in `entry` those whose state is now decided.
+    /// and tells `rec` those whose state is now decided.
+    #[inline(always)]
+    fn read_points(
+        &self,
+        kept: &[u64],
+        rec: &mut impl Recorder,
+        at: &BoxAt<'_>,
+        sp: &ShadePoint,
+        sums: &mut Sums<'_>,
+        c: &mut Counters,
+    ) {
+        let idx = |bit: usize| {
+            let d = at.bx.offset(bit);
+            [0, 1, 2].map(|k| at.base[k].wrapping_add_signed(i32::from(d[k])))
+        };
+        // One loop per layout, so that the dense one has no match.
+        match at.bx.linear().zip(self.mesh.dense()) {
+            Some((linear, slots)) => {
+                let base = at.linear as usize;
+                self.read_bits(kept, rec, sp, sums, c, idx, |bit| {
+                    slots.slot(base.wrapping_add_signed(linear[bit] as isize))
+                });
+            }
+            None => {
+                let mut cursor = BrickCursor::default();
+                self.read_bits(kept, rec, sp, sums, c, idx, |bit| {
+                    self.mesh.slot_via(idx(bit), &mut cursor)
+                });
+            }
+        }
+    }
+
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn gather_bits<'m>(
+    fn read_bits<'m>(
         &'m self,
         kept: &[u64],
-        mut entry: Option<&mut CellEntry<'_>>,
-        origin: Origin,
+        rec: &mut impl Recorder,
+        sp: &ShadePoint,
         sums: &mut Sums<'_>,
         c: &mut Counters,
         idx: impl Fn(usize) -> LatticeIndex,
@@ -632,17 +692,15 @@ impl<'a> LmmVisibility<'a> {
                     Some(true) => sums.add(slot, flags),
                     Some(false) => {}
                     None => {
-                        self.filter_and_add_slow(slot, idx(bit), origin, sums, c);
+                        self.filter_and_add_slow(slot, idx(bit), self.origin(sp), sums, c);
                         flags = slot.flags();
                         decision = self.fast_decision(flags);
                     }
                 }
-                if let Some(e) = entry.as_deref_mut() {
-                    match decision {
-                        Some(true) => e.record_pass(bit, flags),
-                        Some(false) => e.record_fail(bit),
-                        None => {}
-                    }
+                match decision {
+                    Some(true) => rec.pass(bit, flags),
+                    Some(false) => rec.fail(bit),
+                    None => {}
                 }
             }
         }
