@@ -79,6 +79,10 @@ pub struct EffectsPlan {
     /// object's surface and the light. `false` means visibility is exactly 1
     /// there and no shadow test is made.
     pub may_be_shadowed: Vec<Vec<bool>>,
+    /// Per object, bit `i` for each light `i` that needs a test there
+    /// ([`Self::needs_test`] as one word, read once per shaded point);
+    /// empty for scenes of more than 64 lights.
+    pub tested: Vec<u64>,
     /// Mirror-reflection depth actually used (0 when nothing reflects).
     pub reflection_depth: u32,
     /// Materials with k_r > 0.
@@ -101,6 +105,13 @@ impl EffectsPlan {
     /// it casts shadows, and some occluder may lie between them.
     pub fn needs_test(&self, object: usize, light: usize) -> bool {
         self.shadows[light] != ShadowMode::None && self.may_be_shadowed[object][light]
+    }
+
+    /// The lights that need a test on `object`, as bits (see `tested`);
+    /// `None` for scenes of more than 64 lights.
+    #[inline]
+    pub fn tested_mask(&self, object: usize) -> Option<u64> {
+        self.tested.get(object).copied()
     }
 
     pub fn lights_with(&self, mode: ShadowMode) -> Vec<usize> {
@@ -189,9 +200,22 @@ pub fn plan_effects(
     let reflects = forced.reflections.unwrap_or(reflective_materials > 0);
     let light_mesh = (0..scene.lights.len())
         .any(|i| shadows[i] == ShadowMode::Soft && may_be_shadowed.iter().any(|o| o[i]));
+    let tested = if shadows.len() <= 64 {
+        may_be_shadowed
+            .iter()
+            .map(|object| {
+                (0..shadows.len())
+                    .filter(|&i| shadows[i] != ShadowMode::None && object[i])
+                    .fold(0, |m, i| m | 1 << i)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     EffectsPlan {
         shadows,
         may_be_shadowed,
+        tested,
         reflection_depth: if reflects {
             scene.settings.max_depth
         } else {

@@ -506,17 +506,6 @@ pub fn make_visibility<'a>(
     let n_soft = soft_lights.len();
     let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..lights.len());
     let plan = &prepared.plan;
-    let tested = if lights.len() <= 64 {
-        (0..plan.may_be_shadowed.len())
-            .map(|o| {
-                (0..lights.len())
-                    .filter(|&i| plan.needs_test(o, i))
-                    .fold(0, |m, i| m | 1 << i)
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
     Ok(RoutedVisibility {
         hard: HardShadows::new(accel, lights),
         soft,
@@ -525,7 +514,6 @@ pub fn make_visibility<'a>(
         all_soft,
         object_of: &scene.object_of,
         plan,
-        tested,
     })
 }
 
@@ -564,9 +552,6 @@ pub struct RoutedVisibility<'a> {
     all_soft: bool,
     object_of: &'a [u32],
     plan: &'a EffectsPlan,
-    /// Per object, bit `i` for each light `i` that needs a test there
-    /// (scenes of up to 64 lights; empty for more, which ask the plan).
-    tested: Vec<u64>,
 }
 
 impl RoutedVisibility<'_> {
@@ -596,10 +581,18 @@ impl RoutedVisibility<'_> {
     #[inline]
     fn needs_test(&self, sp: &ShadePoint, i: usize) -> bool {
         let object = self.object_of[sp.prim as usize] as usize;
-        match self.tested.get(object) {
-            Some(&mask) => mask >> i & 1 != 0,
+        match self.plan.tested_mask(object) {
+            Some(mask) => mask >> i & 1 != 0,
             None => self.plan.needs_test(object, i),
         }
+    }
+
+    /// The lights that need a test on the object `sp` lies on, as bits
+    /// (`None` beyond 64 lights).
+    #[inline]
+    fn tested_mask(&self, sp: &ShadePoint) -> Option<u64> {
+        self.plan
+            .tested_mask(self.object_of[sp.prim as usize] as usize)
     }
 
     fn in_front(&self, sp: &ShadePoint, i: usize) -> bool {
@@ -622,14 +615,23 @@ impl Visibility for RoutedVisibility<'_> {
     /// ray per hard light in front of it, nothing for the rest.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         if let Some(soft) = self.soft.as_ref().filter(|_| self.all_soft) {
-            if !(0..out.len()).any(|i| self.needs_test(sp, i)) {
+            // Up to 64 lights: which ones to test is one word.
+            let tested = self.tested_mask(sp).map(|mask| {
+                let all = u64::MAX >> (64 - out.len().clamp(1, 64));
+                (mask & all, all)
+            });
+            if tested.is_some_and(|(t, _)| t == 0)
+                || tested.is_none() && !(0..out.len()).any(|i| self.needs_test(sp, i))
+            {
                 out.fill(1.0);
                 return;
             }
             soft.get().visibility_all(sp, out, counters);
-            for (i, v) in out.iter_mut().enumerate() {
-                if !self.needs_test(sp, i) {
-                    *v = 1.0;
+            if tested.is_none_or(|(t, all)| t != all) {
+                for (i, v) in out.iter_mut().enumerate() {
+                    if !self.needs_test(sp, i) {
+                        *v = 1.0;
+                    }
                 }
             }
             return;

@@ -330,6 +330,7 @@ impl Integrator<'_> {
         };
         self.vis.visibility_all(&sp, vis, &mut c.visibility);
         let object = scene.object_of[hit.prim as usize] as usize;
+        let tested = self.plan.tested_mask(object);
         let mut vis_total = 0.0;
         for (i, light) in scene.lights.iter().enumerate() {
             let to_light = light.position - p;
@@ -341,7 +342,11 @@ impl Integrator<'_> {
                 c.lights_culled += 1;
                 continue;
             }
-            if !self.plan.needs_test(object, i) {
+            let needs_test = match tested {
+                Some(mask) => mask >> i & 1 != 0,
+                None => self.plan.needs_test(object, i),
+            };
+            if !needs_test {
                 c.lights_unoccludable += 1;
             }
             // A light (almost) on the surface: I / d^2 overflows. The point
