@@ -10,7 +10,9 @@
 //! [`LmmVisibility`], formula (2) over a lazily computed [`LightMesh`] (dense
 //! for small lattices, sparse bricks for large ones)
 //! with the local visibility modes of [`LocalVisibility`] and the
-//! template accelerations of `docs/templates.md` ([`templates`]). The
+//! template accelerations of `docs/templates.md` ([`templates`]), with the
+//! sets as bit masks over the template's offset box and a per-thread memo
+//! of each cell's light points (`cell_masks.rs`). The
 //! [`mod@reference`] module holds LMM's continuous limit for error measurement.
 //! `docs/lmm.md` describes the method as implemented.
 //!
