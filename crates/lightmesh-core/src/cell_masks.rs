@@ -55,6 +55,8 @@ pub(crate) struct OffsetBox {
     linear: Option<Box<[i32]>>,
     /// Per subgrid point, in the template's entry order, its set's words.
     sets: Box<[u64]>,
+    /// The union of all sets.
+    any_set: Box<[u64]>,
 }
 
 impl OffsetBox {
@@ -100,6 +102,13 @@ impl OffsetBox {
             dx,
             offsets: offsets.into(),
             linear: None,
+            any_set: sets
+                .chunks_exact(words)
+                .fold(vec![0; words], |mut all, set| {
+                    all.iter_mut().zip(set).for_each(|(a, &b)| *a |= b);
+                    all
+                })
+                .into(),
             sets: sets.into(),
         }
     }
@@ -130,6 +139,11 @@ impl OffsetBox {
 
     pub(crate) fn linear(&self) -> Option<&[i32]> {
         self.linear.as_deref()
+    }
+
+    /// The union of every subgrid point's set.
+    pub(crate) fn any_set(&self) -> &[u64] {
+        &self.any_set
     }
 
     /// The set of subgrid point `index` (the template's entry order).
@@ -406,6 +420,13 @@ impl<const W: usize> CellEntry<'_, W> {
             (c0, c0)
         };
         *self.plane = [nxy, nz | u64::from(lo.to_bits()), u64::from(hi.to_bits())];
+    }
+
+    /// The points of `within` in front of the last half-space test that
+    /// are not recorded yet.
+    #[inline]
+    pub(crate) fn unrecorded(&self, within: &[u64]) -> [u64; W] {
+        std::array::from_fn(|i| within[i] & self.half[i] & !(self.pass[i] | self.fail[i]))
     }
 
     /// Whether every point of `kept` is known to pass or fail the filter.

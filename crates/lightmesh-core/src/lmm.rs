@@ -165,6 +165,15 @@ struct BoxAt<'t> {
     nh: [f32; 3],
 }
 
+impl BoxAt<'_> {
+    /// The lattice index of the box's bit `bit`.
+    #[inline]
+    fn index(&self, bit: usize) -> LatticeIndex {
+        let d = self.bx.offset(bit);
+        [0, 1, 2].map(|k| self.base[k].wrapping_add_signed(i32::from(d[k])))
+    }
+}
+
 /// Where a shaded point's segments start.
 #[derive(Clone, Copy)]
 struct Origin {
@@ -633,6 +642,15 @@ impl<'a> LmmVisibility<'a> {
             return;
         }
         self.read_points(&kept, &mut entry, at, sp, sums, c);
+        // The cell's other decided points in front of the surface, which
+        // later sets of the cell may hold: recorded now, they need not be
+        // read by a set of their own. Child park, 1024², callgrind:
+        // kI 3 sets from the masks 87 % -> 95 %, -8 % instructions; at
+        // kI 2 (one word) +2 %, so not there.
+        if W > 1 {
+            let others = entry.unrecorded(at.bx.any_set());
+            self.record_decided(&others, &mut entry, at);
+        }
     }
 
     /// Adds the light points of `kept` that pass the filter, one by one,
@@ -647,22 +665,18 @@ impl<'a> LmmVisibility<'a> {
         sums: &mut Sums<'_>,
         c: &mut Counters,
     ) {
-        let idx = |bit: usize| {
-            let d = at.bx.offset(bit);
-            [0, 1, 2].map(|k| at.base[k].wrapping_add_signed(i32::from(d[k])))
-        };
         // One loop per layout, so that the dense one has no match.
         match at.bx.linear().zip(self.mesh.dense()) {
             Some((linear, slots)) => {
                 let base = at.linear as usize;
-                self.read_bits(kept, rec, sp, sums, c, idx, |bit| {
+                self.read_bits(kept, rec, at, sp, sums, c, |bit| {
                     slots.slot(base.wrapping_add_signed(linear[bit] as isize))
                 });
             }
             None => {
                 let mut cursor = BrickCursor::default();
-                self.read_bits(kept, rec, sp, sums, c, idx, |bit| {
-                    self.mesh.slot_via(idx(bit), &mut cursor)
+                self.read_bits(kept, rec, at, sp, sums, c, |bit| {
+                    self.mesh.slot_via(at.index(bit), &mut cursor)
                 });
             }
         }
@@ -674,10 +688,10 @@ impl<'a> LmmVisibility<'a> {
         &'m self,
         kept: &[u64],
         rec: &mut impl Recorder,
+        at: &BoxAt<'_>,
         sp: &ShadePoint,
         sums: &mut Sums<'_>,
         c: &mut Counters,
-        idx: impl Fn(usize) -> LatticeIndex,
         mut slot_of: impl FnMut(usize) -> PointSlot<'m>,
     ) {
         for (word, &bits) in kept.iter().enumerate() {
@@ -692,12 +706,39 @@ impl<'a> LmmVisibility<'a> {
                     Some(true) => sums.add(slot, flags),
                     Some(false) => {}
                     None => {
-                        self.filter_and_add_slow(slot, idx(bit), self.origin(sp), sums, c);
+                        self.filter_and_add_slow(slot, at.index(bit), self.origin(sp), sums, c);
                         flags = slot.flags();
                         decision = self.fast_decision(flags);
                     }
                 }
                 match decision {
+                    Some(true) => rec.pass(bit, flags),
+                    Some(false) => rec.fail(bit),
+                    None => {}
+                }
+            }
+        }
+    }
+
+    /// Tells `rec` the states of the light points of `bits` that are
+    /// already decided, computing nothing: what a later set of the cell
+    /// may hold.
+    fn record_decided(&self, bits: &[u64], rec: &mut impl Recorder, at: &BoxAt<'_>) {
+        let dense = at.bx.linear().zip(self.mesh.dense());
+        let mut cursor = BrickCursor::default();
+        for (word, &w) in bits.iter().enumerate() {
+            let mut w = w;
+            while w != 0 {
+                let bit = 64 * word + w.trailing_zeros() as usize;
+                w &= w - 1;
+                let slot = match dense {
+                    Some((linear, slots)) => {
+                        slots.slot((at.linear as usize).wrapping_add_signed(linear[bit] as isize))
+                    }
+                    None => self.mesh.slot_via(at.index(bit), &mut cursor),
+                };
+                let flags = slot.flags();
+                match self.fast_decision(flags) {
                     Some(true) => rec.pass(bit, flags),
                     Some(false) => rec.fail(bit),
                     None => {}
