@@ -559,7 +559,7 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
         .flat_map(|_| {
             let (p, n) = surface_point(&scene.tris, &mut rng);
             let along = n.any_orthonormal_vector();
-            (0..8).map(move |k| (p + 0.004 * k as f32 * along, n))
+            (0..8).map(move |k| (p + 0.015 * k as f32 * along, n))
         })
         .collect();
     for mode in [LocalVisibility::None, LocalVisibility::Ct] {
