@@ -134,18 +134,29 @@ fn a_traced_lmm_render_records_every_stage() {
 /// its template in `dir/templates`, written to `out`: the `--json`
 /// summary.
 fn gazebo_ct_json(dir: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    gazebo_ct_json_at(dir, out, "40", "50", extra)
+}
+
+/// [`gazebo_ct_json`] at `size` x `size` pixels and CC `cc`.
+fn gazebo_ct_json_at(
+    dir: &Path,
+    out: &Path,
+    size: &str,
+    cc: &str,
+    extra: &[&str],
+) -> serde_json::Value {
     let templates = dir.join("templates");
     let args = vec![
         "render",
         "scenes/paper/gazebo.toml",
         "--width",
-        "40",
+        size,
         "--height",
-        "40",
+        size,
         "--method",
         "lmm",
         "--cc",
-        "50",
+        cc,
         "--ki",
         "2",
         "--local-vis",
@@ -225,29 +236,9 @@ fn cell_masks_off_reads_every_set_and_changes_no_pixel() {
     let dir = tmp.path();
     let run = |masks: &str| {
         let out = dir.join(format!("g-{masks}.png"));
-        let templates = dir.join("templates");
         // CC 20: cells of the mesh hold a few pixels each at 64x64.
-        let args = vec![
-            "render",
-            "scenes/paper/gazebo.toml",
-            "--width",
-            "64",
-            "--height",
-            "64",
-            "--method",
-            "lmm",
-            "--cc",
-            "20",
-            "--ki",
-            "2",
-            "--local-vis",
-            "ct",
-            "--templates-dir",
-            templates.to_str().expect("utf8"),
-            "--out",
-            out.to_str().expect("utf8"),
-        ];
-        let v = json_render(args, &["--cell-masks", masks, "--threads", "2"]);
+        let extra = ["--cell-masks", masks, "--threads", "2"];
+        let v = gazebo_ct_json_at(dir, &out, "64", "20", &extra);
         let count = |x: &serde_json::Value| x.as_u64().expect("a count");
         (
             std::fs::read(&out).expect("image"),
