@@ -9,6 +9,12 @@
 //! without the rest of a render around it. Throughput is shaded points per
 //! second.
 //!
+//! The points come in random order, about two to a mesh cell, which leaves
+//! the cell masks (a set counted from what the thread already met in its
+//! cell) almost nothing to reuse; the `image-order` cases shade a grid of
+//! ground points 2 cm apart in rows, as an image's pixels come (about 100
+//! to a cell), with the cell masks on and off.
+//!
 //! Run: `cargo bench -p lightmesh-core --bench interpolation`
 
 use std::time::Duration;
@@ -79,6 +85,25 @@ fn shade_points(boxes: &[Aabb]) -> Vec<ShadePoint> {
     out
 }
 
+/// Ground points on a grid 2 cm apart, row after row, over a patch of the
+/// field with boxes in it (points inside a box left out): the order and
+/// density of an image's pixels, about 100 to a mesh cell at CC 100.
+fn image_rows(boxes: &[Aabb]) -> Vec<ShadePoint> {
+    let side = (POINTS as f64).sqrt() as usize;
+    (0..side * side)
+        .map(|i| {
+            let (x, z) = ((i % side) as f32, (i / side) as f32);
+            Vec3::new(-6.0 + 0.02 * x, 0.0, -6.0 + 0.02 * z)
+        })
+        .filter(|&p| !boxes.iter().any(|b| b.contains(p)))
+        .map(|p| ShadePoint {
+            p,
+            n: Vec3::Y,
+            prim: 0,
+        })
+        .collect()
+}
+
 fn interpolation(c: &mut Criterion) {
     let (tris, boxes) = scene();
     let bounds = Aabb::from_points(tris.iter().flatten().copied());
@@ -92,44 +117,51 @@ fn interpolation(c: &mut Criterion) {
         .throughput(Throughput::Elements(points.len() as u64))
         .measurement_time(Duration::from_secs(4))
         .sample_size(20);
-    for ki in [2.0f32, 3.0] {
-        for mode in [
-            LocalVisibility::None,
-            LocalVisibility::Ct,
-            LocalVisibility::Ot,
-        ] {
-            let params = LmmParams {
-                ki,
-                local_vis: mode,
-                ..LmmParams::default()
-            };
-            let template = params.generate_template().expect("valid template");
-            let vis = LmmVisibility::new(
-                &accel,
-                LIGHTS.to_vec(),
-                bounds,
-                params,
-                vec![false; n_tris],
-                template,
-            )
-            .expect("valid light mesh")
-            // A camera above the field, as for the renderer.
-            .with_viewpoint(Vec3::new(0.0, 12.0, 14.0));
-            let run = |vis: &LmmVisibility<'_>| {
-                let mut counters = Counters::default();
-                let mut out = [0.0f32; 2];
-                let mut sum = 0.0;
-                for sp in &points {
-                    vis.visibility_all(sp, &mut out, &mut counters);
-                    sum += out[0] + out[1];
-                }
-                sum
-            };
-            // Warm: every light point the points need is computed once here.
-            run(&vis);
-            let id = BenchmarkId::new(format!("{}-ki{ki}", mode.name()), points.len());
-            group.bench_with_input(id, &vis, |bch, vis| bch.iter(|| black_box(run(vis))));
-        }
+    let rows = image_rows(&boxes);
+    let cases = [2.0f32, 3.0].into_iter().flat_map(|ki| {
+        let modes = LocalVisibility::ALL.map(|mode| (ki, mode, false, true));
+        let ordered = [true, false].map(|masks| (ki, LocalVisibility::Ct, true, masks));
+        modes.into_iter().chain(ordered)
+    });
+    for (ki, mode, image_order, cell_masks) in cases {
+        let params = LmmParams {
+            ki,
+            local_vis: mode,
+            cell_masks,
+            ..LmmParams::default()
+        };
+        let points = if image_order { &rows } else { &points };
+        let template = params.generate_template().expect("valid template");
+        let vis = LmmVisibility::new(
+            &accel,
+            LIGHTS.to_vec(),
+            bounds,
+            params,
+            vec![false; n_tris],
+            template,
+        )
+        .expect("valid light mesh")
+        // A camera above the field, as for the renderer.
+        .with_viewpoint(Vec3::new(0.0, 12.0, 14.0));
+        let run = |vis: &LmmVisibility<'_>| {
+            let mut counters = Counters::default();
+            let mut out = [0.0f32; 2];
+            let mut sum = 0.0;
+            for sp in points {
+                vis.visibility_all(sp, &mut out, &mut counters);
+                sum += out[0] + out[1];
+            }
+            sum
+        };
+        // Warm: every light point the points need is computed once here.
+        run(&vis);
+        let name = match (image_order, cell_masks) {
+            (false, _) => format!("{}-ki{ki}", mode.name()),
+            (true, true) => format!("{}-ki{ki}-image-order", mode.name()),
+            (true, false) => format!("{}-ki{ki}-image-order-no-masks", mode.name()),
+        };
+        let id = BenchmarkId::new(name, points.len());
+        group.bench_with_input(id, &vis, |bch, vis| bch.iter(|| black_box(run(vis))));
     }
     group.finish();
 }
