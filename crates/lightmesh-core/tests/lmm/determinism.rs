@@ -95,17 +95,15 @@ fn any_thread_count_and_order_gives_identical_results_and_states() {
     let backward: Vec<usize> = forward.iter().rev().copied().collect();
     let mut shuffled = forward.clone();
     shuffled.shuffle(&mut Pcg64::seed_from_u64(9));
-    for mode in LocalVisibility::ALL {
+    // The plain method, and templates with the cell masks (which a thread
+    // fills from the light points it met).
+    let plain = LocalVisibility::ALL.map(|mode| params(60, 2.5, mode));
+    let masked = LocalVisibility::ALL.map(|mode| params_t(60, 2.5, mode, 4));
+    for p in plain.into_iter().chain(masked) {
+        let mode = p.local_vis;
         // With the eye, `ct` also takes classes from the lights.
         let fresh = || {
-            lmm(
-                &accel,
-                &scene,
-                &lights,
-                scene.bounds(),
-                params(60, 2.5, mode),
-            )
-            .with_viewpoint(Vec3::new(0.4, 4.0, 5.0))
+            lmm(&accel, &scene, &lights, scene.bounds(), p).with_viewpoint(Vec3::new(0.4, 4.0, 5.0))
         };
         let (a, b, c, d) = (fresh(), fresh(), fresh(), fresh());
         let seq = evaluate(&a, &probes, &forward, 1);
