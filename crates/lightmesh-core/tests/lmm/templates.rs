@@ -539,8 +539,9 @@ fn formula_2(
 
 /// The sets as bit masks over the template's offset box, and the counts
 /// taken from the masks a thread recorded per cell, give formula (2) over
-/// the template set exactly, for boxes of one word (kI 2), of several (kI
-/// 3) and of rows longer than one test (kI 4.5, too large to remember),
+/// the template set exactly, for boxes of one word (kI 2), of five (kI 3)
+/// and eight (kI 4), and of rows longer than one test (kI 4.5, too large
+/// to remember),
 /// under `none` and `ct`: the same bits with the cell masks on and off,
 /// the same counters, and most sets counted from the masks.
 #[test]
@@ -563,7 +564,7 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
         })
         .collect();
     for mode in [LocalVisibility::None, LocalVisibility::Ct] {
-        for ki in [2.0, 3.0, 4.5] {
+        for ki in [2.0, 3.0, 4.0, 4.5] {
             let p = params_t(30, ki, mode, 4);
             let template = p
                 .generate_template()
@@ -600,7 +601,7 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
             // kI 4.5's box (19 words a mask) is too large to remember.
             let remembered = c_on.sets_from_masks * 2 > c_on.sets;
             assert!(
-                remembered == (ki <= 3.0) && (remembered || c_on.sets_from_masks == 0),
+                remembered == (ki <= 4.0) && (remembered || c_on.sets_from_masks == 0),
                 "{mode:?} ki {ki}: {} of {} sets from masks",
                 c_on.sets_from_masks,
                 c_on.sets
