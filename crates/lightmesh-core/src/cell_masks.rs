@@ -195,11 +195,9 @@ impl OffsetBox {
             out[at] = word;
         }
     }
-}
 
-impl OffsetBox {
-    /// [`Self::half_space`] of a box of side 4 (kI <= 2, the paper's
-    /// settings but one): one word of 16 rows, unrolled.
+    /// [`Self::half_space`] of a box of side 4 (kI <= 2: two of the
+    /// paper's three settings): one word of 16 rows, unrolled.
     #[inline]
     fn half_space_word(&self, c0: f32, nh: [f32; 3]) -> u64 {
         let r = Vec4::splat(c0) + Vec4::splat(nh[0]) * self.dx[0];
@@ -248,7 +246,8 @@ thread_local! {
 
 /// Box sizes whose entries are kept: one word (kI <= 2), five (kI <= 3)
 /// and eight (kI <= 4); a larger box's masks would not fit an entry.
-pub(crate) const REMEMBERED_WORDS: [usize; 3] = [1, 5, 8];
+/// `LmmVisibility::gather_box` has one instance of its loop for each.
+const REMEMBERED_WORDS: [usize; 3] = [1, 5, 8];
 
 impl CellMemo {
     const fn empty() -> Self {
@@ -303,7 +302,8 @@ impl CellMemo {
         self.words = words;
         self.lights = lights;
         self.enabled = remember
-            && lights < 32 - FLAG_BITS
+            // The flag word holds the light bits of up to 27 lights.
+            && lights <= 32 - FLAG_BITS
             && REMEMBERED_WORDS.contains(&words)
             && self.stride() <= MEMO_ENTRY_WORDS;
         self.kept = vec![0; words];
