@@ -614,3 +614,51 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
         }
     }
 }
+
+/// The cell masks keep every light the flag word holds (27): with 27
+/// lights the entries are kept and count each light right, with 28 the
+/// lights' bits spill into a second word and no entry is kept.
+#[test]
+fn cell_masks_hold_up_to_the_flag_words_27_lights() {
+    let scene = mixed_solids();
+    let accel = scene.accel();
+    let mut rng = Pcg64::seed_from_u64(29);
+    let probes: Vec<(Vec3, Vec3)> = (0..20)
+        .flat_map(|_| {
+            let (p, n) = surface_point(&scene.tris, &mut rng);
+            let along = n.any_orthonormal_vector();
+            (0..6).map(move |k| (p + 0.015 * k as f32 * along, n))
+        })
+        .collect();
+    for n_lights in [27usize, 28] {
+        let lights: Vec<Vec3> = (0..n_lights)
+            .map(|i| {
+                let a = i as f32 * 0.7;
+                Vec3::new(2.5 * a.cos(), 0.3 + 0.1 * i as f32, 2.5 * a.sin())
+            })
+            .collect();
+        let p = params_t(30, 2.0, LocalVisibility::Ct, 4);
+        let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
+        let off_params = LmmParams {
+            cell_masks: false,
+            ..p
+        };
+        let off = lmm(&accel, &scene, &lights, scene.bounds(), off_params);
+        let run = |vis: &LmmVisibility<'_>, c: &mut Counters| -> Vec<Vec<u32>> {
+            (0..2)
+                .flat_map(|_| &probes)
+                .map(|&(p, n)| {
+                    let v = all(vis, &sp(p, n), lights.len(), c);
+                    v.iter().map(|x| x.to_bits()).collect()
+                })
+                .collect()
+        };
+        let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
+        assert!(
+            run(&on, &mut c_on) == run(&off, &mut c_off),
+            "{n_lights} lights"
+        );
+        let remembered = c_on.sets_from_masks * 2 > c_on.sets;
+        assert_eq!(remembered, n_lights == 27, "{n_lights} lights: {c_on:?}");
+    }
+}
