@@ -537,6 +537,47 @@ fn formula_2(
     })
 }
 
+/// Runs of `len` close points on one surface, as an image's pixels come
+/// (about a mesh cell long at CC 30): most sets then share their cell with
+/// sets before them.
+fn probe_runs(scene: &Scene, seed: u64, runs: usize, len: usize) -> Vec<(Vec3, Vec3)> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    (0..runs)
+        .flat_map(|_| {
+            let (p, n) = surface_point(&scene.tris, &mut rng);
+            let along = n.any_orthonormal_vector();
+            (0..len).map(move |k| (p + 0.015 * k as f32 * along, n))
+        })
+        .collect()
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Every light's visibility at each probe, twice over, as bits. Run one
+/// light mesh at a time: a thread keeps the masks of one light mesh, and
+/// another's queries would clear them.
+fn two_passes(
+    vis: &LmmVisibility<'_>,
+    probes: &[(Vec3, Vec3)],
+    n_lights: usize,
+    c: &mut Counters,
+) -> Vec<Vec<u32>> {
+    (0..2)
+        .flat_map(|_| probes)
+        .map(|&(p, n)| bits(&all(vis, &sp(p, n), n_lights, c)))
+        .collect()
+}
+
+/// The same parameters with the cell masks off.
+fn without_masks(p: LmmParams) -> LmmParams {
+    LmmParams {
+        cell_masks: false,
+        ..p
+    }
+}
+
 /// The sets as bit masks over the template's offset box, and the counts
 /// taken from the masks a thread recorded per cell, give formula (2) over
 /// the template set exactly, for boxes of one word (kI 2), of five (kI 3)
@@ -553,16 +594,7 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
         Vec3::new(-2.5, 1.5, 1.0),
         Vec3::new(1.5, 0.4, -1.8),
     ];
-    let mut rng = Pcg64::seed_from_u64(23);
-    // Runs of close points on one surface, as an image's pixels come: most
-    // sets then share their cell with sets before them.
-    let probes: Vec<(Vec3, Vec3)> = (0..60)
-        .flat_map(|_| {
-            let (p, n) = surface_point(&scene.tris, &mut rng);
-            let along = n.any_orthonormal_vector();
-            (0..8).map(move |k| (p + 0.015 * k as f32 * along, n))
-        })
-        .collect();
+    let probes = probe_runs(&scene, 23, 60, 8);
     for mode in [LocalVisibility::None, LocalVisibility::Ct] {
         for ki in [2.0, 3.0, 4.0, 4.5] {
             let p = params_t(30, ki, mode, 4);
@@ -571,23 +603,10 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
                 .expect("valid parameters")
                 .expect("templates are on");
             let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
-            let off_params = LmmParams {
-                cell_masks: false,
-                ..p
-            };
-            let off = lmm(&accel, &scene, &lights, scene.bounds(), off_params);
-            // Two passes over the probes, one light mesh at a time (a
-            // thread keeps the masks of one light mesh: the other's
-            // queries would clear them).
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            let run = |vis: &LmmVisibility<'_>, c: &mut Counters| -> Vec<Vec<u32>> {
-                (0..2)
-                    .flat_map(|_| &probes)
-                    .map(|&(p, n)| bits(&all(vis, &sp(p, n), lights.len(), c)))
-                    .collect()
-            };
+            let off = lmm(&accel, &scene, &lights, scene.bounds(), without_masks(p));
             let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
-            let (a, b) = (run(&on, &mut c_on), run(&off, &mut c_off));
+            let a = two_passes(&on, &probes, lights.len(), &mut c_on);
+            let b = two_passes(&off, &probes, lights.len(), &mut c_off);
             assert!(a == b, "{mode:?} ki {ki}: the cell masks changed a value");
             let mut checked = 0;
             for (&(p, n), got) in probes.iter().zip(&b) {
@@ -622,14 +641,7 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
 fn cell_masks_hold_up_to_the_flag_words_27_lights() {
     let scene = mixed_solids();
     let accel = scene.accel();
-    let mut rng = Pcg64::seed_from_u64(29);
-    let probes: Vec<(Vec3, Vec3)> = (0..20)
-        .flat_map(|_| {
-            let (p, n) = surface_point(&scene.tris, &mut rng);
-            let along = n.any_orthonormal_vector();
-            (0..6).map(move |k| (p + 0.015 * k as f32 * along, n))
-        })
-        .collect();
+    let probes = probe_runs(&scene, 29, 20, 6);
     for n_lights in [27usize, 28] {
         let lights: Vec<Vec3> = (0..n_lights)
             .map(|i| {
@@ -639,25 +651,11 @@ fn cell_masks_hold_up_to_the_flag_words_27_lights() {
             .collect();
         let p = params_t(30, 2.0, LocalVisibility::Ct, 4);
         let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
-        let off_params = LmmParams {
-            cell_masks: false,
-            ..p
-        };
-        let off = lmm(&accel, &scene, &lights, scene.bounds(), off_params);
-        let run = |vis: &LmmVisibility<'_>, c: &mut Counters| -> Vec<Vec<u32>> {
-            (0..2)
-                .flat_map(|_| &probes)
-                .map(|&(p, n)| {
-                    let v = all(vis, &sp(p, n), lights.len(), c);
-                    v.iter().map(|x| x.to_bits()).collect()
-                })
-                .collect()
-        };
+        let off = lmm(&accel, &scene, &lights, scene.bounds(), without_masks(p));
         let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
-        assert!(
-            run(&on, &mut c_on) == run(&off, &mut c_off),
-            "{n_lights} lights"
-        );
+        let a = two_passes(&on, &probes, lights.len(), &mut c_on);
+        let b = two_passes(&off, &probes, lights.len(), &mut c_off);
+        assert!(a == b, "{n_lights} lights: the cell masks changed a value");
         let remembered = c_on.sets_from_masks * 2 > c_on.sets;
         assert_eq!(remembered, n_lights == 27, "{n_lights} lights: {c_on:?}");
     }
