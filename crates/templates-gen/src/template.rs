@@ -35,8 +35,6 @@ pub struct Template {
 pub struct SubgridSet<'a> {
     offsets: &'a [[i8; 3]],
     boundary_len: usize,
-    /// Where the set begins in [`Template::offsets`].
-    start: usize,
 }
 
 impl<'a> SubgridSet<'a> {
@@ -57,12 +55,6 @@ impl<'a> SubgridSet<'a> {
 
     pub fn len(&self) -> usize {
         self.offsets.len()
-    }
-
-    /// The position of the set's first offset in [`Template::offsets`], for
-    /// callers that keep per-offset data of their own beside the template.
-    pub fn start(&self) -> usize {
-        self.start
     }
 
     pub fn is_empty(&self) -> bool {
@@ -154,7 +146,6 @@ impl Template {
         Some(SubgridSet {
             offsets: &self.offsets[start..start + e.len as usize],
             boundary_len: e.boundary_len as usize,
-            start,
         })
     }
 
