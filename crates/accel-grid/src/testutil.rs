@@ -96,7 +96,7 @@ pub type Query = (Ray, f32, f32);
 /// grid levels `lattices` (the first one is the first level):
 /// random rays inside and outside, axis-parallel rays with zero and negative
 /// zero components, origins exactly on cell boundaries and on the grid's
-/// faces, rays aimed at vertices and edge midpoints, rays along edges and in
+/// faces, rays aimed at vertices, edge midpoints and triangle interiors, rays along edges and in
 /// triangle planes, segments, and finite t-ranges.
 pub fn trap_rays(tris: &Triangles, lattices: &[Lattice], seed: u64, n: usize) -> Vec<Query> {
     let mut r = rng(seed);
@@ -112,7 +112,7 @@ pub fn trap_rays(tris: &Triangles, lattices: &[Lattice], seed: u64, n: usize) ->
     };
     let inf = f32::INFINITY;
     (0..n)
-        .map(|i| match i % 8 {
+        .map(|i| match i % 9 {
             0 => (Ray::new(around(&mut r, 0.5), direction(&mut r)), 0.0, inf),
             1 => (Ray::new(around(&mut r, 0.2), axis_dir(&mut r)), 0.0, inf),
             2 => {
@@ -160,6 +160,15 @@ pub fn trap_rays(tris: &Triangles, lattices: &[Lattice], seed: u64, n: usize) ->
                         + (t[2] - t[0]) * r.gen_range(-1.0..1.0);
                     (Ray::new(t[0] - in_plane, in_plane), 0.0, inf)
                 }
+            }
+            // Aimed inside a triangle: these hit (unless the triangle has no
+            // area), so a sparse scene is never tested by misses alone.
+            8 if !tris.is_empty() => {
+                let t = tris.get(r.gen_range(0..tris.len() as u32));
+                let (u, v) = (r.gen_range(0.1..0.45), r.gen_range(0.1..0.45));
+                let target = t[0] + (t[1] - t[0]) * u + (t[2] - t[0]) * v;
+                let o = around(&mut r, 0.5);
+                (Ray::new(o, target - o), 0.0, inf)
             }
             _ => {
                 let t0 = r.gen_range(0.0..0.5);

@@ -125,8 +125,10 @@ impl Templates {
         let snap = self.template.snap(q)?;
         let set = self.template.set_at(&snap)?;
         let dims = lattice.dims().map(i64::from);
-        let inside =
-            (0..3).all(|k| snap.base[k] + self.lo >= 0 && snap.base[k] + self.hi < dims[k]);
+        // Without branches: every point of the scene box is inside.
+        let inside = (0..3).fold(true, |all, k| {
+            all & (snap.base[k] + self.lo >= 0) & (snap.base[k] + self.hi < dims[k])
+        });
         let ns = self.template.ns() as usize;
         let [a, b, c] = snap.sub.map(|v| v as usize);
         Some(Placed {

@@ -529,13 +529,31 @@ enum SoftVisibility<'a> {
     Area(AreaLightMc<'a>),
 }
 
-impl SoftVisibility<'_> {
-    fn get(&self) -> &dyn Visibility {
-        match self {
-            SoftVisibility::Lmm(v) => v,
-            SoftVisibility::Limit(v) => v,
-            SoftVisibility::Area(v) => v,
+/// One `match` per call instead of a `&dyn`: the LMM's interpolation is
+/// then inlined into the routing, once per shaded point.
+macro_rules! soft_dispatch {
+    ($soft:expr, $v:ident => $call:expr) => {
+        match $soft {
+            SoftVisibility::Lmm($v) => $call,
+            SoftVisibility::Limit($v) => $call,
+            SoftVisibility::Area($v) => $call,
         }
+    };
+}
+
+impl Visibility for SoftVisibility<'_> {
+    #[inline]
+    fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
+        soft_dispatch!(self, v => v.visibility(sp, light, counters))
+    }
+
+    #[inline]
+    fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        soft_dispatch!(self, v => v.visibility_all(sp, out, counters))
+    }
+
+    fn name(&self) -> &'static str {
+        soft_dispatch!(self, v => v.name())
     }
 }
 
@@ -606,7 +624,7 @@ impl Visibility for RoutedVisibility<'_> {
             return 1.0;
         }
         match (&self.soft, self.soft_index[light]) {
-            (Some(soft), Some(j)) => soft.get().visibility(sp, j, counters),
+            (Some(soft), Some(j)) => soft.visibility(sp, j, counters),
             _ => self.hard.visibility(sp, light, counters),
         }
     }
@@ -626,7 +644,7 @@ impl Visibility for RoutedVisibility<'_> {
                 out.fill(1.0);
                 return;
             }
-            soft.get().visibility_all(sp, out, counters);
+            soft.visibility_all(sp, out, counters);
             if tested.is_none_or(|(t, all)| t != all) {
                 for (i, v) in out.iter_mut().enumerate() {
                     if !self.needs_test(sp, i) {
@@ -659,7 +677,7 @@ impl Visibility for RoutedVisibility<'_> {
             heap.resize(self.n_soft, 0.0);
             &mut heap[..]
         };
-        soft.get().visibility_all(sp, buf, counters);
+        soft.visibility_all(sp, buf, counters);
         for (i, v) in out.iter_mut().enumerate() {
             if let Some(j) = self.soft_index[i] {
                 if self.needs_test(sp, i) {
@@ -670,9 +688,7 @@ impl Visibility for RoutedVisibility<'_> {
     }
 
     fn name(&self) -> &'static str {
-        self.soft
-            .as_ref()
-            .map_or(self.hard.name(), |s| s.get().name())
+        self.soft.as_ref().map_or(self.hard.name(), |s| s.name())
     }
 }
 
