@@ -435,7 +435,7 @@ impl<const W: usize> CellEntry<'_, W> {
         (0..W).all(|i| kept[i] & !(self.pass[i] | self.fail[i]) == 0)
     }
 
-    /// Formula (2)'s sums for a set it [`covers`](Self::covers): adds to
+    /// Formula (2)'s sums for a set it [`covers`](Self::covers): writes to
     /// `out[i]` how many points of `kept` that pass see light `first + i`,
     /// and returns how many pass.
     #[inline]
@@ -446,8 +446,9 @@ impl<const W: usize> CellEntry<'_, W> {
                 .map(|(&k, &m)| (k & m).count_ones())
                 .sum()
         };
-        for (v, sees) in out.iter_mut().zip(self.sees.chunks_exact(W).skip(first)) {
-            *v += ones(sees) as f32;
+        let sees = self.sees.get(first * W..).unwrap_or_default();
+        for (v, sees) in out.iter_mut().zip(sees.chunks_exact(W)) {
+            *v = ones(sees) as f32;
         }
         ones(self.pass)
     }

@@ -12,7 +12,7 @@ use geometry::{
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::cell_masks::{CellEntry, CellMemo, OffsetBox, Recorder};
+use crate::cell_masks::{CellMemo, OffsetBox, Recorder};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
@@ -232,16 +232,21 @@ impl<'o> Sums<'o> {
         self.run = 0;
     }
 
-    /// Adds a whole set counted from the cell masks.
-    fn add_counted<const W: usize>(&mut self, entry: &CellEntry<'_, W>, kept: &[u64; W]) {
-        self.m += entry.counts(kept, self.first, self.out);
-    }
-
     /// The sums and the set size, with the last run added.
     fn finish(mut self) -> (&'o mut [f32], u32) {
         self.flush();
         (self.out, self.m)
     }
+}
+
+/// Formula (2)'s counts of a set formed point by point by `gather`, written
+/// to `out`; returns the set's size.
+#[inline(always)]
+fn summed(first: usize, out: &mut [f32], gather: impl FnOnce(&mut Sums<'_>)) -> u32 {
+    out.fill(0.0);
+    let mut sums = Sums::new(first, out);
+    gather(&mut sums);
+    sums.finish().1
 }
 
 /// V(L_i, P) by the Light Meshes Method.
@@ -405,21 +410,20 @@ impl<'a> LmmVisibility<'a> {
     /// Formula (2) for lights `first .. first + out.len()`, written to
     /// `out`. Lights behind the surface get 0.
     fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
-        out.fill(0.0);
-        let mut sums = Sums::new(first, out);
-        match &self.templates {
-            Some(t) => self.gather_template(t, sp, &mut sums, c),
-            None => self.with_scratch(|scratch| {
-                let origin = self.origin(sp);
-                let cands = &mut scratch.candidates;
-                self.mesh.lattice().sphere_candidates(sp.p, cands);
-                let mut cursor = BrickCursor::default();
-                for &idx in cands.iter() {
-                    self.consider(idx, sp, origin, &mut sums, c, &mut cursor);
-                }
+        let m = match &self.templates {
+            Some(t) => self.gather_template(t, sp, first, out, c),
+            None => summed(first, out, |sums| {
+                self.with_scratch(|scratch| {
+                    let origin = self.origin(sp);
+                    let cands = &mut scratch.candidates;
+                    self.mesh.lattice().sphere_candidates(sp.p, cands);
+                    let mut cursor = BrickCursor::default();
+                    for &idx in cands.iter() {
+                        self.consider(idx, sp, origin, sums, c, &mut cursor);
+                    }
+                });
             }),
-        }
-        let (out, m) = sums.finish();
+        };
         c.sets += 1;
         c.set_size_sum += u64::from(m);
         let lights = &self.lights.positions()[first..first + out.len()];
@@ -540,36 +544,40 @@ impl<'a> LmmVisibility<'a> {
 
     /// The set read from the template (acceleration T): P snapped to its
     /// nearest subgrid point, candidates at integer offsets from the
-    /// snapped cell, no distance test.
+    /// snapped cell, no distance test. Writes formula (2)'s counts to `out`
+    /// and returns the set's size.
     fn gather_template(
         &self,
         t: &Templates,
         sp: &ShadePoint,
-        sums: &mut Sums<'_>,
+        first: usize,
+        out: &mut [f32],
         c: &mut Counters,
-    ) {
+    ) -> u32 {
         // Only a non-finite or absurdly distant P has no subgrid point;
         // its set is empty, as on the direct path.
         let Some(placed) = t.place(self.mesh.lattice(), sp.p) else {
-            return;
+            out.fill(0.0);
+            return 0;
         };
-        let origin = || self.origin(sp);
         if self.params.boundary_first_active() {
-            self.gather_boundary_first(&placed, sp, origin(), sums, c);
-            return;
+            let origin = self.origin(sp);
+            return summed(first, out, |sums| {
+                self.gather_boundary_first(&placed, sp, origin, sums, c);
+            });
         }
-        match placed.clip {
-            None => self.gather_box(t, &placed, sp, sums, c),
-            Some(_) => {
-                let origin = origin();
-                let mut cursor = BrickCursor::default();
-                for &d in placed.set.all() {
-                    if let Some(idx) = placed.index(d) {
-                        self.consider(idx, sp, origin, sums, c, &mut cursor);
-                    }
+        if placed.clip.is_none() {
+            return self.gather_box(t, &placed, sp, first, out, c);
+        }
+        let origin = self.origin(sp);
+        summed(first, out, |sums| {
+            let mut cursor = BrickCursor::default();
+            for &d in placed.set.all() {
+                if let Some(idx) = placed.index(d) {
+                    self.consider(idx, sp, origin, sums, c, &mut cursor);
                 }
             }
-        }
+        })
     }
 
     /// The template set of a shaded point whose whole template lies in the
@@ -584,9 +592,10 @@ impl<'a> LmmVisibility<'a> {
         t: &Templates,
         placed: &Placed<'_>,
         sp: &ShadePoint,
-        sums: &mut Sums<'_>,
+        first: usize,
+        out: &mut [f32],
         c: &mut Counters,
-    ) {
+    ) -> u32 {
         let lattice = self.mesh.lattice();
         let base = placed.base.map(|v| v as u32);
         // n . (x - P) for x = base + h d, split as n . (base - P) + h n . d:
@@ -605,9 +614,9 @@ impl<'a> LmmVisibility<'a> {
         CellMemo::with(self.id, words, self.lights.len(), remember, |memo| {
             if memo.remembers() {
                 match words {
-                    1 => return self.gather_remembered::<1>(memo, &at, sp, sums, c),
-                    5 => return self.gather_remembered::<5>(memo, &at, sp, sums, c),
-                    8 => return self.gather_remembered::<8>(memo, &at, sp, sums, c),
+                    1 => return self.gather_remembered::<1>(memo, &at, sp, first, out, c),
+                    5 => return self.gather_remembered::<5>(memo, &at, sp, first, out, c),
+                    8 => return self.gather_remembered::<8>(memo, &at, sp, first, out, c),
                     _ => {}
                 }
             }
@@ -616,8 +625,10 @@ impl<'a> LmmVisibility<'a> {
             for (k, &s) in kept.iter_mut().zip(at.set) {
                 *k &= s;
             }
-            self.read_points(kept, &mut (), &at, sp, sums, c);
-        });
+            summed(first, out, |sums| {
+                self.read_points(kept, &mut (), &at, sp, sums, c)
+            })
+        })
     }
 
     /// [`Self::gather_box`] with this thread's entry for the cell.
@@ -627,11 +638,13 @@ impl<'a> LmmVisibility<'a> {
         memo: &mut CellMemo,
         at: &BoxAt<'_>,
         sp: &ShadePoint,
-        sums: &mut Sums<'_>,
+        first: usize,
+        out: &mut [f32],
         c: &mut Counters,
-    ) {
+    ) -> u32 {
         let Some(mut entry) = memo.entry::<W>(at.linear) else {
-            return;
+            out.fill(0.0);
+            return 0;
         };
         let mut kept = [0u64; W];
         entry.half_space(at.bx, at.c0, at.nh, &mut kept);
@@ -639,11 +652,12 @@ impl<'a> LmmVisibility<'a> {
             *k &= s;
         }
         if entry.covers(&kept) {
-            sums.add_counted(&entry, &kept);
             c.sets_from_masks += 1;
-            return;
+            return entry.counts(&kept, first, out);
         }
-        self.read_points(&kept, &mut entry, at, sp, sums, c);
+        let m = summed(first, out, |sums| {
+            self.read_points(&kept, &mut entry, at, sp, sums, c);
+        });
         // The cell's other decided points in front of the surface, which
         // later sets of the cell may hold: recorded now, they need not be
         // read by a set of their own. Child park, 1024², callgrind:
@@ -653,6 +667,7 @@ impl<'a> LmmVisibility<'a> {
             let others = entry.unrecorded(at.bx.any_set());
             self.record_decided(&others, &mut entry, at);
         }
+        m
     }
 
     /// Adds the light points of `kept` that pass the filter, one by one,

@@ -192,7 +192,9 @@ impl Template {
 /// since beyond 2^52 every f64 is an integer and there `t as f64 == v`.
 #[inline]
 fn floor_i64(v: f64) -> Option<i64> {
-    if v.is_nan() || v.abs() >= 9.0e18 {
+    // One compare, false for NaN too.
+    let in_range = v.abs() < 9.0e18;
+    if !in_range {
         return None;
     }
     let t = v as i64;
