@@ -632,22 +632,27 @@ impl Visibility for RoutedVisibility<'_> {
     /// One interpolation set for all soft lights of the point, one shadow
     /// ray per hard light in front of it, nothing for the rest.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        // Up to 64 lights: which ones to test is one word.
+        let tested = self.tested_mask(sp).map(|mask| {
+            let all = u64::MAX >> (64 - out.len().clamp(1, 64));
+            (mask & all, all)
+        });
+        // Shadows off, or an object no light's shadow can fall on: no work.
+        if tested.is_some_and(|(t, _)| t == 0)
+            || tested.is_none() && !(0..out.len()).any(|i| self.needs_test(sp, i))
+        {
+            out.fill(1.0);
+            return;
+        }
+        let needs_test = |i: usize| match tested {
+            Some((t, _)) => t >> i & 1 != 0,
+            None => self.needs_test(sp, i),
+        };
         if let Some(soft) = self.soft.as_ref().filter(|_| self.all_soft) {
-            // Up to 64 lights: which ones to test is one word.
-            let tested = self.tested_mask(sp).map(|mask| {
-                let all = u64::MAX >> (64 - out.len().clamp(1, 64));
-                (mask & all, all)
-            });
-            if tested.is_some_and(|(t, _)| t == 0)
-                || tested.is_none() && !(0..out.len()).any(|i| self.needs_test(sp, i))
-            {
-                out.fill(1.0);
-                return;
-            }
             soft.visibility_all(sp, out, counters);
             if tested.is_none_or(|(t, all)| t != all) {
                 for (i, v) in out.iter_mut().enumerate() {
-                    if !self.needs_test(sp, i) {
+                    if !needs_test(i) {
                         *v = 1.0;
                     }
                 }
@@ -657,7 +662,7 @@ impl Visibility for RoutedVisibility<'_> {
         let mut soft_needed = false;
         for (i, v) in out.iter_mut().enumerate() {
             *v = 1.0;
-            if !self.needs_test(sp, i) {
+            if !needs_test(i) {
                 continue;
             }
             match self.soft_index.get(i).copied().flatten() {
@@ -680,7 +685,7 @@ impl Visibility for RoutedVisibility<'_> {
         soft.visibility_all(sp, buf, counters);
         for (i, v) in out.iter_mut().enumerate() {
             if let Some(j) = self.soft_index[i] {
-                if self.needs_test(sp, i) {
+                if needs_test(i) {
                     *v = buf[j];
                 }
             }
