@@ -605,14 +605,6 @@ impl RoutedVisibility<'_> {
         }
     }
 
-    /// The lights that need a test on the object `sp` lies on, as bits
-    /// (`None` beyond 64 lights).
-    #[inline]
-    fn tested_mask(&self, sp: &ShadePoint) -> Option<u64> {
-        self.plan
-            .tested_mask(self.object_of[sp.prim as usize] as usize)
-    }
-
     fn in_front(&self, sp: &ShadePoint, i: usize) -> bool {
         sp.n.dot(self.hard.light(i) - sp.p) > 0.0
     }
@@ -632,25 +624,26 @@ impl Visibility for RoutedVisibility<'_> {
     /// One interpolation set for all soft lights of the point, one shadow
     /// ray per hard light in front of it, nothing for the rest.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        let object = self.object_of[sp.prim as usize] as usize;
         // Up to 64 lights: which ones to test is one word.
-        let tested = self.tested_mask(sp).map(|mask| {
-            let all = u64::MAX >> (64 - out.len().clamp(1, 64));
-            (mask & all, all)
-        });
+        let tested = self.plan.tested_mask(object);
         // Shadows off, or an object no light's shadow can fall on: no work.
-        if tested.is_some_and(|(t, _)| t == 0)
-            || tested.is_none() && !(0..out.len()).any(|i| self.needs_test(sp, i))
-        {
+        if tested == Some(0) {
             out.fill(1.0);
             return;
         }
         let needs_test = |i: usize| match tested {
-            Some((t, _)) => t >> i & 1 != 0,
-            None => self.needs_test(sp, i),
+            Some(t) => t >> i & 1 != 0,
+            None => self.plan.needs_test(object, i),
         };
         if let Some(soft) = self.soft.as_ref().filter(|_| self.all_soft) {
+            let all = u64::MAX >> (64 - out.len().clamp(1, 64));
+            if tested.is_none() && !(0..out.len()).any(needs_test) {
+                out.fill(1.0);
+                return;
+            }
             soft.visibility_all(sp, out, counters);
-            if tested.is_none_or(|(t, all)| t != all) {
+            if tested.is_none_or(|t| t & all != all) {
                 for (i, v) in out.iter_mut().enumerate() {
                     if !needs_test(i) {
                         *v = 1.0;
