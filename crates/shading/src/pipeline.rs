@@ -529,8 +529,8 @@ enum SoftVisibility<'a> {
     Area(AreaLightMc<'a>),
 }
 
-/// One `match` per call instead of a `&dyn`: the LMM's interpolation is
-/// then inlined into the routing, once per shaded point.
+/// One `match` per call instead of a `&dyn`: each method's
+/// `visibility_all` is a direct call, inlined into the routing.
 macro_rules! soft_dispatch {
     ($soft:expr, $v:ident => $call:expr) => {
         match $soft {
