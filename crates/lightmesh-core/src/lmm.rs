@@ -12,7 +12,7 @@ use geometry::{
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::TriangleBuckets;
-use crate::cell_masks::{CellMemo, OffsetBox, Recorder};
+use crate::cell_masks::{CellEntry, CellMemo, OffsetBox, Recorder};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
 use crate::mesh::{
@@ -168,6 +168,14 @@ struct BoxAt<'t> {
 }
 
 impl BoxAt<'_> {
+    /// `kept` (a half-space mask) cut to the set's offsets.
+    #[inline(always)]
+    fn cut_to_set(&self, kept: &mut [u64]) {
+        for (k, &s) in kept.iter_mut().zip(self.set) {
+            *k &= s;
+        }
+    }
+
     /// The lattice index of the box's bit `bit`.
     #[inline]
     fn index(&self, bit: usize) -> LatticeIndex {
@@ -613,18 +621,27 @@ impl<'a> LmmVisibility<'a> {
         let words = at.bx.words();
         CellMemo::with(self.id, words, self.lights.len(), remember, |memo| {
             if memo.remembers() {
-                match words {
-                    1 => return self.gather_remembered::<1>(memo, &at, sp, first, out, c),
-                    5 => return self.gather_remembered::<5>(memo, &at, sp, first, out, c),
-                    8 => return self.gather_remembered::<8>(memo, &at, sp, first, out, c),
-                    _ => {}
+                let linear = at.linear;
+                let m = match words {
+                    1 => memo
+                        .entry::<1>(linear)
+                        .map(|e| self.gather_remembered(e, &at, sp, first, out, c)),
+                    5 => memo
+                        .entry::<5>(linear)
+                        .map(|e| self.gather_remembered(e, &at, sp, first, out, c)),
+                    8 => memo
+                        .entry::<8>(linear)
+                        .map(|e| self.gather_remembered(e, &at, sp, first, out, c)),
+                    _ => None,
+                };
+                // Without an entry the set is still formed, below.
+                if let Some(m) = m {
+                    return m;
                 }
             }
             let kept = memo.kept();
             at.bx.half_space(at.c0, at.nh, kept);
-            for (k, &s) in kept.iter_mut().zip(at.set) {
-                *k &= s;
-            }
+            at.cut_to_set(kept);
             summed(first, out, |sums| {
                 self.read_points(kept, &mut (), &at, sp, sums, c)
             })
@@ -635,22 +652,16 @@ impl<'a> LmmVisibility<'a> {
     #[inline(always)]
     fn gather_remembered<const W: usize>(
         &self,
-        memo: &mut CellMemo,
+        mut entry: CellEntry<'_, W>,
         at: &BoxAt<'_>,
         sp: &ShadePoint,
         first: usize,
         out: &mut [f32],
         c: &mut Counters,
     ) -> u32 {
-        let Some(mut entry) = memo.entry::<W>(at.linear) else {
-            out.fill(0.0);
-            return 0;
-        };
         let mut kept = [0u64; W];
         entry.half_space(at.bx, at.c0, at.nh, &mut kept);
-        for (k, &s) in kept.iter_mut().zip(at.set) {
-            *k &= s;
-        }
+        at.cut_to_set(&mut kept);
         if entry.covers(&kept) {
             c.sets_from_masks += 1;
             return entry.counts(&kept, first, out);
