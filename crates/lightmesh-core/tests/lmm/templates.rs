@@ -4,6 +4,7 @@
 
 use std::sync::Arc;
 
+use accel_grid::BruteForce;
 use geometry::Vec3;
 use lightmesh_core::templates::{ParamError, Params as TemplateParams, Template};
 use lightmesh_core::{Counters, LmmError, LmmParams, LmmVisibility, LocalVisibility, Visibility};
@@ -578,6 +579,26 @@ fn without_masks(p: LmmParams) -> LmmParams {
     }
 }
 
+/// Two passes over `probes` with `p`, once with the cell masks and once
+/// without, which must give the same values (`what` names the case): the
+/// values, the visibility without masks and both runs' counters.
+fn masks_on_and_off<'a>(
+    accel: &'a BruteForce,
+    scene: &Scene,
+    lights: &[Vec3],
+    p: LmmParams,
+    probes: &[(Vec3, Vec3)],
+    what: &str,
+) -> (Vec<Vec<u32>>, LmmVisibility<'a>, Counters, Counters) {
+    let on = lmm(accel, scene, lights, scene.bounds(), p);
+    let off = lmm(accel, scene, lights, scene.bounds(), without_masks(p));
+    let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
+    let a = two_passes(&on, probes, lights.len(), &mut c_on);
+    let b = two_passes(&off, probes, lights.len(), &mut c_off);
+    assert!(a == b, "{what}: the cell masks changed a value");
+    (b, off, c_on, c_off)
+}
+
 /// The sets as bit masks over the template's offset box, and the counts
 /// taken from the masks a thread recorded per cell, give formula (2) over
 /// the template set exactly, for boxes of one word (kI 2), of five (kI 3)
@@ -602,12 +623,9 @@ fn box_sets_and_cell_masks_give_formula_2_over_the_template_set() {
                 .generate_template()
                 .expect("valid parameters")
                 .expect("templates are on");
-            let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
-            let off = lmm(&accel, &scene, &lights, scene.bounds(), without_masks(p));
-            let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
-            let a = two_passes(&on, &probes, lights.len(), &mut c_on);
-            let b = two_passes(&off, &probes, lights.len(), &mut c_off);
-            assert!(a == b, "{mode:?} ki {ki}: the cell masks changed a value");
+            let what = format!("{mode:?} ki {ki}");
+            let (b, off, mut c_on, c_off) =
+                masks_on_and_off(&accel, &scene, &lights, p, &probes, &what);
             let mut checked = 0;
             for (&(p, n), got) in probes.iter().zip(&b) {
                 if let Some(want) = formula_2(&off, &template, &accel, &lights, &sp(p, n)) {
@@ -650,12 +668,8 @@ fn cell_masks_hold_up_to_the_flag_words_27_lights() {
             })
             .collect();
         let p = params_t(30, 2.0, LocalVisibility::Ct, 4);
-        let on = lmm(&accel, &scene, &lights, scene.bounds(), p);
-        let off = lmm(&accel, &scene, &lights, scene.bounds(), without_masks(p));
-        let (mut c_on, mut c_off) = (Counters::default(), Counters::default());
-        let a = two_passes(&on, &probes, lights.len(), &mut c_on);
-        let b = two_passes(&off, &probes, lights.len(), &mut c_off);
-        assert!(a == b, "{n_lights} lights: the cell masks changed a value");
+        let what = format!("{n_lights} lights");
+        let (_, _, c_on, _) = masks_on_and_off(&accel, &scene, &lights, p, &probes, &what);
         let remembered = c_on.sets_from_masks * 2 > c_on.sets;
         assert_eq!(remembered, n_lights == 27, "{n_lights} lights: {c_on:?}");
     }
