@@ -7,8 +7,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use accel_grid::{
-    build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce, NestedGrid, UniformGrid,
-    WithLightBins,
+    build_accelerator, AccelConfig, AccelKind, Accelerator, Binning, BruteForce, NestedGrid,
+    UniformGrid, WithLightBins,
 };
 use geometry::{Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
@@ -650,7 +650,7 @@ fn segments_towards_targets_match_brute_force() {
         {
             let mut a = build_accelerator(kind, tris.clone(), &config).expect("builds");
             if binned {
-                let all = vec![true; points.len()];
+                let all = vec![Binning::Now; points.len()];
                 let with = WithLightBins::new(a, &points, &all, 16);
                 // Not vacuous: the bins answer most segments named after
                 // the target they end at.

@@ -25,9 +25,10 @@ fn render(
     job.primary = primary;
     job.shadow_rays = shadow;
     let prepared = prepare(&job).unwrap_or_else(|e| panic!("{}: {e}", job.scene.display()));
-    let light_binned = prepared.accel.stats().light_bin_references > 0;
     let vis = make_visibility(job.method, &prepared).expect("visibility");
     let (frame, counters) = render_prepared(&prepared, &vis, &NoProgress);
+    // After the render: soft lights are binned during it.
+    let light_binned = prepared.accel.stats().light_bin_references > 0;
     (frame, counters, light_binned)
 }
 
@@ -135,7 +136,10 @@ fn supersampled_region_and_lmm_renders_are_the_same_through_the_bins() {
     j.region = None;
     j.templates_dir = dir.path("templates");
     j.method = Method::Lmm(Default::default());
-    assert!(!assert_same_image(&j), "LMM's soft lights were binned");
+    assert!(
+        assert_same_image(&j),
+        "the light points' rays towards LMM's soft lights were not binned during the render"
+    );
 }
 
 /// Real files: obj and glTF, open meshes, cameras inside rooms.

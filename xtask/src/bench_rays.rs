@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use accel_grid::{
-    build_accelerator, AccelConfig, AccelKind, Accelerator, TileBins, TileGrid, WithLightBins,
+    build_accelerator, AccelConfig, AccelKind, Accelerator, Binning, TileBins, TileGrid,
+    WithLightBins,
 };
 use anyhow::Context;
 use cpu_time::ThreadTime;
@@ -206,7 +207,7 @@ fn light_bins_row(
     };
     let mut builds = Vec::new();
     let mut accel = None;
-    let binned = vec![true; lights.len()];
+    let binned = vec![Binning::Now; lights.len()];
     for _ in 0..args.runs.max(1) {
         let inner = grid()?;
         let t = Instant::now();

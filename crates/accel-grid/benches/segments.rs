@@ -16,7 +16,7 @@
 use std::time::Duration;
 
 use accel_grid::{
-    AccelConfig, Accelerator, BruteForce, NestedGrid, TileBins, TileGrid, UniformGrid,
+    AccelConfig, Accelerator, Binning, BruteForce, NestedGrid, TileBins, TileGrid, UniformGrid,
     WithLightBins,
 };
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -192,7 +192,7 @@ fn light_benches(c: &mut Criterion, tris: &Triangles, rays: &[Ray]) {
     };
     let mut tables = build();
     tables.set_targets(&[LIGHT]);
-    let bins = WithLightBins::new(build(), &[LIGHT], &[true], 128);
+    let bins = WithLightBins::new(build(), &[LIGHT], &[Binning::Now], 128);
     let towards = |a: &dyn Accelerator, rays: &[Ray]| {
         rays.iter()
             .filter(|r| a.occluded_towards(r, 0.0, 1.0 - 1e-5, 0))

@@ -23,6 +23,9 @@
 //! Written here for the reason [`crate::TileBins`] is: it must reproduce
 //! this crate's test bit for bit.
 
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::OnceLock;
+
 use geometry::{PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -61,15 +64,67 @@ pub const MAX_BYTES: usize = 200 << 20;
 /// count must stay far inside `u32`).
 pub const MAX_FACE_TILES: u32 = 1024;
 
+/// When a target of [`WithLightBins`] gets its bins.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Binning {
+    /// Never: its segments go to the accelerator.
+    Never,
+    /// When the wrapper is built.
+    Now,
+    /// Once this many of its segments have been asked, for targets whose
+    /// number of segments is not known in advance: those first segments
+    /// go to the accelerator, and the one that completes the count builds
+    /// the bins while other threads go on through the accelerator. The
+    /// answers are the same either way, so when the bins arrive changes
+    /// no result.
+    After(u64),
+}
+
 /// The lights' bins: per binned light (an accelerator target), six faces
 /// of `face_tiles` x `face_tiles` tiles.
 #[derive(Debug)]
 pub struct LightBins {
-    lights: Vec<Option<LightFaces>>,
+    lights: Vec<LightSlot>,
     tris: Vec<PackedTriangle>,
     face_tiles: u32,
-    /// Which targets are binned (by index; missing ones are not).
-    binned: Vec<bool>,
+    /// When each target is binned (by index; missing ones are not).
+    plan: Vec<Binning>,
+    /// The bytes of all lights' bins so far, and the most they may hold:
+    /// a light binned late is built only while the total is under it.
+    bytes: AtomicUsize,
+    cap: usize,
+}
+
+/// One light's bins, built at most once (`None` inside: it was not
+/// binned), and the count of segments still to come before they are.
+#[derive(Debug)]
+struct LightSlot {
+    faces: OnceLock<Option<LightFaces>>,
+    countdown: AtomicU64,
+    at: Vec3,
+}
+
+impl LightSlot {
+    fn done(faces: Option<LightFaces>, at: Vec3) -> Self {
+        LightSlot {
+            faces: OnceLock::from(faces),
+            countdown: AtomicU64::new(0),
+            at,
+        }
+    }
+
+    /// Built by the `segments`-th unanswered segment (the first for 0).
+    fn after(segments: u64, at: Vec3) -> Self {
+        LightSlot {
+            faces: OnceLock::new(),
+            countdown: AtomicU64::new(segments.max(1)),
+            at,
+        }
+    }
+
+    fn built(&self) -> Option<&LightFaces> {
+        self.faces.get()?.as_ref()
+    }
 }
 
 #[derive(Debug)]
@@ -100,23 +155,34 @@ impl LightBins {
         binned: &[bool],
         face_tiles: u32,
     ) -> LightBins {
-        let threads = rayon::current_num_threads();
-        Self::build_capped(tris, targets, binned, face_tiles, MAX_BYTES, threads)
+        let plan: Vec<Binning> = binned
+            .iter()
+            .map(|&b| if b { Binning::Now } else { Binning::Never })
+            .collect();
+        Self::planned(tris, targets, &plan, face_tiles)
     }
 
-    /// [`Self::build`] with a budget of `cap` bytes, at most `threads`
+    /// [`Self::build`] with each target's [`Binning`]: targets binned
+    /// later are built by [`Self::count_unanswered`].
+    fn planned(tris: &Triangles, targets: &[Vec3], plan: &[Binning], face_tiles: u32) -> Self {
+        let threads = rayon::current_num_threads();
+        Self::build_capped(tris, targets, plan, face_tiles, MAX_BYTES, threads)
+    }
+
+    /// [`Self::planned`] with a budget of `cap` bytes, at most `threads`
     /// lights at a time (tests fix both).
     fn build_capped(
         tris: &Triangles,
         targets: &[Vec3],
-        binned: &[bool],
+        plan: &[Binning],
         face_tiles: u32,
         cap: usize,
         threads: usize,
     ) -> LightBins {
         let _span = tracing::info_span!("light_bins", lights = targets.len()).entered();
         let face_tiles = face_tiles.clamp(1, MAX_FACE_TILES);
-        let wanted = |i: usize| binned.get(i).copied().unwrap_or(false);
+        let when = |i: usize| plan.get(i).copied().unwrap_or(Binning::Never);
+        let wanted = |i: usize| when(i) == Binning::Now;
         let (mut total, mut largest) = (0usize, 0usize);
         let mut lights: Vec<Option<LightFaces>> = Vec::with_capacity(targets.len());
         // Several lights at a time: each light's sort and fills run on one
@@ -155,17 +221,67 @@ impl LightBins {
             lights.extend(built);
             next = end;
         }
+        let lights = lights
+            .into_iter()
+            .zip(targets)
+            .enumerate()
+            .map(|(i, (faces, &at))| match when(i) {
+                Binning::After(n) => LightSlot::after(n, at),
+                Binning::Now | Binning::Never => LightSlot::done(faces, at),
+            })
+            .collect();
         LightBins {
             lights,
             tris: tris.packed(),
             face_tiles,
-            binned: binned.to_vec(),
+            plan: plan.to_vec(),
+            bytes: AtomicUsize::new(total),
+            cap,
         }
     }
 
     /// Lights with bins.
     pub fn lights_binned(&self) -> usize {
-        self.lights.iter().flatten().count()
+        self.lights.iter().filter_map(LightSlot::built).count()
+    }
+
+    /// Lights with bins or still to get them ([`Binning::After`]): while
+    /// there are none, the wrapper only costs a copy of the triangles.
+    pub fn lights_binned_or_due(&self) -> usize {
+        let due = |s: &&LightSlot| s.faces.get().is_none_or(Option::is_some);
+        self.lights.iter().filter(due).count()
+    }
+
+    /// Counts a segment towards `light` that the bins did not answer; the
+    /// one that completes a [`Binning::After`] count builds that light's
+    /// bins from `tris`, the triangles of the build. Only the thread that
+    /// completes the count builds (others find the bins missing, not
+    /// locked), so the build never waits on itself.
+    #[cold]
+    #[inline(never)]
+    fn count_unanswered(&self, light: usize, tris: &Triangles) {
+        let Some(slot) = self.lights.get(light) else {
+            return;
+        };
+        // Past 1 the count wraps below zero and never completes again.
+        if slot.faces.get().is_some() || slot.countdown.fetch_sub(1, Ordering::Relaxed) != 1 {
+            return;
+        }
+        slot.faces.get_or_init(|| {
+            let _span = tracing::info_span!("light_bins_late", light).entered();
+            if self.bytes.load(Ordering::Relaxed) >= self.cap {
+                tracing::warn!(
+                    "light {light}'s shadow rays go through the accelerator: the lights binned \
+                     before it fill the light bins' budget of {} bytes",
+                    self.cap
+                );
+                return None;
+            }
+            let faces = LightFaces::build(tris, slot.at.as_dvec3(), self.face_tiles, light)?;
+            self.bytes
+                .fetch_add(faces.memory_bytes(), Ordering::Relaxed);
+            Some(faces)
+        });
     }
 
     /// Whether the segment `ray` with `t_min < t < t_max` towards light
@@ -174,7 +290,7 @@ impl LightBins {
     /// light, a face without bins): the accelerator answers it then.
     #[inline]
     pub fn occluded(&self, light: usize, ray: &Ray, t_min: f32, t_max: f32) -> Option<bool> {
-        let l = self.lights.get(light)?.as_ref()?;
+        let l = self.lights.get(light)?.built()?;
         if !(t_min >= 0.0 && t_max <= 1.0) {
             return None;
         }
@@ -218,7 +334,7 @@ impl LightBins {
     pub fn references(&self) -> usize {
         self.lights
             .iter()
-            .flatten()
+            .filter_map(LightSlot::built)
             .map(LightFaces::references)
             .sum()
     }
@@ -226,7 +342,7 @@ impl LightBins {
     /// Faces (over all lights) that were not binned, over budget.
     #[cfg(test)]
     fn faces_unbinned(&self) -> usize {
-        let faces = self.lights.iter().flatten();
+        let faces = self.lights.iter().filter_map(LightSlot::built);
         faces
             .map(|l| l.faces.iter().filter(|f| f.is_none()).count())
             .sum()
@@ -237,7 +353,7 @@ impl LightBins {
         let lights: usize = self
             .lights
             .iter()
-            .flatten()
+            .filter_map(LightSlot::built)
             .map(LightFaces::memory_bytes)
             .sum();
         lights + self.tris.len() * std::mem::size_of::<PackedTriangle>()
@@ -384,16 +500,17 @@ pub struct WithLightBins {
 
 impl WithLightBins {
     /// `inner` with bins of `face_tiles` tiles a face side for each target
-    /// `i` with `binned[i]`; `inner` is given all of `targets`. A later
-    /// `set_targets` bins the new targets of the same indices.
+    /// `i` when `plan[i]` says; `inner` is given all of `targets`. A later
+    /// `set_targets` bins the new targets of the same indices by the same
+    /// plan.
     pub fn new(
         mut inner: Box<dyn Accelerator>,
         targets: &[Vec3],
-        binned: &[bool],
+        plan: &[Binning],
         face_tiles: u32,
     ) -> Self {
         inner.set_targets(targets);
-        let bins = LightBins::build(inner.triangles(), targets, binned, face_tiles);
+        let bins = LightBins::planned(inner.triangles(), targets, plan, face_tiles);
         WithLightBins { inner, bins }
     }
 
@@ -423,16 +540,17 @@ impl Accelerator for WithLightBins {
 
     fn set_targets(&mut self, targets: &[Vec3]) {
         self.inner.set_targets(targets);
-        let (binned, tiles) = (std::mem::take(&mut self.bins.binned), self.bins.face_tiles);
-        self.bins = LightBins::build(self.inner.triangles(), targets, &binned, tiles);
+        let (plan, tiles) = (std::mem::take(&mut self.bins.plan), self.bins.face_tiles);
+        self.bins = LightBins::planned(self.inner.triangles(), targets, &plan, tiles);
     }
 
     #[inline]
     fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, target: usize) -> bool {
-        match self.bins.occluded(target, ray, t_min, t_max) {
-            Some(blocked) => blocked,
-            None => self.inner.occluded_towards(ray, t_min, t_max, target),
+        if let Some(blocked) = self.bins.occluded(target, ray, t_min, t_max) {
+            return blocked;
         }
+        self.bins.count_unanswered(target, self.inner.triangles());
+        self.inner.occluded_towards(ray, t_min, t_max, target)
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
@@ -455,8 +573,9 @@ impl Accelerator for WithLightBins {
 mod tests {
     use geometry::{Ray, Triangles, Vec3};
     use rand::Rng;
+    use rayon::prelude::*;
 
-    use super::{LightBins, WithLightBins};
+    use super::{Binning, LightBins, WithLightBins};
     use crate::testutil::{closed_box, point, rng, soup, vertex_or_midpoint};
     use crate::{build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce};
 
@@ -555,7 +674,7 @@ mod tests {
         ];
         let bins = LightBins::build(&tris, &lights, &[true; 3], 16);
         assert!(
-            !bins.lights[1].as_ref().expect("binned").near.is_empty(),
+            !bins.lights[1].built().expect("binned").near.is_empty(),
             "the light on the box has no near triangles: the test misses that path"
         );
         assert_segments_agree(&tris, &lights, 16, 5);
@@ -678,7 +797,7 @@ mod tests {
         let tris = Triangles::new(tris);
         let lights = [Vec3::ZERO, Vec3::new(0.0, 0.7, 0.0)];
         let inner = Box::new(BruteForce::new(tris.clone()));
-        let accel = WithLightBins::new(inner, &lights, &[true, true], 64);
+        let accel = WithLightBins::new(inner, &lights, &[Binning::Now; 2], 64);
         assert!(
             accel.bins().faces_unbinned() > 0,
             "every face fit: the test proves nothing"
@@ -704,10 +823,10 @@ mod tests {
         let lights: Vec<Vec3> = (0..6)
             .map(|i| Vec3::new(0.1 + 0.15 * i as f32, 0.5, 0.5))
             .collect();
-        let bins = LightBins::build_capped(&tris, &lights, &[true; 6], 8, 1, 4);
+        let bins = LightBins::build_capped(&tris, &lights, &[Binning::Now; 6], 8, 1, 4);
         // The first light alone (no size is known before it), then none.
         assert_eq!(bins.lights_binned(), 1);
-        assert!(bins.lights[0].is_some());
+        assert!(bins.lights[0].built().is_some());
         let ray = Ray::segment(Vec3::new(0.5, 0.9, 0.2), lights[5]);
         assert_eq!(bins.occluded(5, &ray, 0.0, END), None);
         let all = LightBins::build(&tris, &lights, &[true; 6], 8);
@@ -733,7 +852,64 @@ mod tests {
         }
         let tris = Triangles::new(tris);
         let bins = LightBins::build(&tris, &[light, Vec3::new(0.1, 0.9, 0.1)], &[true; 2], 128);
-        assert!(bins.lights[0].is_none() && bins.lights[1].is_some());
+        assert!(bins.lights[0].built().is_none() && bins.lights[1].built().is_some());
+    }
+
+    /// A light binned after `n` segments gets its bins from the segment
+    /// that completes the count, from threads racing to it too, and only
+    /// then; one never binned stays so. Every answer, before and after,
+    /// is brute force's.
+    #[test]
+    fn lights_binned_late_get_their_bins_at_the_count() {
+        let tris = soup(32, 300, 0.2);
+        let lights = [Vec3::splat(0.5), Vec3::new(0.2, 0.8, 0.3), Vec3::splat(1.5)];
+        let plan = [Binning::After(40), Binning::Never, Binning::Now];
+        let brute = BruteForce::new(tris.clone());
+        let mut r = rng(33);
+        let segments: Vec<Ray> = (0..400)
+            .map(|k| Ray::segment(point(&mut r, -0.5, 1.5), lights[k % 3]))
+            .collect();
+        let want: Vec<bool> = segments
+            .iter()
+            .map(|ray| brute.occluded(ray, 0.0, END))
+            .collect();
+        let inner = || Box::new(BruteForce::new(tris.clone()));
+        let accel = WithLightBins::new(inner(), &lights, &plan, 16);
+        assert_eq!(
+            (
+                accel.bins().lights_binned(),
+                accel.bins().lights_binned_or_due()
+            ),
+            (1, 2)
+        );
+        for (k, (ray, &want)) in segments.iter().zip(&want).enumerate() {
+            let light = k % 3;
+            if light == 0 {
+                let asked = k / 3 + 1;
+                assert_eq!(
+                    accel.bins().occluded(0, ray, 0.0, END).is_some(),
+                    asked > 40,
+                    "segment {asked} towards the late light"
+                );
+            }
+            assert_eq!(accel.occluded_towards(ray, 0.0, END, light), want);
+        }
+        assert_eq!(accel.bins().lights_binned(), 2);
+        assert!(accel.bins().lights[1].built().is_none());
+        assert_eq!(
+            accel.stats().light_bin_references,
+            accel.bins().references()
+        );
+        // Threads racing to the count: one of them builds, and every answer
+        // stays the same.
+        let raced = WithLightBins::new(inner(), &lights, &plan, 16);
+        let got: Vec<bool> = segments
+            .par_iter()
+            .enumerate()
+            .map(|(k, ray)| raced.occluded_towards(ray, 0.0, END, k % 3))
+            .collect();
+        assert_eq!(got, want);
+        assert_eq!(raced.bins().lights_binned(), 2);
     }
 
     /// The wrapper answers every query as brute force does, before and
@@ -743,7 +919,7 @@ mod tests {
         let tris = soup(30, 400, 0.2);
         let inner = build_accelerator(AccelKind::Grid, tris.clone(), &AccelConfig::default())
             .expect("builds");
-        let mut accel = WithLightBins::new(inner, &[Vec3::splat(0.5)], &[true, true], 16);
+        let mut accel = WithLightBins::new(inner, &[Vec3::splat(0.5)], &[Binning::Now; 2], 16);
         let brute = BruteForce::new(tris.clone());
         let mut r = rng(31);
         for round in 0..2 {

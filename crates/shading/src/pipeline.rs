@@ -7,7 +7,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use accel_grid::{
-    build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator, WithLightBins,
+    build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator, Binning,
+    WithLightBins,
 };
 use geometry::{Camera, CameraError, Vec3};
 use lightmesh_core::templates::{
@@ -63,7 +64,8 @@ impl Method {
 pub enum ShadowRays {
     /// Through the triangles binned by the tiles of each light's cube
     /// faces ([`WithLightBins`]) when enough rays will be cast to pay for
-    /// the binning, else through the accelerator.
+    /// the binning (for soft lights: once that many have been cast), else
+    /// through the accelerator.
     #[default]
     LightBins,
     /// Through the scene's accelerator (and its light tables).
@@ -83,16 +85,25 @@ pub const LIGHT_FACE_TILES: u32 = 128;
 /// (docs/perf-notes-rays.md).
 const LIGHT_BIN_RAYS_PER_TRIANGLE: u64 = 4;
 
-/// Which lights get cube-face bins: those with hard shadows (one ray per
-/// shaded point) when the render casts enough camera rays to pay for the
-/// binning. Soft lights' rays (LMM's light points, area samples) are far
-/// fewer, or do not end at the light.
-fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) -> Vec<bool> {
-    let enough = job.shadow_rays == ShadowRays::LightBins
-        && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris as u64;
+/// When each light gets cube-face bins. Hard-shadowed lights (one ray
+/// per shaded point) are binned before the render when it casts enough
+/// camera rays to pay for the binning. Soft lights' rays come from LMM's
+/// light points, whose number is known only as the render touches them
+/// (about 15 k a light on the child park at CC 100 and 1024², 262 k on
+/// the gazebo at CC 400 and 512²): they are binned once as many rays as
+/// pay for the bins have been cast towards them, in the hope that as many
+/// more will follow (docs/perf-notes-rays.md, "Light points' rays"). A
+/// soft light's rays that do not end at it (area samples) never count.
+fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) -> Vec<Binning> {
+    let pays = LIGHT_BIN_RAYS_PER_TRIANGLE * tris as u64;
+    let bins = job.shadow_rays == ShadowRays::LightBins;
     plan.shadows
         .iter()
-        .map(|&mode| enough && mode == ShadowMode::Hard)
+        .map(|&mode| match mode {
+            ShadowMode::Hard if bins && rays >= pays => Binning::Now,
+            ShadowMode::Soft if bins => Binning::After(pays),
+            _ => Binning::Never,
+        })
         .collect()
 }
 
@@ -304,10 +315,10 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let rays =
         pixels(region.x0, region.x1) * pixels(region.y0, region.y1) * u64::from(scene.settings.spp);
     let binned = lights_to_bin(job, &plan, rays, scene.triangles.len());
-    if binned.contains(&true) {
+    if binned.iter().any(|&b| b != Binning::Never) {
         let tiles = (((rays / 24) as f64).sqrt() as u32).clamp(8, LIGHT_FACE_TILES);
         let with = WithLightBins::new(accel, &lights, &binned, tiles);
-        accel = if with.bins().lights_binned() > 0 {
+        accel = if with.bins().lights_binned_or_due() > 0 {
             Box::new(with)
         } else {
             with.into_inner()

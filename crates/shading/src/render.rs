@@ -136,6 +136,7 @@ impl std::ops::AddAssign for RenderCounters {
 #[derive(Debug)]
 pub struct Integrator<'a> {
     pub scene: &'a Scene,
+    /// Built from `scene.triangles`, in their order.
     pub accel: &'a dyn Accelerator,
     pub vis: &'a dyn Visibility,
     pub plan: &'a EffectsPlan,
@@ -296,9 +297,13 @@ impl Integrator<'_> {
         // to its own coordinates, which is what the origin offset of
         // secondary rays assumes (ray.at(t) errs relative to the ray length
         // and can land behind the surface: shadow acne, wrong parity).
-        let [v0, v1, v2] = *self.accel.triangles().get(hit.prim);
+        // The scene's triangles, which the accelerator was built from in
+        // the same order (the material and object tables index them too):
+        // no call through the accelerator per hit.
+        let tris = &scene.triangles;
+        let [v0, v1, v2] = *tris.get(hit.prim);
         let p = (1.0 - hit.u - hit.v) * v0 + hit.u * v1 + hit.v * v2;
-        let ng_raw = self.accel.triangles().geometric_normal(hit.prim);
+        let ng_raw = tris.geometric_normal(hit.prim);
         let len = ng_raw.length();
         if !(len > 0.0 && len.is_finite()) {
             return (self.options.background, 0.0);
