@@ -10,7 +10,7 @@
 //! selected triangles, with an exact point-triangle distance.
 //!
 //! The grid has two levels, like the nested ray grid: a uniform top grid at
-//! about one cell per triangle, and a finer grid inside each top cell that
+//! about eight cells per triangle, and a finer grid inside each top cell that
 //! holds many triangles (a detailed object in a sparse scene). The origin
 //! check has a radius far below a cell, so without the second level it
 //! scans every triangle of a dense cell.
@@ -18,8 +18,15 @@
 use geometry::{Aabb, Vec3};
 use glam::{DVec3, DVec4, Vec3A};
 
-/// Cells per axis at most; the grid aims at about one cell per triangle.
+/// Cells per axis at most.
 const MAX_AXIS_CELLS: f32 = 128.0;
+/// Top cells per triangle the grid aims at. Large triangles cross many
+/// cells, so at one cell per triangle a light point's tiny-radius query
+/// scanned some 12 references: on the gazebo (328 triangles) at CC 400,
+/// 8 cells per triangle cut the range queries' instructions from 136 M to
+/// 63 M, and 27 or 64 to 59 M and 57 M; on the garden (231 k triangles)
+/// the 8 cost 5 MB (docs/lmm.md, "Range grids").
+const CELLS_PER_TRIANGLE: f32 = 8.0;
 /// A top cell with more references than this gets a finer grid.
 const SPLIT_REFS: usize = 32;
 /// The finer grid aims at this many references per cell...
@@ -268,7 +275,7 @@ impl TriangleBuckets {
         let ext = ext.max(Vec3::splat(
             (ext.max_element() * 1e-3).max(f32::MIN_POSITIVE),
         ));
-        let side = (ext.x * ext.y * ext.z / chosen.len() as f32).cbrt();
+        let side = (ext.x * ext.y * ext.z / (CELLS_PER_TRIANGLE * chosen.len() as f32)).cbrt();
         let dims = [0, 1, 2].map(|k| (ext[k] / side).ceil().clamp(1.0, MAX_AXIS_CELLS) as u32);
         let cell = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
         let mut lattice = CellLattice::new(bounds.min, cell, dims);

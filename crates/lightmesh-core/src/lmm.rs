@@ -965,7 +965,8 @@ impl<'a> LmmVisibility<'a> {
             c.ambiguous_parity += 1;
             closed_parity(self.accel, ct, x, ct.viewpoint)
         } else {
-            closed_parity(self.accel, ct, origin.at, x)
+            closed_parity_near(ct, tris, origin.at, x)
+                .unwrap_or_else(|| closed_parity(self.accel, ct, origin.at, x))
         }
     }
 
@@ -1067,6 +1068,36 @@ fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> b
         }
     });
     odd
+}
+
+/// Most crossings a segment may have for [`closed_parity_near`] to count
+/// them; more send it to the accelerator.
+const NEAR_CROSSINGS: usize = 8;
+
+/// [`closed_parity`] from the closed triangles of `ct`'s range grid near
+/// the segment, with the accelerators' watertight test and range: every
+/// triangle that test could report is offered (some more than once,
+/// which the list of the hits found so far absorbs), so the count is the
+/// accelerator's. A parity segment from a shaded point is at most a few
+/// light-mesh steps long: a cell or two of the range grid, where the
+/// accelerator's walk sets up a DDA in two levels. `None` past
+/// [`NEAR_CROSSINGS`] distinct crossings.
+fn closed_parity_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<bool> {
+    let w = WatertightRay::new(&Ray::segment(a, b));
+    let mut hits = [0usize; NEAR_CROSSINGS];
+    let mut n = 0;
+    let overflow = ct.closed.any_in_box(a.min(b), a.max(b), |t| {
+        if hits[..n].contains(&t) || !w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0) {
+            return false;
+        }
+        if n == NEAR_CROSSINGS {
+            return true;
+        }
+        hits[n] = t;
+        n += 1;
+        false
+    });
+    (!overflow).then_some(n % 2 == 1)
 }
 
 /// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
@@ -1253,12 +1284,13 @@ mod tests {
     }
 
     /// The range-grid short test of `ct`'s fallbacks gives the answer of
-    /// every accelerator's `occluded` (and of brute force) on segments
+    /// every accelerator's `occluded` (and of brute force), and the
+    /// range-grid parity the closed crossings' parity, on segments
     /// among open quads, closed boxes and a random soup: random ones, ones
     /// from and to triangle vertices and edge midpoints (where rounding
     /// decides), and ones lying in a face's plane.
     #[test]
-    fn range_grid_short_rays_equal_the_accelerators() {
+    fn range_grid_short_rays_and_parity_equal_the_accelerators() {
         let mut rng = Pcg64::seed_from_u64(21);
         let mut tris: Vec<[Vec3; 3]> = Vec::new();
         let mut open = Vec::new();
@@ -1308,7 +1340,7 @@ mod tests {
             .iter()
             .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
             .collect();
-        let mut blocked = 0;
+        let (mut blocked, mut odd) = (0, 0);
         for n in 0..20_000 {
             let pick = |rng: &mut Pcg64| -> Vec3 {
                 if n % 3 == 0 {
@@ -1342,11 +1374,22 @@ mod tests {
                 assert_eq!(accel.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END), want);
             }
             blocked += usize::from(want);
+            let mut want_odd = false;
+            brute.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |p, _| {
+                want_odd ^= !ct.open_prims[p as usize];
+            });
+            let near = closed_parity_near(&ct, &tris, a, b);
+            assert_eq!(near, Some(want_odd), "parity of {a:?} -> {b:?}");
+            for accel in &accels {
+                assert_eq!(closed_parity(accel.as_ref(), &ct, a, b), want_odd);
+            }
+            odd += usize::from(want_odd);
         }
         assert!(
             blocked > 2000 && blocked < 18_000,
             "{blocked} of 20000 blocked"
         );
+        assert!(odd > 300 && odd < 10_000, "{odd} of 20000 odd");
     }
 
     /// The margin around a light covers the untested end of a light
