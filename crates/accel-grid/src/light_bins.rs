@@ -20,6 +20,12 @@
 //! light; the triangles nearer than that to the light, in a short list
 //! nearest first, are tested too.
 //!
+//! A light's bins are built with the wrapper, or during the render once
+//! it has been asked enough segments towards that light to pay for them
+//! ([`Binning::After`]): the renderer knows how many rays a hard shadow
+//! casts, but not how many light points LMM will touch. Since the
+//! answers are the accelerator's, when the bins arrive changes nothing.
+//!
 //! Written here for the reason [`crate::TileBins`] is: it must reproduce
 //! this crate's test bit for bit.
 
