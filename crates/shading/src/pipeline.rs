@@ -85,23 +85,33 @@ pub const LIGHT_FACE_TILES: u32 = 128;
 /// (docs/perf-notes-rays.md).
 const LIGHT_BIN_RAYS_PER_TRIANGLE: u64 = 4;
 
+/// A soft light is binned once its light points have cast this many rays
+/// per triangle towards it. Their number is unknown until the render
+/// touches them, so this is a rent-or-buy choice: keep paying the
+/// accelerator's price per ray until the rays would have paid for the
+/// bins. On the child park (2 lights, CC 400, 1024²) a light point's ray
+/// costs 2,860 instructions through the nested grid and 950 through the
+/// bins, and binning a light costs 2,400 per triangle at 128 face tiles:
+/// the bins pay for themselves after 1.3 rays per triangle
+/// (docs/perf-notes-rays.md, "Light points' rays").
+const LIGHT_POINT_RAYS_PER_TRIANGLE: u64 = 1;
+
 /// When each light gets cube-face bins. Hard-shadowed lights (one ray
 /// per shaded point) are binned before the render when it casts enough
 /// camera rays to pay for the binning. Soft lights' rays come from LMM's
 /// light points, whose number is known only as the render touches them
 /// (about 15 k a light on the child park at CC 100 and 1024², 262 k on
-/// the gazebo at CC 400 and 512²): they are binned once as many rays as
-/// pay for the bins have been cast towards them, in the hope that as many
-/// more will follow (docs/perf-notes-rays.md, "Light points' rays"). A
-/// soft light's rays that do not end at it (area samples) never count.
+/// the gazebo at CC 400 and 512²): they are binned during the render,
+/// after [`LIGHT_POINT_RAYS_PER_TRIANGLE`]. A soft light's rays that do
+/// not end at it (area samples) never count.
 fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) -> Vec<Binning> {
-    let pays = LIGHT_BIN_RAYS_PER_TRIANGLE * tris as u64;
     let bins = job.shadow_rays == ShadowRays::LightBins;
+    let tris = tris as u64;
     plan.shadows
         .iter()
         .map(|&mode| match mode {
-            ShadowMode::Hard if bins && rays >= pays => Binning::Now,
-            ShadowMode::Soft if bins => Binning::After(pays),
+            ShadowMode::Hard if bins && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris => Binning::Now,
+            ShadowMode::Soft if bins => Binning::After(LIGHT_POINT_RAYS_PER_TRIANGLE * tris),
             _ => Binning::Never,
         })
         .collect()
