@@ -150,11 +150,22 @@ impl<'m> DenseSlots<'m> {
     }
 }
 
-/// The brick of the previous lookup (see [`LightMesh::slot_via`]).
-#[derive(Default)]
+/// The bricks of recent lookups (see [`LightMesh::slot_via`]): one slot
+/// per parity of the brick's three coordinates, so that the up to eight
+/// bricks one interpolation set spans (4-point bricks, a set about 5
+/// points across at kI 2) stay remembered together.
 pub(crate) struct BrickCursor<'m> {
-    key: usize,
-    brick: Option<&'m [AtomicU32]>,
+    /// Per slot: the brick's coordinates, packed (`u64::MAX`: empty), and
+    /// its words.
+    slots: [(u64, &'m [AtomicU32]); 8],
+}
+
+impl Default for BrickCursor<'_> {
+    fn default() -> Self {
+        BrickCursor {
+            slots: [(u64::MAX, &[]); 8],
+        }
+    }
 }
 
 /// The words of one light point.
@@ -320,21 +331,20 @@ impl LightMesh {
             }
             Storage::Sparse { chunk_dims, chunks } => (*chunk_dims, chunks),
         };
-        let (c, b, p) = Self::locate(chunk_dims, idx);
-        let key = c * CHUNK_BRICKS + b;
-        let brick = match cursor.brick {
-            Some(brick) if cursor.key == key => brick,
-            _ => {
-                let brick = self.brick(&chunks[c], b);
-                *cursor = BrickCursor {
-                    key,
-                    brick: Some(brick),
-                };
-                brick
-            }
-        };
+        // Axes hold at most 2^21 points (`Lattice::new`): a brick's
+        // coordinates fit 21 bits each.
+        let [bx, by, bz] = idx.map(|v| u64::from(v >> BRICK_SHIFT));
+        let key = bx | by << 21 | bz << 42;
+        let slot = &mut cursor.slots[((bx & 1) | (by & 1) << 1 | (bz & 1) << 2) as usize];
+        if slot.0 != key {
+            let (c, b, _) = Self::locate(chunk_dims, idx);
+            *slot = (key, self.brick(&chunks[c], b));
+        }
+        let bmask = (1u32 << BRICK_SHIFT) - 1;
+        let [px, py, pz] = idx.map(|v| v & bmask);
+        let p = (px | py << BRICK_SHIFT | pz << (2 * BRICK_SHIFT)) as usize;
         PointSlot {
-            words: &brick[p * words..(p + 1) * words],
+            words: &slot.1[p * words..(p + 1) * words],
         }
     }
 
