@@ -360,6 +360,60 @@ impl TriangleBuckets {
         self.any_member(lo, hi, |m| self.near(tris, m, &q))
     }
 
+    /// The members that may come within `d` of some point of the box
+    /// [lo, hi], for [`Self::any_within_listed`] at points of that box:
+    /// every member [`Self::any_within`] could find there, by the same
+    /// walk, kept when its plane passes within `d` and the box's half
+    /// diagonal of the box's centre. `None` past `N` of them.
+    pub(crate) fn near_box<const N: usize>(
+        &self,
+        lo: Vec3,
+        hi: Vec3,
+        d: f32,
+    ) -> Option<([u32; N], usize)> {
+        let pad = d + (lo.abs().max(hi.abs()).max_element() + d) * (4.0 * f32::EPSILON);
+        let (lo, hi) = (lo - Vec3::splat(pad), hi + Vec3::splat(pad));
+        let centre = (0.5 * (lo + hi)).as_dvec3();
+        let half = 0.5 * (hi - lo).as_dvec3().length();
+        let reach = f64::from(d)
+            + half * (1.0 + 1e-9)
+            + 1e-12 * centre.abs().element_sum()
+            + 3.0 * self.plane_slack;
+        let (mut list, mut n) = ([0u32; N], 0);
+        let over = self.any_member(lo.into(), hi.into(), |m| {
+            let plane = self.planes[m];
+            let m = m as u32;
+            if (plane.truncate().dot(centre) - plane.w).abs() > reach || list[..n].contains(&m) {
+                return false;
+            }
+            if n == N {
+                return true;
+            }
+            list[n] = m;
+            n += 1;
+            false
+        });
+        (!over).then_some((list, n))
+    }
+
+    /// [`Self::any_within`] for a point of a box whose [`Self::near_box`]
+    /// list is `members`: the same answer, from the same tests.
+    pub(crate) fn any_within_listed(
+        &self,
+        tris: &[[Vec3; 3]],
+        members: &[u32],
+        x: Vec3,
+        d: f32,
+    ) -> bool {
+        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
+        let q = Query { x, d };
+        let (lo, hi) = (
+            Vec3A::from(x - Vec3::splat(pad)),
+            Vec3A::from(x + Vec3::splat(pad)),
+        );
+        self.refs_any(members, lo, hi, &mut |m| self.near(tris, m, &q))
+    }
+
     /// Whether `test(m)` holds for some member `m` whose box meets the
     /// (padded) box [lo, hi]; stops at the first. The walk both queries
     /// share.
@@ -673,6 +727,99 @@ mod tests {
         }
         let empty = TriangleBuckets::new(&tris, |_| false);
         assert!(!empty.any_within(&tris, Vec3::ONE, 100.0));
+    }
+
+    /// A block's list answers as the whole query at every point of the
+    /// block: lattice points of 4^3 blocks over random triangles, a floor
+    /// through a layer of them and a box with faces in lattice planes,
+    /// at a margin below a step and at one of several steps; blocks with
+    /// too many triangles say so.
+    #[test]
+    fn block_lists_answer_as_the_whole_query() {
+        let mut rng = Pcg64::seed_from_u64(12);
+        let h = 0.05f32;
+        let origin = Vec3::new(-0.3, -0.2, -0.3);
+        let point = |i: [u32; 3]| origin + h * Vec3::new(i[0] as f32, i[1] as f32, i[2] as f32);
+        let mut tris = Vec::new();
+        for _ in 0..300 {
+            let c = Vec3::new(
+                rng.gen_range(0.0..4.0),
+                rng.gen_range(0.0..1.0),
+                rng.gen_range(0.0..4.0),
+            );
+            let mut e = || {
+                Vec3::new(
+                    rng.gen_range(-0.2..0.2),
+                    rng.gen_range(-0.2..0.2),
+                    rng.gen_range(-0.2..0.2),
+                )
+            };
+            tris.push([c + e(), c + e(), c + e()]);
+        }
+        // Through the lattice points of layer y = 6.
+        let y = point([0, 6, 0]).y;
+        tris.push([
+            Vec3::new(-1.0, y, -1.0),
+            Vec3::new(9.0, y, -1.0),
+            Vec3::new(-1.0, y, 9.0),
+        ]);
+        let (a, b) = (point([10, 3, 10]), point([30, 15, 22]));
+        tris.extend(Aabb::new(a, b).surface_triangles());
+        // Through the lattice points with i + j + k = 60: some blocks meet
+        // it only at a corner, a half diagonal from their centre.
+        tris.push([point([60, 0, 0]), point([0, 60, 0]), point([0, 0, 60])]);
+        // A detailed object: more triangles near one block than a list holds.
+        let c = point([42, 6, 42]);
+        for _ in 0..40 {
+            let mut e = || {
+                Vec3::new(
+                    rng.gen_range(-0.1..0.1),
+                    rng.gen_range(-0.1..0.1),
+                    rng.gen_range(-0.1..0.1),
+                )
+            };
+            tris.push([c + e(), c + e(), c + e()]);
+        }
+        let grid = TriangleBuckets::new(&tris, |_| true);
+        let (mut listed, mut over, mut near) = (0, 0, 0);
+        for (k, d) in [(0, 1e-4f32), (1, 0.4 * h), (2, 3.0 * h)] {
+            for j in 0..60 {
+                let first = match j {
+                    0 => [40, 4, 40],
+                    _ => [0, 1, 2].map(|_| 4 * rng.gen_range(0..22u32)),
+                };
+                let (lo, hi) = (point(first), point(first.map(|v| v + 3)));
+                let Some((list, n)) = grid.near_box::<8>(lo, hi, d) else {
+                    over += 1;
+                    continue;
+                };
+                listed += 1;
+                for i in 0..64u32 {
+                    let x = point([first[0] + i % 4, first[1] + i / 4 % 4, first[2] + i / 16]);
+                    // In f64 as the query: at 3 steps, lattice points lie
+                    // at the margin from the floor and the box.
+                    let d2 = f64::from(d).powi(2);
+                    let want = tris
+                        .iter()
+                        .any(|t| point_triangle_distance2(x.as_dvec3(), t) <= d2);
+                    assert_eq!(grid.any_within(&tris, x, d), want, "x = {x:?}, d = {d}");
+                    assert_eq!(
+                        grid.any_within_listed(&tris, &list[..n], x, d),
+                        want,
+                        "x = {x:?}, d = {d}, margin {k}"
+                    );
+                    near += usize::from(want);
+                }
+            }
+        }
+        assert!(
+            listed > 100 && over > 0,
+            "{listed} blocks listed, {over} over"
+        );
+        assert!(
+            near > 200,
+            "{near} points near a triangle: the test proves little"
+        );
     }
 
     /// Triangles lying exactly in the planes between cells, queried at

@@ -25,6 +25,42 @@ thread_local! {
     /// Per-thread buffers of the current shaded point: reused, so the hot
     /// loop does not allocate.
     static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch::new()) };
+    /// Per-thread lists of the closed triangles near blocks of light
+    /// points, for `ct`'s surface-margin test (see `MarginBlocks`).
+    static MARGIN: RefCell<MarginBlocks> = const { RefCell::new(MarginBlocks::new()) };
+}
+
+/// Light points per block axis of [`MarginBlocks`], as a shift.
+const MARGIN_BLOCK_SHIFT: u32 = 2;
+/// Triangles a block's list holds at most; a block with more takes the
+/// whole query for each of its points.
+const MARGIN_LIST: usize = 8;
+/// Blocks remembered per thread (direct-mapped).
+const MARGIN_BLOCKS: usize = 256;
+
+/// The closed triangles that may come within the surface margin of some
+/// light point of a block of 4^3, for the blocks recently met on this
+/// thread. Every light point is tested once when classified; a query
+/// through the range grid scans some ten references of its cell (the
+/// gazebo at CC 400), while the triangles near a block of four light-mesh
+/// steps are one or two. The answer is the range grid's exactly
+/// (`TriangleBuckets::near_box`), so what is remembered, and on which
+/// thread, changes nothing.
+struct MarginBlocks {
+    /// The `LmmVisibility::id` the blocks belong to.
+    owner: u64,
+    /// Packed block coordinates (`u64::MAX`: empty), the list's length
+    /// (`u8::MAX`: too many, use the full query) and the list.
+    blocks: [(u64, u8, [u32; MARGIN_LIST]); MARGIN_BLOCKS],
+}
+
+impl MarginBlocks {
+    const fn new() -> Self {
+        MarginBlocks {
+            owner: u64::MAX,
+            blocks: [(u64::MAX, 0, [0; MARGIN_LIST]); MARGIN_BLOCKS],
+        }
+    }
 }
 
 struct Scratch {
@@ -933,7 +969,7 @@ impl<'a> LmmVisibility<'a> {
         let tris = self.accel.triangles().as_slice();
         let class = if ct.open.any_within(tris, x, ct.open_radius) {
             OPEN_NEAR
-        } else if ct.closed.any_within(tris, x, ct.surface_eps) {
+        } else if self.near_closed_surface(ct, tris, idx, x) {
             SURFACE_NEAR
         } else if self.inside(ct, slot, idx, x, origin, c) {
             INSIDE
@@ -941,6 +977,49 @@ impl<'a> LmmVisibility<'a> {
             0
         };
         slot.publish_flags(CLASS_KNOWN | class)
+    }
+
+    /// Whether a closed triangle lies within the surface margin of light
+    /// point `idx` at `x`: `ct.closed.any_within(x, surface_eps)`, from
+    /// the list of its block when this thread has it.
+    fn near_closed_surface(
+        &self,
+        ct: &CtSupport,
+        tris: &[[Vec3; 3]],
+        idx: LatticeIndex,
+        x: Vec3,
+    ) -> bool {
+        let d = ct.surface_eps;
+        MARGIN.with(|cell| {
+            let Ok(mut blocks) = cell.try_borrow_mut() else {
+                return ct.closed.any_within(tris, x, d);
+            };
+            if blocks.owner != self.id {
+                *blocks = MarginBlocks::new();
+                blocks.owner = self.id;
+            }
+            // Axes hold at most 2^21 light points: 21 bits each.
+            let b = idx.map(|v| u64::from(v >> MARGIN_BLOCK_SHIFT));
+            let key = b[0] | b[1] << 21 | b[2] << 42;
+            let mix = (b[0] ^ b[1].wrapping_mul(0x9E37) ^ b[2].wrapping_mul(0x7F4A_7C15)) as usize;
+            let entry = &mut blocks.blocks[mix % MARGIN_BLOCKS];
+            if entry.0 != key {
+                let side = (1 << MARGIN_BLOCK_SHIFT) - 1;
+                let first = idx.map(|v| v >> MARGIN_BLOCK_SHIFT << MARGIN_BLOCK_SHIFT);
+                let lattice = self.mesh.lattice();
+                let (lo, hi) = (lattice.point(first), lattice.point(first.map(|v| v + side)));
+                *entry = match ct.closed.near_box::<MARGIN_LIST>(lo, hi, d) {
+                    Some((list, n)) => (key, n as u8, list),
+                    None => (key, u8::MAX, [0; MARGIN_LIST]),
+                };
+            }
+            match entry.1 {
+                u8::MAX => ct.closed.any_within(tris, x, d),
+                n => ct
+                    .closed
+                    .any_within_listed(tris, &entry.2[..usize::from(n)], x, d),
+            }
+        })
     }
 
     /// Whether light point `idx` at `x`, clear of every surface by the
