@@ -54,7 +54,7 @@ mod uniform;
 
 pub use brute::BruteForce;
 pub use cells::{CellRef, GridDefect};
-pub use light_bins::{Binning, LightBins, WithLightBins};
+pub use light_bins::{Binning, LightBins, WithLightBins, WorkProgress};
 pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL, PAPER_MAX_PRIMS_PER_CELL};
 pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
 pub use tile_bins::{TileBins, TileGrid};

@@ -30,7 +30,7 @@
 //! this crate's test bit for bit.
 
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use geometry::{PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use glam::DVec3;
@@ -77,13 +77,51 @@ pub enum Binning {
     Never,
     /// When the wrapper is built.
     Now,
-    /// Once this many of its segments have been asked, for targets whose
+    /// Once `asked` of its segments have been asked, for targets whose
     /// number of segments is not known in advance: those first segments
     /// go to the accelerator, and the one that completes the count builds
-    /// the bins while other threads go on through the accelerator. The
-    /// answers are the same either way, so when the bins arrive changes
-    /// no result.
-    After(u64),
+    /// the bins while other threads go on through the accelerator. With a
+    /// [`WorkProgress`] ([`WithLightBins::with_progress`]), only if at
+    /// least `more` further segments are expected at the rate so far;
+    /// else the count starts again. The answers are the same either way,
+    /// so when the bins arrive changes no result.
+    After { asked: u64, more: u64 },
+}
+
+/// How much of the work that asks the segments is done, in any unit (a
+/// renderer's pixels): lets a light binned late ([`Binning::After`])
+/// foresee how many segments are still to come.
+#[derive(Debug, Default)]
+pub struct WorkProgress {
+    done: AtomicU64,
+    total: AtomicU64,
+}
+
+impl WorkProgress {
+    /// Starts over with `total` units to do.
+    pub fn start(&self, total: u64) {
+        self.done.store(0, Ordering::Relaxed);
+        self.total.store(total, Ordering::Relaxed);
+    }
+
+    pub fn advance(&self, units: u64) {
+        self.done.fetch_add(units, Ordering::Relaxed);
+    }
+
+    /// Whether at least `more` segments are expected after `asked` at the
+    /// rate so far; yes while nothing is done (the first units are under
+    /// way, and asked so many already).
+    fn expects(&self, asked: u64, more: u64) -> bool {
+        let (done, total) = (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        );
+        if done == 0 {
+            return true;
+        }
+        let left = total.saturating_sub(done);
+        u128::from(asked) * u128::from(left) >= u128::from(more) * u128::from(done)
+    }
 }
 
 /// The lights' bins: per binned light (an accelerator target), six faces
@@ -99,6 +137,7 @@ pub struct LightBins {
     /// a light binned late is built only while the total is under it.
     bytes: AtomicUsize,
     cap: usize,
+    progress: Option<Arc<WorkProgress>>,
 }
 
 /// One light's bins, built at most once (`None` inside: it was not
@@ -107,6 +146,8 @@ pub struct LightBins {
 struct LightSlot {
     faces: OnceLock<Option<LightFaces>>,
     countdown: AtomicU64,
+    /// Segments asked and not answered by bins.
+    asked: AtomicU64,
     at: Vec3,
 }
 
@@ -115,6 +156,7 @@ impl LightSlot {
         LightSlot {
             faces: OnceLock::from(faces),
             countdown: AtomicU64::new(0),
+            asked: AtomicU64::new(0),
             at,
         }
     }
@@ -124,6 +166,7 @@ impl LightSlot {
         LightSlot {
             faces: OnceLock::new(),
             countdown: AtomicU64::new(segments.max(1)),
+            asked: AtomicU64::new(0),
             at,
         }
     }
@@ -232,7 +275,7 @@ impl LightBins {
             .zip(targets)
             .enumerate()
             .map(|(i, (faces, &at))| match when(i) {
-                Binning::After(n) => LightSlot::after(n, at),
+                Binning::After { asked, .. } => LightSlot::after(asked, at),
                 Binning::Now | Binning::Never => LightSlot::done(faces, at),
             })
             .collect();
@@ -243,6 +286,7 @@ impl LightBins {
             plan: plan.to_vec(),
             bytes: AtomicUsize::new(total),
             cap,
+            progress: None,
         }
     }
 
@@ -269,9 +313,21 @@ impl LightBins {
         let Some(slot) = self.lights.get(light) else {
             return;
         };
-        // Past 1 the count wraps below zero and never completes again.
-        if slot.faces.get().is_some() || slot.countdown.fetch_sub(1, Ordering::Relaxed) != 1 {
+        if slot.faces.get().is_some() {
             return;
+        }
+        let asked = slot.asked.fetch_add(1, Ordering::Relaxed) + 1;
+        // Past 1 the count wraps below zero and never completes again.
+        if slot.countdown.fetch_sub(1, Ordering::Relaxed) != 1 {
+            return;
+        }
+        if let (Some(work), Some(&Binning::After { asked: n, more })) =
+            (&self.progress, self.plan.get(light))
+        {
+            if !work.expects(asked, more) {
+                slot.countdown.store(n.max(1), Ordering::Relaxed);
+                return;
+            }
         }
         slot.faces.get_or_init(|| {
             let _span = tracing::info_span!("light_bins_late", light).entered();
@@ -524,6 +580,13 @@ impl WithLightBins {
         &self.bins
     }
 
+    /// Lets lights binned late foresee their segments from `progress`
+    /// ([`Binning::After`]).
+    pub fn with_progress(mut self, progress: Arc<WorkProgress>) -> Self {
+        self.bins.progress = Some(progress);
+        self
+    }
+
     /// The wrapped accelerator, with its targets (when no light could be
     /// binned, the wrapper only costs the triangles' copy).
     pub fn into_inner(self) -> Box<dyn Accelerator> {
@@ -547,7 +610,9 @@ impl Accelerator for WithLightBins {
     fn set_targets(&mut self, targets: &[Vec3]) {
         self.inner.set_targets(targets);
         let (plan, tiles) = (std::mem::take(&mut self.bins.plan), self.bins.face_tiles);
+        let progress = self.bins.progress.take();
         self.bins = LightBins::planned(self.inner.triangles(), targets, &plan, tiles);
+        self.bins.progress = progress;
     }
 
     #[inline]
@@ -581,7 +646,9 @@ mod tests {
     use rand::Rng;
     use rayon::prelude::*;
 
-    use super::{Binning, LightBins, WithLightBins};
+    use std::sync::Arc;
+
+    use super::{Binning, LightBins, WithLightBins, WorkProgress};
     use crate::testutil::{closed_box, point, rng, soup, vertex_or_midpoint};
     use crate::{build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce};
 
@@ -869,7 +936,14 @@ mod tests {
     fn lights_binned_late_get_their_bins_at_the_count() {
         let tris = soup(32, 300, 0.2);
         let lights = [Vec3::splat(0.5), Vec3::new(0.2, 0.8, 0.3), Vec3::splat(1.5)];
-        let plan = [Binning::After(40), Binning::Never, Binning::Now];
+        let plan = [
+            Binning::After {
+                asked: 40,
+                more: 40,
+            },
+            Binning::Never,
+            Binning::Now,
+        ];
         let brute = BruteForce::new(tris.clone());
         let mut r = rng(33);
         let segments: Vec<Ray> = (0..400)
@@ -916,6 +990,43 @@ mod tests {
             .collect();
         assert_eq!(got, want);
         assert_eq!(raced.bins().lights_binned(), 2);
+    }
+
+    /// With a progress, a light binned late is binned only when as many
+    /// more segments are foreseen as its plan asks: not near the end of
+    /// the work, and at the next count once the rate says so.
+    #[test]
+    fn lights_binned_late_wait_for_enough_work_left() {
+        let tris = soup(34, 200, 0.2);
+        let light = Vec3::splat(0.5);
+        let plan = [Binning::After {
+            asked: 40,
+            more: 100,
+        }];
+        let work = Arc::new(WorkProgress::default());
+        let accel = WithLightBins::new(Box::new(BruteForce::new(tris.clone())), &[light], &plan, 8)
+            .with_progress(Arc::clone(&work));
+        let brute = BruteForce::new(tris);
+        let mut r = rng(35);
+        // 90 % done: 40 segments foresee 4 more, 80 foresee 9.
+        work.start(100);
+        work.advance(90);
+        let mut cast = |n: usize| {
+            for _ in 0..n {
+                let ray = Ray::segment(point(&mut r, -0.5, 1.5), light);
+                assert_eq!(
+                    accel.occluded_towards(&ray, 0.0, END, 0),
+                    brute.occluded(&ray, 0.0, END)
+                );
+            }
+            accel.bins().lights_binned()
+        };
+        assert_eq!(cast(80), 0, "binned with little work left");
+        // The work starts over: at 120 segments, 10 % done foresees 1,080.
+        work.start(100);
+        work.advance(10);
+        assert_eq!(cast(39), 0, "binned before the count");
+        assert_eq!(cast(1), 1, "not binned at the count");
     }
 
     /// The wrapper answers every query as brute force does, before and

@@ -340,6 +340,11 @@ impl TriangleBuckets {
         self.any_member(lo, hi, |m| hit(self.members[m] as usize))
     }
 
+    /// The shortest side of a top cell.
+    pub(crate) fn cell_side(&self) -> f32 {
+        self.top.lattice.cell.min_element()
+    }
+
     pub(crate) fn memory_bytes(&self) -> usize {
         self.top.memory_bytes()
             + self.subs.iter().map(Level::memory_bytes).sum::<usize>()

@@ -95,6 +95,12 @@ struct CtSupport {
     open_radius: f32,
     /// A light point with a closed triangle this close is `SURFACE_NEAR`.
     surface_eps: f32,
+    /// Whether the surface margin is tested through [`MarginBlocks`]: a
+    /// block of light points fits in a cell of the closed range grid.
+    /// Where it does not (coarse light meshes), a block's list meets
+    /// several cells' triangles for the few light points of a block that
+    /// a render classifies, and costs more than it saves.
+    margin_blocks: bool,
     /// A point in the parity class of every shaded point's origin (the
     /// eye, from which primary and reflection rays reach them without
     /// crossing a surface), clear of closed triangles by `surface_eps`.
@@ -990,6 +996,9 @@ impl<'a> LmmVisibility<'a> {
         x: Vec3,
     ) -> bool {
         let d = ct.surface_eps;
+        if !ct.margin_blocks {
+            return ct.closed.any_within(tris, x, d);
+        }
         MARGIN.with(|cell| {
             let Ok(mut blocks) = cell.try_borrow_mut() else {
                 return ct.closed.any_within(tris, x, d);
@@ -1243,6 +1252,7 @@ fn ct_support(
     let _span = tracing::info_span!("ct_range_grids", n_tris = tris.len()).entered();
     let open = TriangleBuckets::new(tris, |t| open_prims[t]);
     let closed = TriangleBuckets::new(tris, |t| !open_prims[t]);
+    let margin_blocks = (1u32 << MARGIN_BLOCK_SHIFT) as f32 * lattice.h() < closed.cell_side();
     let (h, r) = (lattice.h(), lattice.r());
     // Triangles may reach far beyond the box the lattice covers, and the
     // rounding of a crossing grows with the triangle's size.
@@ -1276,6 +1286,7 @@ fn ct_support(
         closed,
         open_radius,
         surface_eps,
+        margin_blocks,
         viewpoint,
         far,
         lit_outside: 0,
@@ -1469,6 +1480,59 @@ mod tests {
             "{blocked} of 20000 blocked"
         );
         assert!(odd > 300 && odd < 10_000, "{odd} of 20000 odd");
+    }
+
+    /// The surface-margin test through a thread's block lists answers as
+    /// the range grid at every light point of a fine light mesh over
+    /// boxes, slivers and a floor, blocks met in any order and again
+    /// after others took their slots; and the lists are in use there.
+    #[test]
+    fn margin_blocks_answer_as_the_range_grid() {
+        let mut rng = Pcg64::seed_from_u64(23);
+        let mut tris: Vec<[Vec3; 3]> = Vec::new();
+        for i in 0..5 {
+            let at = Vec3::new(-1.0 + 0.45 * i as f32, 0.0, -0.8 + 0.3 * i as f32);
+            tris.extend(
+                Aabb::new(at, at + Vec3::new(0.3, 0.2 + 0.1 * i as f32, 0.4)).surface_triangles(),
+            );
+        }
+        tris.extend(
+            Aabb::new(Vec3::new(-1.5, -0.1, -1.5), Vec3::new(1.5, 0.0, 1.5)).surface_triangles(),
+        );
+        let bounds = Aabb::from_points(tris.iter().flatten().copied());
+        let accel = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
+        let params = LmmParams {
+            templates: false,
+            ..LmmParams::new(120, 2.0, LocalVisibility::Ct).expect("valid")
+        };
+        let vis = LmmVisibility::new(
+            &accel,
+            vec![Vec3::new(0.0, 3.0, 0.0)],
+            bounds,
+            params,
+            vec![false; tris.len()],
+            None,
+        )
+        .expect("builds");
+        // The support on the same lattice, its surface margin made wide
+        // so that many light points are near.
+        let lattice = vis.mesh.lattice();
+        let mut ct = ct_support(&tris, vec![false; tris.len()], lattice, bounds, 0.0);
+        ct.surface_eps = 0.6 * lattice.h();
+        assert!(
+            ct.margin_blocks,
+            "blocks are not in use: the test proves nothing"
+        );
+        let dims = lattice.dims();
+        let mut near = 0;
+        for _ in 0..20_000 {
+            let idx = [0, 1, 2].map(|k| rng.gen_range(0..dims[k]));
+            let x = lattice.point(idx);
+            let want = ct.closed.any_within(&tris, x, ct.surface_eps);
+            assert_eq!(vis.near_closed_surface(&ct, &tris, idx, x), want, "{idx:?}");
+            near += usize::from(want);
+        }
+        assert!(near > 100, "{near} light points near a surface");
     }
 
     /// The margin around a light covers the untested end of a light

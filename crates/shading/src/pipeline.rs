@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use accel_grid::{
     build_accelerator, AccelConfig, AccelError, AccelKind, AccelStats, Accelerator, Binning,
-    WithLightBins,
+    WithLightBins, WorkProgress,
 };
 use geometry::{Camera, CameraError, Vec3};
 use lightmesh_core::templates::{
@@ -85,16 +85,19 @@ pub const LIGHT_FACE_TILES: u32 = 128;
 /// (docs/perf-notes-rays.md).
 const LIGHT_BIN_RAYS_PER_TRIANGLE: u64 = 4;
 
-/// A soft light is binned once its light points have cast this many rays
-/// per triangle towards it. Their number is unknown until the render
-/// touches them, so this is a rent-or-buy choice: keep paying the
-/// accelerator's price per ray until the rays would have paid for the
-/// bins. On the child park (2 lights, CC 400, 1024²) a light point's ray
-/// costs 2,860 instructions through the nested grid and 950 through the
-/// bins, and binning a light costs 2,400 per triangle at 128 face tiles:
-/// the bins pay for themselves after 1.3 rays per triangle
-/// (docs/perf-notes-rays.md, "Light points' rays").
+/// A soft light's bins are considered once its light points have cast
+/// this many rays per triangle towards it, and built if at least
+/// [`LIGHT_POINT_RAYS_AHEAD`] more per triangle are foreseen from the
+/// pixels rendered so far (else considered again after as many more).
+/// Their number is unknown until the render touches them: on the child
+/// park (2 lights, 1024²) a light point's ray costs 2,330 (CC 200) to
+/// 2,860 (CC 400) instructions through the nested grid and 950 through
+/// the bins, and binning a light costs 2,400 per triangle at 128 face
+/// tiles, so the bins pay for themselves after 1.3 to 1.8 more rays per
+/// triangle (docs/perf-notes-rays.md, "Light points' rays").
 const LIGHT_POINT_RAYS_PER_TRIANGLE: u64 = 1;
+/// See [`LIGHT_POINT_RAYS_PER_TRIANGLE`].
+const LIGHT_POINT_RAYS_AHEAD: u64 = 2;
 
 /// When each light gets cube-face bins. Hard-shadowed lights (one ray
 /// per shaded point) are binned before the render when it casts enough
@@ -111,7 +114,10 @@ fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) ->
         .iter()
         .map(|&mode| match mode {
             ShadowMode::Hard if bins && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris => Binning::Now,
-            ShadowMode::Soft if bins => Binning::After(LIGHT_POINT_RAYS_PER_TRIANGLE * tris),
+            ShadowMode::Soft if bins => Binning::After {
+                asked: LIGHT_POINT_RAYS_PER_TRIANGLE * tris,
+                more: LIGHT_POINT_RAYS_AHEAD * tris,
+            },
             _ => Binning::Never,
         })
         .collect()
@@ -272,6 +278,9 @@ pub struct Prepared {
     pub times: StageTimes,
     /// The interpolation-sphere template, for LMM with templates on.
     pub template: Option<LoadedTemplate>,
+    /// The pixels rendered so far, from which soft lights' bins foresee
+    /// their light points' rays ([`lights_to_bin`]).
+    pub work: Arc<WorkProgress>,
 }
 
 /// An interpolation-sphere template and the file it came from.
@@ -325,9 +334,11 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let rays =
         pixels(region.x0, region.x1) * pixels(region.y0, region.y1) * u64::from(scene.settings.spp);
     let binned = lights_to_bin(job, &plan, rays, scene.triangles.len());
+    let work = Arc::new(WorkProgress::default());
     if binned.iter().any(|&b| b != Binning::Never) {
         let tiles = (((rays / 24) as f64).sqrt() as u32).clamp(8, LIGHT_FACE_TILES);
-        let with = WithLightBins::new(accel, &lights, &binned, tiles);
+        let with =
+            WithLightBins::new(accel, &lights, &binned, tiles).with_progress(Arc::clone(&work));
         accel = if with.bins().lights_binned_or_due() > 0 {
             Box::new(with)
         } else {
@@ -365,6 +376,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         notes,
         times,
         template,
+        work,
     })
 }
 
@@ -733,8 +745,13 @@ pub fn render_prepared(
         options: prepared.options,
     };
     let r = prepared.options.region;
-    progress.start(r.width() as u64 * r.height() as u64);
-    let out = integrator.render(&|n| progress.advance(n));
+    let pixels = r.width() as u64 * r.height() as u64;
+    progress.start(pixels);
+    prepared.work.start(pixels);
+    let out = integrator.render(&|n| {
+        prepared.work.advance(n);
+        progress.advance(n);
+    });
     progress.finish();
     out
 }
