@@ -206,6 +206,36 @@ impl Level {
     }
 }
 
+/// Up to `N` distinct values, for the walks that offer a triangle once per
+/// cell it lies in: a linear scan of a few values beats any set.
+pub(crate) struct FewDistinct<T, const N: usize> {
+    pub(crate) items: [T; N],
+    pub(crate) len: usize,
+}
+
+impl<T: Copy + Default + PartialEq, const N: usize> FewDistinct<T, N> {
+    pub(crate) fn new() -> Self {
+        FewDistinct {
+            items: [T::default(); N],
+            len: 0,
+        }
+    }
+
+    /// Adds `v` unless it is there; false when it is new and there is no
+    /// room.
+    pub(crate) fn insert(&mut self, v: T) -> bool {
+        if self.items[..self.len].contains(&v) {
+            return true;
+        }
+        if self.len == N {
+            return false;
+        }
+        self.items[self.len] = v;
+        self.len += 1;
+        true
+    }
+}
+
 /// A triangle's box in SIMD lanes: the box test is two aligned loads and
 /// two vector compares.
 #[derive(Clone, Copy, Debug)]
@@ -384,21 +414,12 @@ impl TriangleBuckets {
             + half * (1.0 + 1e-9)
             + 1e-12 * centre.abs().element_sum()
             + 3.0 * self.plane_slack;
-        let (mut list, mut n) = ([0u32; N], 0);
+        let mut list = FewDistinct::<u32, N>::new();
         let over = self.any_member(lo.into(), hi.into(), |m| {
             let plane = self.planes[m];
-            let m = m as u32;
-            if (plane.truncate().dot(centre) - plane.w).abs() > reach || list[..n].contains(&m) {
-                return false;
-            }
-            if n == N {
-                return true;
-            }
-            list[n] = m;
-            n += 1;
-            false
+            (plane.truncate().dot(centre) - plane.w).abs() <= reach && !list.insert(m as u32)
         });
-        (!over).then_some((list, n))
+        (!over).then_some((list.items, list.len))
     }
 
     /// [`Self::any_within`] for a point of a box whose [`Self::near_box`]
@@ -629,6 +650,24 @@ mod tests {
     use super::*;
 
     /// The reference `any_within`: every selected triangle's exact distance.
+    /// `n` triangles with vertices within `spread` of centres in [0, hi].
+    fn random_soup(rng: &mut Pcg64, n: usize, hi: Vec3, spread: f32) -> Vec<[Vec3; 3]> {
+        let mut at = |lo: f32, hi: f32| rng.gen_range(lo..hi);
+        (0..n)
+            .map(|_| {
+                let c = Vec3::new(at(0.0, hi.x), at(0.0, hi.y), at(0.0, hi.z));
+                let mut e = || {
+                    Vec3::new(
+                        at(-spread, spread),
+                        at(-spread, spread),
+                        at(-spread, spread),
+                    )
+                };
+                [c + e(), c + e(), c + e()]
+            })
+            .collect()
+    }
+
     fn scan_within(tris: &[[Vec3; 3]], select: impl Fn(usize) -> bool, x: Vec3, d: f32) -> bool {
         (0..tris.len())
             .filter(|&i| select(i))
@@ -696,22 +735,7 @@ mod tests {
     #[test]
     fn any_within_agrees_with_a_scan_of_all_triangles() {
         let mut rng = Pcg64::seed_from_u64(11);
-        let mut tris = Vec::new();
-        for _ in 0..400 {
-            let c = Vec3::new(
-                rng.gen_range(0.0..10.0),
-                rng.gen_range(0.0..2.0),
-                rng.gen_range(0.0..10.0),
-            );
-            let mut e = || {
-                Vec3::new(
-                    rng.gen_range(-0.3..0.3),
-                    rng.gen_range(-0.3..0.3),
-                    rng.gen_range(-0.3..0.3),
-                )
-            };
-            tris.push([c + e(), c + e(), c + e()]);
-        }
+        let mut tris = random_soup(&mut rng, 400, Vec3::new(10.0, 2.0, 10.0), 0.3);
         // One big floor triangle crossing many cells.
         tris.push([
             Vec3::new(-1.0, 0.0, -1.0),
@@ -745,22 +769,7 @@ mod tests {
         let h = 0.05f32;
         let origin = Vec3::new(-0.3, -0.2, -0.3);
         let point = |i: [u32; 3]| origin + h * Vec3::new(i[0] as f32, i[1] as f32, i[2] as f32);
-        let mut tris = Vec::new();
-        for _ in 0..300 {
-            let c = Vec3::new(
-                rng.gen_range(0.0..4.0),
-                rng.gen_range(0.0..1.0),
-                rng.gen_range(0.0..4.0),
-            );
-            let mut e = || {
-                Vec3::new(
-                    rng.gen_range(-0.2..0.2),
-                    rng.gen_range(-0.2..0.2),
-                    rng.gen_range(-0.2..0.2),
-                )
-            };
-            tris.push([c + e(), c + e(), c + e()]);
-        }
+        let mut tris = random_soup(&mut rng, 300, Vec3::new(4.0, 1.0, 4.0), 0.2);
         // Through the lattice points of layer y = 6.
         let y = point([0, 6, 0]).y;
         tris.push([

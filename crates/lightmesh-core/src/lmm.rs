@@ -11,7 +11,7 @@ use geometry::{
 };
 use templates_gen::{SubgridSet, Template};
 
-use crate::buckets::TriangleBuckets;
+use crate::buckets::{FewDistinct, TriangleBuckets};
 use crate::cell_masks::{CellEntry, CellMemo, OffsetBox, Recorder};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
 use crate::lattice::{Lattice, LatticeIndex};
@@ -1172,20 +1172,11 @@ const NEAR_CROSSINGS: usize = 8;
 /// [`NEAR_CROSSINGS`] distinct crossings.
 fn closed_parity_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<bool> {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    let mut hits = [0usize; NEAR_CROSSINGS];
-    let mut n = 0;
+    let mut hits = FewDistinct::<usize, NEAR_CROSSINGS>::new();
     let overflow = ct.closed.any_in_box(a.min(b), a.max(b), |t| {
-        if hits[..n].contains(&t) || !w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0) {
-            return false;
-        }
-        if n == NEAR_CROSSINGS {
-            return true;
-        }
-        hits[n] = t;
-        n += 1;
-        false
+        w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0) && !hits.insert(t)
     });
-    (!overflow).then_some(n % 2 == 1)
+    (!overflow).then_some(hits.len % 2 == 1)
 }
 
 /// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
