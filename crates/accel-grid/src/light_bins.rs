@@ -161,7 +161,8 @@ impl LightSlot {
         }
     }
 
-    /// Built by the `segments`-th unanswered segment (the first for 0).
+    /// Considered for its bins at the `segments`-th unanswered segment
+    /// (the first for 0).
     fn after(segments: u64, at: Vec3) -> Self {
         LightSlot {
             faces: OnceLock::new(),
@@ -258,10 +259,7 @@ impl LightBins {
                 })
                 .collect();
             for i in (next..end).filter(|&i| over && wanted(i)) {
-                tracing::warn!(
-                    "light {i}'s shadow rays go through the accelerator: the lights before it \
-                     fill the light bins' budget of {cap} bytes"
-                );
+                warn_over_budget(i, cap);
             }
             for l in built.iter().flatten() {
                 total += l.memory_bytes();
@@ -332,11 +330,7 @@ impl LightBins {
         slot.faces.get_or_init(|| {
             let _span = tracing::info_span!("light_bins_late", light).entered();
             if self.bytes.load(Ordering::Relaxed) >= self.cap {
-                tracing::warn!(
-                    "light {light}'s shadow rays go through the accelerator: the lights binned \
-                     before it fill the light bins' budget of {} bytes",
-                    self.cap
-                );
+                warn_over_budget(light, self.cap);
                 return None;
             }
             let faces = LightFaces::build(tris, slot.at.as_dvec3(), self.face_tiles, light)?;
@@ -513,6 +507,13 @@ impl LightFaces {
         let (sx, sy) = (d[(axis + 1) % 3] / along, d[(axis + 2) % 3] / along);
         Some((face, (sx + 1.0) * half, (1.0 - sy) * half))
     }
+}
+
+fn warn_over_budget(light: usize, cap: usize) {
+    tracing::warn!(
+        "light {light}'s shadow rays go through the accelerator: the lights binned before it \
+         fill the light bins' budget of {cap} bytes"
+    );
 }
 
 /// Whether a triangle may reach into the cone of directions from `at` of

@@ -25,7 +25,7 @@ const MAX_AXIS_CELLS: f32 = 128.0;
 /// scanned some 12 references: on the gazebo (328 triangles) at CC 400,
 /// 8 cells per triangle cut the range queries' instructions from 136 M to
 /// 63 M, and 27 or 64 to 59 M and 57 M; on the garden (231 k triangles)
-/// the 8 cost 5 MB (docs/lmm.md, "Range grids").
+/// the 8 cost 5 MB (docs/lmm.md, "Range queries for `ct`").
 const CELLS_PER_TRIANGLE: f32 = 8.0;
 /// A top cell with more references than this gets a finer grid.
 const SPLIT_REFS: usize = 32;
@@ -386,12 +386,8 @@ impl TriangleBuckets {
     /// Whether some selected triangle has a point at distance <= `d` from
     /// `x` (exact, in f64; deterministic for given inputs).
     pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
-        // The box tests run in f32: pad the box by a few ulps of the
-        // operands so that they never reject a triangle the exact test
-        // would accept.
-        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
         let q = Query { x, d };
-        let (lo, hi) = ((x - Vec3::splat(pad)).into(), (x + Vec3::splat(pad)).into());
+        let (lo, hi) = padded(x, x, d);
         self.any_member(lo, hi, |m| self.near(tris, m, &q))
     }
 
@@ -406,16 +402,15 @@ impl TriangleBuckets {
         hi: Vec3,
         d: f32,
     ) -> Option<([u32; N], usize)> {
-        let pad = d + (lo.abs().max(hi.abs()).max_element() + d) * (4.0 * f32::EPSILON);
-        let (lo, hi) = (lo - Vec3::splat(pad), hi + Vec3::splat(pad));
-        let centre = (0.5 * (lo + hi)).as_dvec3();
-        let half = 0.5 * (hi - lo).as_dvec3().length();
+        let (lo, hi) = padded(lo, hi, d);
+        let centre = (0.5 * Vec3::from(lo + hi)).as_dvec3();
+        let half = 0.5 * Vec3::from(hi - lo).as_dvec3().length();
         let reach = f64::from(d)
             + half * (1.0 + 1e-9)
             + 1e-12 * centre.abs().element_sum()
             + 3.0 * self.plane_slack;
         let mut list = FewDistinct::<u32, N>::new();
-        let over = self.any_member(lo.into(), hi.into(), |m| {
+        let over = self.any_member(lo, hi, |m| {
             let plane = self.planes[m];
             (plane.truncate().dot(centre) - plane.w).abs() <= reach && !list.insert(m as u32)
         });
@@ -431,12 +426,8 @@ impl TriangleBuckets {
         x: Vec3,
         d: f32,
     ) -> bool {
-        let pad = d + (x.abs().max_element() + d) * (4.0 * f32::EPSILON);
         let q = Query { x, d };
-        let (lo, hi) = (
-            Vec3A::from(x - Vec3::splat(pad)),
-            Vec3A::from(x + Vec3::splat(pad)),
-        );
+        let (lo, hi) = padded(x, x, d);
         self.refs_any(members, lo, hi, &mut |m| self.near(tris, m, &q))
     }
 
@@ -535,6 +526,18 @@ impl TriangleBuckets {
         (plane.truncate().dot(xd) - plane.w).abs() <= reach
             && point_triangle_distance2(xd, &tris[self.members[m] as usize]) <= d * d
     }
+}
+
+/// The box [lo, hi] grown by `d` and a few ulps of its coordinates: the box
+/// tests run in f32 and must never reject a triangle the exact f64 test
+/// would accept. `near_box` relies on every point's box lying inside its
+/// block's.
+fn padded(lo: Vec3, hi: Vec3, d: f32) -> (Vec3A, Vec3A) {
+    let pad = d + (lo.abs().max(hi.abs()).max_element() + d) * (4.0 * f32::EPSILON);
+    (
+        (lo - Vec3::splat(pad)).into(),
+        (hi + Vec3::splat(pad)).into(),
+    )
 }
 
 /// The finer grid of top cell `c`, holding its references `refs`.

@@ -23,7 +23,23 @@ const MIN_STEP_ULPS: f32 = 64.0;
 
 /// Largest light-point count per axis: keeps `i as f32` exact and every
 /// index product inside u64.
-const MAX_AXIS_POINTS: u64 = 1 << 21;
+const AXIS_BITS: u32 = 21;
+const MAX_AXIS_POINTS: u64 = 1 << AXIS_BITS;
+
+/// The block of `1 << shift` light points a side that holds `idx`, as one
+/// key: the block's coordinates packed [`AXIS_BITS`] bits each (every axis
+/// of a lattice fits them). Bit `AXIS_BITS * k` is the parity of the
+/// block's coordinate `k`.
+pub(crate) fn block_key(idx: LatticeIndex, shift: u32) -> u64 {
+    let [x, y, z] = idx.map(|v| u64::from(v >> shift));
+    x | y << AXIS_BITS | z << (2 * AXIS_BITS)
+}
+
+/// The parities of the three coordinates of a [`block_key`]'s block, as a
+/// number below 8: neighbouring blocks differ in it.
+pub(crate) fn block_parity(key: u64) -> usize {
+    (key & 1 | (key >> AXIS_BITS & 1) << 1 | (key >> (2 * AXIS_BITS) & 1) << 2) as usize
+}
 
 /// The uniform lattice of light points and the interpolation radius.
 ///

@@ -14,7 +14,7 @@ use templates_gen::{SubgridSet, Template};
 use crate::buckets::{FewDistinct, TriangleBuckets};
 use crate::cell_masks::{CellEntry, CellMemo, OffsetBox, Recorder};
 use crate::hard::{blocked_from, Lights, SEGMENT_END};
-use crate::lattice::{Lattice, LatticeIndex};
+use crate::lattice::{block_key, Lattice, LatticeIndex};
 use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
     OPEN_NEAR, SURFACE_NEAR, VIS_INIT,
@@ -35,7 +35,7 @@ const MARGIN_BLOCK_SHIFT: u32 = 2;
 /// Triangles a block's list holds at most; a block with more takes the
 /// whole query for each of its points.
 const MARGIN_LIST: usize = 8;
-/// Blocks remembered per thread (direct-mapped).
+/// Blocks remembered per thread (direct-mapped; a power of two).
 const MARGIN_BLOCKS: usize = 256;
 
 /// The closed triangles that may come within the surface margin of some
@@ -1007,11 +1007,11 @@ impl<'a> LmmVisibility<'a> {
                 *blocks = MarginBlocks::new();
                 blocks.owner = self.id;
             }
-            // Axes hold at most 2^21 light points: 21 bits each.
-            let b = idx.map(|v| u64::from(v >> MARGIN_BLOCK_SHIFT));
-            let key = b[0] | b[1] << 21 | b[2] << 42;
-            let mix = (b[0] ^ b[1].wrapping_mul(0x9E37) ^ b[2].wrapping_mul(0x7F4A_7C15)) as usize;
-            let entry = &mut blocks.blocks[mix % MARGIN_BLOCKS];
+            let key = block_key(idx, MARGIN_BLOCK_SHIFT);
+            // Fibonacci hashing: the top bits of the product mix all three
+            // coordinates.
+            let slot = key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - MARGIN_BLOCKS.ilog2());
+            let entry = &mut blocks.blocks[slot as usize];
             if entry.0 != key {
                 let side = (1 << MARGIN_BLOCK_SHIFT) - 1;
                 let first = idx.map(|v| v >> MARGIN_BLOCK_SHIFT << MARGIN_BLOCK_SHIFT);

@@ -21,7 +21,7 @@
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::OnceLock;
 
-use crate::lattice::{Lattice, LatticeIndex};
+use crate::lattice::{block_key, block_parity, Lattice, LatticeIndex};
 
 /// Visibility bits are valid.
 pub(crate) const VIS_INIT: u32 = 1 << 0;
@@ -331,11 +331,8 @@ impl LightMesh {
             }
             Storage::Sparse { chunk_dims, chunks } => (*chunk_dims, chunks),
         };
-        // Axes hold at most 2^21 points (`Lattice::new`): a brick's
-        // coordinates fit 21 bits each.
-        let [bx, by, bz] = idx.map(|v| u64::from(v >> BRICK_SHIFT));
-        let key = bx | by << 21 | bz << 42;
-        let slot = &mut cursor.slots[((bx & 1) | (by & 1) << 1 | (bz & 1) << 2) as usize];
+        let key = block_key(idx, BRICK_SHIFT);
+        let slot = &mut cursor.slots[block_parity(key)];
         if slot.0 != key {
             let (c, b, _) = Self::locate(chunk_dims, idx);
             *slot = (key, self.brick(&chunks[c], b));
