@@ -1243,8 +1243,8 @@ fn ct_support(
     let _span = tracing::info_span!("ct_range_grids", n_tris = tris.len()).entered();
     let open = TriangleBuckets::new(tris, |t| open_prims[t]);
     let closed = TriangleBuckets::new(tris, |t| !open_prims[t]);
-    let margin_blocks = (1u32 << MARGIN_BLOCK_SHIFT) as f32 * lattice.h() < closed.cell_side();
     let (h, r) = (lattice.h(), lattice.r());
+    let margin_blocks = (1u32 << MARGIN_BLOCK_SHIFT) as f32 * h < closed.cell_side();
     // Triangles may reach far beyond the box the lattice covers, and the
     // rounding of a crossing grows with the triangle's size.
     let all = Aabb::from_points(tris.iter().flatten().copied()).union(bounds);
