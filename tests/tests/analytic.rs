@@ -64,7 +64,7 @@ fn lit_plane_matches_formula_one_per_pixel() {
         scene: &scene,
         accel: &accel,
         vis: &vis,
-        plan: &plan_effects(&scene, &[], false, &EffectsOverride::default()),
+        plan: &plan_effects(&scene, camera.eye, &[], false, &EffectsOverride::default()),
         camera,
         options: RenderOptions {
             spp: 1,
@@ -119,7 +119,7 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
         scene: &scene,
         accel: &accel,
         vis: &vis,
-        plan: &plan_effects(&scene, &[], false, &EffectsOverride::default()),
+        plan: &plan_effects(&scene, camera.eye, &[], false, &EffectsOverride::default()),
         camera,
         options: RenderOptions {
             spp: 1,

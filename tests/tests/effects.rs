@@ -94,6 +94,62 @@ fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     assert!(counters.visibility.shadow_rays > 0);
 }
 
+/// A camera inside a closed convex box (a room) with the light outside:
+/// surfaces are two-sided, so the inner side of the far wall faces the
+/// light, and the near wall shadows it. The room is convex and alone, yet
+/// the plan must not prove it unoccluded, or the whole room is lit through
+/// its walls. Checked against the render without the proof, pixel for
+/// pixel, and against the ambient term alone.
+#[test]
+fn a_camera_inside_a_closed_convex_room_sees_it_dark_from_a_light_outside() {
+    let room = || {
+        scene(
+            vec![Part::new(
+                "room",
+                box_mesh(Vec3::splat(-2.0), Vec3::splat(2.0)),
+            )],
+            &[(Vec3::new(0.0, 0.0, 6.0), Vec3::splat(40.0))],
+            CameraSpec {
+                eye: Vec3::new(0.0, 0.0, 1.5),
+                target: Vec3::new(0.0, 0.0, -2.0),
+                up: Vec3::Y,
+                vfov_deg: 60.0,
+            },
+            (16, 16),
+        )
+    };
+    let ambient = {
+        let s = room();
+        s.ambient * s.materials[0].kd
+    };
+    for method in [Method::Rt, lmm()] {
+        let inside = render(room(), method);
+        let mut job = RenderJob::new("effects-test");
+        job.method = method;
+        job.effects.no_occluder_proof = true;
+        let prepared = prepare_scene(room(), &job).expect("prepare");
+        let vis = make_visibility(job.method, &prepared).expect("visibility");
+        let (reference, _) = render_prepared(&prepared, &vis, &NoProgress);
+        assert_eq!(inside.frame.pixels, reference.pixels, "{}", method.name());
+        for p in &inside.frame.pixels {
+            assert!(
+                (*p - ambient).abs().max_element() < 1e-6,
+                "{}: {p} lit through the walls (ambient {ambient})",
+                method.name()
+            );
+        }
+    }
+    // The same room seen from outside keeps the proof: no shadow ray.
+    let mut outside = room();
+    if let Some(c) = &mut outside.camera {
+        c.eye = Vec3::new(1.0, 1.0, 5.0);
+    }
+    assert_eq!(
+        render(outside, Method::Rt).counters.visibility.shadow_rays,
+        0
+    );
+}
+
 fn two_lights(modes: [ShadowMode; 2]) -> Scene {
     let mut s = box_over_ground((32, 32));
     s.lights.push(shading::PointLight {

@@ -16,8 +16,15 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     );
     let suggested_cc = (extent.x / step).ceil().max(1.0) as u64;
     let requested = vec![ShadowMode::Auto; scene.lights.len()];
-    let plan = plan_effects(&scene, &requested, true, &EffectsOverride::default()).describe(&scene);
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
+    let plan = plan_effects(
+        &scene,
+        camera.eye,
+        &requested,
+        true,
+        &EffectsOverride::default(),
+    )
+    .describe(&scene);
     if args.json {
         let objects: Vec<_> = scene
             .objects

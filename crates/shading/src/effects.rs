@@ -169,11 +169,13 @@ fn abbreviate(names: &[String], n: usize) -> String {
     s
 }
 
-/// Analyses `scene` into a plan. `requested` is each light's mode as the
-/// scene asks (`Auto` where it says nothing), `method_soft` whether the
-/// render method makes soft shadows (so `Auto` becomes `Soft`).
+/// Analyses `scene`, seen from `eye` (where every camera ray starts), into
+/// a plan. `requested` is each light's mode as the scene asks (`Auto`
+/// where it says nothing), `method_soft` whether the render method makes
+/// soft shadows (so `Auto` becomes `Soft`).
 pub fn plan_effects(
     scene: &Scene,
+    eye: Vec3,
     requested: &[ShadowMode],
     method_soft: bool,
     forced: &EffectsOverride,
@@ -190,7 +192,7 @@ pub fn plan_effects(
     let may_be_shadowed = if forced.no_occluder_proof {
         vec![vec![true; scene.lights.len()]; scene.objects.len()]
     } else {
-        occluder_proof(scene)
+        occluder_proof(scene, eye)
     };
     let reflective_materials = scene
         .materials
@@ -244,10 +246,19 @@ fn resolve(mode: ShadowMode, method_soft: bool) -> ShadowMode {
 
 /// For each object and light, whether an occluder may lie between the
 /// object and the light. The proof that none can: the object is a closed
-/// convex solid (so it cannot shadow its own lit side) and no other object's
+/// convex solid (so it cannot shadow its own lit side), no other object's
 /// box meets the box spanned by the object and the light (every segment
-/// from the object to the light lies in that box).
-fn occluder_proof(scene: &Scene) -> Vec<Vec<bool>> {
+/// from the object to the light lies in that box), and `eye` lies outside
+/// the object's box.
+///
+/// The last condition is what makes "its own lit side" the side a ray
+/// hits: surfaces are two-sided, so a camera inside a closed box (a room)
+/// sees the inner side of the far wall facing a light outside, and the
+/// near wall stands between them. A ray from an eye outside the solid can
+/// only reach its inside through its surface, where it stops (and a
+/// mirror's ray from a point outside is again outside), so every hit on
+/// the object is then on its outer side.
+fn occluder_proof(scene: &Scene, eye: Vec3) -> Vec<Vec<bool>> {
     let tris = scene.triangles.as_slice();
     let boxes: Vec<Aabb> = scene
         .objects
@@ -267,7 +278,7 @@ fn occluder_proof(scene: &Scene) -> Vec<Vec<bool>> {
         .enumerate()
         .map(|(k, o)| {
             let own = &tris[o.triangles.start as usize..o.triangles.end as usize];
-            let convex = o.closed.is_closed() && is_convex(own);
+            let convex = o.closed.is_closed() && !contains(&boxes[k], eye) && is_convex(own);
             scene
                 .lights
                 .iter()
@@ -284,6 +295,13 @@ fn occluder_proof(scene: &Scene) -> Vec<Vec<bool>> {
                 .collect()
         })
         .collect()
+}
+
+/// Whether `p` lies in `b` or within a rounding tolerance of it (an eye on
+/// the surface sees either side).
+fn contains(b: &Aabb, p: Vec3) -> bool {
+    let tol = 1e-5 * b.extent().max_element().max(p.abs().max_element());
+    !b.is_empty() && (b.min - tol).cmple(p).all() && p.cmple(b.max + tol).all()
 }
 
 fn overlaps(a: &Aabb, b: &Aabb) -> bool {

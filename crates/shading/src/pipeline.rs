@@ -326,7 +326,13 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     // its index in this order.
     let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
-    let plan = plan_effects(&scene, &requested, job.method.is_soft(), &job.effects);
+    let plan = plan_effects(
+        &scene,
+        camera.eye,
+        &requested,
+        job.method.is_soft(),
+        &job.effects,
+    );
     let full = Region::full(scene.settings.width, scene.settings.height);
     let region = job.region.unwrap_or(full);
     // Saturating: an invalid region is reported after the build.
