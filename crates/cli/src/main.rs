@@ -2,7 +2,8 @@
 //!
 //! Thin by design: it parses arguments into a `shading::pipeline::RenderJob`,
 //! runs it, and prints the summary. No rendering logic lives here; this is
-//! the only crate that touches clap, indicatif and tracing-subscriber.
+//! the only renderer crate that touches clap (`xtask` also parses its own
+//! arguments with it), indicatif and tracing-subscriber.
 
 mod args;
 mod compare;
