@@ -34,11 +34,14 @@ fn render(scene: Scene, method: Method) -> Rendered {
     }
 }
 
+/// Without templates: the plan does not depend on how a set is formed,
+/// and a template would be generated and written for the test.
 fn lmm() -> Method {
     Method::Lmm(LmmParams {
         cc: 40,
         ki: 2.0,
         local_vis: LocalVisibility::Ct,
+        templates: false,
         ..LmmParams::default()
     })
 }

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use accel_grid::{AccelStats, Accelerator, Hit};
 use geometry::{Ray, Triangles, Vec3};
 use lightmesh_core::{LmmParams, LocalVisibility};
-use lightmesh_tests::{box_mesh, box_over_ground_camera, box_over_ground_parts, Part};
+use lightmesh_tests::{box_mesh, box_over_ground_camera, box_over_ground_parts, Part, TempDir};
 use shading::effects::ShadowMode;
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, Prepared, RenderJob,
@@ -202,7 +202,11 @@ fn ct_is_given_the_cameras_eye() {
         local_vis: LocalVisibility::Ct,
         ..LmmParams::default()
     });
-    let prepared = prepared_for(method, &mut RenderJob::new("viewpoint-test"));
+    // The default template, generated into this test's own directory.
+    let tmp = TempDir::new("viewpoint");
+    let mut job = RenderJob::new("viewpoint-test");
+    job.templates_dir = tmp.root().to_path_buf();
+    let prepared = prepared_for(method, &mut job);
     let vis = make_visibility(method, &prepared).expect("visibility");
     let lmm = vis.lmm().expect("a light mesh");
     assert_eq!(lmm.viewpoint(), Some(prepared.camera.eye));

@@ -354,10 +354,18 @@ fn shadow_rays_accel_changes_no_pixel() {
 
 #[test]
 fn a_missing_scene_is_an_error_naming_it() {
-    let o = lmm(&["render", "scenes/no-such-scene.toml", "--out", "/dev/null"]);
+    let tmp = temp("missing");
+    let out = tmp.path().join("never.png");
+    let o = lmm(&[
+        "render",
+        "scenes/no-such-scene.toml",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let e = text(&o.stderr);
-    assert!(e.contains("no-such-scene.toml"), "{e}");
+    assert!(e.contains("error: scenes/no-such-scene.toml"), "{e}");
+    assert!(!out.exists());
 }
 
 #[test]
@@ -378,60 +386,82 @@ fn usage_errors_exit_with_code_two() {
     }
 }
 
+/// Each impossible parameter is refused before any work, with a message
+/// naming the scene and the problem: no image is written and no template
+/// generated. (Into a `.png` path: an unwritable output would fail these
+/// runs on its own.)
 #[test]
 fn impossible_parameters_are_errors_not_panics() {
-    for args in [
-        &[
-            "render",
-            "scenes/cornell.toml",
-            "--method",
-            "lmm",
-            "--cc",
-            "0",
-            "--out",
-            "/dev/null",
-        ][..],
-        &[
-            "render",
-            "scenes/cornell.toml",
-            "--method",
-            "lmm",
-            "--ki",
-            "0",
-            "--out",
-            "/dev/null",
-        ][..],
-        &[
-            "render",
-            "scenes/cornell.toml",
-            "--width",
-            "0",
-            "--out",
-            "/dev/null",
-        ][..],
-        &[
-            "render",
-            "scenes/cornell.toml",
-            "--spp",
-            "0",
-            "--out",
-            "/dev/null",
-        ][..],
-        &[
-            "render",
-            "scenes/cornell.toml",
-            "--region",
-            "0,0,9999,10",
-            "--out",
-            "/dev/null",
-        ][..],
+    let tmp = temp("impossible");
+    let out = tmp.path().join("never.png");
+    let out = out.to_str().expect("utf8");
+    let templates = tmp.path().join("templates");
+    let templates = templates.to_str().expect("utf8");
+    for (args, says) in [
+        (
+            &["--method", "lmm", "--cc", "0"][..],
+            "CC must be at least 1",
+        ),
+        (
+            &["--method", "lmm", "--ki", "0"][..],
+            "kI must be a finite number",
+        ),
+        (&["--width", "0"][..], "has a zero side"),
+        (&["--width", "40000"][..], "larger than 32768 on a side"),
+        (&["--spp", "0"][..], "samples per pixel must be at least 1"),
+        (
+            &["--method", "lmm", "--region", "0,0,9999,10"][..],
+            "is empty or outside the 512x512 image",
+        ),
+        // Deeper recursion than a worker's stack holds between two mirrors.
+        (
+            &["--max-depth", "100000"][..],
+            "reflection depth 100000 is more than 64",
+        ),
     ] {
-        let o = lmm(args);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o.stderr));
+        let scene = ["render", "scenes/cornell.toml", "--out", out];
+        let o = lmm(&[&scene[..], &["--templates-dir", templates], args].concat());
         let e = text(&o.stderr);
-        assert!(e.contains("error: "), "{args:?}: {e}");
-        assert!(!e.contains("panicked"), "{args:?}: {e}");
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        assert!(e.contains("error: scenes/cornell.toml: "), "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+        assert!(!Path::new(out).exists(), "{args:?} wrote an image");
+        assert!(
+            !Path::new(templates).exists(),
+            "{args:?} generated a template"
+        );
     }
+}
+
+/// An output path the renderer cannot write is refused before any work
+/// (here, before LMM generates its template), named in the message.
+#[test]
+fn an_unknown_output_extension_fails_before_the_render() {
+    let tmp = temp("extension");
+    let out = tmp.path().join("frame.bmp");
+    let out = out.to_str().expect("utf8");
+    let templates = tmp.path().join("templates");
+    let templates = templates.to_str().expect("utf8");
+    let o = lmm(&[
+        "render",
+        "scenes/cornell.toml",
+        "--method",
+        "lmm",
+        "--templates-dir",
+        templates,
+        "--out",
+        out,
+    ]);
+    let e = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains(out) && e.contains("unknown image extension"),
+        "{e}"
+    );
+    assert!(
+        !Path::new(templates).exists(),
+        "it prepared the render first"
+    );
 }
 
 #[test]

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use geometry::Vec3;
 
 use crate::render::{Frame, Region};
+use crate::RenderSettings;
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -120,6 +121,13 @@ impl PartInfo {
             full_width: n[4],
             full_height: n[5],
         };
+        let max = RenderSettings::MAX_SIDE;
+        if info.full_width > max || info.full_height > max {
+            return Err(bad(format!(
+                "full image {}x{} is larger than {max} on a side",
+                info.full_width, info.full_height
+            )));
+        }
         if !info.region.fits(info.full_width, info.full_height) {
             return Err(bad("region lies outside the full image".into()));
         }
@@ -150,7 +158,8 @@ pub fn assemble(parts: &[PathBuf], out: &Path) -> Result<(), OutputError> {
             )));
         }
         let (w, h, pixels, covered) = full.get_or_insert_with(|| {
-            let n = (info.full_width * info.full_height) as usize;
+            // Both at most 2^15 (`PartInfo::read`): no overflow.
+            let n = info.full_width as usize * info.full_height as usize;
             (
                 info.full_width,
                 info.full_height,
@@ -166,7 +175,7 @@ pub fn assemble(parts: &[PathBuf], out: &Path) -> Result<(), OutputError> {
         }
         for y in 0..r.height() {
             for x in 0..r.width() {
-                let k = ((r.y0 + y) * *w + r.x0 + x) as usize;
+                let k = (r.y0 + y) as usize * *w as usize + (r.x0 + x) as usize;
                 if covered[k] != 0 {
                     return Err(bad(format!(
                         "pixel ({}, {}) is covered by two parts",
@@ -208,13 +217,34 @@ pub enum Aov {
     Visibility,
 }
 
+/// The image formats [`write_frame`] writes, by the path's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    Png,
+    Exr,
+}
+
+impl ImageFormat {
+    /// The format `path` names, or the error `write_frame` would give.
+    pub fn of(path: &Path) -> Result<ImageFormat, OutputError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => Ok(ImageFormat::Png),
+            Some("exr") => Ok(ImageFormat::Exr),
+            _ => Err(OutputError::UnknownExtension {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+}
+
 /// Writes `frame` to `path`; the extension picks the format.
 pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputError> {
     let _span = tracing::info_span!("write_image", path = %path.display()).entered();
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
+    let format = ImageFormat::of(path)?;
     let pixels: Vec<Vec3> = match aov {
         Aov::Color => frame.pixels.clone(),
         Aov::Visibility => frame.visibility.iter().map(|&v| Vec3::splat(v)).collect(),
@@ -223,8 +253,8 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
         path: path.to_path_buf(),
         source,
     };
-    match ext.as_deref() {
-        Some("png") => {
+    match format {
+        ImageFormat::Png => {
             let bytes: Vec<u8> = pixels
                 .iter()
                 .flat_map(|p| p.to_array().map(linear_to_srgb8))
@@ -238,15 +268,12 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
             )
             .map_err(err)
         }
-        Some("exr") => {
+        ImageFormat::Exr => {
             let floats: Vec<f32> = pixels.iter().flat_map(|p| p.to_array()).collect();
             let img = image::Rgb32FImage::from_raw(frame.width, frame.height, floats)
                 .expect("frame holds width * height pixels");
             img.save(path).map_err(err)
         }
-        _ => Err(OutputError::UnknownExtension {
-            path: path.to_path_buf(),
-        }),
     }
 }
 

@@ -20,9 +20,9 @@ use lightmesh_core::{
 };
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
-use crate::output::{write_frame, Aov, OutputError, PartInfo};
+use crate::output::{write_frame, Aov, ImageFormat, OutputError, PartInfo};
 use crate::render::{Frame, Integrator, PrimaryRays, Region, RenderCounters, RenderOptions};
-use crate::{load_scene, Scene, SceneError};
+use crate::{load_scene, RenderSettings, Scene, SceneError};
 
 /// How visibility is computed.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -314,6 +314,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     }
     let mut times = StageTimes::default();
     apply_overrides(&mut scene, job)?;
+    check_region(job, &scene.settings)?;
     let mut notes = complete_scene(&mut scene);
     let camera = make_camera(&scene, &job.scene)?;
     let t = Instant::now();
@@ -333,12 +334,11 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         job.method.is_soft(),
         &job.effects,
     );
-    let full = Region::full(scene.settings.width, scene.settings.height);
-    let region = job.region.unwrap_or(full);
-    // Saturating: an invalid region is reported after the build.
-    let pixels = |a: u32, b: u32| u64::from(b.saturating_sub(a));
+    let region = job
+        .region
+        .unwrap_or(Region::full(scene.settings.width, scene.settings.height));
     let rays =
-        pixels(region.x0, region.x1) * pixels(region.y0, region.y1) * u64::from(scene.settings.spp);
+        u64::from(region.width()) * u64::from(region.height()) * u64::from(scene.settings.spp);
     let binned = lights_to_bin(job, &plan, rays, scene.triangles.len());
     let work = Arc::new(WorkProgress::default());
     if binned.iter().any(|&b| b != Binning::Never) {
@@ -357,15 +357,6 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let t = Instant::now();
     let template = load_template(job, &plan, &mut notes)?;
     times.setup = t.elapsed();
-    if !region.fits(full.x1, full.y1) {
-        return Err(PipelineError::Settings {
-            path: job.scene.clone(),
-            message: format!(
-                "region {},{},{},{} is empty or outside the {}x{} image",
-                region.x0, region.y0, region.x1, region.y1, full.x1, full.y1
-            ),
-        });
-    }
     let options = RenderOptions {
         spp: scene.settings.spp,
         max_depth: plan.reflection_depth,
@@ -462,16 +453,44 @@ fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineErr
             message: "samples per pixel must be at least 1".into(),
         });
     }
-    if s.width > 32768 || s.height > 32768 {
+    let max = RenderSettings::MAX_SIDE;
+    if s.width > max || s.height > max {
         return Err(PipelineError::Settings {
             path: job.scene.clone(),
             message: format!(
-                "image size {}x{} is larger than 32768 on a side",
+                "image size {}x{} is larger than {max} on a side",
                 s.width, s.height
             ),
         });
     }
+    if s.max_depth > RenderSettings::MAX_DEPTH {
+        return Err(PipelineError::Settings {
+            path: job.scene.clone(),
+            message: format!(
+                "reflection depth {} is more than {}",
+                s.max_depth,
+                RenderSettings::MAX_DEPTH
+            ),
+        });
+    }
     Ok(())
+}
+
+/// Before any work: the region must be a non-empty part of the image.
+fn check_region(job: &RenderJob, s: &RenderSettings) -> Result<(), PipelineError> {
+    let Some(r) = job.region else {
+        return Ok(());
+    };
+    if r.fits(s.width, s.height) {
+        return Ok(());
+    }
+    Err(PipelineError::Settings {
+        path: job.scene.clone(),
+        message: format!(
+            "region {},{},{},{} is empty or outside the {}x{} image",
+            r.x0, r.y0, r.x1, r.y1, s.width, s.height
+        ),
+    })
 }
 
 fn make_camera(scene: &Scene, path: &Path) -> Result<Camera, PipelineError> {
@@ -767,6 +786,10 @@ pub fn run(
     job: &RenderJob,
     progress: &dyn Progress,
 ) -> Result<(RenderReport, Frame), PipelineError> {
+    // A typo in the output's name fails now, not after the render.
+    if let Some(out) = &job.out {
+        ImageFormat::of(out)?;
+    }
     let mut prepared = prepare(job)?;
     let t = Instant::now();
     let vis = make_visibility(job.method, &prepared)?;

@@ -76,6 +76,16 @@ pub struct RenderSettings {
     pub background: Vec3,
 }
 
+impl RenderSettings {
+    /// The largest image side, from a scene file, the CLI or a part's
+    /// sidecar: a frame of that square is 2^30 pixels, 16 GiB of radiance
+    /// and visibility, and its pixel indices still fit in u32.
+    pub const MAX_SIDE: u32 = 1 << 15;
+    /// The deepest mirror recursion: each level is a stack frame of the
+    /// recursive tracer on a worker thread.
+    pub const MAX_DEPTH: u32 = 64;
+}
+
 impl Default for RenderSettings {
     fn default() -> Self {
         RenderSettings {

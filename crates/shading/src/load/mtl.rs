@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 
+use super::obj::strip_comment;
 use crate::Material;
 
 /// One `newmtl` block, with the statements this project uses.
@@ -26,7 +27,7 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
     let mut materials: Vec<MtlMaterial> = Vec::new();
     let mut problems = Vec::new();
     for (i, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
+        let line = strip_comment(raw).trim();
         let mut words = line.split_whitespace();
         let Some(key) = words.next() else {
             continue;
@@ -149,6 +150,17 @@ mod tests {
         assert_eq!(b.kd, Vec3::X);
         assert_eq!(b.ks, Vec3::ZERO);
         assert_eq!(b.kr, Vec3::ZERO);
+    }
+
+    /// A `#` inside a word is part of it, as in the OBJ's `usemtl wood#2`;
+    /// one after white space starts a comment.
+    #[test]
+    fn a_hash_inside_a_name_is_kept() {
+        let (mats, problems) = parse_mtl("newmtl wood#2 # oak\nKd 1 0 0#red\n");
+        assert_eq!(mats[0].name, "wood#2");
+        assert_eq!(problems.len(), 1, "0#red is a bad number: {problems:?}");
+        let (mats, _) = parse_mtl("newmtl pine\nKd 0 1 0 # green\n");
+        assert_eq!((mats[0].name.as_str(), mats[0].kd), ("pine", Some(Vec3::Y)));
     }
 
     #[test]

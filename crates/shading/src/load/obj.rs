@@ -88,7 +88,9 @@ fn records(text: &str) -> impl Iterator<Item = (u32, &str)> {
         .map(|(i, l)| (i as u32 + 1, strip_comment(l).trim()))
 }
 
-fn strip_comment(line: &str) -> &str {
+/// `line` up to its comment: the OBJ and MTL rule, so that a material
+/// named `wood#2` is the same name in both files.
+pub(super) fn strip_comment(line: &str) -> &str {
     let bytes = line.as_bytes();
     let cut = (0..bytes.len())
         .find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));

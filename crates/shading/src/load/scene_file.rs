@@ -18,10 +18,8 @@ use super::builder::{SceneBuilder, DEFAULT_AMBIENT};
 use crate::effects::ShadowMode;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
 
-/// Largest image side a scene file may ask for.
-const MAX_IMAGE_SIDE: u32 = 1 << 16;
-/// Deepest mirror recursion a scene file may ask for.
-const MAX_DEPTH: u32 = 64;
+const MAX_IMAGE_SIDE: u32 = RenderSettings::MAX_SIDE;
+const MAX_DEPTH: u32 = RenderSettings::MAX_DEPTH;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
