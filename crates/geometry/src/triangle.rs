@@ -130,13 +130,16 @@ impl Dim {
     const ALL: [Dim; 3] = [Dim::X, Dim::Y, Dim::Z];
 }
 
-/// A vertex in the ray's sheared frame: f32 2D position and the f32 depth
-/// `sz * v[kz]` (not yet divided out).
+/// The three vertices in the ray's sheared frame, lane i vertex i: f32 2D
+/// positions `x`, `y` and the f32 depths `z = sz * v[kz]` (not yet divided
+/// out). Whole vectors, not a struct per vertex: the caller holds them in
+/// registers, and per-lane stores reloaded as wider loads stalled the call
+/// (store forwarding fails), a third of `exact_hit`'s time.
 #[derive(Clone, Copy, Debug)]
 struct Sheared {
-    x: f32,
-    y: f32,
-    z: f32,
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
 }
 
 impl WatertightRay {
@@ -223,14 +226,9 @@ impl WatertightRay {
         {
             return None;
         }
-        let vertex = |i: usize| Sheared {
-            x: px[i],
-            y: py[i],
-            z: z[i],
-        };
         // The barycentrics are divided out here, inlined, so that a caller
         // that only asks whether there is a hit does not pay for them.
-        exact_hit(vertex(0), vertex(1), vertex(2), t_min, t_max).map(ExactHit::tri_hit)
+        exact_hit(&Sheared { x: px, y: py, z }, t_min, t_max).map(ExactHit::tri_hit)
     }
 }
 
@@ -297,10 +295,9 @@ impl ExactHit {
 // Out of line: it runs only on a candidate hit, and inlined it would
 // crowd the grids' loops.
 #[inline(never)]
-fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Option<ExactHit> {
-    let pa = DVec2::new(a.x as f64, a.y as f64);
-    let pb = DVec2::new(b.x as f64, b.y as f64);
-    let pc = DVec2::new(c.x as f64, c.y as f64);
+fn exact_hit(s: &Sheared, t_min: f32, t_max: f32) -> Option<ExactHit> {
+    let vertex = |i: usize| DVec2::new(f64::from(s.x[i]), f64::from(s.y[i]));
+    let (pa, pb, pc) = (vertex(0), vertex(1), vertex(2));
     let u = pc.x * pb.y - pc.y * pb.x;
     let v = pa.x * pc.y - pa.y * pc.x;
     let w = pb.x * pa.y - pb.y * pa.x;
@@ -318,7 +315,8 @@ fn exact_hit(a: Sheared, b: Sheared, c: Sheared, t_min: f32, t_max: f32) -> Opti
     {
         return None;
     }
-    let t = ((u * a.z as f64 + v * b.z as f64 + w * c.z as f64) / det) as f32;
+    let z = |i: usize| f64::from(s.z[i]);
+    let t = ((u * z(0) + v * z(1) + w * z(2)) / det) as f32;
     if !(t > t_min && t < t_max) {
         return None;
     }
