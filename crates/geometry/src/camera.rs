@@ -48,13 +48,21 @@ impl Camera {
         if !(vfov_deg > 0.0 && vfov_deg < 180.0) {
             return Err(CameraError::BadFov(vfov_deg));
         }
-        let view = target - eye;
-        if view.length_squared() == 0.0 {
+        if target == eye {
             return Err(CameraError::TargetIsEye(eye));
         }
-        let forward = view.normalize();
-        let right = forward.cross(up);
-        if right.length_squared() < 1e-12 * up.length_squared().max(f32::MIN_POSITIVE) {
+        let forward = direction(target - eye, || target * 0.5 - eye * 0.5);
+        // An up vector of ordinary size as given (so rays stay bit for bit
+        // what they were); a huge or tiny one scaled to its largest
+        // component, so that neither its cross product nor the test below
+        // overflows or underflows.
+        let scaled = if (1e-12..=1e12).contains(&up.length_squared()) {
+            up
+        } else {
+            up / up.abs().max_element()
+        };
+        let right = forward.cross(scaled);
+        if !(right.length_squared() >= 1e-12 * scaled.length_squared()) {
             return Err(CameraError::BadUp(up));
         }
         let right = right.normalize();
@@ -106,6 +114,20 @@ impl Camera {
     }
 }
 
+/// Nonzero `v` normalised. Where its squared length overflows or
+/// underflows f32 (finite points very far apart or very close), it is
+/// scaled to its largest component first; where `v` itself overflowed,
+/// `halved()` gives the same direction at half the size. A direction of
+/// ordinary size takes the plain path, so its rays do not change by a bit.
+fn direction(v: Vec3, halved: impl FnOnce() -> Vec3) -> Vec3 {
+    let l2 = v.length_squared();
+    if v.is_finite() && l2.is_finite() && l2 >= f32::MIN_POSITIVE {
+        return v.normalize();
+    }
+    let h = if v.is_finite() { v } else { halved() };
+    (h / h.abs().max_element()).normalize()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,5 +158,30 @@ mod tests {
         ));
         assert!(Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::Y, 0.0, 1, 1).is_err());
         assert!(Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::Y, 45.0, 0, 1).is_err());
+        assert_eq!(
+            Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::ZERO, 45.0, 1, 1),
+            Err(CameraError::BadUp(Vec3::ZERO))
+        );
+    }
+
+    /// Finite but extreme positions and up vectors give the camera the
+    /// plain ones give, not NaN rays (which render as background).
+    #[test]
+    fn extreme_finite_cameras_look_where_they_point() {
+        let plain = Camera::look_at(Vec3::ZERO, Vec3::X, Vec3::Y, 45.0, 4, 4).expect("plain");
+        for (eye, target, up) in [
+            (Vec3::splat(-3e38), Vec3::new(3e38, -3e38, -3e38), Vec3::Y),
+            (Vec3::ZERO, Vec3::new(1e-30, 0.0, 0.0), Vec3::Y),
+            (Vec3::ZERO, Vec3::X, Vec3::new(0.0, 3e38, 0.0)),
+            (Vec3::ZERO, Vec3::X, Vec3::new(0.0, 1e-30, 0.0)),
+        ] {
+            let cam = Camera::look_at(eye, target, up, 45.0, 4, 4).expect("camera");
+            let (r, u, f) = cam.frame();
+            let (pr, pu, pf) = plain.frame();
+            for (a, b) in [(r, pr), (u, pu), (f, pf)] {
+                assert!((a - b).length() < 1e-6, "{eye} {target} {up}: {a} vs {b}");
+            }
+            assert!(cam.ray(1.5, 2.5).dir.is_finite());
+        }
     }
 }
