@@ -30,7 +30,15 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
     let a = metrics::rgb_values(&image.pixels);
     let b = metrics::rgb_values(&reference.pixels);
     let (pa, pb) = (Plane::rgb(w, h, &a)?, Plane::rgb(w, h, &b)?);
-    let whole = metrics::compare(&pa, &pb)?;
+    // The metrics say "the image" or "the reference"; this names the files.
+    let files = || {
+        format!(
+            "comparing {} (the image) with {} (the reference)",
+            args.image.display(),
+            args.reference.display()
+        )
+    };
+    let whole = metrics::compare(&pa, &pb).with_context(files)?;
     let penumbra = match &args.reference_visibility {
         Some(path) => {
             let vis = output::read_image(path)?;
@@ -42,7 +50,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
             Some(Penumbra {
                 pixels,
                 fraction: pixels as f64 / mask.len() as f64,
-                metrics: metrics::compare_masked(&pa, &pb, &mask)?,
+                metrics: metrics::compare_masked(&pa, &pb, &mask).with_context(files)?,
             })
         }
         None => None,

@@ -1,3 +1,4 @@
+use lightmesh_core::Lattice;
 use serde_json::json;
 use shading::effects::{plan_effects, EffectsOverride, ShadowMode};
 use shading::pipeline::complete_scene;
@@ -8,13 +9,15 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let mut scene = shading::load_scene(&args.scene)?;
     let notes = complete_scene(&mut scene);
     let b = scene.bounds();
-    let extent = b.extent();
-    let step = args.step.unwrap_or(extent.x / 100.0);
+    // The renderer's rule: CC light points divide this length (the x
+    // extent, or the largest for a scene flat in x).
+    let span = Lattice::cc_span(b);
+    let step = args.step.unwrap_or(span / 100.0);
     anyhow::ensure!(
         step.is_finite() && step > 0.0,
         "--step must be a positive length, got {step}"
     );
-    let suggested_cc = (extent.x / step).ceil().max(1.0) as u64;
+    let suggested_cc = (span / step).ceil().max(1.0) as u64;
     let requested = vec![ShadowMode::Auto; scene.lights.len()];
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
     let plan = plan_effects(
@@ -92,7 +95,12 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         "camera   eye {:?} target {:?} up {:?} vfov {}",
         camera.eye, camera.target, camera.up, camera.vfov_deg
     );
-    println!("bounds   {:?} .. {:?} (extent {:?})", b.min, b.max, extent);
+    println!(
+        "bounds   {:?} .. {:?} (extent {:?})",
+        b.min,
+        b.max,
+        b.extent()
+    );
     println!("light mesh: step h = {step} gives CC = {suggested_cc}");
     for line in plan {
         println!("plan     {line}");

@@ -202,3 +202,23 @@ fn a_missing_file_is_named() {
         stderr(&out)
     );
 }
+
+/// A NaN in an EXR is the file's fault: the message names it.
+#[test]
+fn a_non_finite_pixel_names_its_file() {
+    let tmp = temp_dir("nan");
+    let dir = tmp.path();
+    let (a, b) = (dir.join("fine.exr"), dir.join("broken.exr"));
+    write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
+    let mut bad = vec![Vec3::ZERO; 12];
+    bad[5] = Vec3::new(f32::NAN, 0.0, 0.0);
+    write_exr(&b, 4, 3, bad);
+    let out = lmm(&[&a, &b]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("broken.exr (the reference)"), "{err}");
+    assert!(
+        err.contains("the reference has a non-finite value"),
+        "{err}"
+    );
+}

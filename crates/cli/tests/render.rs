@@ -511,6 +511,27 @@ fn info_lists_objects_closedness_and_the_plan() {
     assert!(!v["plan"].as_array().expect("plan").is_empty());
 }
 
+/// A scene flat in x (a wall in the YZ plane): the renderer divides its
+/// largest extent into CC steps, and `info` suggests by the same rule
+/// rather than failing on a zero x extent.
+#[test]
+fn info_on_a_wall_flat_in_x_follows_the_renderers_step_rule() {
+    let tmp = temp("flat-info");
+    let wall = tmp.path().join("wall.obj");
+    std::fs::write(&wall, "v 0 0 0\nv 0 2 0\nv 0 2 1\nv 0 0 1\nf 1 2 3 4\n").expect("write wall");
+    let wall = wall.to_str().expect("utf8");
+    let info = |extra: &[&str]| {
+        let o = lmm(&[&["info", wall, "--json"][..], extra].concat());
+        assert!(o.status.success(), "{extra:?}: {}", text(&o.stderr));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).expect("json")
+    };
+    let v = info(&[]);
+    assert_eq!(v["suggested_cc"], 100, "{v}");
+    let step = v["step"].as_f64().expect("step");
+    assert!((step - 0.02).abs() < 1e-6, "{step}");
+    assert_eq!(info(&["--step", "0.5"])["suggested_cc"], 4);
+}
+
 #[test]
 fn degraded_paths_are_announced() {
     let tmp = temp("degraded");

@@ -56,6 +56,21 @@ pub struct Lattice {
 }
 
 impl Lattice {
+    /// The length the CC light points divide, h = span / CC: the box's x
+    /// extent; the largest extent when the box is flat in x (a wall in the
+    /// YZ plane, where x would give h = 0); 1 for a box with no extent.
+    pub fn cc_span(bounds: Aabb) -> f32 {
+        let ext = bounds.extent();
+        let largest = ext.max_element();
+        if ext.x > FLAT_X * largest {
+            ext.x
+        } else if largest > 0.0 {
+            largest
+        } else {
+            1.0
+        }
+    }
+
     /// The lattice for `bounds` (the scene's box) with `cc` points along X
     /// and radius `ki * h`. An empty box is treated as the single point at
     /// the origin; a box with no extent at all gets h = 1 / cc.
@@ -72,15 +87,7 @@ impl Lattice {
             });
         }
         let ext = bounds.extent();
-        let largest = ext.max_element();
-        let base = if ext.x > FLAT_X * largest {
-            ext.x
-        } else if largest > 0.0 {
-            largest
-        } else {
-            1.0
-        };
-        let h = base / cc.max(1) as f32;
+        let h = Self::cc_span(bounds) / cc.max(1) as f32;
         let magnitude = bounds.min.abs().max(bounds.max.abs()).max_element();
         if !h.is_normal() || h <= MIN_STEP_ULPS * f32::EPSILON * magnitude {
             return Err(LmmError::StepTooSmall { h, magnitude });
