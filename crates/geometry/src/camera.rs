@@ -62,7 +62,9 @@ impl Camera {
             up / up.abs().max_element()
         };
         let right = forward.cross(scaled);
-        if !(right.length_squared() >= 1e-12 * scaled.length_squared()) {
+        // False for NaN too (a zero up vector scales to NaN).
+        let across = right.length_squared() >= 1e-12 * scaled.length_squared();
+        if !across {
             return Err(CameraError::BadUp(up));
         }
         let right = right.normalize();
