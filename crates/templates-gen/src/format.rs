@@ -445,9 +445,10 @@ mod tests {
         proptest! {
             #![proptest_config(ProptestConfig::with_cases(512))]
 
+            /// Random bytes never carry the magic and a matching checksum.
             #[test]
             fn random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
-                let _ = Template::from_bytes(&bytes, params(2, 1.2));
+                prop_assert!(Template::from_bytes(&bytes, params(2, 1.2)).is_err());
             }
 
             #[test]
@@ -461,9 +462,14 @@ mod tests {
                     bytes.extend_from_slice(&w.to_le_bytes());
                 }
                 bytes.extend_from_slice(&tail);
-                let _ = Template::from_bytes(&bytes, params(2, 1.2));
+                // Short, or a random checksum (wrong but for 2^-32 of tails).
+                prop_assert!(Template::from_bytes(&bytes, params(2, 1.2)).is_err());
+                // Resealed, only a structurally whole template may load.
                 reseal_if_long(&mut bytes);
-                let _ = Template::from_bytes(&bytes, params(2, 1.2));
+                if let Ok(t) = Template::from_bytes(&bytes, params(2, 1.2)) {
+                    prop_assert_eq!(t.ns(), 2);
+                    prop_assert!((0..2).all(|a| t.set_for(a, a, a).is_some()));
+                }
             }
 
             /// A single changed byte is always detected (CRC-32 catches
