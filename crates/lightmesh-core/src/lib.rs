@@ -18,7 +18,9 @@
 //!
 //! Architecture invariant: this crate knows lights only as positions (and
 //! which accelerator target each one is) and knows nothing of materials,
-//! colours, images or file formats.
+//! colours, images or scene files. The one file it touches is a template,
+//! and only through [`templates`]: the caller chooses where templates are
+//! read and written (`load_or_generate`), this crate never opens a path.
 
 mod area;
 mod buckets;

@@ -280,7 +280,7 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
 /// The sRGB transfer function, rounded to 8 bits; values outside [0, 1]
 /// are clamped (no tone mapping).
 ///
-/// Exactly [`srgb8_by_formula`], read from a table of where each byte
+/// Exactly `srgb8_by_formula`, read from a table of where each byte
 /// starts instead of a `powf` per channel: a 1024x1024 image has 3 M
 /// channels, and the `powf`s took about as long as compressing the PNG.
 pub fn linear_to_srgb8(x: f32) -> u8 {

@@ -279,7 +279,7 @@ pub struct Prepared {
     /// The interpolation-sphere template, for LMM with templates on.
     pub template: Option<LoadedTemplate>,
     /// The pixels rendered so far, from which soft lights' bins foresee
-    /// their light points' rays ([`lights_to_bin`]).
+    /// their light points' rays (`lights_to_bin`).
     pub work: Arc<WorkProgress>,
 }
 
