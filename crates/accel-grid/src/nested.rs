@@ -146,7 +146,7 @@ impl NestedGrid {
         }
         top_cells.retain_cells(|c| sub_of[c] == NO_SUBGRID);
         let walk_desc = walk_descriptors(&top_cells, &sub_of);
-        Ok(NestedGrid {
+        let grid = NestedGrid {
             packed: tris.packed(),
             tris,
             bounds,
@@ -159,7 +159,14 @@ impl NestedGrid {
             sub_cells,
             walk_desc,
             reach: Vec::new(),
-        })
+        };
+        // Every debug build (the tests) checks what it built: a defect is
+        // this crate's bug, whatever the triangles were.
+        #[cfg(debug_assertions)]
+        if let Err(defect) = grid.validate() {
+            panic!("nested grid built wrong: {defect}");
+        }
+        Ok(grid)
     }
 
     pub fn resolution(&self) -> [u32; 3] {

@@ -47,14 +47,20 @@ impl UniformGrid {
         check_cell_count(res)?;
         let lattice = Lattice::new(bounds, res);
         let cells = Cells::build(tris.as_slice(), 0..tris.len() as u32, &lattice, eps)?;
-        Ok(UniformGrid {
+        let grid = UniformGrid {
             packed: tris.packed(),
             tris,
             bounds,
             eps,
             lattice,
             cells,
-        })
+        };
+        // As for the nested grid: debug builds check what they built.
+        #[cfg(debug_assertions)]
+        if let Err(defect) = grid.validate() {
+            panic!("uniform grid built wrong: {defect}");
+        }
+        Ok(grid)
     }
 
     pub fn resolution(&self) -> [u32; 3] {
