@@ -411,9 +411,13 @@ fn shading_normal(scene: &Scene, hit: &Hit, ng: Vec3) -> Vec3 {
 }
 
 /// A 64-bit hash of (pixel, sample) (SplitMix64 finaliser): deterministic
-/// jitter with no RNG state shared between threads.
+/// jitter with no RNG state shared between threads. The three are packed
+/// without overlap (pixel coordinates are below 2^16,
+/// `RenderSettings::MAX_SIDE`), so no two (pixel, sample) pairs share an
+/// input, whatever the sample count.
 fn hash2(x: u32, y: u32, s: u32) -> u64 {
-    let mut z = ((x as u64) << 40) ^ ((y as u64) << 16) ^ s as u64;
+    debug_assert!(x < 1 << 16 && y < 1 << 16);
+    let mut z = (u64::from(x) << 48) | (u64::from(y) << 32) | u64::from(s);
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -422,4 +426,30 @@ fn hash2(x: u32, y: u32, s: u32) -> u64 {
 
 fn unit(r: u64) -> f32 {
     ((r & 0xFF_FFFF) as f32) / (1u32 << 24) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::hash2;
+
+    /// Rows and samples never alias: sample 65536 of a row is not sample 0
+    /// of the next (the old packing XORed `y << 16` into the sample).
+    #[test]
+    fn jitter_hashes_of_distinct_pixel_samples_differ() {
+        let mut seen = std::collections::HashSet::new();
+        for (x, y, s) in [
+            (0, 1, 0),
+            (0, 0, 1 << 16),
+            (1, 0, 0),
+            (0, 0, 1 << 24),
+            (0, 0, 0),
+        ] {
+            assert!(seen.insert(hash2(x, y, s)), "({x}, {y}, {s}) collides");
+        }
+        for y in 0..64 {
+            for s in (0..1 << 20).step_by(4099) {
+                assert!(seen.insert(hash2(7, y, s)), "(7, {y}, {s}) collides");
+            }
+        }
+    }
 }
