@@ -86,22 +86,27 @@ fn check_closed(scene: &SceneModel) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes NAME.obj, NAME.mtl and one TOML file per variant; returns the paths.
+/// Writes the scene's files into `dir`; returns the paths.
 fn write_scene(scene: &SceneModel, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    for (name, text) in scene_files(scene) {
+        let path = dir.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// NAME.obj, NAME.mtl and one TOML file per variant: file names and texts.
+fn scene_files(scene: &SceneModel) -> Vec<(String, String)> {
     let obj_name = format!("{}.obj", scene.name);
     let mtl_name = format!("{}.mtl", scene.name);
     let mut files = vec![
-        (dir.join(&obj_name), scene.obj_text(&mtl_name)),
-        (dir.join(&mtl_name), scene.mtl_text()),
+        (obj_name.clone(), scene.obj_text(&mtl_name)),
+        (mtl_name, scene.mtl_text()),
     ];
     for v in &scene.variants {
-        files.push((
-            dir.join(format!("{}.toml", v.stem)),
-            scene.toml_text(&obj_name, v),
-        ));
+        files.push((format!("{}.toml", v.stem), scene.toml_text(&obj_name, v)));
     }
-    for (path, text) in &files {
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(files.into_iter().map(|(p, _)| p).collect())
+    files
 }

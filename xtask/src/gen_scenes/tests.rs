@@ -7,7 +7,7 @@ use glam::{DVec3, Vec3};
 use super::mesh::tests::signed_volume;
 use super::mesh::Mesh;
 use super::model::{SceneModel, GROUND_TOP};
-use super::{childpark, garden, gazebo, write_scene};
+use super::{childpark, garden, gazebo, scene_files, write_scene};
 
 fn scenes() -> Vec<SceneModel> {
     vec![gazebo::build(), childpark::build(), garden::build()]
@@ -371,5 +371,28 @@ fn generated_files_load_with_the_renderers_loader() {
                 .count();
             assert_eq!(mirrors, 1, "{}", v.stem);
         }
+    }
+}
+
+/// `scenes/paper/` ships the gazebo as the generator writes it ("do not
+/// edit"): the committed files are what `cargo xtask gen-scenes` makes
+/// today, byte for byte.
+#[test]
+fn the_committed_gazebo_is_what_the_generator_writes() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/paper");
+    let files = scene_files(&gazebo::build());
+    assert_eq!(
+        files.len(),
+        3,
+        "{:?}",
+        files.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for (name, text) in files {
+        let committed = std::fs::read_to_string(dir.join(&name)).expect("committed file");
+        assert!(
+            committed == text,
+            "scenes/paper/{name} differs from the generator's output: rerun \
+             `cargo xtask gen-scenes --scene gazebo --out scenes/paper`"
+        );
     }
 }
