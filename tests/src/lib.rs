@@ -144,6 +144,9 @@ pub fn box_over_ground_camera() -> CameraSpec {
 /// The shared scene data (`LIGHTMESH_SHARED_SCENES`, else `shared/scenes`
 /// beside the workspace), or `None` with `note` printed when it is not
 /// there: tests that need it skip, the rest of a test file still runs.
+/// With `LIGHTMESH_REQUIRE_SHARED_SCENES` set, missing data fails the test
+/// instead, for a machine that has the data and must not lose that
+/// coverage quietly.
 pub fn shared_scenes(note: &str) -> Option<std::path::PathBuf> {
     let dir = std::env::var_os("LIGHTMESH_SHARED_SCENES")
         .map(std::path::PathBuf::from)
@@ -151,11 +154,15 @@ pub fn shared_scenes(note: &str) -> Option<std::path::PathBuf> {
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes")
         });
     if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("note: shared scenes not found at {}: {note}", dir.display());
-        None
+        return Some(dir);
     }
+    assert!(
+        std::env::var_os("LIGHTMESH_REQUIRE_SHARED_SCENES").is_none(),
+        "shared scenes not found at {} (LIGHTMESH_REQUIRE_SHARED_SCENES is set): {note}",
+        dir.display()
+    );
+    eprintln!("note: shared scenes not found at {}: {note}", dir.display());
+    None
 }
 
 /// A fresh directory for one test's files, removed on drop (also when the
