@@ -303,7 +303,12 @@ fn tile_bins_row(
     }
     let bins = bins.context("the scene's camera rays exceed the tile bins' budget")?;
     let w = camera.width() as usize;
-    let nearest = |i: usize, r: &Ray| bins.nearest((i % w) as u32, (i / w) as u32, r).flatten();
+    // The camera rays of `ray_set`, through the pixel centres.
+    let centre = |i: usize| ((i % w) as f32 + 0.5, (i / w) as f32 + 0.5);
+    let nearest = |i: usize, r: &Ray| {
+        let (x, y) = centre(i);
+        bins.nearest(x, y, r).flatten()
+    };
     // In the renderer's order, tile by tile: rays of one tile share a bin.
     let order: Vec<usize> = grid
         .pixels()

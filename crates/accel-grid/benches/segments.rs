@@ -151,16 +151,17 @@ fn camera_benches(c: &mut Criterion, tris: &Triangles, nested: &NestedGrid) {
         tile: 8,
     };
     let bins = TileBins::build(tris, &camera, grid).expect("within the budget");
-    let rays: Vec<(u32, u32, Ray)> = grid
+    let rays: Vec<(f32, f32, Ray)> = grid
         .pixels()
-        .map(|(x, y)| (x, y, camera.ray(x as f32 + 0.5, y as f32 + 0.5)))
+        .map(|(x, y)| (x as f32 + 0.5, y as f32 + 0.5))
+        .map(|(x, y)| (x, y, camera.ray(x, y)))
         .collect();
-    let through_bins = |rays: &[(u32, u32, Ray)]| {
+    let through_bins = |rays: &[(f32, f32, Ray)]| {
         rays.iter()
             .filter(|(x, y, r)| bins.nearest(*x, *y, r).flatten().is_some())
             .count()
     };
-    let through_grid = |rays: &[(u32, u32, Ray)]| {
+    let through_grid = |rays: &[(f32, f32, Ray)]| {
         rays.iter()
             .filter(|(_, _, r)| nested.intersect(r, 0.0, f32::INFINITY).is_some())
             .count()

@@ -68,12 +68,6 @@ pub(crate) struct Entry {
 }
 
 impl Entry {
-    /// Whether the rays of pixel `(px, py)` (its whole square) may hit it.
-    #[inline(always)]
-    fn may_cover(&self, px: f32, py: f32) -> bool {
-        px + 1.0 >= self.x_lo && px <= self.x_hi && py + 1.0 >= self.y_lo && py <= self.y_hi
-    }
-
     /// Whether the ray through pixel point `(x, y)` may hit it.
     #[inline(always)]
     pub(crate) fn may_contain(&self, x: f32, y: f32) -> bool {
@@ -210,20 +204,28 @@ impl TileBins {
     }
 
     /// The nearest hit with `0 < t` of `ray`, which must be the camera's
-    /// ray through a point of pixel `(px, py)`; `None` when the pixel is
-    /// outside the grid (the caller asks the accelerator instead).
+    /// ray through image point `(x, y)` (pixels, `Camera::ray`); `None`
+    /// when the point is outside the grid (the caller asks the accelerator
+    /// instead). A triangle is tested only if its pixel box holds the
+    /// point itself: a box around the pixel's whole square would also take
+    /// the triangles that only its neighbours' rays can hit.
     #[inline]
-    pub fn nearest(&self, px: u32, py: u32, ray: &Ray) -> Option<Option<Hit>> {
-        let bin = self.bins.bin(px, py)?;
+    pub fn nearest(&self, x: f32, y: f32, ray: &Ray) -> Option<Option<Hit>> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        // Truncation is floor for these non-negative points; a point
+        // rounded onto the next pixel's edge takes that pixel's tile,
+        // whose bin holds every triangle its rays may hit.
+        let bin = self.bins.bin(x as u32, y as u32)?;
         let w = WatertightRay::new(ray);
-        let (fx, fy) = (px as f32, py as f32);
         let mut best: Option<Hit> = None;
         for e in bin {
             // A triangle starting beyond the best hit cannot beat it or tie.
             if best.is_some_and(|b| e.lb > b.t) {
                 break;
             }
-            if !e.may_cover(fx, fy) {
+            if !e.may_contain(x, y) {
                 continue;
             }
             if let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY) {
@@ -555,7 +557,13 @@ mod tests {
                 for (jx, jy) in at {
                     let ray = camera.ray(px as f32 + jx, py as f32 + jy);
                     let want = brute.intersect(&ray, 0.0, f32::INFINITY);
-                    let got = bins.nearest(px, py, &ray).expect("pixel inside the grid");
+                    let (x, y) = (px as f32 + jx, py as f32 + jy);
+                    let Some(got) = bins.nearest(x, y, &ray) else {
+                        // Only a corner sample on the grid's far edge lies
+                        // outside it (the renderer's jitter stays below 1).
+                        assert!(x >= grid.x1 as f32 || y >= grid.y1 as f32, "({x}, {y})");
+                        continue;
+                    };
                     assert_eq!(got, want, "pixel ({px}, {py}) + ({jx}, {jy})");
                     hits += usize::from(want.is_some());
                 }
@@ -563,7 +571,11 @@ mod tests {
         }
         assert!(hits > 0, "the camera sees nothing: the test proves nothing");
         assert!(bins
-            .nearest(grid.x1, grid.y0, &camera.ray(0.5, 0.5))
+            .nearest(
+                grid.x1 as f32 + 0.5,
+                grid.y0 as f32 + 0.5,
+                &camera.ray(0.5, 0.5)
+            )
             .is_none());
     }
 

@@ -259,10 +259,11 @@ impl Integrator<'_> {
                     ((sy % side) as f32 + unit(r >> 32)) / side as f32,
                 )
             };
-            let ray = self.camera.ray(x as f32 + jx, y as f32 + jy);
+            let (px, py) = (x as f32 + jx, y as f32 + jy);
+            let ray = self.camera.ray(px, py);
             c.primary_rays += 1;
             let hit = bins
-                .and_then(|b| b.nearest(x, y, &ray))
+                .and_then(|b| b.nearest(px, py, &ray))
                 .unwrap_or_else(|| self.accel.intersect(&ray, 0.0, f32::INFINITY));
             let (l, v) = self.shade_first(&ray, hit, 0, c);
             sum += l;
