@@ -60,27 +60,43 @@ fn a_diffuse_scene_casts_no_reflection_ray_and_a_mirror_turns_them_on() {
     );
 }
 
+/// A lone closed box of half side `half` around the origin, one light,
+/// and a camera at `eye` looking at `target` (45 degrees).
+fn lone_box(half: f32, light: (Vec3, Vec3), eye: Vec3, target: Vec3, size: u32) -> Scene {
+    scene(
+        vec![Part::new(
+            "box",
+            box_mesh(Vec3::splat(-half), Vec3::splat(half)),
+        )],
+        &[light],
+        CameraSpec {
+            eye,
+            target,
+            up: Vec3::Y,
+            vfov_deg: 45.0,
+        },
+        (size, size),
+    )
+}
+
+/// `scene` rendered with the plan's no-occluder proof off: every light
+/// tested everywhere.
+fn render_without_proof(scene: Scene, method: Method) -> (Frame, RenderCounters) {
+    let mut job = RenderJob::new("effects-test");
+    job.method = method;
+    job.effects.no_occluder_proof = true;
+    let prepared = prepare_scene(scene, &job).expect("prepare");
+    let vis = make_visibility(job.method, &prepared).expect("visibility");
+    render_prepared(&prepared, &vis, &NoProgress)
+}
+
 /// One closed convex object and one light: it cannot shadow its own lit
 /// side and nothing else exists, so no shadow ray is cast and the light
 /// mesh is not even built.
 #[test]
 fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
-    let one_box = || {
-        scene(
-            vec![Part::new(
-                "box",
-                box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0)),
-            )],
-            &[(Vec3::new(2.0, 4.0, 3.0), Vec3::splat(20.0))],
-            CameraSpec {
-                eye: Vec3::new(3.0, 3.0, 5.0),
-                target: Vec3::ZERO,
-                up: Vec3::Y,
-                vfov_deg: 45.0,
-            },
-            (32, 32),
-        )
-    };
+    let light = (Vec3::new(2.0, 4.0, 3.0), Vec3::splat(20.0));
+    let one_box = || lone_box(1.0, light, Vec3::new(3.0, 3.0, 5.0), Vec3::ZERO, 32);
     for method in [Method::Rt, lmm()] {
         let r = render(one_box(), method);
         assert_eq!(r.counters.visibility.shadow_rays, 0, "{}", method.name());
@@ -89,11 +105,7 @@ fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     }
     // Without the proof the same scene costs shadow rays: the test above
     // measures the plan, not an empty image.
-    let mut job = RenderJob::new("effects-test");
-    job.effects.no_occluder_proof = true;
-    let prepared = prepare_scene(one_box(), &job).expect("prepare");
-    let vis = make_visibility(job.method, &prepared).expect("visibility");
-    let (_, counters) = render_prepared(&prepared, &vis, &NoProgress);
+    let (_, counters) = render_without_proof(one_box(), Method::Rt);
     assert!(counters.visibility.shadow_rays > 0);
 }
 
@@ -105,36 +117,18 @@ fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
 /// pixel, and against the ambient term alone.
 #[test]
 fn a_camera_inside_a_closed_convex_room_sees_it_dark_from_a_light_outside() {
-    let room = || {
-        scene(
-            vec![Part::new(
-                "room",
-                box_mesh(Vec3::splat(-2.0), Vec3::splat(2.0)),
-            )],
-            &[(Vec3::new(0.0, 0.0, 6.0), Vec3::splat(40.0))],
-            CameraSpec {
-                eye: Vec3::new(0.0, 0.0, 1.5),
-                target: Vec3::new(0.0, 0.0, -2.0),
-                up: Vec3::Y,
-                vfov_deg: 60.0,
-            },
-            (16, 16),
-        )
-    };
+    let light = (Vec3::new(0.0, 0.0, 6.0), Vec3::splat(40.0));
+    let room = |eye| lone_box(2.0, light, eye, Vec3::new(0.0, 0.0, -2.0), 16);
+    let inside = Vec3::new(0.0, 0.0, 1.5);
     let ambient = {
-        let s = room();
+        let s = room(inside);
         s.ambient * s.materials[0].kd
     };
     for method in [Method::Rt, lmm()] {
-        let inside = render(room(), method);
-        let mut job = RenderJob::new("effects-test");
-        job.method = method;
-        job.effects.no_occluder_proof = true;
-        let prepared = prepare_scene(room(), &job).expect("prepare");
-        let vis = make_visibility(job.method, &prepared).expect("visibility");
-        let (reference, _) = render_prepared(&prepared, &vis, &NoProgress);
-        assert_eq!(inside.frame.pixels, reference.pixels, "{}", method.name());
-        for p in &inside.frame.pixels {
+        let seen = render(room(inside), method);
+        let (reference, _) = render_without_proof(room(inside), method);
+        assert_eq!(seen.frame.pixels, reference.pixels, "{}", method.name());
+        for p in &seen.frame.pixels {
             assert!(
                 (*p - ambient).abs().max_element() < 1e-6,
                 "{}: {p} lit through the walls (ambient {ambient})",
@@ -143,10 +137,7 @@ fn a_camera_inside_a_closed_convex_room_sees_it_dark_from_a_light_outside() {
         }
     }
     // The same room seen from outside keeps the proof: no shadow ray.
-    let mut outside = room();
-    if let Some(c) = &mut outside.camera {
-        c.eye = Vec3::new(1.0, 1.0, 5.0);
-    }
+    let outside = room(Vec3::new(1.0, 1.0, 5.0));
     assert_eq!(
         render(outside, Method::Rt).counters.visibility.shadow_rays,
         0

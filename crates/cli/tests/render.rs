@@ -386,17 +386,33 @@ fn usage_errors_exit_with_code_two() {
     }
 }
 
-/// Each impossible parameter is refused before any work, with a message
-/// naming the scene and the problem: no image is written and no template
-/// generated. (Into a `.png` path: an unwritable output would fail these
-/// runs on its own.)
-#[test]
-fn impossible_parameters_are_errors_not_panics() {
-    let tmp = temp("impossible");
-    let out = tmp.path().join("never.png");
-    let out = out.to_str().expect("utf8");
+/// Renders the Cornell box with `args` into `image` (a name in a fresh
+/// directory, with LMM's templates beside it) and checks the render is
+/// refused before any work: exit code 1, no image written, no template
+/// generated. Returns the error output and the image's path.
+fn refused_before_any_work(image: &str, args: &[&str]) -> (String, String) {
+    let tmp = temp("refused");
+    let out = tmp.path().join(image);
+    let out = out.to_str().expect("utf8").to_string();
     let templates = tmp.path().join("templates");
     let templates = templates.to_str().expect("utf8");
+    let scene = ["render", "scenes/cornell.toml", "--out", &out];
+    let o = lmm(&[&scene[..], &["--templates-dir", templates], args].concat());
+    let e = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+    assert!(!Path::new(&out).exists(), "{args:?} wrote an image");
+    assert!(
+        !Path::new(templates).exists(),
+        "{args:?} generated a template: it prepared the render first"
+    );
+    (e, out)
+}
+
+/// Each impossible parameter is refused before any work, with a message
+/// naming the scene and the problem. (Into a `.png` path: an unwritable
+/// output would fail these runs on its own.)
+#[test]
+fn impossible_parameters_are_errors_not_panics() {
     for (args, says) in [
         (
             &["--method", "lmm", "--cc", "0"][..],
@@ -419,17 +435,9 @@ fn impossible_parameters_are_errors_not_panics() {
             "reflection depth 100000 is more than 64",
         ),
     ] {
-        let scene = ["render", "scenes/cornell.toml", "--out", out];
-        let o = lmm(&[&scene[..], &["--templates-dir", templates], args].concat());
-        let e = text(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        let (e, _) = refused_before_any_work("never.png", args);
         assert!(e.contains("error: scenes/cornell.toml: "), "{args:?}: {e}");
         assert!(e.contains(says), "{args:?}: {e}");
-        assert!(!Path::new(out).exists(), "{args:?} wrote an image");
-        assert!(
-            !Path::new(templates).exists(),
-            "{args:?} generated a template"
-        );
     }
 }
 
@@ -437,30 +445,10 @@ fn impossible_parameters_are_errors_not_panics() {
 /// (here, before LMM generates its template), named in the message.
 #[test]
 fn an_unknown_output_extension_fails_before_the_render() {
-    let tmp = temp("extension");
-    let out = tmp.path().join("frame.bmp");
-    let out = out.to_str().expect("utf8");
-    let templates = tmp.path().join("templates");
-    let templates = templates.to_str().expect("utf8");
-    let o = lmm(&[
-        "render",
-        "scenes/cornell.toml",
-        "--method",
-        "lmm",
-        "--templates-dir",
-        templates,
-        "--out",
-        out,
-    ]);
-    let e = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{e}");
+    let (e, out) = refused_before_any_work("frame.bmp", &["--method", "lmm"]);
     assert!(
-        e.contains(out) && e.contains("unknown image extension"),
+        e.contains(&out) && e.contains("unknown image extension"),
         "{e}"
-    );
-    assert!(
-        !Path::new(templates).exists(),
-        "it prepared the render first"
     );
 }
 
