@@ -1,7 +1,10 @@
 //! Cross-crate integration tests for lightmesh live in `tests/*.rs`; this
 //! library holds the small scene builders they share, so each test states
-//! its geometry in a line instead of repeating mesh code, and the file
-//! helpers ([`TempDir`], [`shared_scenes`]).
+//! its geometry in a line instead of repeating mesh code, the file
+//! helpers ([`TempDir`], [`shared_scenes`]), and [`robust`]'s in-process
+//! renders and closed-form shadow scene.
+
+pub mod robust;
 
 use geometry::{check_closed, Triangles, Vec3};
 use shading::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene};

@@ -3,6 +3,7 @@
 
 use geometry::Vec3;
 use lightmesh_core::{Counters, LmmParams, LocalVisibility, ShadePoint, Visibility};
+use lightmesh_tests::robust::render_with;
 use lightmesh_tests::{
     box_mesh, box_over_ground, box_over_ground_camera, box_over_ground_parts, scene, Part,
 };
@@ -79,17 +80,6 @@ fn lone_box(half: f32, light: (Vec3, Vec3), eye: Vec3, target: Vec3, size: u32) 
     )
 }
 
-/// `scene` rendered with the plan's no-occluder proof off: every light
-/// tested everywhere.
-fn render_without_proof(scene: Scene, method: Method) -> (Frame, RenderCounters) {
-    let mut job = RenderJob::new("effects-test");
-    job.method = method;
-    job.effects.no_occluder_proof = true;
-    let prepared = prepare_scene(scene, &job).expect("prepare");
-    let vis = make_visibility(job.method, &prepared).expect("visibility");
-    render_prepared(&prepared, &vis, &NoProgress)
-}
-
 /// One closed convex object and one light: it cannot shadow its own lit
 /// side and nothing else exists, so no shadow ray is cast and the light
 /// mesh is not even built.
@@ -105,7 +95,7 @@ fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     }
     // Without the proof the same scene costs shadow rays: the test above
     // measures the plan, not an empty image.
-    let (_, counters) = render_without_proof(one_box(), Method::Rt);
+    let (_, counters) = render_with(one_box(), Method::Rt, |_| {});
     assert!(counters.visibility.shadow_rays > 0);
 }
 
@@ -126,7 +116,7 @@ fn a_camera_inside_a_closed_convex_room_sees_it_dark_from_a_light_outside() {
     };
     for method in [Method::Rt, lmm()] {
         let seen = render(room(inside), method);
-        let (reference, _) = render_without_proof(room(inside), method);
+        let (reference, _) = render_with(room(inside), method, |_| {});
         assert_eq!(seen.frame.pixels, reference.pixels, "{}", method.name());
         for p in &seen.frame.pixels {
             assert!(

@@ -3,13 +3,11 @@
 //! triangles, flat scenes (zero extent along an axis), a single triangle
 //! and an empty scene.
 
-mod robust_util;
-
 use geometry::{Camera, Vec3};
 use glam::DVec3;
 use lightmesh_core::LocalVisibility;
+use lightmesh_tests::robust::{lmm, lmm_t, render_with, TempDir};
 use lightmesh_tests::{box_over_ground, quad, scene, Part};
-use robust_util::{lmm, lmm_t, render_with, TempDir};
 use shading::output::linear_to_srgb8;
 use shading::pipeline::Method;
 use shading::render::Frame;

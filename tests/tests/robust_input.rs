@@ -5,15 +5,13 @@
 //! gives an error naming the file (or scene) and the problem, never a
 //! panic.
 
-mod robust_util;
-
 use std::path::Path;
 
 use geometry::Vec3;
 use lightmesh_core::templates::{Params, Template};
 use lightmesh_core::{LmmParams, LocalVisibility, MAX_KI};
 use lightmesh_tests::box_over_ground;
-use robust_util::TempDir;
+use lightmesh_tests::robust::TempDir;
 use shading::load_scene;
 use shading::pipeline::{make_visibility, prepare_scene, Method, PipelineError, RenderJob};
 

@@ -4,8 +4,6 @@
 //! scene, and extreme kI and CC. Each expected value comes from a closed
 //! form or a brute-force scan written here.
 
-mod robust_util;
-
 use std::collections::HashMap;
 
 use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce};
@@ -15,8 +13,10 @@ use lightmesh_core::{
     Counters, Lattice, LightMesh, LmmParams, LmmVisibility, LocalClass, LocalVisibility,
     ShadePoint, Visibility,
 };
+use lightmesh_tests::robust::{
+    lmm, lmm_t, render, render_with, shadow_errors, ShadowScene, TempDir,
+};
 use lightmesh_tests::{box_mesh, quad, scene, Part};
-use robust_util::{lmm, lmm_t, render, render_with, shadow_errors, ShadowScene, TempDir};
 use shading::pipeline::Method;
 use shading::{CameraSpec, Scene};
 
@@ -693,7 +693,7 @@ fn a_light_exactly_on_a_surface_lights_it_edge_on_only() {
                 assert!(frame.pixels[k].is_finite(), "{name}: pixel ({x}, {y})");
                 if matches!(
                     s.seen(&camera, x, y, 0.01),
-                    robust_util::Seen::Ground { .. }
+                    lightmesh_tests::robust::Seen::Ground { .. }
                 ) {
                     ground += 1;
                     assert_eq!(

@@ -2,16 +2,14 @@
 //! by 1e5 on every axis, renders the image of the untouched scene within a
 //! stated tolerance, with no shadow acne and no light leaks.
 //!
-//! The scene (`robust_util::ShadowScene`) is 40 units wide, so at an
+//! The scene (`lightmesh_tests::robust::ShadowScene`) is 40 units wide, so at an
 //! offset of 1e5, where f32 coordinates step by 2^-7 = 0.0078, it is 5000
 //! steps across and its light mesh (h = 1, CC = 40) still passes the
 //! renderer's own step check (h > 64 ulps of the coordinates, 0.76 here).
 
-mod robust_util;
-
 use geometry::Vec3;
 use lightmesh_core::LocalVisibility;
-use robust_util::{lmm, lmm_t, render_with, shadow_errors, ShadowScene, TempDir};
+use lightmesh_tests::robust::{lmm, lmm_t, render_with, shadow_errors, ShadowScene, TempDir};
 use shading::output::linear_to_srgb8;
 use shading::pipeline::Method;
 use shading::render::Frame;

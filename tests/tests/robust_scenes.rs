@@ -9,12 +9,10 @@
 //! `scenes/generated` (written by `cargo xtask gen-scenes`, not in git) is
 //! included when present.
 
-mod robust_util;
-
 use std::path::{Path, PathBuf};
 
 use lightmesh_core::LocalVisibility;
-use robust_util::{lmm_t, TempDir};
+use lightmesh_tests::robust::{lmm_t, TempDir};
 use shading::load_scene;
 use shading::pipeline::NoProgress;
 use shading::pipeline::{make_visibility, prepare_scene, render_prepared, Method, RenderJob};

@@ -1,13 +1,11 @@
-//! Helpers shared by the `robust_*` test binaries: in-process renders and
-//! a scene whose hard shadow is known in closed form. Each binary uses a
-//! subset.
-#![allow(dead_code)]
+//! Helpers shared by the `robust_*` tests (and others): in-process renders
+//! and a scene whose hard shadow is known in closed form.
 
+pub use crate::TempDir;
+use crate::{box_mesh, scene, Part};
 use geometry::{Camera, Vec3};
 use glam::DVec3;
 use lightmesh_core::{LmmParams, LocalVisibility};
-pub use lightmesh_tests::TempDir;
-use lightmesh_tests::{box_mesh, scene, Part};
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
 };
