@@ -377,7 +377,7 @@ fn solids(l: &Lattice) -> Vec<Solid> {
 /// Shading points on every face of `t`: its corners, points along its
 /// edges, points a hair inside them, and its centroid, with the face's
 /// outward normal.
-fn face_points(t: &[Vec3; 3]) -> Vec<ShadePoint> {
+fn face_points(prim: usize, t: &[Vec3; 3]) -> Vec<ShadePoint> {
     let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
     let mut weights = vec![[1.0, 0.0, 0.0], [1.0 / 3.0; 3]];
     for f in [0.5f32, 0.125, 0.875, 0.01] {
@@ -391,7 +391,7 @@ fn face_points(t: &[Vec3; 3]) -> Vec<ShadePoint> {
         .map(|w| ShadePoint {
             p: w[0] * t[0] + w[1] * t[1] + w[2] * t[2],
             n,
-            prim: 0,
+            prim: prim as u32,
         })
         .collect()
 }
@@ -401,13 +401,14 @@ fn face_points(t: &[Vec3; 3]) -> Vec<ShadePoint> {
 /// nearest other solid); returns the audit of every light point it
 /// classified and the number of shaded points used.
 fn classify(
+    make: fn(&Lattice) -> Vec<Solid>,
     keep: impl Fn(f64) -> bool,
     extra: &dyn Fn(&[Solid]) -> Vec<ShadePoint>,
     eye: Option<Vec3>,
 ) -> (usize, usize, Vec<String>, usize, Counters) {
     let bounds = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 1.3, 2.0));
     let l = Lattice::new(bounds, 20, 2.0).expect("lattice");
-    let solids = solids(&l);
+    let solids = make(&l);
     let tris: Vec<[Vec3; 3]> = solids.iter().flat_map(|s| s.tris.clone()).collect();
     for s in &solids {
         assert!(
@@ -446,7 +447,7 @@ fn classify(
     // The extra points first: they are the first to reach the light points
     // around them.
     let mut points = extra(&solids);
-    points.extend(tris.iter().flat_map(face_points));
+    points.extend(tris.iter().enumerate().flat_map(|(k, t)| face_points(k, t)));
     for s in &solids[1..] {
         let b = Aabb::from_points(s.tris.iter().flatten().copied()).padded(l.r());
         let step = 0.25 * l.h();
@@ -500,7 +501,8 @@ fn assert_no_misclassified(failures: &[String]) {
 fn inside_bit_near_edges_corners_and_thin_features_is_right() {
     // By parity segments only, and with the eye, by classes from the light.
     for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
-        let (inside, outside, failures, shaded, c) = classify(|d| d > 1e-6, &|_| Vec::new(), eye);
+        let (inside, outside, failures, shaded, c) =
+            classify(solids, |d| d > 1e-6, &|_| Vec::new(), eye);
         assert_no_misclassified(&failures);
         eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
         let decided = c.parity_segments + c.lit_classes;
@@ -542,12 +544,62 @@ fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
         }
         pts
     };
-    let (inside, outside, failures, shaded, c) = classify(|d| d >= -1e-6, &contact, None);
+    let (inside, outside, failures, shaded, c) = classify(solids, |d| d >= -1e-6, &contact, None);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(c.ambiguous_parity > 50, "{c:?}");
     assert!(
         inside > 100 && outside > 1000,
+        "{inside} inside, {outside} outside"
+    );
+}
+
+/// The ground and a box leaning on one of its edges, which lies on the
+/// ground: its faces meet the floor at 30 and 60 degrees.
+fn leaning_solids(_: &Lattice) -> Vec<Solid> {
+    let (s, c) = (0.5f32, 0.75f32.sqrt());
+    let lean = move |v: Vec3| Vec3::new(0.2 + c * v.x - s * v.y, s * v.x + c * v.y, 0.3 + v.z);
+    vec![
+        Solid {
+            name: "ground",
+            tris: box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        },
+        Solid {
+            name: "leaning box",
+            tris: mapped_box(Vec3::new(0.0, 0.0, -0.5), Vec3::new(0.6, 0.4, 0.5), lean),
+        },
+    ]
+}
+
+/// Floor points in the wedges under a leaning box, a few millionths from
+/// the edge it rests on: their offset origins lie inside the box, farther
+/// from its faces than the origin's rounding gap, so only the step from
+/// the point to its origin tells. Every light point classified from them
+/// must still be right (they are visible: the wedge is open to the side).
+#[test]
+fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
+    let wedge = |_: &[Solid]| {
+        let mut pts = Vec::new();
+        for k in 0..=16 {
+            let z = -0.1 + 0.05 * k as f32;
+            for d in [1e-6f32, 3e-6, 5e-6, 8e-6, 1.2e-5, 1.6e-5, 2e-5] {
+                for x in [0.2 + d, 0.2 - d] {
+                    pts.push(ShadePoint {
+                        p: Vec3::new(x, 0.0, z),
+                        n: Vec3::Y,
+                        prim: 0,
+                    });
+                }
+            }
+        }
+        pts
+    };
+    let (inside, outside, failures, shaded, c) = classify(leaning_solids, |_| true, &wedge, None);
+    eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
+    assert_no_misclassified(&failures);
+    assert!(c.ambiguous_parity > 20, "{c:?}");
+    assert!(
+        inside > 20 && outside > 500,
         "{inside} inside, {outside} outside"
     );
 }

@@ -230,6 +230,10 @@ impl BoxAt<'_> {
 #[derive(Clone, Copy)]
 struct Origin {
     at: Vec3,
+    /// The shaded point and its triangle: the step from one to `at` must
+    /// cross no other closed surface for `at` to be on P's side of it.
+    from: Vec3,
+    own: u32,
     /// A closed triangle within this distance of `at` makes which side of
     /// it `at` lies on a matter of rounding (docs/lmm.md, "Rounding at the
     /// segment's start"): half the offset, as P's own surface lies a full
@@ -454,6 +458,8 @@ impl<'a> LmmVisibility<'a> {
         Origin {
             at: offset_ray_origin(sp.p, sp.n),
             gap: 0.5 * ray_offset_bound(sp.p.abs().max_element()),
+            from: sp.p,
+            own: sp.prim,
         }
     }
 
@@ -1049,7 +1055,7 @@ impl<'a> LmmVisibility<'a> {
         }
         c.parity_segments += 1;
         let tris = self.accel.triangles().as_slice();
-        if ct.closed.any_within(tris, origin.at, origin.gap) {
+        if ct.closed.any_within(tris, origin.at, origin.gap) || offset_crosses(ct, tris, &origin) {
             c.ambiguous_parity += 1;
             closed_parity(self.accel, ct, x, ct.viewpoint)
         } else {
@@ -1156,6 +1162,24 @@ fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> b
         }
     });
     odd
+}
+
+/// Whether a closed surface other than the shaded point's own triangle
+/// crosses the step from the point to its offset origin, or passes through
+/// the point itself: the origin may then lie inside another solid (a floor
+/// point in the wedge under a leaning box, within an offset of the edge it
+/// rests on; a point of the box's face on that edge, offset into the
+/// floor), where no surface need come within `Origin::gap` of it, and a
+/// parity counted from it would be flipped. The step is tested from as far
+/// behind P as the origin is in front, so that a surface through P itself
+/// is met inside the segment, not at its end.
+fn offset_crosses(ct: &CtSupport, tris: &[[Vec3; 3]], o: &Origin) -> bool {
+    let behind = 2.0 * o.from - o.at;
+    let w = WatertightRay::new(&Ray::segment(behind, o.at));
+    ct.closed
+        .any_in_box(behind.min(o.at), behind.max(o.at), |t| {
+            t != o.own as usize && w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0)
+        })
 }
 
 /// Most crossings a segment may have for [`closed_parity_near`] to count
