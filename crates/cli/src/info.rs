@@ -39,6 +39,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
                     "closed": o.closed.is_closed(),
                     "boundary_edges": o.closed.boundary_edges,
                     "bad_edges": o.closed.bad_edges,
+                    "doubled_faces": o.closed.doubled_faces,
                 })
             })
             .collect();
@@ -75,8 +76,8 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "closed".to_string()
         } else {
             format!(
-                "open: {} boundary edges, {} bad edges",
-                o.closed.boundary_edges, o.closed.bad_edges
+                "open: {} boundary edges, {} bad edges, {} doubled faces",
+                o.closed.boundary_edges, o.closed.bad_edges, o.closed.doubled_faces
             )
         };
         println!(

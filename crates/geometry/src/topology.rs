@@ -1,4 +1,4 @@
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use glam::Vec3;
 
@@ -12,13 +12,20 @@ pub struct ClosedReport {
     pub bad_edges: usize,
     /// Triangles with a repeated vertex, left out of the check.
     pub degenerate: usize,
+    /// Triangles on the same three vertices as an earlier one, in either
+    /// winding: a "double-sided" sheet exported as a face and its reverse,
+    /// or a face two solids of one object share. Their edges pair up as a
+    /// closed surface's do, yet a segment through them crosses twice at
+    /// one place, so crossing parity says nothing about being inside.
+    pub doubled_faces: usize,
 }
 
 impl ClosedReport {
     /// Closed: every edge is shared by exactly two triangles of opposite
-    /// orientation, so the object bounds a solid and crossing parity works.
+    /// orientation and no face is doubled, so the object bounds a solid and
+    /// crossing parity works.
     pub fn is_closed(&self) -> bool {
-        self.boundary_edges == 0 && self.bad_edges == 0
+        self.boundary_edges == 0 && self.bad_edges == 0 && self.doubled_faces == 0
     }
 }
 
@@ -34,12 +41,18 @@ pub fn check_closed(tris: &[[Vec3; 3]]) -> ClosedReport {
     };
     // Directed edge (a, b) with a < b -> (count a->b, count b->a).
     let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
+    let mut faces: HashSet<[u32; 3]> = HashSet::new();
     let mut report = ClosedReport::default();
     for t in tris {
         let v = [id(t[0]), id(t[1]), id(t[2])];
         if v[0] == v[1] || v[1] == v[2] || v[0] == v[2] {
             report.degenerate += 1;
             continue;
+        }
+        let mut key = v;
+        key.sort_unstable();
+        if !faces.insert(key) {
+            report.doubled_faces += 1;
         }
         for k in 0..3 {
             let (a, b) = (v[k], v[(k + 1) % 3]);
@@ -101,5 +114,25 @@ mod tests {
         let mut flipped = c.clone();
         flipped[0].swap(1, 2);
         assert!(check_closed(&flipped).bad_edges > 0);
+    }
+
+    /// A triangle and its reverse pair every edge (1, 1) like a closed
+    /// surface but enclose nothing (a larger sheet also has edges of four
+    /// triangles); two cubes of one object sharing a face, given once per
+    /// cube, hold the face twice.
+    #[test]
+    fn double_sided_sheets_and_shared_faces_are_not_closed() {
+        let q = [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y];
+        let t = [q[0], q[1], q[2]];
+        let r = check_closed(&[t, [t[0], t[2], t[1]]]);
+        assert_eq!((r.boundary_edges, r.bad_edges, r.doubled_faces), (0, 0, 1));
+        assert!(!r.is_closed());
+        let front = [[q[0], q[1], q[2]], [q[0], q[2], q[3]]];
+        let back = front.map(|[a, b, c]| [a, c, b]);
+        let sheet: Vec<_> = front.iter().chain(&back).copied().collect();
+        assert_eq!(check_closed(&sheet).doubled_faces, 2);
+        let shifted: Vec<_> = cube().into_iter().map(|t| t.map(|v| v + Vec3::X)).collect();
+        let two: Vec<_> = cube().into_iter().chain(shifted).collect();
+        assert!(check_closed(&two).doubled_faces == 2 && !check_closed(&two).is_closed());
     }
 }
