@@ -93,7 +93,10 @@ impl Lattice {
             return Err(LmmError::StepTooSmall { h, magnitude });
         }
         let r = ki * h;
-        let pad = r + h + SHIFT * h;
+        // Whole steps beyond r, so that the shift off the box's faces is
+        // SHIFT for every kI: with r itself, kI = 1.618034 put a layer of
+        // light points exactly on the box's lower faces (a floor).
+        let pad = (ki.ceil() + 1.0 + SHIFT) * h;
         let mut dims64 = [0u64; 3];
         for (k, d) in dims64.iter_mut().enumerate() {
             let span = (f64::from(ext[k]) + 2.0 * f64::from(pad)) / f64::from(h);
@@ -292,6 +295,25 @@ mod tests {
                 }
             }
             assert_eq!(out, want, "probe {p:?}");
+        }
+    }
+
+    /// The light points nearest the box's lower faces lie SHIFT h outside
+    /// them whatever kI is, never on them (where a floor would decide their
+    /// shadow rays by rounding).
+    #[test]
+    fn light_points_stay_off_the_boxs_lower_faces_for_every_ki() {
+        let b = Aabb::new(Vec3::new(-3.0, 0.0, -2.0), Vec3::new(7.0, 4.0, 1.0));
+        for ki in [0.4f32, 1.0, 1.1, 1.618_034, 2.0, 2.618_034, 3.7] {
+            let l = Lattice::new(b, 10, ki).expect("valid");
+            for axis in 0..3 {
+                let steps = f64::from(b.min[axis] - l.origin()[axis]) / f64::from(l.h());
+                let frac = steps - steps.floor();
+                assert!(
+                    (frac - f64::from(SHIFT)).abs() < 1e-4,
+                    "kI {ki}, axis {axis}: the nearest light point is {frac} h off the face"
+                );
+            }
         }
     }
 
