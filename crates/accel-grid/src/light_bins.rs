@@ -189,6 +189,10 @@ struct LightFaces {
     /// may miss.
     near: Vec<(f32, u32)>,
     near_factor: f32,
+    /// How far `near` reaches: a segment whose own near distance is
+    /// farther (one from beyond the scene's box, as light points in the
+    /// lattice's padding may be) is the accelerator's.
+    near_radius: f32,
     /// Face pixels per side.
     size: u32,
 }
@@ -358,6 +362,10 @@ impl LightBins {
             return None;
         }
         let len = ray.dir.length();
+        let near = l.near_factor * len;
+        if near > l.near_radius {
+            return None;
+        }
         let (face, x, y) = l.project(-ray.dir)?;
         let bins = l.faces[face].as_ref()?;
         // On the face's edge (a slope of exactly 1) the point is in the
@@ -367,7 +375,6 @@ impl LightBins {
         let bin = bins.bin((x as u32).min(last), (y as u32).min(last))?;
         let w = WatertightRay::new(ray);
         let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
-        let near = l.near_factor * len;
         let mut close = l.near.iter().take_while(|&&(lb, _)| lb < near);
         if close.any(|&(_, p)| hits(p)) {
             return Some(true);
@@ -482,6 +489,7 @@ impl LightFaces {
             faces,
             near: near.to_vec(),
             near_factor: near_factor as f32,
+            near_radius: near_radius as f32,
             size,
         })
     }
@@ -712,6 +720,28 @@ mod tests {
         for (face_tiles, seed) in [(1, 1), (6, 2), (32, 3)] {
             assert_segments_agree(&tris, &lights, face_tiles, seed);
         }
+    }
+
+    /// Segments from beyond the scene's box (light points in the lattice's
+    /// padding, at coarse meshes several times the light's reach): the
+    /// near list does not reach as far as their near distance, so the bins
+    /// leave them to the accelerator rather than answer without it.
+    #[test]
+    fn segments_from_far_outside_the_scene_go_to_the_accelerator() {
+        let tris = soup(5, 200, 0.25);
+        let light = Vec3::new(0.5, 0.5, 0.5);
+        let bins = LightBins::build(&tris, &[light], &[true], 4);
+        let brute = BruteForce::new(tris.clone());
+        for far in [Vec3::new(-4.0, 0.5, 0.5), Vec3::new(0.5, 6.0, -3.0)] {
+            let ray = Ray::segment(far, light);
+            assert_eq!(bins.occluded(0, &ray, 0.0, END), None, "{far}");
+        }
+        // Just outside the box they still answer, and as brute force does.
+        let near = Ray::segment(Vec3::new(1.001, 0.5, 0.5), light);
+        assert_eq!(
+            bins.occluded(0, &near, 0.0, END),
+            Some(brute.occluded(&near, 0.0, END))
+        );
     }
 
     /// A ground reaching far beyond the lights, closed boxes with shared
@@ -963,15 +993,25 @@ mod tests {
             ),
             (1, 2)
         );
+        // Segments from farther than the scene box's farthest corner go to
+        // the accelerator even once the light is binned.
+        let b = tris.bounds();
+        let reach = (b.min - lights[0])
+            .abs()
+            .max((b.max - lights[0]).abs())
+            .length();
         for (k, (ray, &want)) in segments.iter().zip(&want).enumerate() {
             let light = k % 3;
             if light == 0 {
                 let asked = k / 3 + 1;
-                assert_eq!(
-                    accel.bins().occluded(0, ray, 0.0, END).is_some(),
-                    asked > 40,
-                    "segment {asked} towards the late light"
-                );
+                let answered = accel.bins().occluded(0, ray, 0.0, END).is_some();
+                if asked <= 40 || ray.dir.length() <= reach {
+                    assert_eq!(
+                        answered,
+                        asked > 40,
+                        "segment {asked} towards the late light"
+                    );
+                }
             }
             assert_eq!(accel.occluded_towards(ray, 0.0, END, light), want);
         }
