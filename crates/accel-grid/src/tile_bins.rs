@@ -155,8 +155,16 @@ const PLACEHOLDER: Entry = Entry {
 };
 
 /// Frustum margin in pixels on every side of a tile: covers the f32
-/// rounding of the rays' directions, which is far below a pixel.
+/// rounding of the rays' directions, which is far below a pixel while a
+/// pixel spans at least [`MIN_PIXEL_SLOPE`].
 pub(crate) const MARGIN_PX: f64 = 1.0;
+
+/// The narrowest pixel, in slope (tangent) units, the camera's tile bins
+/// accept. A unit direction in f32 is rounded by some 6e-8 in each
+/// component, which moves a ray by up to about 1e-7 in slope; this keeps
+/// that under a tenth of the margin. Narrower pixels (a field of view of
+/// 0.05 degrees over 1024 rows) leave camera rays to the accelerator.
+pub(crate) const MIN_PIXEL_SLOPE: f32 = 1e-6;
 
 /// Relative slack of the distance bound: above the rounding of the
 /// watertight test's t (a few ulps of the vertices' distance) and of the
@@ -170,9 +178,26 @@ impl TileBins {
     /// over a large image): the tiles double until they fit, up to
     /// [`MAX_TILE`] pixels. `None` if even those do not fit: the camera
     /// rays then go through the accelerator, which needs no more memory.
+    /// Also `None` for a camera whose pixels are narrower than f32 ray
+    /// directions resolve (`MIN_PIXEL_SLOPE`): the rounding of a ray's
+    /// direction would then reach past the bins' one-pixel margin.
     #[inline(never)]
     pub fn build(tris: &Triangles, camera: &Camera, grid: TileGrid) -> Option<TileBins> {
         let _span = tracing::info_span!("tile_bins", triangles = tris.len()).entered();
+        let pixel_slope = {
+            let (x0, y0) = camera.slopes(0.0, 0.0);
+            let (x1, y1) = camera.slopes(1.0, 1.0);
+            (x1 - x0).abs().min((y1 - y0).abs())
+        };
+        // `!(>=)` also refuses NaN.
+        let resolved = pixel_slope >= MIN_PIXEL_SLOPE;
+        if !resolved {
+            tracing::warn!(
+                "camera rays go through the accelerator: a pixel spans {pixel_slope:.1e} \
+                 in slope, finer than f32 ray directions resolve for the tile bins"
+            );
+            return None;
+        }
         let order = distance_order(camera.eye.as_dvec3(), tris);
         let budget = Self::reference_budget(grid, tris.len());
         let Some(bins) = Bins::build(tris, &order, grid, budget, |g| View::new(camera, g)) else {
@@ -686,6 +711,27 @@ mod tests {
         let budget = TileBins::reference_budget(grid, tris.len()) as usize;
         assert!(bins.references() <= budget);
         assert_bins_agree(tris, &cam, grid, 10, 1);
+    }
+
+    /// A telescope's pixels are narrower than f32 directions resolve: no
+    /// bins, and the camera rays go to the accelerator.
+    #[test]
+    fn pixels_finer_than_f32_directions_get_no_bins() {
+        let tris = soup(3, 200, 0.2);
+        let at = |vfov: f32| {
+            let cam = Camera::look_at(
+                Vec3::new(0.5, 0.5, 40.0),
+                Vec3::splat(0.5),
+                Vec3::Y,
+                vfov,
+                1024,
+                1024,
+            )
+            .expect("camera");
+            TileBins::build(&tris, &cam, full(&cam, 8)).is_some()
+        };
+        assert!(at(1.0));
+        assert!(!at(0.001));
     }
 
     /// So many image-filling triangles that even the coarsest tiles would
