@@ -2,7 +2,8 @@
 //! determinism, and open geometry under `ct`.
 
 use geometry::Vec3;
-use lightmesh_core::{LmmParams, LocalVisibility};
+use lightmesh_core::LocalVisibility;
+use lightmesh_tests::robust::lmm;
 use lightmesh_tests::{box_mesh, quad, scene, Part};
 use shading::output::linear_to_srgb8;
 use shading::pipeline::{
@@ -17,16 +18,6 @@ fn render(scene: Scene, method: Method) -> (Frame, RenderCounters) {
     let prepared = prepare_scene(scene, &job).expect("prepare");
     let vis = make_visibility(method, &prepared).expect("visibility");
     render_prepared(&prepared, &vis, &NoProgress)
-}
-
-fn lmm(cc: u32, ki: f32, local_vis: LocalVisibility) -> Method {
-    Method::Lmm(LmmParams {
-        cc,
-        ki,
-        local_vis,
-        templates: false,
-        ..LmmParams::default()
-    })
 }
 
 fn camera() -> CameraSpec {
