@@ -823,3 +823,59 @@ fn shipped_scene_files_load() {
     assert!(spot.all_closed(), "the cow and its ground slab are solids");
     assert!(spot.bounds().min.y > -0.1 - 1e-4);
 }
+
+/// A glTF camera far from the origin keeps its direction: its target is
+/// not a unit step from an eye at 1e6, which f32 would round to 1/16.
+#[test]
+fn a_gltf_camera_far_from_the_origin_looks_where_its_node_points() {
+    let tmp = TempDir::new("far-camera");
+    let mut bin = Vec::new();
+    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        bin.extend(c.to_le_bytes());
+    }
+    tmp.write("far.bin", &bin);
+    // Rotated about y so that the camera's -z looks along (0.6, 0, -0.8).
+    let half = (-0.6f64).asin() * -0.5;
+    let json = format!(
+        r#"{{
+  "asset": {{"version": "2.0"}},
+  "buffers": [{{"uri": "far.bin", "byteLength": 36}}],
+  "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 36}}],
+  "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}}],
+  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
+  "cameras": [{{"type": "perspective", "perspective": {{"yfov": 0.5, "znear": 0.1}}}}],
+  "nodes": [
+    {{"mesh": 0}},
+    {{"translation": [1e6, 0, 1e6], "rotation": [0, {s}, 0, {c}], "camera": 0}}
+  ],
+  "scenes": [{{"nodes": [0, 1]}}]
+}}"#,
+        s = -half.sin(),
+        c = half.cos()
+    );
+    let s = load_scene(&tmp.write("far.gltf", json)).expect("loads");
+    let cam = s.camera.expect("camera");
+    let dir = (cam.target - cam.eye).normalize();
+    assert!(
+        (dir - Vec3::new(0.6, 0.0, -0.8)).length() < 1e-4,
+        "{dir} from {}",
+        cam.eye
+    );
+}
+
+/// OBJ allows `mtllib` after the first `usemtl`; the material still
+/// applies (tobj resolves a `usemtl` when it reads it).
+#[test]
+fn an_obj_naming_its_library_after_its_first_usemtl_keeps_the_material() {
+    let tmp = TempDir::new("late-mtllib");
+    tmp.write("m.mtl", "newmtl red\nKd 1 0 0\n");
+    for obj in [
+        "usemtl red\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nmtllib m.mtl\n",
+        "mtllib m.mtl\nusemtl red\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    ] {
+        let s = load_scene(&tmp.write("late.obj", obj)).expect("loads");
+        let kd = s.materials[s.material_of[0] as usize].kd;
+        assert_eq!(kd, Vec3::X, "{obj:?}: {:?}", s.warnings);
+        assert!(s.warnings.is_empty(), "{obj:?}: {:?}", s.warnings);
+    }
+}

@@ -421,9 +421,12 @@ impl Walk<'_, '_> {
             ));
             return;
         }
+        // A target as far off as the eye's own magnitude: a unit step from
+        // an eye at 1e6 would round to 1/16 and turn the view by a degree.
+        let reach = eye.abs().max_element().max(1.0);
         self.b.camera = Some(CameraSpec {
             eye,
-            target: eye + forward,
+            target: eye + forward * reach,
             up,
             vfov_deg,
         });

@@ -295,7 +295,20 @@ fn resolve(index: i64, seen: usize, total: usize) -> Result<(), String> {
 /// some vertices have one); `usemtl`/`mtllib` get a single space after the
 /// keyword, which tobj's name split needs.
 fn filter(text: &str, keep_normals: bool) -> String {
+    // tobj looks a `usemtl` name up when it reads the statement, so every
+    // `mtllib` goes first: a file that names its library after its first
+    // `usemtl` (legal OBJ) would otherwise lose that material silently.
     let mut out = String::with_capacity(text.len());
+    for (_, line) in records(text) {
+        if keyword(line) == "mtllib" {
+            let name = line["mtllib".len()..].trim();
+            if !name.is_empty() {
+                out.push_str("mtllib ");
+                out.push_str(name);
+                out.push('\n');
+            }
+        }
+    }
     for (_, line) in records(text) {
         match keyword(line) {
             "v" => {
@@ -312,13 +325,12 @@ fn filter(text: &str, keep_normals: bool) -> String {
             }
             "vn" if keep_normals => out.push_str(line),
             "f" | "o" | "g" => out.push_str(line),
-            kw @ ("usemtl" | "mtllib") => {
-                let name = line[kw.len()..].trim();
+            "usemtl" => {
+                let name = line["usemtl".len()..].trim();
                 if name.is_empty() {
                     continue;
                 }
-                out.push_str(kw);
-                out.push(' ');
+                out.push_str("usemtl ");
                 out.push_str(name);
             }
             _ => continue,
