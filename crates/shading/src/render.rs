@@ -235,8 +235,9 @@ impl Integrator<'_> {
         (px, vis, c)
     }
 
-    /// One pixel: `spp` stratified samples, jittered by a hash of
-    /// (pixel, sample) so the image is reproducible; one sample is the centre.
+    /// One pixel: `spp` samples, one in each cell of a `strata` grid,
+    /// jittered by a hash of (pixel, sample) so the image is reproducible;
+    /// a single sample is the pixel's centre.
     fn pixel(
         &self,
         x: u32,
@@ -245,18 +246,18 @@ impl Integrator<'_> {
         c: &mut RenderCounters,
     ) -> (Vec3, f32) {
         let spp = self.options.spp.max(1);
-        let side = (spp as f32).sqrt().ceil() as u32;
+        let (cols, rows) = strata(spp);
         let mut sum = Vec3::ZERO;
         let mut vis_sum = 0.0;
         for s in 0..spp {
             let (jx, jy) = if spp == 1 {
                 (0.5, 0.5)
             } else {
-                let (sx, sy) = (s % side, s / side);
+                let (sx, sy) = (s % cols, s / cols);
                 let r = hash2(x, y, s);
                 (
-                    (sx as f32 + unit(r)) / side as f32,
-                    ((sy % side) as f32 + unit(r >> 32)) / side as f32,
+                    (sx as f32 + unit(r)) / cols as f32,
+                    (sy as f32 + unit(r >> 32)) / rows as f32,
                 )
             };
             let (px, py) = (x as f32 + jx, y as f32 + jy);
@@ -370,7 +371,10 @@ impl Integrator<'_> {
             }
             let cos = ns.dot(wi).max(0.0);
             let half = (wi + view).normalize_or_zero();
-            let spec = if mat.ks == Vec3::ZERO {
+            // No highlight past the shading normal's terminator, where the
+            // diffuse term is already 0 (the geometric normal may still face
+            // the light on a coarse mesh with smooth normals).
+            let spec = if mat.ks == Vec3::ZERO || cos == 0.0 {
                 0.0
             } else {
                 ns.dot(half).max(0.0).powf(mat.shininess)
@@ -425,13 +429,43 @@ fn hash2(x: u32, y: u32, s: u32) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The `cols x rows` cells of a pixel, one sample each: exactly `spp` of
+/// them, as square as `spp`'s divisors allow (a prime count gets strips).
+/// A grid of `ceil(sqrt(spp))` a side would leave its last cells unsampled
+/// and shift the pixel's samples off its centre.
+fn strata(spp: u32) -> (u32, u32) {
+    let rows = (1..=spp.isqrt()).rev().find(|r| spp % r == 0).unwrap_or(1);
+    (spp / rows, rows)
+}
+
 fn unit(r: u64) -> f32 {
     ((r & 0xFF_FFFF) as f32) / (1u32 << 24) as f32
 }
 
 #[cfg(test)]
 mod tests {
-    use super::hash2;
+    use super::{hash2, strata};
+
+    /// Every sample count fills its cells exactly, one sample per cell, so
+    /// the cell centres average to the pixel's centre on both axes.
+    #[test]
+    fn strata_cover_the_pixel_once_for_every_sample_count() {
+        for spp in 1..=200u32 {
+            let (cols, rows) = strata(spp);
+            assert_eq!(cols * rows, spp, "{spp}");
+            assert!(rows <= cols, "{spp}: {cols} x {rows}");
+            let mean = |n: u32, k: fn(u32, u32) -> u32| {
+                (0..spp)
+                    .map(|s| (k(s, cols) as f64 + 0.5) / n as f64)
+                    .sum::<f64>()
+                    / spp as f64
+            };
+            assert!((mean(cols, |s, c| s % c) - 0.5).abs() < 1e-12, "{spp}");
+            assert!((mean(rows, |s, c| s / c) - 0.5).abs() < 1e-12, "{spp}");
+        }
+        assert_eq!(strata(12), (4, 3));
+        assert_eq!(strata(7), (7, 1));
+    }
 
     /// Rows and samples never alias: sample 65536 of a row is not sample 0
     /// of the next (the old packing XORed `y << 16` into the sample).

@@ -137,7 +137,9 @@ impl Scene {
     }
 
     /// A camera looking at the bounds' centre from the front-right and above,
-    /// far enough for the bounding sphere to fit the vertical field of view.
+    /// far enough for the bounding sphere to fit the narrower of the two
+    /// fields of view of the image (`settings`: the horizontal one of a
+    /// portrait image).
     pub fn default_camera(&self) -> CameraSpec {
         let b = self.bounds();
         let (center, radius) = if b.is_empty() {
@@ -146,7 +148,10 @@ impl Scene {
             (b.center(), (b.extent().length() * 0.5).max(1e-6))
         };
         let vfov_deg: f32 = 40.0;
-        let dist = radius / (vfov_deg.to_radians() * 0.5).sin();
+        let half_v = vfov_deg.to_radians() * 0.5;
+        let aspect = self.settings.width.max(1) as f32 / self.settings.height.max(1) as f32;
+        let half_h = (half_v.tan() * aspect).atan();
+        let dist = radius / half_v.min(half_h).sin();
         let dir = Vec3::new(0.35, 0.35, 1.0).normalize();
         CameraSpec {
             eye: center + dir * dist,
@@ -191,4 +196,64 @@ pub enum SceneError {
     Invalid { path: PathBuf, message: String },
     #[error("{path}: unsupported file type (expected .obj, .gltf, .glb or .toml)")]
     UnknownFormat { path: PathBuf },
+}
+
+#[cfg(test)]
+mod tests {
+    use geometry::Camera;
+
+    use super::*;
+
+    fn box_scene(width: u32, height: u32) -> Scene {
+        let (lo, hi) = (Vec3::new(-1.0, 0.0, -0.5), Vec3::new(3.0, 1.0, 0.5));
+        Scene {
+            source: "box".into(),
+            triangles: Triangles::new(vec![[lo, Vec3::new(hi.x, lo.y, lo.z), hi]]),
+            normals: None,
+            material_of: vec![0],
+            object_of: vec![0],
+            materials: vec![Material::default()],
+            objects: Vec::new(),
+            lights: Vec::new(),
+            camera: None,
+            ambient: Vec3::ZERO,
+            settings: RenderSettings {
+                width,
+                height,
+                ..RenderSettings::default()
+            },
+            warnings: Vec::new(),
+        }
+    }
+
+    /// The default camera sees every corner of the bounds, in landscape
+    /// and in portrait images alike (a portrait's horizontal field of view
+    /// is the narrower one).
+    #[test]
+    fn the_default_camera_frames_the_bounds_at_any_aspect() {
+        for (w, h) in [(512, 512), (1024, 256), (256, 1024), (64, 640)] {
+            let s = box_scene(w, h);
+            let spec = s.default_camera();
+            let cam = Camera::look_at(spec.eye, spec.target, spec.up, spec.vfov_deg, w, h)
+                .expect("camera");
+            let (right, up, forward) = cam.frame();
+            let (sx0, sy0) = cam.slopes(0.0, 0.0);
+            let b = s.bounds();
+            for k in 0..8 {
+                let pick = |bit: usize, lo: f32, hi: f32| if k >> bit & 1 == 0 { lo } else { hi };
+                let corner = Vec3::new(
+                    pick(0, b.min.x, b.max.x),
+                    pick(1, b.min.y, b.max.y),
+                    pick(2, b.min.z, b.max.z),
+                );
+                let d = corner - spec.eye;
+                let depth = d.dot(forward);
+                let (sx, sy) = (d.dot(right) / depth, d.dot(up) / depth);
+                assert!(
+                    sx.abs() <= sx0.abs() && sy.abs() <= sy0.abs(),
+                    "{w}x{h}: corner {corner} at slopes ({sx}, {sy}), image ({sx0}, {sy0})"
+                );
+            }
+        }
+    }
 }
