@@ -135,6 +135,49 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
     assert!(frame.pixels.iter().all(|p| *p == Vec3::ZERO));
 }
 
+/// The plane with smooth normals tilted away from a grazing light: the
+/// geometric normal faces the light, the shading normal does not. A purely
+/// specular material then gets no light at all: no diffuse term (clamped
+/// by the shading normal) and no highlight past its terminator.
+#[test]
+fn no_highlight_past_the_shading_normals_terminator() {
+    let light = Vec3::new(-40.0, 1.0, 0.0);
+    let mut scene = plane_scene(4.0, light, Vec3::splat(1e3), Vec3::ZERO, Vec3::ZERO);
+    // Tilted 30 degrees towards +x: a light low in -x is behind it.
+    let tilted = Vec3::new(0.5, 0.75f32.sqrt(), 0.0);
+    scene.normals = Some(vec![[tilted; 3]; 2]);
+    scene.materials[0].ks = Vec3::ONE;
+    scene.materials[0].shininess = 1.0;
+    let camera = Camera::look_at(Vec3::new(2.0, 3.0, 0.1), Vec3::ZERO, Vec3::Y, 40.0, 16, 16)
+        .expect("camera");
+    let accel = BruteForce::new(scene.triangles.clone());
+    let vis = HardShadows::new(&accel, vec![light]);
+    let integrator = Integrator {
+        scene: &scene,
+        accel: &accel,
+        vis: &vis,
+        plan: &plan_effects(&scene, camera.eye, &[], false, &EffectsOverride::default()),
+        camera,
+        options: RenderOptions {
+            spp: 1,
+            max_depth: 0,
+            background: Vec3::ZERO,
+            region: Region::full(16, 16),
+            primary: PrimaryRays::default(),
+        },
+    };
+    let (frame, counters) = integrator.render(&|_| {});
+    assert_eq!(
+        counters.lights_culled, 0,
+        "the geometric normal faces the light"
+    );
+    assert!(
+        frame.pixels.iter().all(|p| *p == Vec3::ZERO),
+        "{:?}",
+        &frame.pixels[..4]
+    );
+}
+
 /// A wall on the plane x = 0 in a scene 550 units wide, lit from the front
 /// with nothing in between: every pixel on the wall is fully lit. Self-hits
 /// of shadow rays (acne) would darken some; the origin offset must follow
