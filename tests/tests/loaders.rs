@@ -879,3 +879,47 @@ fn an_obj_naming_its_library_after_its_first_usemtl_keeps_the_material() {
         assert!(s.warnings.is_empty(), "{obj:?}: {:?}", s.warnings);
     }
 }
+
+/// Glass and lamps render as opaque, unlit surfaces; the loaders say so
+/// (glTF alpha and emission, MTL `d`, `Tr` and `Ke`).
+#[test]
+fn transparent_and_emissive_materials_are_warned_about() {
+    let tmp = TempDir::new("unrendered");
+    let mut bin = Vec::new();
+    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        bin.extend(c.to_le_bytes());
+    }
+    tmp.write("m.bin", &bin);
+    let gltf = r#"{
+  "asset": {"version": "2.0"},
+  "buffers": [{"uri": "m.bin", "byteLength": 36}],
+  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
+  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
+  "materials": [
+    {"alphaMode": "BLEND", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.1]}},
+    {"emissiveFactor": [1, 0.5, 0]},
+    {}
+  ],
+  "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
+  "nodes": [{"mesh": 0}],
+  "scenes": [{"nodes": [0]}]
+}"#;
+    tmp.write("m.mtl", "newmtl glass\nd 0.2\nnewmtl lamp\nKe 1 1 1\n");
+    let obj = tmp.write(
+        "m.obj",
+        "mtllib m.mtl\nusemtl glass\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    for path in [tmp.write("m.gltf", gltf), obj] {
+        let w = load_scene(&path).expect("loads").warnings.join("\n");
+        assert!(
+            w.contains("1 materials are transparent"),
+            "{}: {w}",
+            path.display()
+        );
+        assert!(
+            w.contains("1 materials are emissive"),
+            "{}: {w}",
+            path.display()
+        );
+    }
+}

@@ -205,6 +205,21 @@ impl SceneBuilder {
         self.object_of.push(self.objects.len() as u32);
     }
 
+    /// Warns of the materials whose transparency or emission the renderer
+    /// ignores (both loaders find them in their own terms).
+    pub(crate) fn warn_unrendered(&mut self, transparent: usize, emissive: usize) {
+        if transparent > 0 {
+            self.warn(format!(
+                "{transparent} materials are transparent: rendered opaque, casting full shadows"
+            ));
+        }
+        if emissive > 0 {
+            self.warn(format!(
+                "{emissive} materials are emissive: emission is not rendered (only point lights light the scene)"
+            ));
+        }
+    }
+
     pub(crate) fn warn(&mut self, message: impl Into<String>) {
         self.warnings.push(message.into());
     }

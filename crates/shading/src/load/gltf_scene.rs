@@ -639,6 +639,18 @@ fn warn_textures(b: &mut SceneBuilder, doc: &gltf::Document) {
             "{textured} materials have textures: textures are ignored, factors used"
         ));
     }
+    let transparent = doc
+        .materials()
+        .filter(|m| {
+            m.alpha_mode() != gltf::material::AlphaMode::Opaque
+                || m.pbr_metallic_roughness().base_color_factor()[3] < 1.0
+        })
+        .count();
+    let emissive = doc
+        .materials()
+        .filter(|m| m.emissive_factor().iter().any(|&e| e > 0.0))
+        .count();
+    b.warn_unrendered(transparent, emissive);
 }
 
 #[cfg(test)]

@@ -19,6 +19,10 @@ pub(crate) struct MtlMaterial {
     pub ns: Option<f32>,
     pub illum: Option<u32>,
     pub textured: bool,
+    /// `d` below 1 or `Tr` above 0: rendered opaque all the same.
+    pub transparent: bool,
+    /// A nonzero `Ke`: emission is not rendered.
+    pub emissive: bool,
 }
 
 /// The materials of an MTL file and a message for every statement that
@@ -72,8 +76,12 @@ fn apply_statement(m: &mut MtlMaterial, key: &str, args: &[&str]) -> Result<(), 
         k if k.starts_with("map_") || matches!(k, "bump" | "disp" | "decal" | "refl") => {
             m.textured = true
         }
-        // Ambient, emission, transparency and optics have no place in
-        // formula (1); other statements are unknown to us.
+        // Neither has a place in formula (1); the loader says so.
+        "d" => m.transparent |= parse_number(key, args.first().copied())? < 1.0,
+        "Tr" => m.transparent |= parse_number(key, args.first().copied())? > 0.0,
+        "Ke" => m.emissive |= parse_colour(key, args)?.max_element() > 0.0,
+        // Ambient and optics have no place in formula (1) either; other
+        // statements are unknown to us.
         _ => {}
     }
     Ok(())
@@ -161,6 +169,20 @@ mod tests {
         assert_eq!(problems.len(), 1, "0#red is a bad number: {problems:?}");
         let (mats, _) = parse_mtl("newmtl pine\nKd 0 1 0 # green\n");
         assert_eq!((mats[0].name.as_str(), mats[0].kd), ("pine", Some(Vec3::Y)));
+    }
+
+    #[test]
+    fn transparency_and_emission_are_noted() {
+        let (mats, problems) = parse_mtl(
+            "newmtl glass\nd 0.2\nnewmtl veil\nTr 0.5\nnewmtl lamp\nKe 1 1 0.5\n\
+             newmtl solid\nd 1\nTr 0\nKe 0 0 0\n",
+        );
+        assert!(problems.is_empty(), "{problems:?}");
+        let flags: Vec<_> = mats.iter().map(|m| (m.transparent, m.emissive)).collect();
+        assert_eq!(
+            flags,
+            [(true, false), (true, false), (false, true), (false, false)]
+        );
     }
 
     #[test]

@@ -414,9 +414,13 @@ fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u
     }
     let mats = libs.materials.borrow();
     let first = b.material_count();
-    let mut textured = 0;
+    let count = |f: fn(&MtlMaterial) -> bool| mats.iter().filter(|m| f(m)).count();
+    let (textured, transparent, emissive) = (
+        count(|m| m.textured),
+        count(|m| m.transparent),
+        count(|m| m.emissive),
+    );
     for m in mats.iter() {
-        textured += usize::from(m.textured);
         b.add_material(m.to_material());
     }
     if textured > 0 {
@@ -424,6 +428,7 @@ fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u
             "{textured} materials have texture maps: textures are ignored"
         ));
     }
+    b.warn_unrendered(transparent, emissive);
     let unknown: Vec<String> = usemtl
         .iter()
         .filter(|(name, _)| !mats.iter().any(|m| &m.name == name))
