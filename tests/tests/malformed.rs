@@ -265,7 +265,20 @@ fn broken_obj_records_name_the_line() {
         (
             "range.obj",
             "f 1 2 4\n",
-            &["line 4", "index 4 is out of range (the file has 3)"],
+            &[
+                "line 4",
+                "index 4 is out of range (only 3 defined before this face)",
+            ],
+        ),
+        // Defined only after the face's group ended: tobj failed with no
+        // line.
+        (
+            "forward.obj",
+            "o A\nf 1 2 4\no B\nv 0 0 1\n",
+            &[
+                "line 5",
+                "index 4 is out of range (only 3 defined before this face)",
+            ],
         ),
         ("zero.obj", "f 0 1 2\n", &["line 4", "index 0 is invalid"]),
         (

@@ -71,8 +71,8 @@ struct Prescan {
     warnings: Vec<String>,
 }
 
-/// Running counts of the records seen so far, for resolving relative
-/// (negative) indices, and totals, for checking absolute ones.
+/// Running counts of the records seen so far: what an index, absolute or
+/// relative, may name at a face.
 #[derive(Clone, Copy, Debug, Default)]
 struct Counts {
     v: usize,
@@ -101,21 +101,8 @@ fn keyword(line: &str) -> &str {
     line.split_whitespace().next().unwrap_or("")
 }
 
-fn count_records(text: &str) -> Counts {
-    let mut c = Counts::default();
-    for (_, line) in records(text) {
-        match keyword(line) {
-            "v" => c.v += 1,
-            "vn" => c.vn += 1,
-            _ => {}
-        }
-    }
-    c
-}
-
 /// Checks the records; an `Err` is the message for [`SceneError::Invalid`].
 fn prescan(text: &str) -> Result<Prescan, String> {
-    let total = count_records(text);
     let mut seen = Counts::default();
     let mut scan = Prescan {
         keep_normals: true,
@@ -138,8 +125,7 @@ fn prescan(text: &str) -> Result<Prescan, String> {
                 seen.vn += 1;
             }
             "f" => {
-                let has_normals =
-                    check_face(words, seen, total, &mut bad_normal, no).map_err(at)?;
+                let has_normals = check_face(words, seen, &mut bad_normal, no).map_err(at)?;
                 scan.faces.push(FaceInfo {
                     line: no,
                     has_normals,
@@ -234,7 +220,6 @@ fn parse_numbers(words: &[&str], what: &str) -> Result<Vec<f32>, String> {
 fn check_face<'a>(
     corners: impl Iterator<Item = &'a str>,
     seen: Counts,
-    total: Counts,
     bad_normal: &mut Option<String>,
     line: u32,
 ) -> Result<bool, String> {
@@ -251,14 +236,14 @@ fn check_face<'a>(
                 .map_err(|_| format!("cannot parse index `{s}` in face corner `{corner}`"))
         };
         let v = index(parts[0])?;
-        resolve(v, seen.v, total.v).map_err(|e| format!("vertex {e} in face corner `{corner}`"))?;
+        resolve(v, seen.v).map_err(|e| format!("vertex {e} in face corner `{corner}`"))?;
         if let Some(vt) = parts.get(1).filter(|s| !s.is_empty()) {
             index(vt)?;
         }
         match parts.get(2).filter(|s| !s.is_empty()) {
             Some(vn) => {
                 let vn = index(vn)?;
-                if let Err(e) = resolve(vn, seen.vn, total.vn) {
+                if let Err(e) = resolve(vn, seen.vn) {
                     bad_normal.get_or_insert(format!("line {line}: normal {e}"));
                 }
             }
@@ -268,16 +253,19 @@ fn check_face<'a>(
     Ok(all_normals)
 }
 
-/// Checks a 1-based OBJ index: positive ones count from the file's first
-/// record, negative ones back from the latest.
-fn resolve(index: i64, seen: usize, total: usize) -> Result<(), String> {
+/// Checks a 1-based OBJ index against the `seen` records before the face:
+/// positive ones count from the file's first record, negative ones back
+/// from the latest. A record defined after the face is not allowed (tobj
+/// would resolve it only if it came before the face's group ended, and
+/// fail without a line otherwise).
+fn resolve(index: i64, seen: usize) -> Result<(), String> {
     if index == 0 {
         return Err("index 0 is invalid (OBJ indices start at 1)".to_string());
     }
     if index > 0 {
-        if index as u64 > total as u64 {
+        if index as u64 > seen as u64 {
             return Err(format!(
-                "index {index} is out of range (the file has {total})"
+                "index {index} is out of range (only {seen} defined before this face)"
             ));
         }
     } else if index.unsigned_abs() > seen as u64 {
