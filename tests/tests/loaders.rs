@@ -923,3 +923,32 @@ fn transparent_and_emissive_materials_are_warned_about() {
         );
     }
 }
+
+/// glTF 2.0 (3.7.2.1): a primitive without POSITION is skipped, with a
+/// warning, and the file's other primitives load; a mesh of only such
+/// primitives loads as nothing.
+#[test]
+fn gltf_primitives_without_positions_are_skipped() {
+    let tmp = TempDir::new("no-position");
+    let mut bin = Vec::new();
+    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        bin.extend(c.to_le_bytes());
+    }
+    tmp.write("p.bin", &bin);
+    let gltf = r#"{
+  "asset": {"version": "2.0"},
+  "buffers": [{"uri": "p.bin", "byteLength": 36}],
+  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
+  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
+  "meshes": [
+    {"primitives": [{"attributes": {"NORMAL": 0}}, {"attributes": {"POSITION": 0}}]},
+    {"primitives": [{"attributes": {"NORMAL": 0}}]}
+  ],
+  "nodes": [{"mesh": 0}, {"mesh": 1}],
+  "scenes": [{"nodes": [0, 1]}]
+}"#;
+    let s = load_scene(&tmp.write("p.gltf", gltf)).expect("loads");
+    assert_eq!(s.triangles.len(), 1);
+    let w = s.warnings.join("\n");
+    assert!(w.contains("2 primitives without POSITION skipped"), "{w}");
+}

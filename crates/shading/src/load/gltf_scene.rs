@@ -46,8 +46,9 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes)
         .map_err(|e| b.invalid(format!("not valid glTF: {e}")))?;
     check_required_extensions(&document).map_err(|m| b.invalid(m))?;
-    let json = document.into_json();
+    let mut json = document.into_json();
     check_unvalidated(&json).map_err(|m| b.invalid(m))?;
+    let positionless = drop_positionless(&mut json);
     let document = gltf::Document::from_json(json).map_err(|e| b.invalid(e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new(""));
     check_buffer_files(&document, dir).map_err(|m| b.invalid(m))?;
@@ -66,7 +67,10 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         b: &mut b,
         buffers: &buffers,
         materials: HashMap::new(),
-        notes: Notes::default(),
+        notes: Notes {
+            no_positions: positionless,
+            ..Notes::default()
+        },
     };
     walk.scene(&document, &scene)?;
     let notes = std::mem::take(&mut walk.notes);
@@ -192,6 +196,26 @@ fn check_unvalidated(root: &gltf::json::Root) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// Removes the primitives without a POSITION attribute, which glTF 2.0
+/// (3.7.2.1) says a client should skip but the gltf crate's validation
+/// rejects, failing the whole file; returns how many (they are reported
+/// with the other skipped primitives). Later primitives' indices in
+/// messages then count without them.
+fn drop_positionless(root: &mut gltf::json::Root) -> usize {
+    use gltf::json::mesh::Semantic;
+    use gltf::json::validation::Checked;
+    let mut dropped = 0;
+    for mesh in &mut root.meshes {
+        let before = mesh.primitives.len();
+        mesh.primitives.retain(|p| {
+            p.attributes
+                .contains_key(&Checked::Valid(Semantic::Positions))
+        });
+        dropped += before - mesh.primitives.len();
+    }
+    dropped
 }
 
 /// Checks that each external buffer file exists, so the error names it
