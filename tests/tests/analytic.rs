@@ -5,7 +5,7 @@ use geometry::{Camera, Triangles, Vec3};
 use lightmesh_core::HardShadows;
 use shading::effects::{plan_effects, EffectsOverride};
 use shading::output::linear_to_srgb8;
-use shading::render::{Integrator, PrimaryRays, Region, RenderOptions};
+use shading::render::{Frame, Integrator, PrimaryRays, Region, RenderCounters, RenderOptions};
 use shading::{Material, Object, PointLight, RenderSettings, Scene};
 
 fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3) -> Scene {
@@ -105,21 +105,16 @@ fn lit_plane_matches_formula_one_per_pixel() {
     assert!(lit > w * h / 2, "the plane should fill most of the frame");
 }
 
-/// The same plane with a light below it: no light reaches the top side and
-/// no shadow ray is cast for it.
-#[test]
-fn light_behind_the_surface_costs_no_shadow_ray() {
-    let light = Vec3::new(0.0, -1.0, 0.0);
-    let scene = plane_scene(4.0, light, Vec3::ONE, Vec3::ONE, Vec3::ZERO);
-    let camera = Camera::look_at(Vec3::new(0.0, 3.0, 0.1), Vec3::ZERO, Vec3::Y, 40.0, 16, 16)
-        .expect("camera");
+/// `scene` by RT with hard shadows from `light`, 16x16 pixels through
+/// `camera`, on a black background.
+fn render_16(scene: &Scene, light: Vec3, camera: Camera) -> (Frame, RenderCounters) {
     let accel = BruteForce::new(scene.triangles.clone());
     let vis = HardShadows::new(&accel, vec![light]);
     let integrator = Integrator {
-        scene: &scene,
+        scene,
         accel: &accel,
         vis: &vis,
-        plan: &plan_effects(&scene, camera.eye, &[], false, &EffectsOverride::default()),
+        plan: &plan_effects(scene, camera.eye, &[], false, &EffectsOverride::default()),
         camera,
         options: RenderOptions {
             spp: 1,
@@ -129,7 +124,18 @@ fn light_behind_the_surface_costs_no_shadow_ray() {
             primary: PrimaryRays::default(),
         },
     };
-    let (frame, counters) = integrator.render(&|_| {});
+    integrator.render(&|_| {})
+}
+
+/// The same plane with a light below it: no light reaches the top side and
+/// no shadow ray is cast for it.
+#[test]
+fn light_behind_the_surface_costs_no_shadow_ray() {
+    let light = Vec3::new(0.0, -1.0, 0.0);
+    let scene = plane_scene(4.0, light, Vec3::ONE, Vec3::ONE, Vec3::ZERO);
+    let camera = Camera::look_at(Vec3::new(0.0, 3.0, 0.1), Vec3::ZERO, Vec3::Y, 40.0, 16, 16)
+        .expect("camera");
+    let (frame, counters) = render_16(&scene, light, camera);
     assert_eq!(counters.visibility.shadow_rays, 0);
     assert!(counters.lights_culled > 0);
     assert!(frame.pixels.iter().all(|p| *p == Vec3::ZERO));
@@ -150,23 +156,7 @@ fn no_highlight_past_the_shading_normals_terminator() {
     scene.materials[0].shininess = 1.0;
     let camera = Camera::look_at(Vec3::new(2.0, 3.0, 0.1), Vec3::ZERO, Vec3::Y, 40.0, 16, 16)
         .expect("camera");
-    let accel = BruteForce::new(scene.triangles.clone());
-    let vis = HardShadows::new(&accel, vec![light]);
-    let integrator = Integrator {
-        scene: &scene,
-        accel: &accel,
-        vis: &vis,
-        plan: &plan_effects(&scene, camera.eye, &[], false, &EffectsOverride::default()),
-        camera,
-        options: RenderOptions {
-            spp: 1,
-            max_depth: 0,
-            background: Vec3::ZERO,
-            region: Region::full(16, 16),
-            primary: PrimaryRays::default(),
-        },
-    };
-    let (frame, counters) = integrator.render(&|_| {});
+    let (frame, counters) = render_16(&scene, light, camera);
     assert_eq!(
         counters.lights_culled, 0,
         "the geometric normal faces the light"

@@ -824,16 +824,22 @@ fn shipped_scene_files_load() {
     assert!(spot.bounds().min.y > -0.1 - 1e-4);
 }
 
+/// One triangle's three f32 positions, `(0,0,0) (1,0,0) (0,1,0)`, as the
+/// 36-byte buffer `name` of a hand-written glTF.
+fn write_triangle_bin(tmp: &TempDir, name: &str) {
+    let bin: Vec<u8> = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        .iter()
+        .flat_map(|c| c.to_le_bytes())
+        .collect();
+    tmp.write(name, &bin);
+}
+
 /// A glTF camera far from the origin keeps its direction: its target is
 /// not a unit step from an eye at 1e6, which f32 would round to 1/16.
 #[test]
 fn a_gltf_camera_far_from_the_origin_looks_where_its_node_points() {
     let tmp = TempDir::new("far-camera");
-    let mut bin = Vec::new();
-    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
-        bin.extend(c.to_le_bytes());
-    }
-    tmp.write("far.bin", &bin);
+    write_triangle_bin(&tmp, "far.bin");
     // Rotated about y so that the camera's -z looks along (0.6, 0, -0.8).
     let half = (-0.6f64).asin() * -0.5;
     let json = format!(
@@ -885,11 +891,7 @@ fn an_obj_naming_its_library_after_its_first_usemtl_keeps_the_material() {
 #[test]
 fn transparent_and_emissive_materials_are_warned_about() {
     let tmp = TempDir::new("unrendered");
-    let mut bin = Vec::new();
-    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
-        bin.extend(c.to_le_bytes());
-    }
-    tmp.write("m.bin", &bin);
+    write_triangle_bin(&tmp, "m.bin");
     let gltf = r#"{
   "asset": {"version": "2.0"},
   "buffers": [{"uri": "m.bin", "byteLength": 36}],
@@ -930,11 +932,7 @@ fn transparent_and_emissive_materials_are_warned_about() {
 #[test]
 fn gltf_primitives_without_positions_are_skipped() {
     let tmp = TempDir::new("no-position");
-    let mut bin = Vec::new();
-    for c in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
-        bin.extend(c.to_le_bytes());
-    }
-    tmp.write("p.bin", &bin);
+    write_triangle_bin(&tmp, "p.bin");
     let gltf = r#"{
   "asset": {"version": "2.0"},
   "buffers": [{"uri": "p.bin", "byteLength": 36}],
