@@ -824,14 +824,25 @@ fn shipped_scene_files_load() {
     assert!(spot.bounds().min.y > -0.1 - 1e-4);
 }
 
-/// One triangle's three f32 positions, `(0,0,0) (1,0,0) (0,1,0)`, as the
-/// 36-byte buffer `name` of a hand-written glTF.
-fn write_triangle_bin(tmp: &TempDir, name: &str) {
+/// A glTF `STEM.gltf` whose buffer `STEM.bin` holds one triangle's three
+/// f32 positions, `(0,0,0) (1,0,0) (0,1,0)`, as accessor 0; `rest` is the
+/// rest of the top-level object (meshes, nodes, scenes, ...).
+fn write_triangle_gltf(tmp: &TempDir, stem: &str, rest: &str) -> PathBuf {
     let bin: Vec<u8> = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         .iter()
         .flat_map(|c| c.to_le_bytes())
         .collect();
-    tmp.write(name, &bin);
+    tmp.write(&format!("{stem}.bin"), &bin);
+    let json = format!(
+        r#"{{
+  "asset": {{"version": "2.0"}},
+  "buffers": [{{"uri": "{stem}.bin", "byteLength": 36}}],
+  "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 36}}],
+  "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}}],
+{rest}
+}}"#
+    );
+    tmp.write(&format!("{stem}.gltf"), json)
 }
 
 /// A glTF camera far from the origin keeps its direction: its target is
@@ -839,27 +850,20 @@ fn write_triangle_bin(tmp: &TempDir, name: &str) {
 #[test]
 fn a_gltf_camera_far_from_the_origin_looks_where_its_node_points() {
     let tmp = TempDir::new("far-camera");
-    write_triangle_bin(&tmp, "far.bin");
     // Rotated about y so that the camera's -z looks along (0.6, 0, -0.8).
     let half = (-0.6f64).asin() * -0.5;
-    let json = format!(
-        r#"{{
-  "asset": {{"version": "2.0"}},
-  "buffers": [{{"uri": "far.bin", "byteLength": 36}}],
-  "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 36}}],
-  "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}}],
-  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
+    let rest = format!(
+        r#"  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
   "cameras": [{{"type": "perspective", "perspective": {{"yfov": 0.5, "znear": 0.1}}}}],
   "nodes": [
     {{"mesh": 0}},
     {{"translation": [1e6, 0, 1e6], "rotation": [0, {s}, 0, {c}], "camera": 0}}
   ],
-  "scenes": [{{"nodes": [0, 1]}}]
-}}"#,
+  "scenes": [{{"nodes": [0, 1]}}]"#,
         s = -half.sin(),
         c = half.cos()
     );
-    let s = load_scene(&tmp.write("far.gltf", json)).expect("loads");
+    let s = load_scene(&write_triangle_gltf(&tmp, "far", &rest)).expect("loads");
     let cam = s.camera.expect("camera");
     let dir = (cam.target - cam.eye).normalize();
     assert!(
@@ -891,27 +895,20 @@ fn an_obj_naming_its_library_after_its_first_usemtl_keeps_the_material() {
 #[test]
 fn transparent_and_emissive_materials_are_warned_about() {
     let tmp = TempDir::new("unrendered");
-    write_triangle_bin(&tmp, "m.bin");
-    let gltf = r#"{
-  "asset": {"version": "2.0"},
-  "buffers": [{"uri": "m.bin", "byteLength": 36}],
-  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
-  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
-  "materials": [
+    let gltf = r#"  "materials": [
     {"alphaMode": "BLEND", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.1]}},
     {"emissiveFactor": [1, 0.5, 0]},
     {}
   ],
   "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
   "nodes": [{"mesh": 0}],
-  "scenes": [{"nodes": [0]}]
-}"#;
+  "scenes": [{"nodes": [0]}]"#;
     tmp.write("m.mtl", "newmtl glass\nd 0.2\nnewmtl lamp\nKe 1 1 1\n");
     let obj = tmp.write(
         "m.obj",
         "mtllib m.mtl\nusemtl glass\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
     );
-    for path in [tmp.write("m.gltf", gltf), obj] {
+    for path in [write_triangle_gltf(&tmp, "m", gltf), obj] {
         let w = load_scene(&path).expect("loads").warnings.join("\n");
         assert!(
             w.contains("1 materials are transparent"),
@@ -932,20 +929,13 @@ fn transparent_and_emissive_materials_are_warned_about() {
 #[test]
 fn gltf_primitives_without_positions_are_skipped() {
     let tmp = TempDir::new("no-position");
-    write_triangle_bin(&tmp, "p.bin");
-    let gltf = r#"{
-  "asset": {"version": "2.0"},
-  "buffers": [{"uri": "p.bin", "byteLength": 36}],
-  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
-  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
-  "meshes": [
+    let gltf = r#"  "meshes": [
     {"primitives": [{"attributes": {"NORMAL": 0}}, {"attributes": {"POSITION": 0}}]},
     {"primitives": [{"attributes": {"NORMAL": 0}}]}
   ],
   "nodes": [{"mesh": 0}, {"mesh": 1}],
-  "scenes": [{"nodes": [0, 1]}]
-}"#;
-    let s = load_scene(&tmp.write("p.gltf", gltf)).expect("loads");
+  "scenes": [{"nodes": [0, 1]}]"#;
+    let s = load_scene(&write_triangle_gltf(&tmp, "p", gltf)).expect("loads");
     assert_eq!(s.triangles.len(), 1);
     let w = s.warnings.join("\n");
     assert!(w.contains("2 primitives without POSITION skipped"), "{w}");

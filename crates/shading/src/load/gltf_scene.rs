@@ -75,7 +75,7 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     walk.scene(&document, &scene)?;
     let notes = std::mem::take(&mut walk.notes);
     notes.report(&mut b);
-    warn_textures(&mut b, &document);
+    warn_ignored_material_features(&mut b, &document);
     b.finish()
 }
 
@@ -646,7 +646,9 @@ fn pbr_to_material(m: &gltf::Material, index: usize) -> Material {
     }
 }
 
-fn warn_textures(b: &mut SceneBuilder, doc: &gltf::Document) {
+/// Warns of what the materials ask for that formula (1) has no term for:
+/// textures (their factors are used), transparency and emission.
+fn warn_ignored_material_features(b: &mut SceneBuilder, doc: &gltf::Document) {
     let textured = doc
         .materials()
         .filter(|m| {

@@ -289,12 +289,7 @@ fn filter(text: &str, keep_normals: bool) -> String {
     let mut out = String::with_capacity(text.len());
     for (_, line) in records(text) {
         if keyword(line) == "mtllib" {
-            let name = line["mtllib".len()..].trim();
-            if !name.is_empty() {
-                out.push_str("mtllib ");
-                out.push_str(name);
-                out.push('\n');
-            }
+            push_named(&mut out, "mtllib", line);
         }
     }
     for (_, line) in records(text) {
@@ -314,18 +309,27 @@ fn filter(text: &str, keep_normals: bool) -> String {
             "vn" if keep_normals => out.push_str(line),
             "f" | "o" | "g" => out.push_str(line),
             "usemtl" => {
-                let name = line["usemtl".len()..].trim();
-                if name.is_empty() {
-                    continue;
-                }
-                out.push_str("usemtl ");
-                out.push_str(name);
+                push_named(&mut out, "usemtl", line);
+                continue;
             }
             _ => continue,
         }
         out.push('\n');
     }
     out
+}
+
+/// `kw name` and a newline for the record `line` of keyword `kw`, with one
+/// space, which tobj's name split needs; nothing when it names nothing.
+fn push_named(out: &mut String, kw: &str, line: &str) {
+    let name = line[kw.len()..].trim();
+    if name.is_empty() {
+        return;
+    }
+    out.push_str(kw);
+    out.push(' ');
+    out.push_str(name);
+    out.push('\n');
 }
 
 /// Material libraries loaded for tobj: tobj gets only the names (to map
