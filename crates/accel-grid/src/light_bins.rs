@@ -202,7 +202,7 @@ impl LightBins {
     /// `binned[i]`: six faces of `face_tiles` tiles a side per light (the
     /// tiles coarsen per face when its references would exceed four per
     /// triangle plus two per tile), until all lights' bins reach
-    /// [`MAX_BYTES`].
+    /// 200 MiB (`MAX_BYTES`).
     pub fn build(
         tris: &Triangles,
         targets: &[Vec3],

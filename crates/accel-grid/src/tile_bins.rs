@@ -174,9 +174,10 @@ const LB_SLACK: f64 = 2e-5;
 impl TileBins {
     /// Bins `tris` for the rays of `camera` through the pixels of `grid`.
     /// Tiles are `grid.tile` pixels wide unless the bins would then hold
-    /// more references than [`Self::reference_budget`] (large triangles
-    /// over a large image): the tiles double until they fit, up to
-    /// [`MAX_TILE`] pixels. `None` if even those do not fit: the camera
+    /// more references than their budget (half a reference per pixel plus
+    /// four per triangle; large triangles over a large image): the tiles
+    /// double until they fit, up to
+    /// 128 pixels (`MAX_TILE`). `None` if even those do not fit: the camera
     /// rays then go through the accelerator, which needs no more memory.
     /// Also `None` for a camera whose pixels are narrower than f32 ray
     /// directions resolve (`MIN_PIXEL_SLOPE`): the rounding of a ray's
