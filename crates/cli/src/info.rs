@@ -1,6 +1,6 @@
 use lightmesh_core::Lattice;
 use serde_json::json;
-use shading::effects::{plan_effects, EffectsOverride, ShadowMode};
+use shading::effects::{plan_effects, EffectsOverride};
 use shading::pipeline::complete_scene;
 
 use crate::args::InfoArgs;
@@ -18,7 +18,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         "--step must be a positive length, got {step}"
     );
     let suggested_cc = (span / step).ceil().max(1.0) as u64;
-    let requested = vec![ShadowMode::Auto; scene.lights.len()];
+    let requested = scene.shadow_modes();
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
     let plan = plan_effects(
         &scene,

@@ -499,6 +499,58 @@ fn info_lists_objects_closedness_and_the_plan() {
     assert!(!v["plan"].as_array().expect("plan").is_empty());
 }
 
+/// `info` plans each light by its own `shadow` setting, as `render` does:
+/// a `none` and a `hard` light need no light mesh (it used to plan both
+/// as `auto`, so soft, with the light mesh needed).
+#[test]
+fn info_plans_each_light_by_its_shadow_mode_as_render_does() {
+    let tmp = temp("info-modes");
+    let root = workspace().canonicalize().expect("workspace");
+    let spot = std::fs::read_to_string(root.join("scenes/spot.toml")).expect("spot.toml");
+    let meshes = format!("file = \"{}/", root.join("scenes/spot").display());
+    let spot = spot
+        .replacen("name = \"key\"", "name = \"key\"\nshadow = \"none\"", 1)
+        .replacen("name = \"fill\"", "name = \"fill\"\nshadow = \"hard\"", 1)
+        .replace("file = \"spot/", &meshes);
+    let scene = tmp.path().join("spot.toml");
+    std::fs::write(&scene, spot).expect("write scene");
+    let scene = scene.to_str().expect("utf8");
+    let o = lmm(&["info", scene, "--json"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let out = tmp.path().join("spot.png");
+    let tpl = tmp.path().join("templates");
+    let tpl = tpl.to_str().expect("utf8");
+    let rendered = json_render(
+        vec![
+            "render",
+            scene,
+            "--method",
+            "lmm",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+        &[
+            "--width",
+            "16",
+            "--height",
+            "16",
+            "--spp",
+            "1",
+            "--templates-dir",
+            tpl,
+        ],
+    );
+    let plan = info["plan"].as_array().expect("plan");
+    assert_eq!(plan, rendered["plan"].as_array().expect("render plan"));
+    let lines = plan
+        .iter()
+        .filter_map(|l| l.as_str())
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(lines.contains("not needed"), "{lines}");
+}
+
 /// A scene flat in x (a wall in the YZ plane): the renderer divides its
 /// largest extent into CC steps, and `info` suggests by the same rule
 /// rather than failing on a zero x extent.

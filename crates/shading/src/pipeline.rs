@@ -326,7 +326,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     // Every shadow ray ends at a light; the visibility code names it by
     // its index in this order.
     let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
-    let requested: Vec<ShadowMode> = scene.lights.iter().map(|l| l.shadow).collect();
+    let requested = scene.shadow_modes();
     let plan = plan_effects(
         &scene,
         camera.eye,

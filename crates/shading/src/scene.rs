@@ -132,6 +132,12 @@ impl Scene {
         self.triangles.bounds()
     }
 
+    /// Each light's shadow mode as the scene file asks for it: what the
+    /// effects plan starts from, for `render` and `info` alike.
+    pub fn shadow_modes(&self) -> Vec<ShadowMode> {
+        self.lights.iter().map(|l| l.shadow).collect()
+    }
+
     pub fn all_closed(&self) -> bool {
         self.objects.iter().all(|o| o.closed.is_closed())
     }
