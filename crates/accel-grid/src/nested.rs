@@ -380,6 +380,9 @@ impl Accelerator for NestedGrid {
             begin != end
         });
         self.reach = TargetReach::for_targets(&self.top, &occupancy, targets, self.eps);
+        for reach in self.reach.iter_mut().flatten() {
+            reach.keep_walking_after(|c| self.walk_desc[c][0] == SUBGRID);
+        }
     }
 
     fn occluded_towards(&self, ray: &Ray, t_min: f32, t_max: f32, target: usize) -> bool {
@@ -430,9 +433,11 @@ impl Accelerator for NestedGrid {
 mod tests {
     use geometry::Vec3;
     use proptest::prelude::*;
+    use rand::Rng;
 
     use super::*;
     use crate::testutil::*;
+    use crate::BruteForce;
 
     fn grid(tris: Triangles, resolution: Option<[u32; 3]>, max_prims: Option<u32>) -> NestedGrid {
         let config = AccelConfig {
@@ -546,6 +551,78 @@ mod tests {
             .expect("a non-empty subgrid cell");
         g.sub_cells.retain_cells(|k| k != c);
         assert!(matches!(g.validate(), Err(GridDefect::Missing { .. })));
+    }
+
+    /// A shadow ray that leaves a subdivided cell through its top face,
+    /// grazing it towards a light just above that face's plane, and meets
+    /// a wall standing in the cell and reaching just above it, over
+    /// subcells the ray never passed. The light's table must not end the
+    /// walk after the cell: the wall is stored there and in the cell above,
+    /// which the hull of the cell and the light meets only within the
+    /// grid's epsilon of the cell.
+    #[test]
+    fn a_ray_grazing_out_of_a_subdivided_cell_towards_a_target_meets_what_lies_above_it() {
+        let res = [8, 8, 4];
+        let c = [2, 2, 1];
+        let mut tris = vec![
+            [
+                Vec3::ZERO,
+                Vec3::new(0.1, 0.0, 0.0),
+                Vec3::new(0.0, 0.1, 0.0),
+            ],
+            [
+                Vec3::new(8.0, 8.0, 4.0),
+                Vec3::new(7.9, 8.0, 4.0),
+                Vec3::new(8.0, 7.9, 4.0),
+            ],
+        ];
+        // The bounds above fix the grid's cells, whatever lies inside.
+        let probe = grid(Triangles::new(tris.clone()), Some(res), None);
+        let (cell, eps) = (probe.top.cell_box(c[0], c[1], c[2]), probe.eps);
+        let (lo, hi, w) = (cell.min, cell.max, cell.extent());
+        let mut r = rng(41);
+        for _ in 0..300 {
+            let at = lo
+                + w * Vec3::new(
+                    r.gen_range(0.2..0.8),
+                    r.gen_range(0.1..0.3),
+                    r.gen_range(0.2..0.8),
+                );
+            tris.push([
+                at,
+                at + 0.02 * direction(&mut r),
+                at + 0.02 * direction(&mut r),
+            ]);
+        }
+        let (x, z) = (lo.x + 0.8 * w.x, lo.z + 0.5 * w.z);
+        let (bottom, top) = (hi.y - 0.1 * w.y, hi.y + 0.25 * eps);
+        let wall = [
+            Vec3::new(x, bottom, z - 0.1),
+            Vec3::new(x, bottom, z + 0.1),
+            Vec3::new(x, top, z + 0.1),
+            Vec3::new(x, top, z - 0.1),
+        ];
+        tris.push([wall[0], wall[1], wall[2]]);
+        tris.push([wall[0], wall[2], wall[3]]);
+        let tris = Triangles::new(tris);
+        let mut g = grid(tris.clone(), Some(res), Some(8));
+        let divided = g.top.linear(c[0], c[1], c[2]);
+        assert_eq!(g.walk_desc[divided][0], SUBGRID, "the cell is subdivided");
+        let light = Vec3::new(lo.x + 5.5 * w.x, hi.y + 0.125 * eps, z);
+        g.set_targets(&[light]);
+        assert_eq!(g.stats().target_tables, 1);
+        let brute = BruteForce::new(tris);
+        for i in 0..8 {
+            // Just inside the top face, a few ulps down.
+            let below = hi.y - (2 + i) as f32 * f32::EPSILON * hi.y;
+            let origin = Vec3::new(lo.x + (0.02 + 0.03 * i as f32) * w.x, below, z);
+            let ray = Ray::segment(origin, light);
+            for t_max in [1.0, 1.0 - 1e-5] {
+                assert!(brute.occluded(&ray, 0.0, t_max), "origin {origin:?}");
+                assert!(g.occluded(&ray, 0.0, t_max), "origin {origin:?}");
+                assert!(g.occluded_towards(&ray, 0.0, t_max, 0), "origin {origin:?}");
+            }
+        }
     }
 
     proptest! {

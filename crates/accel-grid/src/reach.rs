@@ -151,6 +151,20 @@ impl TargetReach {
         t_max <= 1.0 && (end - self.point).abs().max_element() <= self.tolerance
     }
 
+    /// Clears the cells for which `divided` holds: a cell split into a
+    /// subgrid tests only the subcells its ray passes, so a triangle just
+    /// outside its face, over a subcell the ray did not pass, was not
+    /// tested there (a ray grazing the face towards a target just beyond
+    /// its plane meets it after the cell, in the shell the hull bounds
+    /// leave out).
+    pub fn keep_walking_after(&mut self, divided: impl Fn(usize) -> bool) {
+        for (c, done) in self.done_after.iter_mut().enumerate() {
+            if divided(c) {
+                *done = 0;
+            }
+        }
+    }
+
     /// Per first-level cell: nonzero where the walk may end after the cell.
     #[inline]
     pub fn done_after(&self) -> &[u8] {
@@ -203,7 +217,8 @@ pub(crate) const MAX_TARGET_DISTANCE: f32 = 8.0;
 /// cell `c` lies within `eps / 4` (the DDA's rounding, the segment's end
 /// against the target) of the hull of `c` and the target. A triangle it
 /// hits within `3 eps / 4` of `c` is stored in `c` (cells hold every
-/// triangle within `eps`) and was tested there; any other lies within
+/// triangle within `eps`) and was tested there, provided `c` holds them in
+/// one list (see [`TargetReach::keep_walking_after`]); any other lies within
 /// `eps / 4` of a cell that the hull meets outside `c` grown by `eps / 2`,
 /// so it is stored in one of the cells counted here.
 struct HullCells {
