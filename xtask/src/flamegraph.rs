@@ -1,5 +1,7 @@
 //! `cargo xtask flamegraph SCENE [render options]`: renders with
 //! `--trace`, then draws the folded span stacks as an SVG with inferno.
+//! The xtask sets `--out` (the SVG's path with `.png`) and `--trace` (with
+//! `.folded`) itself: they are reserved, not to be passed after `--`.
 //!
 //! The folded values are span wall time in nanoseconds (tracing-flame), not
 //! sampled stacks: a frame's width is the time spent inside that stage,
@@ -18,7 +20,10 @@ pub struct Args {
     /// Where to write the SVG.
     #[arg(long, default_value = "flamegraph.svg")]
     pub svg: PathBuf,
-    /// Further `lmm-cli render` options, after `--`.
+    /// Further `lmm-cli render` options, after `--`. Not `--out`/`-o` or
+    /// `--trace`: the xtask sets them itself (the image to the SVG's path
+    /// with .png, the trace with .folded), and lmm-cli rejects an option
+    /// given twice.
     #[arg(last = true)]
     pub render: Vec<String>,
 }

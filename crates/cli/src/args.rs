@@ -47,9 +47,12 @@ pub struct CompareArgs {
     /// pixels where it lies strictly inside (lo, hi) form the penumbra region.
     #[arg(long)]
     pub reference_visibility: Option<PathBuf>,
-    /// Penumbra bounds on the reference visibility, per light summed.
+    /// Lower penumbra bound on the reference visibility (the mean over
+    /// lights, in [0, 1]).
     #[arg(long, default_value_t = 0.02)]
     pub penumbra_lo: f32,
+    /// Upper penumbra bound on the reference visibility (the mean over
+    /// lights, in [0, 1]).
     #[arg(long, default_value_t = 0.98)]
     pub penumbra_hi: f32,
     /// Write an error heat map PNG here.

@@ -43,10 +43,11 @@ pub(crate) fn block_parity(key: u64) -> usize {
 
 /// The uniform lattice of light points and the interpolation radius.
 ///
-/// The lattice covers the scene box padded by `r + h` (plus the shift) on
-/// every side, so the whole interpolation sphere of every point of the
-/// scene box lies inside it, with one spare layer, and so does the reach
-/// of every template placed at such a point (see `docs/templates.md`).
+/// The lattice covers the scene box padded by `(ceil(kI) + 1) h` (r
+/// rounded up to whole steps, plus one step) plus the shift on every side,
+/// so the whole interpolation sphere of every point of the scene box lies
+/// inside it, with at least one spare layer, and so does the reach of every
+/// template placed at such a point (see `docs/templates.md`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lattice {
     origin: Vec3,
