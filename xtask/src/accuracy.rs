@@ -220,6 +220,15 @@ fn command_line(args: &Args) -> String {
     if let Some(out) = &args.out {
         s.push_str(&format!(" --out {}", out.display()));
     }
+    if let Some(doc) = &args.doc {
+        s.push_str(&format!(" --doc {}", doc.display()));
+    }
+    if args.templates_dir != Path::new("templates") {
+        s.push_str(&format!(
+            " --templates-dir {}",
+            args.templates_dir.display()
+        ));
+    }
     s
 }
 

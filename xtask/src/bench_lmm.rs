@@ -19,6 +19,8 @@ use lightmesh_core::{Counters, LmmParams, LocalVisibility};
 use shading::effects::ShadowMode;
 use shading::pipeline::{make_visibility, prepare, render_prepared, Method, NoProgress, RenderJob};
 
+use crate::stats::median_duration;
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scene files. Default: the gazebo and the child park with 2 lights
@@ -36,7 +38,7 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     pub ki: Vec<f32>,
     /// Runs per configuration; the median is reported.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::stats::runs)]
     pub runs: usize,
     /// Write the markdown here as well as printing it.
     #[arg(long)]
@@ -85,6 +87,49 @@ impl Args {
     }
 }
 
+/// The command as given, for the table's header: every option that was
+/// set, defaults left out.
+fn command_line(args: &Args) -> String {
+    let mut s = String::from("cargo xtask bench-lmm");
+    let list = |v: &[String]| v.join(",");
+    if args.table != 34 {
+        s += &format!(" --table {}", args.table);
+    }
+    if !args.scenes.is_empty() {
+        let names: Vec<String> = args
+            .scenes
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        s += &format!(" --scenes {}", list(&names));
+    }
+    if !args.sizes.is_empty() {
+        s += &format!(
+            " --sizes {}",
+            list(&args.sizes.iter().map(u32::to_string).collect::<Vec<_>>())
+        );
+    }
+    if !args.cc.is_empty() {
+        s += &format!(
+            " --cc {}",
+            list(&args.cc.iter().map(u32::to_string).collect::<Vec<_>>())
+        );
+    }
+    if !args.ki.is_empty() {
+        s += &format!(
+            " --ki {}",
+            list(&args.ki.iter().map(f32::to_string).collect::<Vec<_>>())
+        );
+    }
+    if args.runs != 3 {
+        s += &format!(" --runs {}", args.runs);
+    }
+    if let Some(out) = &args.out {
+        s += &format!(" --out {}", out.display());
+    }
+    s
+}
+
 struct Run {
     /// Process CPU time of the render (the median's key).
     time: Duration,
@@ -93,6 +138,7 @@ struct Run {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let command = command_line(&args);
     let args = args.with_defaults();
     if !matches!(args.table, 12 | 34) {
         anyhow::bail!("--table {}: the tables are 34 and 12", args.table);
@@ -100,8 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut md = String::new();
     writeln!(
         md,
-        "Produced by `cargo xtask bench-lmm{}` on {} threads; times are the median of {} runs of the render stage, in CPU seconds summed over the threads (process CPU time; the machine is shared, so wall clock also counts waiting for a core).\n",
-        if args.runs == 3 { String::new() } else { format!(" --runs {}", args.runs) },
+        "Produced by `{command}` on {} threads; times are the median of {} runs of the render stage, each from a fresh preparation, in CPU seconds summed over the threads (process CPU time; the machine is shared, so wall clock also counts waiting for a core).\n",
         rayon::current_num_threads(),
         args.runs
     )?;
@@ -250,25 +295,28 @@ fn bench_templates(args: &Args, scene: &PathBuf, size: u32, md: &mut String) -> 
     Ok(())
 }
 
-/// Per configuration, the median render of `runs` renders, each with a
-/// fresh light mesh (the mesh is lazily filled during the render, so
-/// reusing it would hide cost). The configurations take turns, run after
-/// run.
+/// Per configuration, the median render time of `runs` renders, each from
+/// a fresh preparation (untimed) and a fresh light mesh: both fill lazily
+/// during a render (the light mesh its points, the accelerator the soft
+/// lights' bins), so reusing either would make later runs faster than any
+/// user's render. The configurations take turns, run after run. The
+/// counters are those of the median run (they are the same in every run).
 fn measure_interleaved(runs: usize, configs: &[(&RenderJob, Method)]) -> anyhow::Result<Vec<Run>> {
-    let prepared = configs
+    let jobs: Vec<RenderJob> = configs
         .iter()
         .map(|(job, method)| {
             let mut job = (*job).clone();
             job.method = *method;
-            prepare(&job).with_context(|| format!("{}", job.scene.display()))
+            job
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut samples: Vec<Vec<Run>> = configs.iter().map(|_| Vec::new()).collect();
-    for _ in 0..runs.max(1) {
-        for ((_, method), (p, out)) in configs.iter().zip(prepared.iter().zip(&mut samples)) {
-            let vis = make_visibility(*method, p)?;
+        .collect();
+    let mut samples: Vec<Vec<Run>> = jobs.iter().map(|_| Vec::new()).collect();
+    for _ in 0..runs {
+        for (job, out) in jobs.iter().zip(&mut samples) {
+            let p = prepare(job).with_context(|| format!("{}", job.scene.display()))?;
+            let vis = make_visibility(job.method, &p)?;
             let cpu = ProcessTime::now();
-            let (_, counters) = render_prepared(p, &vis, &NoProgress);
+            let (_, counters) = render_prepared(&p, &vis, &NoProgress);
             let time = cpu.elapsed();
             let initialised = vis.light_mesh_stats().map_or(0, |s| s.points_initialised);
             out.push(Run {
@@ -281,9 +329,11 @@ fn measure_interleaved(runs: usize, configs: &[(&RenderJob, Method)]) -> anyhow:
     Ok(samples
         .into_iter()
         .map(|mut v| {
+            let time = median_duration(&v.iter().map(|r| r.time).collect::<Vec<_>>());
             v.sort_by_key(|r| r.time);
-            let mid = v.len() / 2;
-            v.swap_remove(mid)
+            let mut run = v.swap_remove(v.len() / 2);
+            run.time = time;
+            run
         })
         .collect())
 }

@@ -5,8 +5,10 @@
 //! and through `occluded_towards`, the query the renderer uses, which knows
 //! the light each one ends at (both must give the same answers; the run
 //! checks it); the RT render likewise with and without the lights as the
-//! accelerator's targets. Medians of several runs, all in one process so the ratios are
-//! measured under the same machine load. Each throughput is given by wall
+//! accelerator's targets. Medians of several runs, in one process; the RT
+//! render with and without targets takes turns run by run, so that ratio
+//! shares the machine's load, while the other measurements run one after
+//! another and a change of load between them shows in their ratios. Each throughput is given by wall
 //! clock and by CPU time (the thread CPU time of the rayon pool's threads,
 //! summed): on a shared, loaded machine the wall clock also counts the time
 //! the threads waited for a core, the CPU time does not.
@@ -19,6 +21,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::stats::median_duration;
 use accel_grid::{
     build_accelerator, AccelConfig, AccelKind, Accelerator, Binning, TileBins, TileGrid,
     WithLightBins,
@@ -41,7 +44,7 @@ pub struct Args {
     #[arg(long, default_value_t = 512)]
     pub size: u32,
     /// Runs per measurement; the median is reported.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::stats::runs)]
     pub runs: usize,
     /// Image sides for the RT render times.
     #[arg(long, value_delimiter = ',', default_value = "512,1024")]
@@ -126,8 +129,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!(
             "| {} | {:.1} | {:.1} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
             kind.name(),
-            ms(median_of(builds)),
-            ms(median_of(targets)),
+            ms(median_duration(&builds)),
+            ms(median_duration(&targets)),
             mrays(primary.len(), tp.wall),
             mrays(primary.len(), tp.cpu),
             mrays(shadow.len(), ts.wall),
@@ -166,15 +169,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         // Interleaved, so that both see the same machine load.
         let (mut a, mut b) = (Vec::new(), Vec::new());
-        for _ in 0..args.runs.max(1) {
+        for _ in 0..args.runs {
             p.accel.set_targets(&lights);
             a.push(render(&p)?);
             p.accel.set_targets(&[]);
             b.push(render(&p)?);
         }
-        let wall = median_of(a.iter().map(|t| t.wall).collect());
-        let cpu = median_of(a.iter().map(|t| t.cpu).collect());
-        let cpu_without = median_of(b.iter().map(|t| t.cpu).collect());
+        let wall = median_duration(&a.iter().map(|t| t.wall).collect::<Vec<_>>());
+        let cpu = median_duration(&a.iter().map(|t| t.cpu).collect::<Vec<_>>());
+        let cpu_without = median_duration(&b.iter().map(|t| t.cpu).collect::<Vec<_>>());
         println!(
             "| {size}x{size} | {:.3} | {:.3} | {:.3} |",
             wall.as_secs_f64(),
@@ -208,7 +211,7 @@ fn light_bins_row(
     let mut builds = Vec::new();
     let mut accel = None;
     let binned = vec![Binning::Now; lights.len()];
-    for _ in 0..args.runs.max(1) {
+    for _ in 0..args.runs {
         let inner = grid()?;
         let t = Instant::now();
         accel = Some(WithLightBins::new(inner, lights, &binned, LIGHT_FACE_TILES));
@@ -229,7 +232,7 @@ fn light_bins_row(
     })?;
     let mrays = |d: Duration| rays.shadow.len() as f64 / d.as_secs_f64() / 1e6;
     let refs = accel.bins().references();
-    let build = format!("{:.1}", ms(median_of(builds)));
+    let build = format!("{:.1}", ms(median_duration(&builds)));
     for (what, t, build) in [
         (
             format!("nested + light bins (to-light only, image rows; {refs} references)"),
@@ -296,7 +299,7 @@ fn tile_bins_row(
     };
     let mut builds = Vec::new();
     let mut bins = None;
-    for _ in 0..args.runs.max(1) {
+    for _ in 0..args.runs {
         let t = Instant::now();
         bins = TileBins::build(accel.triangles(), camera, grid);
         builds.push(t.elapsed());
@@ -333,7 +336,7 @@ fn tile_bins_row(
     println!(
         "| tile bins (camera rays only, in tile order; {} references) | {:.1} | | {:.4} | {:.4} | | | | |",
         bins.references(),
-        ms(median_of(builds)),
+        ms(median_duration(&builds)),
         mrays(tp.wall),
         mrays(tp.cpu),
     );
@@ -467,18 +470,11 @@ fn check_same_answers(
 /// Medians of the wall and of the CPU times of `runs` measurements, each
 /// taken on its own.
 fn median(runs: usize, mut f: impl FnMut() -> anyhow::Result<Timing>) -> anyhow::Result<Timing> {
-    let times = (0..runs.max(1))
-        .map(|_| f())
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let times = (0..runs).map(|_| f()).collect::<anyhow::Result<Vec<_>>>()?;
     Ok(Timing {
-        wall: median_of(times.iter().map(|t| t.wall).collect()),
-        cpu: median_of(times.iter().map(|t| t.cpu).collect()),
+        wall: median_duration(&times.iter().map(|t| t.wall).collect::<Vec<_>>()),
+        cpu: median_duration(&times.iter().map(|t| t.cpu).collect::<Vec<_>>()),
     })
-}
-
-fn median_of(mut v: Vec<Duration>) -> Duration {
-    v.sort();
-    v[v.len() / 2]
 }
 
 fn ms(d: Duration) -> f64 {

@@ -16,6 +16,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 
+use crate::stats::median;
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scene to render (`cargo xtask gen-scenes` writes the default).
@@ -26,7 +28,7 @@ pub struct Args {
     pub size: u32,
     /// Measured runs of each build per method, interleaved; the median is
     /// reported.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = 7, value_parser = crate::stats::runs)]
     pub runs: usize,
     /// Write the markdown here as well as printing it.
     #[arg(long)]
@@ -73,7 +75,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.scene.display()
         );
     }
-    anyhow::ensure!(args.runs > 0, "--runs must be at least 1");
     let base = target_dir().join("bench-tracing");
     let spans = build(&base.join("spans"), None)?;
     let no_spans = build(&base.join("no-spans"), Some("no-spans"))?;
@@ -230,17 +231,6 @@ fn render_once(
         .as_f64()
         .context("the JSON summary has no times_s.render")?;
     Ok((render, wall))
-}
-
-fn median(xs: &[f64]) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// The 1, 5 and 15 minute load averages, as `uptime` shows them (Linux).

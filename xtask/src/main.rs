@@ -13,6 +13,7 @@ mod bench_tracing;
 mod flamegraph;
 mod gen_scenes;
 mod gen_templates;
+mod stats;
 
 #[derive(Debug, Parser)]
 #[command(name = "xtask", about = "lightmesh developer tasks")]

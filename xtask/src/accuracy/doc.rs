@@ -136,8 +136,8 @@ fn header(
     writeln!(
         md,
         "- **Time**: visibility setup (light mesh, `ct` range grids) plus the render \
-         stage, median of {} run(s), each with a fresh light mesh (it fills lazily during \
-         the render). The runs are interleaved: each pass renders every configuration of \
+         stage, median of {} run(s), each from a fresh preparation and light mesh (the light mesh \
+         and the accelerator's soft-light bins fill lazily during the render). The runs are interleaved: each pass renders every configuration of \
          the scene once, so a burst of load from other work hits one run of many \
          configurations rather than every run of one. Scene loading, accelerator build and template file loading are \
          one-off costs shared by every method and are in the data (`load_s`, \

@@ -53,8 +53,9 @@ struct RunOnce {
     light_mesh: Option<LightMeshStats>,
 }
 
-/// Renders `method` `runs` times (each with a fresh light mesh: the mesh
-/// fills lazily during the render, so reusing it would hide its cost) and
+/// Renders `method` `runs` times (each from a fresh preparation and with a
+/// fresh light mesh: the mesh and the accelerator's soft-light bins fill
+/// lazily during the render, so reusing them would hide their cost) and
 /// keeps the median run.
 pub fn measure(job: &RenderJob, method: Method, runs: usize) -> anyhow::Result<Measured> {
     let methods = [(String::new(), method)];
@@ -65,24 +66,29 @@ pub fn measure(job: &RenderJob, method: Method, runs: usize) -> anyhow::Result<M
 /// Measures every (id, method) `runs` times in interleaved passes (each
 /// pass renders every configuration once), so a burst of load from other
 /// work on the machine slows one run of many configurations rather than
-/// every run of one. Each configuration keeps its median run; the frame is
-/// the first pass's (renders are deterministic).
+/// every run of one. Each pass prepares the scene afresh (untimed), for the
+/// reason given at [`measure`]. Each configuration keeps its median run;
+/// the frame and the load and build times are the first pass's (renders
+/// are deterministic).
 pub fn measure_all(
     job: &RenderJob,
     methods: &[(String, Method)],
     runs: usize,
 ) -> anyhow::Result<HashMap<String, Measured>> {
-    let mut prepared = Vec::new();
-    for (_, method) in methods {
+    let prepare_for = |method: Method| {
         let mut job = job.clone();
-        job.method = *method;
-        prepared.push(prepare(&job).with_context(|| format!("{}", job.scene.display()))?);
-    }
+        job.method = method;
+        prepare(&job).with_context(|| format!("{}", job.scene.display()))
+    };
+    let mut prepared = Vec::new();
     let mut done: Vec<Vec<RunOnce>> = methods.iter().map(|_| Vec::new()).collect();
     for pass in 0..runs.max(1) {
         for (k, (_, method)) in methods.iter().enumerate() {
-            let mut run = run_once(&prepared[k], *method, job)?;
-            if pass > 0 {
+            let p = prepare_for(*method)?;
+            let mut run = run_once(&p, *method, job)?;
+            if pass == 0 {
+                prepared.push(p);
+            } else {
                 // Keep one frame per configuration, not one per run.
                 run.frame.pixels = Vec::new();
                 run.frame.visibility = Vec::new();
