@@ -136,3 +136,58 @@ fn hard_shadow_passes_whole_image_psnr_but_fails_in_the_penumbra() {
         "SSIM inside the penumbra {ps} below the whole {ws}"
     );
 }
+
+/// A 16-bit PNG is decoded at its full precision (it was cut to 8 bits
+/// first: every value below 1/510 read as black), and an alpha channel
+/// that is not opaque everywhere is refused, naming the file.
+#[test]
+fn sixteen_bit_pngs_keep_their_precision_and_transparency_is_refused() {
+    let tmp = TempDir::new("metrics-png16");
+    let dir = tmp.root();
+    let values: [u16; 4] = [0, 100, 40_000, 65_535];
+    let rgb: Vec<u16> = values
+        .iter()
+        .flat_map(|&v| [v, v / 2, 65_535 - v])
+        .collect();
+    let path = dir.join("deep.png");
+    image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(2, 2, rgb.clone())
+        .expect("buffer")
+        .save(&path)
+        .expect("write 16-bit png");
+    let img = read_image(&path).expect("read 16-bit png");
+    // The sRGB decode, by its formula in f64: an independent reference.
+    let decode = |v: u16| {
+        let s = f64::from(v) / 65_535.0;
+        if s <= 0.040_45 {
+            s / 12.92
+        } else {
+            ((s + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let got: Vec<f32> = img.pixels.iter().flat_map(|p| p.to_array()).collect();
+    for (g, &v) in got.iter().zip(&rgb) {
+        assert!((f64::from(*g) - decode(v)).abs() <= 1e-6, "{v}: {g}");
+    }
+    assert!(got[3] > 0.0, "100/65535 is not black");
+
+    let rgba = |alpha: u8| -> Vec<u8> { (0..4).flat_map(|k| [40 * k, 80, 120, alpha]).collect() };
+    let opaque = dir.join("opaque.png");
+    image::RgbaImage::from_raw(2, 2, rgba(255))
+        .expect("buffer")
+        .save(&opaque)
+        .expect("write");
+    let img = read_image(&opaque).expect("an opaque alpha channel is fine");
+    assert_eq!(
+        img.pixels[1],
+        Vec3::from_array([40, 80, 120].map(shading::output::srgb8_to_linear))
+    );
+    let clear = dir.join("clear.png");
+    image::RgbaImage::from_raw(2, 2, rgba(128))
+        .expect("buffer")
+        .save(&clear)
+        .expect("write");
+    let e = read_image(&clear)
+        .expect_err("transparent pixels")
+        .to_string();
+    assert!(e.contains("clear.png") && e.contains("transparent"), "{e}");
+}

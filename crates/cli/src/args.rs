@@ -68,8 +68,9 @@ pub struct InfoArgs {
     /// Scene file: .toml, .obj, .gltf or .glb.
     pub scene: PathBuf,
     /// Target light-mesh step h in scene units, for the suggested CC
-    /// (CC = light points along X = extent_x / h). Default: 1/100 of the
-    /// X extent, the paper's CC = 100.
+    /// (CC = extent_x / h, by the renderer's rule: the largest extent for
+    /// a scene flat in X). Default: 1/100 of that extent, the paper's
+    /// CC = 100.
     #[arg(long)]
     pub step: Option<f32>,
     /// Print as JSON.

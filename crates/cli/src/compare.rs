@@ -1,6 +1,7 @@
 //! `lmm-cli compare`: error metrics of an image against a reference, over
 //! the whole image and inside the reference's penumbrae (docs/metrics.md).
 
+use std::io::Write;
 use std::path::Path;
 
 use anyhow::Context;
@@ -67,12 +68,13 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
         output::write_srgb8(&map, image.width, image.height, path)
             .with_context(|| format!("writing the heat map {}", path.display()))?;
     }
+    let out = &mut std::io::stdout().lock();
     if args.json {
-        print_json(args, &image, &whole, penumbra.as_ref(), scale)?;
+        print_json(out, args, &image, &whole, penumbra.as_ref(), scale)
     } else {
-        print_table(args, &image, &whole, penumbra.as_ref(), scale);
+        print_table(out, args, &image, &whole, penumbra.as_ref(), scale)?;
+        Ok(())
     }
-    Ok(())
 }
 
 fn same_size(a: &Image, a_path: &Path, b: &Image, b_path: &Path) -> anyhow::Result<()> {
@@ -90,6 +92,7 @@ fn same_size(a: &Image, a_path: &Path, b: &Image, b_path: &Path) -> anyhow::Resu
 }
 
 fn print_json(
+    out: &mut dyn Write,
     args: &CompareArgs,
     image: &Image,
     whole: &Metrics,
@@ -121,27 +124,30 @@ fn print_json(
         "penumbra": penumbra,
         "heatmap": heatmap,
     });
-    println!("{}", serde_json::to_string_pretty(&v)?);
+    writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     Ok(())
 }
 
 fn print_table(
+    out: &mut dyn Write,
     args: &CompareArgs,
     image: &Image,
     whole: &Metrics,
     penumbra: Option<&Penumbra>,
     scale: f32,
-) {
-    println!("image      {}", args.image.display());
-    println!(
+) -> std::io::Result<()> {
+    writeln!(out, "image      {}", args.image.display())?;
+    writeln!(
+        out,
         "reference  {} ({}x{})",
         args.reference.display(),
         image.width,
         image.height
-    );
+    )?;
     let mut columns: Vec<(&str, Option<&Metrics>)> = vec![("whole", Some(whole))];
     if let (Some(p), Some(path)) = (penumbra, &args.reference_visibility) {
-        println!(
+        writeln!(
+            out,
             "penumbra   {:.2}% of pixels ({} of {}): {} < visibility < {} in {}",
             100.0 * p.fraction,
             p.pixels,
@@ -149,32 +155,42 @@ fn print_table(
             args.penumbra_lo,
             args.penumbra_hi,
             path.display()
-        );
+        )?;
         columns.push(("penumbra", p.metrics.as_ref()));
     }
     let titles: Vec<String> = columns.iter().map(|(t, _)| format!("{t:>10}")).collect();
-    println!("{:<10} {}", "", titles.join(" "));
-    let row = |name: &str, f: &dyn Fn(&Metrics) -> String| {
+    writeln!(out, "{:<10} {}", "", titles.join(" "))?;
+    let mut row = |name: &str, f: &dyn Fn(&Metrics) -> String| {
         let cells: Vec<String> = columns
             .iter()
             .map(|(_, m)| format!("{:>10}", m.map_or("-".into(), f)))
             .collect();
-        println!("{name:<10} {}", cells.join(" "));
+        writeln!(out, "{name:<10} {}", cells.join(" "))
     };
-    row("RMSE", &|m| format!("{:.6}", m.rmse));
-    row("PSNR dB", &|m| format_psnr(m.psnr_db));
-    row("max", &|m| format!("{:.6}", m.max_abs));
-    row("p99", &|m| format!("{:.6}", m.p99_abs));
-    row("mean", &|m| format!("{:.6}", m.mean_abs));
+    row("RMSE", &|m| format!("{:.6}", m.rmse))?;
+    row("PSNR dB", &|m| format_psnr(m.psnr_db))?;
+    row("max", &|m| format!("{:.6}", m.max_abs))?;
+    row("p99", &|m| format!("{:.6}", m.p99_abs))?;
+    row("mean", &|m| format!("{:.6}", m.mean_abs))?;
     row("SSIM", &|m| {
         m.ssim.map_or("-".into(), |s| format!("{s:.4}"))
-    });
+    })?;
     if let Some(path) = &args.heatmap {
-        println!(
-            "heat map   {}: inferno, black = 0 to pale yellow = {scale:.6} (the largest error)",
-            path.display()
-        );
+        if whole.max_abs > 0.0 {
+            writeln!(
+                out,
+                "heat map   {}: inferno, black = 0 to pale yellow = {scale:.6} (the largest error)",
+                path.display()
+            )?;
+        } else {
+            writeln!(
+                out,
+                "heat map   {}: all black (the images are identical)",
+                path.display()
+            )?;
+        }
     }
+    Ok(())
 }
 
 fn format_psnr(db: f64) -> String {

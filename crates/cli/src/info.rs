@@ -1,3 +1,5 @@
+use std::io::Write;
+
 use lightmesh_core::Lattice;
 use serde_json::json;
 use shading::effects::{plan_effects, EffectsOverride};
@@ -17,7 +19,14 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         step.is_finite() && step > 0.0,
         "--step must be a positive length, got {step}"
     );
-    let suggested_cc = (span / step).ceil().max(1.0) as u64;
+    let suggested = (span / step).ceil().max(1.0);
+    anyhow::ensure!(
+        suggested <= u32::MAX as f32,
+        "--step {step} is too fine for this scene: it gives {suggested:e} light points along \
+         its {span} extent, beyond what --cc takes"
+    );
+    let suggested_cc = suggested as u32;
+    let out = &mut std::io::stdout().lock();
     let requested = scene.shadow_modes();
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
     let plan = plan_effects(
@@ -60,17 +69,17 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "plan": plan,
             "notes": notes,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         return Ok(());
     }
-    println!("scene    {}", args.scene.display());
-    println!("triangles {}", scene.triangles.len());
+    writeln!(out, "scene    {}", args.scene.display())?;
+    writeln!(out, "triangles {}", scene.triangles.len())?;
     let closed = scene
         .objects
         .iter()
         .filter(|o| o.closed.is_closed())
         .count();
-    println!("objects  {} ({closed} closed)", scene.objects.len());
+    writeln!(out, "objects  {} ({closed} closed)", scene.objects.len())?;
     for o in &scene.objects {
         let state = if o.closed.is_closed() {
             "closed".to_string()
@@ -80,34 +89,38 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
                 o.closed.boundary_edges, o.closed.bad_edges, o.closed.doubled_faces
             )
         };
-        println!(
+        writeln!(
+            out,
             "  {:<24} {:>8} triangles  {state}",
             o.name,
             o.triangles.end - o.triangles.start
-        );
+        )?;
     }
     for l in &scene.lights {
-        println!(
+        writeln!(
+            out,
             "light    {}: position {:?}, intensity {:?}",
             l.name, l.position, l.intensity
-        );
+        )?;
     }
-    println!(
+    writeln!(
+        out,
         "camera   eye {:?} target {:?} up {:?} vfov {}",
         camera.eye, camera.target, camera.up, camera.vfov_deg
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "bounds   {:?} .. {:?} (extent {:?})",
         b.min,
         b.max,
         b.extent()
-    );
-    println!("light mesh: step h = {step} gives CC = {suggested_cc}");
+    )?;
+    writeln!(out, "light mesh: step h = {step} gives CC = {suggested_cc}")?;
     for line in plan {
-        println!("plan     {line}");
+        writeln!(out, "plan     {line}")?;
     }
     for n in notes {
-        println!("note     {n}");
+        writeln!(out, "note     {n}")?;
     }
     Ok(())
 }

@@ -11,6 +11,7 @@ mod info;
 mod progress;
 mod summary;
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -26,6 +27,9 @@ fn main() -> ExitCode {
     };
     let code = match run(args) {
         Ok(code) => code,
+        // A reader that stops early (`lmm-cli info --json | head`) is not
+        // an error of ours: whatever it read was written whole.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
             ExitCode::from(1)
@@ -33,6 +37,13 @@ fn main() -> ExitCode {
     };
     drop(guard);
     code
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 /// The error and its causes, each cause shown only when the message before
@@ -81,8 +92,12 @@ fn init_logging(args: &args::Cli) -> anyhow::Result<TraceGuard> {
         return Ok(None);
     };
     if path.extension().is_some_and(|e| e == "json") {
+        // tracing-chrome opens its file on its own thread and panics when
+        // it cannot: open it here, so that the error names the file.
+        let file = std::fs::File::create(path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot write the trace: {e}", path.display()))?;
         let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new()
-            .file(path)
+            .writer(file)
             .include_args(true)
             .build();
         registry.with(layer).init();
@@ -109,10 +124,15 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
             let job = r.to_job();
             let bar = progress::Bar::new(args.quiet || r.json);
             let (report, _frame) = shading::pipeline::run(&job, &bar)?;
+            let out = &mut std::io::stdout().lock();
             if r.json {
-                println!("{}", serde_json::to_string_pretty(&summary::json(&report))?);
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(&summary::json(&report))?
+                )?;
             } else if !args.quiet {
-                summary::print(&report);
+                summary::print(out, &report)?;
             }
         }
         args::Command::Info(i) => info::run(&i)?,
@@ -120,7 +140,13 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
         args::Command::Assemble(a) => {
             shading::output::assemble(&a.parts, &a.out)?;
             if !args.quiet {
-                println!("wrote {} from {} parts", a.out.display(), a.parts.len());
+                let out = &mut std::io::stdout().lock();
+                writeln!(
+                    out,
+                    "wrote {} from {} parts",
+                    a.out.display(),
+                    a.parts.len()
+                )?;
             }
         }
     }

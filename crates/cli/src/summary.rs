@@ -1,3 +1,4 @@
+use std::io::Write;
 use std::time::Duration;
 
 use lightmesh_core::templates::Origin;
@@ -8,35 +9,38 @@ fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
 
-pub fn print(r: &RenderReport) {
+pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
     let c = &r.counters;
     let v = &c.visibility;
     let t = &r.times;
-    if let Some(out) = &r.out {
-        println!(
+    if let Some(path) = &r.out {
+        writeln!(
+            out,
             "wrote {} ({}x{}, {} spp, method {})",
-            out.display(),
+            path.display(),
             r.width,
             r.height,
             r.spp,
             r.method
-        );
+        )?;
     }
-    println!(
+    writeln!(
+        out,
         "scene    {}: {} triangles, {} objects ({} closed), {} lights",
         r.scene.display(),
         r.triangles,
         r.objects,
         r.closed_objects,
         r.lights
-    );
+    )?;
     for note in &r.notes {
-        println!("note     {note}");
+        writeln!(out, "note     {note}")?;
     }
     for line in &r.plan {
-        println!("plan     {line}");
+        writeln!(out, "plan     {line}")?;
     }
-    println!(
+    writeln!(
+        out,
         "accel    {} {:?}: {} cells, {} subgrids, {} refs, {} light tables, {} light-bin refs, {:.1} MiB",
         r.accel.kind,
         r.accel.resolution,
@@ -46,8 +50,9 @@ pub fn print(r: &RenderReport) {
         r.accel.target_tables,
         r.accel.light_bin_references,
         r.accel.memory_bytes as f64 / (1 << 20) as f64
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "time     load {:.3}s  build {:.3}s  setup {:.3}s  render {:.3}s  write {:.3}s  ({} threads)",
         secs(t.load),
         secs(t.build),
@@ -55,17 +60,19 @@ pub fn print(r: &RenderReport) {
         secs(t.render),
         secs(t.write),
         r.threads
-    );
+    )?;
     let render_s = secs(t.render).max(1e-9);
-    println!(
+    writeln!(
+        out,
         "rays     primary {}  shadow {}  reflection {}  ({:.2} M rays/s)",
         c.primary_rays,
         v.shadow_rays,
         c.reflection_rays,
         (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays) as f64 / render_s / 1e6
-    );
+    )?;
     if v.short_rays + v.parity_segments + v.lit_classes + v.sets > 0 {
-        println!(
+        writeln!(
+        out,
             "lmm      short rays {}  parity segments {}  classes by a seen light {}  empty-set fallbacks {}  open fallbacks {}  surface fallbacks {}  ambiguous parity {}  mean set size {:.2}",
             v.short_rays,
             v.parity_segments,
@@ -75,24 +82,26 @@ pub fn print(r: &RenderReport) {
             v.surface_fallbacks,
             v.ambiguous_parity,
             mean_set(v)
-        );
+        )?;
     }
     if let Some(origin) = &r.template {
         let (how, path) = match origin {
             Origin::Loaded { path } => ("loaded", path),
             Origin::Generated { written } => ("generated", written),
         };
-        println!(
+        writeln!(
+        out,
             "template {how} {}; boundary-first shortcuts {} (of {} sets), tests saved {}; sets from cell masks {}",
             path.display(),
             v.bf_shortcuts,
             v.sets,
             v.bf_tests_saved,
             v.sets_from_masks
-        );
+        )?;
     }
     if let Some(m) = &r.light_mesh {
-        println!(
+        writeln!(
+            out,
             "mesh     light points {} total, {} initialised ({:.3} %), {} classified; {:.1} MiB {}",
             m.points_total,
             m.points_initialised,
@@ -104,11 +113,12 @@ pub fn print(r: &RenderReport) {
             } else {
                 format!("in {} bricks", m.bricks_allocated)
             }
-        );
+        )?;
     }
     if let Some(m) = r.peak_memory_bytes {
-        println!("memory   peak {:.1} MiB", m as f64 / (1 << 20) as f64);
+        writeln!(out, "memory   peak {:.1} MiB", m as f64 / (1 << 20) as f64)?;
     }
+    Ok(())
 }
 
 fn mean_set(v: &lightmesh_core::Counters) -> f64 {

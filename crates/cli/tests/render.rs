@@ -452,6 +452,68 @@ fn an_unknown_output_extension_fails_before_the_render() {
     );
 }
 
+/// So is an output in a directory that does not exist (it used to fail
+/// only when the finished image was written).
+#[test]
+fn an_output_in_a_missing_directory_fails_before_the_render() {
+    let (e, out) = refused_before_any_work("no-such-dir/frame.png", &["--method", "lmm"]);
+    assert!(e.contains(&out) && e.contains("does not exist"), "{e}");
+}
+
+/// A trace file that cannot be created is an error naming it, exit 1 (the
+/// Chrome trace writer panicked on it: exit 134).
+#[test]
+fn an_unwritable_trace_file_is_an_error_not_a_panic() {
+    let tmp = temp("trace");
+    for name in ["trace.json", "trace.folded"] {
+        let trace = tmp.path().join("no-such-dir").join(name);
+        let trace = trace.to_str().expect("utf8");
+        let out = tmp.path().join("frame.png");
+        let out = out.to_str().expect("utf8");
+        let o = lmm(&[
+            "render",
+            "scenes/cornell.toml",
+            "--out",
+            out,
+            "--trace",
+            trace,
+        ]);
+        let e = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{name}: {e}");
+        assert!(
+            e.contains(trace) && e.contains("cannot write the trace"),
+            "{e}"
+        );
+        assert!(!e.contains("panicked"), "{e}");
+        assert!(!Path::new(out).exists(), "{name}: rendered anyway");
+    }
+}
+
+/// A reader that stops early is no error: `lmm-cli info --json | head -1`
+/// exits 0 with nothing on stderr (println! panicked on the closed pipe).
+#[test]
+fn a_reader_closing_stdout_early_is_not_an_error() {
+    use std::process::Stdio;
+    for args in [
+        &["info", "scenes/cornell.toml", "--json"][..],
+        &["info", "scenes/cornell.toml"][..],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_lmm-cli"))
+            .current_dir(workspace())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run lmm-cli");
+        // Closed before lmm-cli writes a byte: its first write fails.
+        drop(child.stdout.take());
+        let o = child.wait_with_output().expect("wait");
+        let e = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {e}");
+        assert!(e.is_empty(), "{args:?}: {e}");
+    }
+}
+
 #[test]
 fn region_parts_assemble_into_the_full_render() {
     let tmp = temp("parts");

@@ -25,6 +25,13 @@ pub enum OutputError {
     },
     #[error("{path}: {message}")]
     Part { path: PathBuf, message: String },
+    #[error(
+        "{path}: the image has transparent pixels, and compare reads colour only: \
+         flatten it onto its background first"
+    )]
+    Transparent { path: PathBuf },
+    #[error("{path}: cannot write image: directory {dir} does not exist")]
+    NoDirectory { path: PathBuf, dir: PathBuf },
 }
 
 /// A linear-RGB image read back from a file.
@@ -35,7 +42,10 @@ pub struct Image {
     pub pixels: Vec<Vec3>,
 }
 
-/// Reads a PNG (8-bit sRGB, converted to linear) or EXR (linear) image.
+/// Reads a PNG (8- or 16-bit sRGB, converted to linear at full precision)
+/// or EXR (linear) image. An alpha channel must be opaque everywhere:
+/// colour over a transparent pixel is not what anyone sees, and
+/// compositing it onto a guessed background would make the numbers up.
 pub fn read_image(path: &Path) -> Result<Image, OutputError> {
     let err = |source| OutputError::Read {
         path: path.to_path_buf(),
@@ -43,14 +53,26 @@ pub fn read_image(path: &Path) -> Result<Image, OutputError> {
     };
     let img = image::open(path).map_err(err)?;
     let (width, height) = (img.width(), img.height());
+    let color = img.color();
+    if color.has_alpha() && img.to_rgba32f().pixels().any(|p| p.0[3] < 1.0) {
+        return Err(OutputError::Transparent {
+            path: path.to_path_buf(),
+        });
+    }
     let is_exr = path
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    let bits = color.bits_per_pixel() / u16::from(color.channel_count());
     let pixels = if is_exr {
         img.into_rgb32f()
             .pixels()
             .map(|p| Vec3::from_array(p.0))
+            .collect()
+    } else if bits > 8 {
+        img.into_rgb16()
+            .pixels()
+            .map(|p| Vec3::from_array(p.0.map(|v| srgb_to_linear(f32::from(v) / 65535.0))))
             .collect()
     } else {
         img.into_rgb8()
@@ -241,6 +263,22 @@ impl ImageFormat {
     }
 }
 
+/// Whether [`write_frame`] can write `path`, as far as can be known
+/// before the render: a known extension, in a directory that exists.
+pub fn check_destination(path: &Path) -> Result<ImageFormat, OutputError> {
+    let format = ImageFormat::of(path)?;
+    // "spot.png" has the empty parent: the working directory.
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => {
+            Err(OutputError::NoDirectory {
+                path: path.to_path_buf(),
+                dir: dir.to_path_buf(),
+            })
+        }
+        _ => Ok(format),
+    }
+}
+
 /// Writes `frame` to `path`; the extension picks the format.
 pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputError> {
     let _span = tracing::info_span!("write_image", path = %path.display()).entered();
@@ -376,7 +414,11 @@ pub fn write_srgb8(
 
 /// Inverse of the sRGB transfer function for an 8-bit value.
 pub fn srgb8_to_linear(v: u8) -> f32 {
-    let s = v as f32 / 255.0;
+    srgb_to_linear(f32::from(v) / 255.0)
+}
+
+/// Inverse of the sRGB transfer function, for `s` in [0, 1].
+pub fn srgb_to_linear(s: f32) -> f32 {
     if s <= 0.040_45 {
         s / 12.92
     } else {

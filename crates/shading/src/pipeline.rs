@@ -20,7 +20,7 @@ use lightmesh_core::{
 };
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode};
-use crate::output::{write_frame, Aov, ImageFormat, OutputError, PartInfo};
+use crate::output::{check_destination, write_frame, Aov, OutputError, PartInfo};
 use crate::render::{Frame, Integrator, PrimaryRays, Region, RenderCounters, RenderOptions};
 use crate::{load_scene, RenderSettings, Scene, SceneError};
 
@@ -786,9 +786,10 @@ pub fn run(
     job: &RenderJob,
     progress: &dyn Progress,
 ) -> Result<(RenderReport, Frame), PipelineError> {
-    // A typo in the output's name fails now, not after the render.
+    // A typo in the output's name or directory fails now, not after the
+    // render.
     if let Some(out) = &job.out {
-        ImageFormat::of(out)?;
+        check_destination(out)?;
     }
     let mut prepared = prepare(job)?;
     let t = Instant::now();
