@@ -612,6 +612,7 @@ fn segments_to_targets(
                     geometry::offset_ray_origin(
                         q,
                         (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
+                        t,
                     )
                 }
                 _ => vertex_or_midpoint(r, tris),

@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 
 use accel_grid::{build_accelerator, AccelConfig, AccelKind, Accelerator, BruteForce};
-use geometry::{offset_ray_origin, Aabb, Camera, Ray, Triangles, Vec3};
+use geometry::{Aabb, Camera, Ray, Triangles, Vec3};
 use glam::DVec3;
 use lightmesh_core::{
     Counters, Lattice, LightMesh, LmmParams, LmmVisibility, LocalClass, LocalVisibility,
@@ -466,7 +466,7 @@ fn classify(
     let mut c = Counters::default();
     let mut shaded = 0;
     for sp in points {
-        let origin = offset_ray_origin(sp.p, sp.n);
+        let origin = sp.ray_origin(accel.triangles());
         let d = solids
             .iter()
             .map(|s| s.signed_distance(origin))
@@ -502,7 +502,7 @@ fn inside_bit_near_edges_corners_and_thin_features_is_right() {
     // By parity segments only, and with the eye, by classes from the light.
     for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
         let (inside, outside, failures, shaded, c) =
-            classify(solids, |d| d > 1e-6, &|_| Vec::new(), eye);
+            classify(solids, |d| d > 1e-8, &|_| Vec::new(), eye);
         assert_no_misclassified(&failures);
         eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
         let decided = c.parity_segments + c.lit_classes;
@@ -571,7 +571,7 @@ fn leaning_solids(_: &Lattice) -> Vec<Solid> {
     ]
 }
 
-/// Floor points in the wedges under a leaning box, a few millionths from
+/// Floor points in the wedges under a leaning box, 2e-7 to 2e-5 from
 /// the edge it rests on: their offset origins lie inside the box, farther
 /// from its faces than the origin's rounding gap, so only the step from
 /// the point to its origin tells. Every light point classified from them
@@ -582,7 +582,7 @@ fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
         let mut pts = Vec::new();
         for k in 0..=16 {
             let z = -0.1 + 0.05 * k as f32;
-            for d in [1e-6f32, 3e-6, 5e-6, 8e-6, 1.2e-5, 1.6e-5, 2e-5] {
+            for d in [2e-7f32, 5e-7, 1e-6, 3e-6, 5e-6, 8e-6, 1.2e-5, 1.6e-5, 2e-5] {
                 for x in [0.2 + d, 0.2 - d] {
                     pts.push(ShadePoint {
                         p: Vec3::new(x, 0.0, z),
@@ -600,6 +600,103 @@ fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
     assert!(c.ambiguous_parity > 20, "{c:?}");
     assert!(
         inside > 20 && outside > 500,
+        "{inside} inside, {outside} outside"
+    );
+}
+
+/// A small box resting on a large tilted slab near the origin: shaded
+/// points on the box's faces a hair above the slab start their parity
+/// segments closer to the slab than a segment from there can be told to
+/// cross it or not (that rounding follows the slab's 100-unit corners, not
+/// the small box's own offset), so they must take their classes from the
+/// viewpoint. Every light point classified must agree with the closed form.
+#[test]
+fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
+    let tilt = glam::Quat::from_rotation_z(0.3);
+    let slab = Solid {
+        name: "slab",
+        tris: mapped_box(
+            Vec3::new(-100.0, -1.0, -100.0),
+            Vec3::new(100.0, 0.0, 100.0),
+            |v| tilt * v,
+        ),
+    };
+    // The box's base on the slab's top plane, its sides upright in the
+    // slab's frame.
+    let small = Solid {
+        name: "small box",
+        tris: mapped_box(
+            Vec3::new(-0.05, 0.0, -0.05),
+            Vec3::new(0.05, 0.1, 0.05),
+            |v| tilt * v,
+        ),
+    };
+    let tris: Vec<[Vec3; 3]> = slab.tris.iter().chain(&small.tris).copied().collect();
+    let accel = build_accelerator(
+        AccelKind::Nested,
+        Triangles::new(tris.clone()),
+        &AccelConfig::default(),
+    )
+    .expect("accel");
+    let bounds = Aabb::new(Vec3::splat(-0.3), Vec3::splat(0.3));
+    let params = LmmParams {
+        cc: 60,
+        ki: 2.0,
+        local_vis: LocalVisibility::Ct,
+        templates: false,
+        ..LmmParams::default()
+    };
+    let light = Vec3::new(0.4, 4.0, 0.3);
+    let vis = LmmVisibility::new(
+        accel.as_ref(),
+        vec![light],
+        bounds,
+        params,
+        vec![false; tris.len()],
+        None,
+    )
+    .expect("light mesh");
+    // Points on the box's four side faces, 1e-7 to 1e-4 above the slab
+    // (in the slab's frame), each with its own triangle.
+    let first_small = slab.tris.len();
+    let mut points = Vec::new();
+    for (k, t) in small.tris.iter().enumerate() {
+        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+        let up = tilt * Vec3::Y;
+        if n.dot(up).abs() > 0.5 {
+            continue;
+        }
+        for f in [0.1f32, 0.5, 0.9] {
+            for h in [1e-7f32, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4] {
+                // A point of the face at height h in the slab's frame.
+                let local = t.map(|v| tilt.inverse() * v);
+                let (lo, hi) = local
+                    .iter()
+                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), &v| {
+                        (a.min(v), b.max(v))
+                    });
+                let q = lo + (hi - lo) * Vec3::new(f, 0.0, f);
+                let q = Vec3::new(q.x, h, q.z);
+                points.push(ShadePoint {
+                    p: tilt * q,
+                    n,
+                    prim: (first_small + k) as u32,
+                });
+            }
+        }
+    }
+    assert!(points.len() > 50, "{}", points.len());
+    let mut c = Counters::default();
+    for sp in &points {
+        let mut out = [0.0f32];
+        vis.visibility_all(sp, &mut out, &mut c);
+        assert!((0.0..=1.0).contains(&out[0]));
+    }
+    let (inside, outside, failures) = audit(vis.mesh(), &[slab, small]);
+    eprintln!("{inside} inside, {outside} outside, {c:?}");
+    assert_no_misclassified(&failures);
+    assert!(
+        inside > 50 && outside > 50,
         "{inside} inside, {outside} outside"
     );
 }

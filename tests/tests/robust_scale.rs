@@ -74,8 +74,8 @@ const MARGIN: f64 = 2.5 * KI as f64 * 40.0 / CC as f64;
 
 /// Tolerances: pixels (of 4800) allowed a colour difference above 2/255,
 /// and the allowed mean visibility difference. Measured values (see
-/// docs/robustness.md) are at most 1 pixel and 2.1e-4 for the scaled
-/// scenes, and 7 pixels and 6.3e-4 translated by 1e5 (there a hit point
+/// docs/robustness.md) are 0 for the scaled scenes, and at most 4 pixels
+/// and 6.3e-4 translated by 1e5 (there a hit point
 /// moves by up to one f32 step, 0.0078, and RT's shadow rays start 8 ulps
 /// of the coordinates off the surface, 0.05 units); the bounds leave
 /// slack of about a factor 2.
@@ -134,7 +134,7 @@ fn scaled_and_translated_scenes_render_the_same_image_without_acne_or_leaks() {
 /// (about 0.05 units at a 1e5 offset); with Waechter and Binder's 256 ulps
 /// it was 1.5 units, above the wall, and the shadow vanished. Checked
 /// through `segment_blocked`, the shadow ray RT and LMM's empty-set
-/// fallback both use, at the origin (offset 2^-16) and 1e5 from it.
+/// fallback both use, at the origin (8 ulps of the ground's 20-unit corners) and 1e5 from it.
 #[test]
 fn low_occluders_keep_their_shadow_at_a_1e5_offset() {
     check_low_wall(Vec3::ZERO);
@@ -167,9 +167,15 @@ fn check_low_wall(offset: Vec3) {
             // far face, in f64.
             let t = (f64::from(half) - f64::from(p.x)) / f64::from(light.x - p.x);
             let y = t * f64::from(light.y);
-            let blocked = || {
-                lightmesh_core::segment_blocked(accel.as_ref(), offset + p, Vec3::Y, offset + light)
+            // The ground's top face under p: the triangle its offset follows.
+            let down = geometry::Ray::new(offset + p + Vec3::Y, -Vec3::Y);
+            let hit = accel.intersect(&down, 0.0, 2.0).expect("the ground");
+            let sp = lightmesh_core::ShadePoint {
+                p: offset + p,
+                n: Vec3::Y,
+                prim: hit.prim,
             };
+            let blocked = || lightmesh_core::segment_blocked(accel.as_ref(), &sp, offset + light);
             // The segment rises towards the light, so clearing the far
             // face's top clears the wall.
             if y > f64::from(height) + 0.05 {
@@ -190,4 +196,39 @@ fn check_low_wall(offset: Vec3) {
         (0, 0),
         "offset {offset:?}: {leaks} of {shadowed} shadowed ground points lit, {acne} of {clear} lit ones shadowed"
     );
+}
+
+/// Scaled by a power of two, every coordinate and every rounding scales
+/// exactly, so the image must not change at all: no length in the renderer
+/// may be absolute. The ray offset's old 2^-16 floor was one: at 2^-20 it
+/// was 40 % of the scene's width (8 times the occluder's thickness) and
+/// changed RT's hard shadows on 303 of the 4800
+/// pixels (LMM ot's on 17).
+#[test]
+fn power_of_two_scales_render_the_same_image_bit_for_bit() {
+    let tmp = TempDir::new("scale-pow2");
+    let base = ShadowScene::new(1.0, Vec3::ZERO, LIGHT);
+    for (mname, method) in methods() {
+        let render = |s: &ShadowScene| {
+            render_with(s.scene(SIZE), method, |j| {
+                j.templates_dir = tmp.root().to_path_buf()
+            })
+            .0
+        };
+        let reference = render(&base);
+        for k in [-20i32, -10, 10, 20] {
+            let frame = render(&ShadowScene::new(2f32.powi(k), Vec3::ZERO, LIGHT));
+            let differ = (reference.visibility.iter())
+                .zip(&frame.visibility)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert_eq!(
+                differ,
+                0,
+                "{mname} at 2^{k}: {:?}",
+                diff(&reference, &frame)
+            );
+            assert_eq!(frame.pixels, reference.pixels, "{mname} at 2^{k}");
+        }
+    }
 }

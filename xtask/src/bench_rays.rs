@@ -365,7 +365,11 @@ fn ray_set(camera: &geometry::Camera, accel: &dyn Accelerator, scene: &shading::
                 }
                 for (i, l) in scene.lights.iter().enumerate() {
                     if n.dot(l.position - p) > 0.0 {
-                        out.push((Ray::segment(offset_ray_origin(p, n), l.position), (i, px)));
+                        let tri = accel.triangles().get(hit.prim);
+                        out.push((
+                            Ray::segment(offset_ray_origin(p, n, tri), l.position),
+                            (i, px),
+                        ));
                     }
                 }
             }

@@ -26,7 +26,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut all = Vec::new();
     for &ns in &args.ns {
         for &ki in &args.ki {
-            all.push(Params::new(ns, ki).with_context(|| format!("ns={ns} kI={ki}"))?);
+            let params = Params::new(ns, ki).with_context(|| format!("ns={ns} kI={ki}"))?;
+            // `--ns 4,4` names one file twice: write it once.
+            if !all.contains(&params) {
+                all.push(params);
+            }
         }
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -35,12 +39,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     println!("|---|---|---|---|---|---|");
     let mut total = 0u64;
-    for params in all {
+    for &params in &all {
         total += write_one(&out, params)?;
     }
     println!(
         "wrote {} files, {total} bytes in total, to {}",
-        args.ns.len() * args.ki.len(),
+        all.len(),
         out.display()
     );
     Ok(())

@@ -64,11 +64,14 @@ pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
     let render_s = secs(t.render).max(1e-9);
     writeln!(
         out,
-        "rays     primary {}  shadow {}  reflection {}  ({:.2} M rays/s)",
+        "rays     primary {}  shadow {}  reflection {}  ({:.2} M queries/s of the render, with LMM's short rays and parity segments)",
         c.primary_rays,
         v.shadow_rays,
         c.reflection_rays,
-        (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays) as f64 / render_s / 1e6
+        (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays + v.parity_segments)
+            as f64
+            / render_s
+            / 1e6
     )?;
     if v.short_rays + v.parity_segments + v.lit_classes + v.sets > 0 {
         writeln!(

@@ -19,6 +19,6 @@ mod triangle;
 pub use aabb::Aabb;
 pub use camera::{Camera, CameraError};
 pub use glam::Vec3;
-pub use ray::{offset_ray_origin, ray_offset_bound, Ray};
+pub use ray::{offset_ray_origin, ray_offset, ray_offset_bound, Ray};
 pub use topology::{check_closed, ClosedReport};
 pub use triangle::{PackedTriangle, TriHit, Triangles, WatertightRay};

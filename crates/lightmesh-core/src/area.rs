@@ -4,7 +4,7 @@
 //! (`method.md` section 7, `docs/references.md`).
 
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, Vec3};
+use geometry::Vec3;
 use rand::SeedableRng;
 use rand_pcg::Pcg32;
 
@@ -78,7 +78,7 @@ impl Visibility for AreaLightMc<'_> {
         let Some(cone) = Cone::new(sp.p, c, self.radius) else {
             return 1.0;
         };
-        let origin = offset_ray_origin(sp.p, sp.n);
+        let origin = sp.ray_origin(self.accel.triangles());
         let seed = point_seed(sp.p, AREA_SALT ^ light as u64);
         let mut rng = Pcg32::seed_from_u64(seed);
         let mut lit = 0u32;

@@ -271,6 +271,9 @@ pub(crate) struct TriangleBuckets {
     /// Rounding allowance of the plane test: 1e-12 times the members'
     /// coordinate magnitude (see `within`).
     plane_slack: f64,
+    /// The largest distance [`Self::any_within_rounding`] may count a
+    /// member at: half the ray offset of the members' largest coordinate.
+    max_rounding_gap: f32,
 }
 
 impl std::fmt::Debug for TriangleBuckets {
@@ -298,6 +301,7 @@ impl TriangleBuckets {
                 members: Vec::new(),
                 planes: Vec::new(),
                 plane_slack: 0.0,
+                max_rounding_gap: 0.0,
             };
         }
         let ext = bounds.extent();
@@ -350,6 +354,8 @@ impl TriangleBuckets {
             members: chosen.iter().map(|&t| t as u32).collect(),
             planes: member_tris.iter().map(|t| plane(t)).collect(),
             plane_slack: 1e-12 * f64::from(bounds.min.abs().max(bounds.max.abs()).max_element()),
+            max_rounding_gap: 0.5
+                * geometry::ray_offset_bound(bounds.min.abs().max(bounds.max.abs()).max_element()),
         }
     }
 
@@ -385,6 +391,28 @@ impl TriangleBuckets {
 
     /// Whether some selected triangle has a point at distance <= `d` from
     /// `x` (exact, in f64; deterministic for given inputs).
+    /// Whether a member lies within `d` of `x`, or within half the ray
+    /// offset a point of it would get ([`geometry::ray_offset`] of `x` and
+    /// its vertices): how far a segment from `x` may be from it and still
+    /// cross it or not by rounding, which grows with the member's size as
+    /// well as with `x`'s coordinates (a small object's point next to a
+    /// large slab).
+    pub(crate) fn any_within_rounding(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
+        let reach = d.max(
+            self.max_rounding_gap
+                .max(0.5 * geometry::ray_offset_bound(x.abs().max_element())),
+        );
+        let (lo, hi) = padded(x, x, reach);
+        self.any_member(lo, hi, |m| {
+            let tri = &tris[self.members[m] as usize];
+            let q = Query {
+                x,
+                d: d.max(0.5 * geometry::ray_offset(x, tri)),
+            };
+            self.near(tris, m, &q)
+        })
+    }
+
     pub(crate) fn any_within(&self, tris: &[[Vec3; 3]], x: Vec3, d: f32) -> bool {
         let q = Query { x, d };
         let (lo, hi) = padded(x, x, d);

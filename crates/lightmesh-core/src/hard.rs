@@ -1,5 +1,5 @@
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, Ray, Vec3};
+use geometry::{Ray, Vec3};
 
 use crate::{Counters, ShadePoint, Visibility};
 
@@ -79,7 +79,7 @@ impl Lights {
         i: usize,
         counters: &mut Counters,
     ) -> f32 {
-        self.lit_from(accel, offset_ray_origin(sp.p, sp.n), i, counters)
+        self.lit_from(accel, sp.ray_origin(accel.triangles()), i, counters)
     }
 }
 
@@ -111,12 +111,13 @@ impl<'a> HardShadows<'a> {
     }
 }
 
-/// Whether the segment from surface point `p` (normal `n`, facing the side
+/// Whether the segment from shaded point `sp` (its normal facing the side
 /// the segment leaves towards) to `target` is blocked. The origin is offset
-/// off the surface; the far end stops just short of the target so that a
-/// light lying on a surface does not shadow itself.
-pub fn segment_blocked(accel: &dyn Accelerator, p: Vec3, n: Vec3, target: Vec3) -> bool {
-    blocked_from(accel, offset_ray_origin(p, n), target)
+/// off the surface ([`ShadePoint::ray_origin`]); the far end stops just
+/// short of the target so that a light lying on a surface does not shadow
+/// itself.
+pub fn segment_blocked(accel: &dyn Accelerator, sp: &ShadePoint, target: Vec3) -> bool {
+    blocked_from(accel, sp.ray_origin(accel.triangles()), target)
 }
 
 /// The far end of every occlusion segment, in units of the segment.

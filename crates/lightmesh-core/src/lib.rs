@@ -44,7 +44,7 @@ pub use params::{LmmError, LmmParams, LocalVisibility, DEFAULT_NS, MAX_KI};
 /// types (and `load_or_generate`) through the crate that uses them.
 pub use templates_gen as templates;
 
-use geometry::Vec3;
+use geometry::{ray_offset, Triangles, Vec3};
 
 /// A surface point being shaded.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -58,8 +58,31 @@ pub struct ShadePoint {
     pub p: Vec3,
     /// Unit geometric normal, turned to face the side the eye ray came from.
     pub n: Vec3,
-    /// The triangle hit.
+    /// The triangle hit, an index into the accelerator's triangles: the
+    /// offset of the point's rays follows its vertices' coordinates
+    /// ([`ShadePoint::ray_offset`]), and `ct` leaves it out of the step
+    /// from P to its offset origin.
     pub prim: u32,
+}
+
+impl ShadePoint {
+    /// How far this point's rays start off its surface
+    /// ([`geometry::ray_offset`] with its triangle in `tris`; a `prim`
+    /// outside `tris` counts as a triangle at the point itself).
+    pub fn ray_offset(&self, tris: &Triangles) -> f32 {
+        let tri = tris
+            .as_slice()
+            .get(self.prim as usize)
+            .copied()
+            .unwrap_or([self.p; 3]);
+        ray_offset(self.p, &tri)
+    }
+
+    /// Where this point's rays start: off the surface along `n` by
+    /// [`Self::ray_offset`].
+    pub fn ray_origin(&self, tris: &Triangles) -> Vec3 {
+        self.p + self.n * self.ray_offset(tris)
+    }
 }
 
 /// Per-thread counters. Each worker owns one and they are summed at the end,

@@ -6,7 +6,7 @@
 //! jittered strata and the per-point seed.
 
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, Aabb, Vec3};
+use geometry::{Aabb, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
@@ -95,7 +95,7 @@ impl<'a> LmmLimit<'a> {
         counters: &mut Counters,
         mut on_visible: impl FnMut(Vec3, &mut Counters),
     ) -> u32 {
-        let origin = offset_ray_origin(sp.p, sp.n);
+        let origin = sp.ray_origin(self.accel.triangles());
         let (t, b) = sp.n.any_orthonormal_pair();
         let mut rng = Pcg32::seed_from_u64(point_seed(sp.p, LIMIT_SALT));
         let mut visible = 0;

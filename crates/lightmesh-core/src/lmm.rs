@@ -6,9 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use accel_grid::Accelerator;
-use geometry::{
-    offset_ray_origin, ray_offset_bound, Aabb, PackedTriangle, Ray, Vec3, WatertightRay,
-};
+use geometry::{ray_offset_bound, Aabb, PackedTriangle, Ray, Vec3, WatertightRay};
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::{FewDistinct, TriangleBuckets};
@@ -456,8 +454,8 @@ impl<'a> LmmVisibility<'a> {
     /// The shaded point's offset origin.
     fn origin(&self, sp: &ShadePoint) -> Origin {
         Origin {
-            at: offset_ray_origin(sp.p, sp.n),
-            gap: 0.5 * ray_offset_bound(sp.p.abs().max_element()),
+            at: sp.ray_origin(self.accel.triangles()),
+            gap: 0.5 * sp.ray_offset(self.accel.triangles()),
             from: sp.p,
             own: sp.prim,
         }
@@ -1055,7 +1053,9 @@ impl<'a> LmmVisibility<'a> {
         }
         c.parity_segments += 1;
         let tris = self.accel.triangles().as_slice();
-        if ct.closed.any_within(tris, origin.at, origin.gap) || offset_crosses(ct, tris, &origin) {
+        if ct.closed.any_within_rounding(tris, origin.at, origin.gap)
+            || offset_crosses(ct, tris, &origin)
+        {
             c.ambiguous_parity += 1;
             closed_parity(self.accel, ct, x, ct.viewpoint)
         } else {

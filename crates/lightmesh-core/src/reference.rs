@@ -3,18 +3,20 @@
 //! (`method.md` section 7).
 
 use accel_grid::Accelerator;
-use geometry::{offset_ray_origin, Vec3};
+use geometry::Vec3;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 use crate::hard::blocked_from;
+use crate::ShadePoint;
 
 /// The fraction of the front half-ball {y : |y - p| < r, n . (y - p) >= 0}
-/// whose points see `light` (the segment y -> light is unblocked, the test
-/// light points use). With `local`, only the samples locally visible from
-/// `p` count (segment from `p`, offset along `n`, to y unblocked), which is
-/// the limit of LMM with exact local visibility (`ot`).
+/// of shaded point `sp` (p, n) whose points see `light` (the segment
+/// y -> light is unblocked, the test light points use). With `local`, only
+/// the samples locally visible from `p` count (segment from `p`'s offset
+/// origin, as LMM's, to y unblocked), which is the limit of LMM with exact
+/// local visibility (`ot`).
 ///
 /// Samples are uniform in volume and Latin-hypercube stratified in
 /// (radius^3, cos theta, phi), from a fixed `seed`: the same arguments give
@@ -23,15 +25,15 @@ use crate::hard::blocked_from;
 #[allow(clippy::too_many_arguments)]
 pub fn reference_half_ball_visibility(
     accel: &dyn Accelerator,
-    p: Vec3,
-    n: Vec3,
+    sp: &ShadePoint,
     r: f32,
     light: Vec3,
     local: bool,
     samples: u32,
     seed: u64,
 ) -> f32 {
-    let origin = offset_ray_origin(p, n);
+    let (p, n) = (sp.p, sp.n);
+    let origin = sp.ray_origin(accel.triangles());
     let (tx, ty) = tangent_frame(n);
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut strata: [Vec<u32>; 3] = std::array::from_fn(|_| (0..samples).collect());

@@ -26,7 +26,7 @@ pub enum OutputError {
     #[error("{path}: {message}")]
     Part { path: PathBuf, message: String },
     #[error(
-        "{path}: the image has transparent pixels, and compare reads colour only: \
+        "{path}: the image has transparent pixels, and only colour is read: \
          flatten it onto its background first"
     )]
     Transparent { path: PathBuf },

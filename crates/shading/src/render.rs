@@ -388,7 +388,7 @@ impl Integrator<'_> {
             } else {
                 ray.dir - 2.0 * ray.dir.dot(ng) * ng
             };
-            let r = Ray::new(offset_ray_origin(p, ng), dir);
+            let r = Ray::new(offset_ray_origin(p, ng, &[v0, v1, v2]), dir);
             c.reflection_rays += 1;
             l += mat.kr * self.trace(&r, depth + 1, c).0;
         }

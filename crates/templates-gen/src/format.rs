@@ -24,8 +24,9 @@ const ENTRY_LEN: usize = 8;
 const CHECKSUM_LEN: usize = 4;
 
 /// Why bytes are not a valid template file for the expected parameters.
-/// Checked in this order: length of the fixed header, magic, version,
-/// parameters, declared sizes against the length, checksum, contents.
+/// Checked in this order: magic (once its 8 bytes are there), length of the
+/// fixed header, version, parameters, declared point count, declared sizes
+/// against the length, checksum, contents.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum FormatError {
     #[error("truncated: {len} bytes, at least {needed} needed")]
@@ -34,7 +35,7 @@ pub enum FormatError {
     BadMagic { found: [u8; 8] },
     #[error("unsupported format version {found} (this build reads version {FORMAT_VERSION})")]
     UnsupportedVersion { found: u32 },
-    #[error("parameters differ: file has ns={found_ns} kI={found_ki}, expected {expected}")]
+    #[error("parameters differ: file has ns={found_ns} kI={found_ki:?}, expected {expected}")]
     ParamsMismatch {
         found_ns: u32,
         found_ki: f32,
@@ -354,6 +355,13 @@ mod tests {
         );
         let err = Template::from_bytes(&bytes, params(2, 1.1)).unwrap_err();
         assert!(matches!(err, FormatError::ParamsMismatch { .. }), "{err}");
+        // Both sides name kI alike (an integer kI printed as 2 and 2.0).
+        let two = Template::generate(params(2, 2.0)).to_bytes();
+        let err = Template::from_bytes(&two, params(2, 3.0)).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "parameters differ: file has ns=2 kI=2.0, expected ns=2 kI=3.0"
+        );
 
         // A flipped bit in the declared offset count changes the expected
         // length, so it is caught before the checksum.

@@ -71,8 +71,15 @@ fn the_reference_sampler_matches_the_analytic_fraction() {
         let want = analytic_fraction(f64::from(px), f64::from(r));
         for local in [false, true] {
             let p = Vec3::new(px, 0.0, 0.02);
-            let got =
-                reference_half_ball_visibility(&accel, p, UP, r, LIGHT, local, 20_000, k as u64);
+            let got = reference_half_ball_visibility(
+                &accel,
+                &sp(p, UP),
+                r,
+                LIGHT,
+                local,
+                20_000,
+                k as u64,
+            );
             assert!(
                 (f64::from(got) - want).abs() < 0.01,
                 "d = {d}: sampled {got}, analytic {want}"

@@ -53,7 +53,7 @@ fn points_inside_a_closed_box_leak_shadow_without_local_visibility() {
     let mut worst_none = 0.0f32;
     for (k, &p) in probes().iter().enumerate() {
         let reference =
-            reference_half_ball_visibility(&accel, p, UP, r, light, true, 20_000, k as u64);
+            reference_half_ball_visibility(&accel, &sp(p, UP), r, light, true, 20_000, k as u64);
         assert!(
             (ct[k] - reference).abs() <= BOUND,
             "ct at {p:?}: {} vs {reference}",
@@ -96,8 +96,15 @@ fn ct_leaks_through_a_closed_wall_thinner_than_r_and_ot_does_not() {
         let r = vis.lattice().r();
         for (k, &p) in probes().iter().enumerate() {
             let v = all(&vis, &sp(p, UP), 1, &mut c)[0];
-            let reference =
-                reference_half_ball_visibility(&accel, p, UP, r, light, true, 20_000, k as u64);
+            let reference = reference_half_ball_visibility(
+                &accel,
+                &sp(p, UP),
+                r,
+                light,
+                true,
+                20_000,
+                k as u64,
+            );
             assert!(reference < 1e-3, "the wall shadows all P sees: {reference}");
             match mode {
                 LocalVisibility::Ot => assert_eq!(v, 0.0, "ot at {p:?}"),

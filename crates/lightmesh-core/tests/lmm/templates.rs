@@ -508,7 +508,7 @@ fn formula_2(
             (LocalVisibility::None, _) | (_, LocalClass::Outside) => true,
             (_, LocalClass::Inside) => false,
             (_, LocalClass::OpenNear | LocalClass::SurfaceNear) => {
-                !segment_blocked(accel, s.p, s.n, l.point(idx))
+                !segment_blocked(accel, s, l.point(idx))
             }
             (_, LocalClass::Unknown) => panic!("light point {idx:?} of a set left undecided"),
         };

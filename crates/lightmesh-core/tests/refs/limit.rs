@@ -190,7 +190,7 @@ fn the_limit_agrees_with_the_latin_hypercube_reference_where_walls_cut_the_ball(
     for (k, s) in near_the_wall(20).into_iter().enumerate() {
         let got = all(&vis, &s, lights.len(), &mut c);
         for (i, &l) in lights.iter().enumerate() {
-            let want = reference_half_ball_visibility(&accel, s.p, s.n, r, l, true, m, k as u64);
+            let want = reference_half_ball_visibility(&accel, &s, r, l, true, m, k as u64);
             assert!(
                 (f64::from(got[i]) - f64::from(want)).abs() < tol,
                 "{:?} light {i}: limit {}, reference {want}",
@@ -222,8 +222,7 @@ fn samples_behind_a_wall_are_excluded() {
     assert_eq!(all(&vis, &s, 1, &mut c)[0], 0.0);
     assert_eq!(rt(&accel, &s, light), 0.0);
     // Without the local filter the far side leaks light in.
-    let leak =
-        reference_half_ball_visibility(&accel, s.p, s.n, vis.radius(), light, false, 4096, 0);
+    let leak = reference_half_ball_visibility(&accel, &s, vis.radius(), light, false, 4096, 0);
     assert!(leak > 0.1, "leak {leak}");
 }
 
