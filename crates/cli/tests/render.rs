@@ -457,7 +457,10 @@ fn an_unknown_output_extension_fails_before_the_render() {
 #[test]
 fn an_output_in_a_missing_directory_fails_before_the_render() {
     let (e, out) = refused_before_any_work("no-such-dir/frame.png", &["--method", "lmm"]);
-    assert!(e.contains(&out) && e.contains("does not exist"), "{e}");
+    assert!(
+        e.contains(&out) && e.contains("is not an existing directory"),
+        "{e}"
+    );
 }
 
 /// A trace file that cannot be created is an error naming it, exit 1 (the

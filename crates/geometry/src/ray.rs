@@ -46,11 +46,13 @@ const REL: f32 = 8.0 * f32::EPSILON / 2.0;
 /// 6 % of the pixels; 3 % of a Cornell box so scaled). Without it the
 /// offset scales with the scene, so a scene scaled by a power of two
 /// renders the same image (tests/tests/robust_scale.rs).
+#[inline]
 pub fn ray_offset_bound(magnitude: f32) -> f32 {
     (REL * magnitude).max(f32::MIN_POSITIVE)
 }
 
 /// How far [`offset_ray_origin`] moves `p`, a point of triangle `tri`.
+#[inline]
 pub fn ray_offset(p: Vec3, tri: &[Vec3; 3]) -> f32 {
     let magnitude = tri
         .iter()
@@ -71,6 +73,7 @@ pub fn ray_offset(p: Vec3, tri: &[Vec3; 3]) -> f32 {
 /// point itself was interpolated from the vertices, so a wall at x = 0 in a
 /// scene 500 units wide needs an offset of the order of ulp(500), not of
 /// ulp(0), even at its corner nearest the origin.
+#[inline]
 pub fn offset_ray_origin(p: Vec3, n: Vec3, tri: &[Vec3; 3]) -> Vec3 {
     p + n * ray_offset(p, tri)
 }

@@ -1,5 +1,5 @@
 use accel_grid::Accelerator;
-use geometry::{Ray, Vec3};
+use geometry::{Ray, Triangles, Vec3};
 
 use crate::{Counters, ShadePoint, Visibility};
 
@@ -94,6 +94,9 @@ impl From<Vec<Vec3>> for Lights {
 #[derive(Debug)]
 pub struct HardShadows<'a> {
     accel: &'a dyn Accelerator,
+    /// The accelerator's triangles, held so that a shaded point's origin
+    /// costs no call through the accelerator.
+    tris: &'a Triangles,
     lights: Lights,
 }
 
@@ -101,8 +104,23 @@ impl<'a> HardShadows<'a> {
     pub fn new(accel: &'a dyn Accelerator, lights: impl Into<Lights>) -> Self {
         HardShadows {
             accel,
+            tris: accel.triangles(),
             lights: lights.into(),
         }
+    }
+
+    /// Where the shadow rays of `sp` start ([`ShadePoint::ray_origin`]):
+    /// computed once per point, for all its lights.
+    #[inline]
+    pub fn origin(&self, sp: &ShadePoint) -> Vec3 {
+        sp.ray_origin(self.tris)
+    }
+
+    /// The visibility of light `light` from `origin`, a point's
+    /// [`Self::origin`]: 1 or 0, by one shadow ray.
+    #[inline]
+    pub fn visibility_from(&self, origin: Vec3, light: usize, counters: &mut Counters) -> f32 {
+        self.lights.lit_from(self.accel, origin, light, counters)
     }
 
     /// The position of light `i`.
@@ -132,15 +150,17 @@ pub(crate) fn blocked_from(accel: &dyn Accelerator, origin: Vec3, target: Vec3) 
 
 impl Visibility for HardShadows<'_> {
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32 {
-        self.lights.lit(self.accel, sp, light, counters)
+        self.visibility_from(self.origin(sp), light, counters)
     }
 
     /// One shadow ray per light in front of the surface; lights behind it
     /// get 0 without a ray.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
+        let mut origin = None;
         for (i, (v, &light)) in out.iter_mut().zip(self.lights.positions()).enumerate() {
             *v = if sp.n.dot(light - sp.p) > 0.0 {
-                self.lights.lit(self.accel, sp, i, counters)
+                let origin = *origin.get_or_insert_with(|| self.origin(sp));
+                self.visibility_from(origin, i, counters)
             } else {
                 0.0
             };

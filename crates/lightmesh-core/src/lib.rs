@@ -44,7 +44,7 @@ pub use params::{LmmError, LmmParams, LocalVisibility, DEFAULT_NS, MAX_KI};
 /// types (and `load_or_generate`) through the crate that uses them.
 pub use templates_gen as templates;
 
-use geometry::{ray_offset, Triangles, Vec3};
+use geometry::{ray_offset, ray_offset_bound, Triangles, Vec3};
 
 /// A surface point being shaded.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,17 +69,17 @@ impl ShadePoint {
     /// How far this point's rays start off its surface
     /// ([`geometry::ray_offset`] with its triangle in `tris`; a `prim`
     /// outside `tris` counts as a triangle at the point itself).
+    #[inline]
     pub fn ray_offset(&self, tris: &Triangles) -> f32 {
-        let tri = tris
-            .as_slice()
-            .get(self.prim as usize)
-            .copied()
-            .unwrap_or([self.p; 3]);
-        ray_offset(self.p, &tri)
+        match tris.as_slice().get(self.prim as usize) {
+            Some(tri) => ray_offset(self.p, tri),
+            None => ray_offset_bound(self.p.abs().max_element()),
+        }
     }
 
     /// Where this point's rays start: off the surface along `n` by
     /// [`Self::ray_offset`].
+    #[inline]
     pub fn ray_origin(&self, tris: &Triangles) -> Vec3 {
         self.p + self.n * self.ray_offset(tris)
     }

@@ -30,7 +30,7 @@ pub enum OutputError {
          flatten it onto its background first"
     )]
     Transparent { path: PathBuf },
-    #[error("{path}: cannot write image: directory {dir} does not exist")]
+    #[error("{path}: cannot write image: {dir} is not an existing directory")]
     NoDirectory { path: PathBuf, dir: PathBuf },
 }
 

@@ -711,6 +711,8 @@ impl Visibility for RoutedVisibility<'_> {
             return;
         }
         let mut soft_needed = false;
+        // One origin for all the point's hard shadow rays.
+        let mut origin = None;
         for (i, v) in out.iter_mut().enumerate() {
             *v = 1.0;
             if !needs_test(i) {
@@ -718,7 +720,10 @@ impl Visibility for RoutedVisibility<'_> {
             }
             match self.soft_index.get(i).copied().flatten() {
                 Some(_) if self.soft.is_some() => soft_needed = true,
-                _ if self.in_front(sp, i) => *v = self.hard.visibility(sp, i, counters),
+                _ if self.in_front(sp, i) => {
+                    let origin = *origin.get_or_insert_with(|| self.hard.origin(sp));
+                    *v = self.hard.visibility_from(origin, i, counters);
+                }
                 _ => *v = 0.0,
             }
         }
