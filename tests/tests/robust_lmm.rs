@@ -396,6 +396,28 @@ fn face_points(prim: usize, t: &[Vec3; 3]) -> Vec<ShadePoint> {
         .collect()
 }
 
+/// `ct` without templates at kI 2 over `bounds`, every triangle closed,
+/// one light above the scenes of the parity tests.
+fn ct_light_mesh(accel: &dyn Accelerator, bounds: Aabb, cc: u32) -> LmmVisibility<'_> {
+    let params = LmmParams {
+        cc,
+        ki: 2.0,
+        local_vis: LocalVisibility::Ct,
+        templates: false,
+        ..LmmParams::default()
+    };
+    let open = vec![false; accel.triangles().len()];
+    LmmVisibility::new(
+        accel,
+        vec![Vec3::new(0.4, 4.0, 0.3)],
+        bounds,
+        params,
+        open,
+        None,
+    )
+    .expect("light mesh")
+}
+
 /// A light mesh under `ct` over [`solids`], fed the shaded points that
 /// `keep` accepts (by the signed distance of their offset origin to the
 /// nearest other solid); returns the audit of every light point it
@@ -420,23 +442,7 @@ fn classify(
     let all = Triangles::new(tris.clone());
     assert!(all.bounds().min.cmpge(bounds.min).all() && all.bounds().max.cmple(bounds.max).all());
     let accel = build_accelerator(AccelKind::Nested, all, &AccelConfig::default()).expect("accel");
-    let params = LmmParams {
-        cc: 20,
-        ki: 2.0,
-        local_vis: LocalVisibility::Ct,
-        templates: false,
-        ..LmmParams::default()
-    };
-    let light = Vec3::new(0.4, 4.0, 0.3);
-    let vis = LmmVisibility::new(
-        accel.as_ref(),
-        vec![light],
-        bounds,
-        params,
-        vec![false; tris.len()],
-        None,
-    )
-    .expect("light mesh");
+    let vis = ct_light_mesh(accel.as_ref(), bounds, 20);
     let vis = match eye {
         Some(eye) => vis.with_viewpoint(eye),
         None => vis,
@@ -639,23 +645,7 @@ fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
     )
     .expect("accel");
     let bounds = Aabb::new(Vec3::splat(-0.3), Vec3::splat(0.3));
-    let params = LmmParams {
-        cc: 60,
-        ki: 2.0,
-        local_vis: LocalVisibility::Ct,
-        templates: false,
-        ..LmmParams::default()
-    };
-    let light = Vec3::new(0.4, 4.0, 0.3);
-    let vis = LmmVisibility::new(
-        accel.as_ref(),
-        vec![light],
-        bounds,
-        params,
-        vec![false; tris.len()],
-        None,
-    )
-    .expect("light mesh");
+    let vis = ct_light_mesh(accel.as_ref(), bounds, 60);
     // Points on the box's four side faces, 1e-7 to 1e-4 above the slab
     // (in the slab's frame), each with its own triangle.
     let first_small = slab.tris.len();

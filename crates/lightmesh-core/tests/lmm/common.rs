@@ -1,6 +1,6 @@
 //! Scene building blocks and helpers shared by the LMM tests.
 
-use accel_grid::BruteForce;
+use accel_grid::{Accelerator, BruteForce};
 use geometry::{check_closed, Aabb, Triangles, Vec3};
 use lightmesh_core::{
     Counters, HardShadows, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ShadePoint,
@@ -134,6 +134,21 @@ pub fn rt(accel: &BruteForce, s: &ShadePoint, light: Vec3) -> f32 {
 }
 
 pub const UP: Vec3 = Vec3::Y;
+
+/// The fraction of the front half-ball of radius `r` over the ground
+/// point `p` that is locally visible from it and sees `light`: the
+/// reference `ct` and `ot` must match (20,000 samples, seed `k`).
+pub fn local_reference(accel: &dyn Accelerator, p: Vec3, r: f32, light: Vec3, k: usize) -> f32 {
+    lightmesh_core::reference::reference_half_ball_visibility(
+        accel,
+        &sp(p, UP),
+        r,
+        light,
+        true,
+        20_000,
+        k as u64,
+    )
+}
 
 /// The class of every light point, in the lattice's x-fastest order.
 pub fn classes(vis: &LmmVisibility<'_>) -> Vec<LocalClass> {

@@ -2,7 +2,6 @@
 //! to it, or behind a wall thinner than the sphere.
 
 use geometry::Vec3;
-use lightmesh_core::reference::reference_half_ball_visibility;
 use lightmesh_core::{Counters, LocalVisibility};
 
 use crate::common::*;
@@ -52,8 +51,7 @@ fn points_inside_a_closed_box_leak_shadow_without_local_visibility() {
     let (ot, _, _) = run(LocalVisibility::Ot);
     let mut worst_none = 0.0f32;
     for (k, &p) in probes().iter().enumerate() {
-        let reference =
-            reference_half_ball_visibility(&accel, &sp(p, UP), r, light, true, 20_000, k as u64);
+        let reference = local_reference(&accel, p, r, light, k);
         assert!(
             (ct[k] - reference).abs() <= BOUND,
             "ct at {p:?}: {} vs {reference}",
@@ -96,15 +94,7 @@ fn ct_leaks_through_a_closed_wall_thinner_than_r_and_ot_does_not() {
         let r = vis.lattice().r();
         for (k, &p) in probes().iter().enumerate() {
             let v = all(&vis, &sp(p, UP), 1, &mut c)[0];
-            let reference = reference_half_ball_visibility(
-                &accel,
-                &sp(p, UP),
-                r,
-                light,
-                true,
-                20_000,
-                k as u64,
-            );
+            let reference = local_reference(&accel, p, r, light, k);
             assert!(reference < 1e-3, "the wall shadows all P sees: {reference}");
             match mode {
                 LocalVisibility::Ot => assert_eq!(v, 0.0, "ot at {p:?}"),

@@ -2,7 +2,6 @@
 //! falls back to exact short rays there and does not leak.
 
 use geometry::Vec3;
-use lightmesh_core::reference::reference_half_ball_visibility;
 use lightmesh_core::{Counters, LocalVisibility};
 
 use crate::common::*;
@@ -45,15 +44,7 @@ fn ct_does_not_leak_through_a_single_sided_wall() {
             .map(|&p| all(&vis, &sp(p, UP), 1, &mut c)[0])
             .collect();
         for (k, &p) in probes.iter().enumerate() {
-            let reference = reference_half_ball_visibility(
-                &accel,
-                &sp(p, UP),
-                r,
-                light,
-                true,
-                20_000,
-                k as u64,
-            );
+            let reference = local_reference(&accel, p, r, light, k);
             // Not exactly 0: a sample within 1e-5 |y - P| behind the wall
             // passes the short ray's end gap (the `segment_blocked` rule).
             assert!(reference < 1e-3, "the wall shadows all P sees: {reference}");
