@@ -87,16 +87,26 @@ fn lone_box(half: f32, light: (Vec3, Vec3), eye: Vec3, target: Vec3, size: u32) 
 fn a_single_convex_object_needs_no_shadow_ray_and_no_light_point() {
     let light = (Vec3::new(2.0, 4.0, 3.0), Vec3::splat(20.0));
     let one_box = || lone_box(1.0, light, Vec3::new(3.0, 3.0, 5.0), Vec3::ZERO, 32);
+    // Without the proof the same scene costs shadow rays, and RT's exact
+    // shadow rays find every lit face unblocked: the image the proof must
+    // give, for LMM too (the proof skips its approximation altogether).
+    let (reference, counters) = render_with(one_box(), Method::Rt, |_| {});
+    assert!(counters.visibility.shadow_rays > 0);
+    let lit = reference.visibility.iter().filter(|&&v| v == 1.0).count();
+    assert!(lit > 100, "{lit} lit pixels");
     for method in [Method::Rt, lmm()] {
         let r = render(one_box(), method);
         assert_eq!(r.counters.visibility.shadow_rays, 0, "{}", method.name());
         assert_eq!(r.points_initialised.unwrap_or(0), 0, "{}", method.name());
         assert!(r.counters.lights_unoccludable > 0);
+        assert_eq!(
+            r.frame.visibility,
+            reference.visibility,
+            "{}",
+            method.name()
+        );
+        assert_eq!(r.frame.pixels, reference.pixels, "{}", method.name());
     }
-    // Without the proof the same scene costs shadow rays: the test above
-    // measures the plan, not an empty image.
-    let (_, counters) = render_with(one_box(), Method::Rt, |_| {});
-    assert!(counters.visibility.shadow_rays > 0);
 }
 
 /// A camera inside a closed convex box (a room) with the light outside:

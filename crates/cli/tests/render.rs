@@ -558,9 +558,22 @@ fn info_lists_objects_closedness_and_the_plan() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let objects = v["objects"].as_array().expect("objects");
-    assert!(!objects.is_empty());
-    assert!(objects.iter().all(|o| o["closed"] == true));
-    assert!(v["suggested_cc"].as_u64().expect("cc") >= 1);
+    // Against the scene as the library loads it, each object's closedness
+    // found again from its triangles.
+    let scene = shading::load_scene(&workspace().join("scenes/paper/gazebo.toml")).expect("scene");
+    assert_eq!(objects.len(), scene.objects.len());
+    assert!(objects.len() > 1);
+    for (o, want) in objects.iter().zip(&scene.objects) {
+        let range = want.triangles.start as usize..want.triangles.end as usize;
+        let closed = geometry::check_closed(&scene.triangles.as_slice()[range.clone()]).is_closed();
+        assert_eq!(o["name"], want.name.as_str());
+        assert_eq!(o["triangles"], range.len());
+        assert_eq!(o["closed"], closed, "{}", want.name);
+    }
+    assert_eq!(v["triangles"], scene.triangles.len());
+    // The suggested CC of the default step (1/100 of the X extent) is the
+    // paper's 100.
+    assert_eq!(v["suggested_cc"], 100);
     assert!(!v["plan"].as_array().expect("plan").is_empty());
 }
 

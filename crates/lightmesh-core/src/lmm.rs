@@ -1661,6 +1661,16 @@ mod tests {
                 );
                 let placed = t.place(&l, p).expect("finite point");
                 assert!(placed.clip.is_none(), "cc {cc} ki {ki} ns {ns} at {p:?}");
+                // And independently of the template's own reach: every
+                // point of the set lies in the lattice.
+                let dims = l.dims().map(i64::from);
+                for d in placed.set.all() {
+                    let idx: [i64; 3] = std::array::from_fn(|k| placed.base[k] + i64::from(d[k]));
+                    assert!(
+                        (0..3).all(|k| (0..dims[k]).contains(&idx[k])),
+                        "cc {cc} ki {ki} ns {ns} at {p:?}: {idx:?} outside {dims:?}"
+                    );
+                }
             }
         }
     }

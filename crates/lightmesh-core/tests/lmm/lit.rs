@@ -151,21 +151,28 @@ fn classes_from_seen_lights_equal_parity_classes_on_random_scenes() {
     );
 }
 
-/// 30 lights: the first 27 have their bits in the flag word and decide
-/// classes, the last three (bits in the next word) take no part.
+/// 30 lights: only the first 27 have their bits in the flag word and may
+/// decide classes; the last three (bits in the next word) take no part.
+/// One light at a time sees the scene, the other 29 are shut in a closed
+/// box far outside the lattice, where no light point sees them: light 26
+/// alone decides classes, light 27 alone decides none.
 #[test]
 fn lights_past_the_flag_word_decide_no_class() {
-    let mut s = random_scene(0);
-    let mut rng = Pcg64::seed_from_u64(5);
-    while s.lights.len() < 30 {
-        let l = Vec3::new(
-            rng.gen_range(-3.0..3.0),
-            rng.gen_range(2.0..5.0),
-            rng.gen_range(-3.0..3.0),
-        );
-        s.lights.push(l);
-    }
-    let points = seen_points(&s, &s.scene.accel(), 200, 7);
-    let (lit, _) = compare_routes(&s, &points, "30 lights");
-    assert!(lit.lit_classes > 0, "{lit:?}");
+    let one_visible = |visible: usize| {
+        let mut s = random_scene(0);
+        let sky = s.lights[0];
+        let shut = Vec3::new(100.0, 0.0, 0.0);
+        // The lattice keeps the scene's own bounds.
+        s.scene = s.scene.closed(cuboid(shut - Vec3::ONE, shut + Vec3::ONE));
+        s.lights = (0..30)
+            .map(|i| if i == visible { sky } else { shut })
+            .collect();
+        let points = seen_points(&s, &s.scene.accel(), 200, 7);
+        compare_routes(&s, &points, &format!("light {visible} of 30")).0
+    };
+    let last_in_word = one_visible(26);
+    assert!(last_in_word.lit_classes > 0, "{last_in_word:?}");
+    let first_past = one_visible(27);
+    assert_eq!(first_past.lit_classes, 0, "{first_past:?}");
+    assert!(first_past.parity_segments > 0, "{first_past:?}");
 }

@@ -3,7 +3,7 @@
 
 use accel_grid::Accelerator;
 use geometry::{Aabb, Ray, Vec3};
-use lightmesh_core::{Counters, Lattice, LmmVisibility, LocalVisibility, ShadePoint};
+use lightmesh_core::{Counters, Lattice, LmmError, LmmVisibility, LocalVisibility, ShadePoint};
 
 use crate::common::*;
 
@@ -171,20 +171,30 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     let accel = scene.accel();
     let p = params(10, 2.0, LocalVisibility::Ct);
     let bounds = scene.bounds();
-    let short = vec![false; 3];
-    assert!(LmmVisibility::new(&accel, vec![Vec3::Y], bounds, p, short, None).is_err());
-    let inf_light = vec![Vec3::new(f32::NAN, 1.0, 0.0)];
-    assert!(LmmVisibility::new(&accel, inf_light, bounds, p, scene.open.clone(), None).is_err());
+    let error = |lights: Vec<Vec3>, bounds: Aabb, open: Vec<bool>| {
+        LmmVisibility::new(&accel, lights, bounds, p, open, None).expect_err("a bad input")
+    };
+    let tris = accel.triangles().len();
+    assert_eq!(
+        error(vec![Vec3::Y], bounds, vec![false; 3]),
+        LmmError::OpenPrimsLength {
+            got: 3,
+            expected: tris
+        }
+    );
+    let nan_light = vec![Vec3::Y, Vec3::new(f32::NAN, 1.0, 0.0)];
+    assert_eq!(
+        error(nan_light, bounds, scene.open.clone()),
+        LmmError::NonFiniteLight(1)
+    );
     let bad_bounds = Aabb::new(Vec3::ZERO, Vec3::splat(f32::INFINITY));
-    assert!(LmmVisibility::new(
-        &accel,
-        vec![Vec3::Y],
-        bad_bounds,
-        p,
-        scene.open.clone(),
-        None
-    )
-    .is_err());
+    assert_eq!(
+        error(vec![Vec3::Y], bad_bounds, scene.open.clone()),
+        LmmError::NonFiniteBounds {
+            min: [0.0; 3],
+            max: [f32::INFINITY; 3]
+        }
+    );
     let vis = lmm(&accel, &scene, &[Vec3::new(0.0, 3.0, 0.0)], bounds, p);
     let mut c = Counters::default();
     let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];
