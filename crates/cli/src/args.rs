@@ -98,8 +98,10 @@ pub struct RenderArgs {
     /// Which buffer to write.
     #[arg(long, value_enum, default_value_t = AovArg::Color)]
     pub aov: AovArg,
+    /// Image width in pixels [default: the scene file's `[render] width`, else 512].
     #[arg(long)]
     pub width: Option<u32>,
+    /// Image height in pixels [default: the scene file's `[render] height`, else 512].
     #[arg(long)]
     pub height: Option<u32>,
     /// Samples per pixel (stratified).

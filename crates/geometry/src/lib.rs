@@ -4,7 +4,10 @@
 //! intersection), [`WatertightRay`] with [`WatertightRay::intersect`] (Woop,
 //! Benthin and Wald, JCGT 2013, with a half-open tie-break so that a ray
 //! through a shared edge or vertex hits exactly one triangle), [`offset_ray_origin`]
-//! (Waechter and Binder, Ray Tracing Gems ch. 6), [`Camera`], and
+//! and [`ray_offset`] (after Waechter and Binder, Ray Tracing Gems ch. 6, but
+//! scaled by the largest coordinate of the point and of its triangle's
+//! vertices, with no absolute floor, so that the offset scales with the
+//! scene), [`Camera`], and
 //! [`check_closed`] for the closedness check that LMM's `ct` mode needs.
 //!
 //! Architecture invariant: this crate does no I/O and knows nothing of

@@ -32,8 +32,9 @@ impl Ray {
 // the coordinate magnitude. They use 256 ulps; measured here
 // (tests/tests/analytic.rs, a wall at x = 0 in a 550-unit scene) 1 ulp
 // gives acne and 4 do not, while 16 already lift shadow rays over a
-// 0.8-unit wall at a 1e5 offset (tests/tests/robust_scale.rs): 8 ulps
-// keeps a factor 2 each way.
+// 0.8-unit wall at a 1e5 offset (tests/tests/robust_scale.rs): 4 eps of
+// the magnitude (4 to 8 ulps, as the magnitude lies high or low in its
+// binade) keeps a factor 2 each way.
 const REL: f32 = 8.0 * f32::EPSILON / 2.0;
 
 /// The largest distance [`offset_ray_origin`] moves a point when the point

@@ -12,8 +12,11 @@
 //! with the local visibility modes of [`LocalVisibility`] and the
 //! template accelerations of `docs/templates.md` ([`templates`]), with the
 //! sets as bit masks over the template's offset box and a per-thread memo
-//! of each cell's light points (`cell_masks.rs`). The
-//! [`mod@reference`] module holds LMM's continuous limit for error measurement.
+//! of each cell's light points (`cell_masks.rs`). [`LmmLimit`] (LMM's
+//! continuous limit) and [`AreaLightMc`] (Monte Carlo spherical area
+//! lights) render the references of the error measurements; the
+//! [`mod@reference`] module holds the per-point half-ball estimate the
+//! tests check them against.
 //! `docs/lmm.md` describes the method as implemented.
 //!
 //! Architecture invariant: this crate knows lights only as positions (and
