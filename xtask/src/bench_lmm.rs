@@ -90,36 +90,23 @@ impl Args {
 /// The command as given, for the table's header: every option that was
 /// set, defaults left out.
 fn command_line(args: &Args) -> String {
+    fn list<T: std::fmt::Display>(v: &[T]) -> String {
+        v.iter().map(T::to_string).collect::<Vec<_>>().join(",")
+    }
     let mut s = String::from("cargo xtask bench-lmm");
-    let list = |v: &[String]| v.join(",");
     if args.table != 34 {
         s += &format!(" --table {}", args.table);
     }
-    if !args.scenes.is_empty() {
-        let names: Vec<String> = args
-            .scenes
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect();
-        s += &format!(" --scenes {}", list(&names));
-    }
-    if !args.sizes.is_empty() {
-        s += &format!(
-            " --sizes {}",
-            list(&args.sizes.iter().map(u32::to_string).collect::<Vec<_>>())
-        );
-    }
-    if !args.cc.is_empty() {
-        s += &format!(
-            " --cc {}",
-            list(&args.cc.iter().map(u32::to_string).collect::<Vec<_>>())
-        );
-    }
-    if !args.ki.is_empty() {
-        s += &format!(
-            " --ki {}",
-            list(&args.ki.iter().map(f32::to_string).collect::<Vec<_>>())
-        );
+    let scenes: Vec<_> = args.scenes.iter().map(|p| p.display()).collect();
+    for (flag, given) in [
+        ("scenes", list(&scenes)),
+        ("sizes", list(&args.sizes)),
+        ("cc", list(&args.cc)),
+        ("ki", list(&args.ki)),
+    ] {
+        if !given.is_empty() {
+            s += &format!(" --{flag} {given}");
+        }
     }
     if args.runs != 3 {
         s += &format!(" --runs {}", args.runs);

@@ -94,8 +94,7 @@ fn init_logging(args: &args::Cli) -> anyhow::Result<TraceGuard> {
     if path.extension().is_some_and(|e| e == "json") {
         // tracing-chrome opens its file on its own thread and panics when
         // it cannot: open it here, so that the error names the file.
-        let file = std::fs::File::create(path)
-            .map_err(|e| anyhow::anyhow!("{}: cannot write the trace: {e}", path.display()))?;
+        let file = std::fs::File::create(path).map_err(|e| cannot_write_trace(path, e))?;
         let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new()
             .writer(file)
             .include_args(true)
@@ -103,14 +102,18 @@ fn init_logging(args: &args::Cli) -> anyhow::Result<TraceGuard> {
         registry.with(layer).init();
         return Ok(Some(Box::new(guard)));
     }
-    let (layer, guard) = tracing_flame::FlameLayer::with_file(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot write the trace: {e}", path.display()))?;
+    let (layer, guard) =
+        tracing_flame::FlameLayer::with_file(path).map_err(|e| cannot_write_trace(path, e))?;
     // Frames named module::span only: file and line would triple their
     // length and say nothing the span name does not.
     registry
         .with(layer.with_threads_collapsed(true).with_file_and_line(false))
         .init();
     Ok(Some(Box::new(guard)))
+}
+
+fn cannot_write_trace(path: &std::path::Path, e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("{}: cannot write the trace: {e}", path.display())
 }
 
 fn run(args: args::Cli) -> anyhow::Result<ExitCode> {

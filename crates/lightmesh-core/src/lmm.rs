@@ -453,9 +453,10 @@ impl<'a> LmmVisibility<'a> {
 
     /// The shaded point's offset origin.
     fn origin(&self, sp: &ShadePoint) -> Origin {
+        let offset = sp.ray_offset(self.accel.triangles());
         Origin {
-            at: sp.ray_origin(self.accel.triangles()),
-            gap: 0.5 * sp.ray_offset(self.accel.triangles()),
+            at: sp.p + sp.n * offset,
+            gap: 0.5 * offset,
             from: sp.p,
             own: sp.prim,
         }
