@@ -1191,3 +1191,74 @@ fn a_skin_mirroring_one_vertex_keeps_a_closed_mesh_closed() {
     assert_eq!(s.triangles.len(), 4);
     assert!(s.objects[0].closed.is_closed(), "{:?}", s.objects[0].closed);
 }
+
+/// A scene file may list one mesh file under any number of entries (a
+/// forest of one tree). The instances are placed apart and share the
+/// file's materials; its warnings are said once, not once per entry.
+#[test]
+fn a_mesh_file_listed_many_times_is_placed_each_time_and_warned_about_once() {
+    let tmp = TempDir::new("instances");
+    tmp.write("m.mtl", "newmtl glass\nKd 1 0 0\nd 0.2\n");
+    tmp.write(
+        "tri.obj",
+        "mtllib m.mtl\nusemtl glass\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    let entries: String = (0..3)
+        .map(|k| {
+            format!(
+                "[[mesh]]\nfile = \"tri.obj\"\ntranslate = [{}, 0, 0]\n",
+                2 * k
+            )
+        })
+        .collect();
+    let s = load_scene(&tmp.write("forest.toml", &entries)).expect("loads");
+    assert_eq!(s.triangles.len(), 3);
+    let xs: Vec<f32> = s.triangles.as_slice().iter().map(|t| t[0].x).collect();
+    assert_eq!(xs, [0.0, 2.0, 4.0]);
+    assert_eq!(s.materials.len(), 1, "{:?}", s.materials);
+    assert!(s
+        .material_of
+        .iter()
+        .all(|&m| s.materials[m as usize].kd == Vec3::X));
+    let said = s
+        .warnings
+        .iter()
+        .filter(|w| w.contains("transparent"))
+        .count();
+    assert_eq!(said, 1, "{:?}", s.warnings);
+}
+
+/// A few lines listing a large mesh many times must not run the loader
+/// out of memory (which aborts the process without naming anything): past
+/// the renderer's triangle cap (2^26) the error names the scene file and
+/// the entry that crosses it.
+#[test]
+fn a_scene_file_placing_more_triangles_than_the_cap_is_refused_by_entry() {
+    let tmp = TempDir::new("too-many");
+    // 2^16 triangles: a grid of 128 x 256 quads.
+    let (nx, ny) = (128, 256);
+    let mut obj = String::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            obj.push_str(&format!("v {i} {j} 0\n"));
+        }
+    }
+    let at = |i: usize, j: usize| j * (nx + 1) + i + 1;
+    for j in 0..ny {
+        for i in 0..nx {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            obj.push_str(&format!("f {a} {b} {c} {d}\n"));
+        }
+    }
+    tmp.write("grid.obj", &obj);
+    // 1,024 instances fill the cap exactly; the 1,025th crosses it.
+    let entries: String = (0..1025)
+        .map(|k| format!("[[mesh]]\nfile = \"grid.obj\"\ntranslate = [0, 0, {k}]\n"))
+        .collect();
+    let path = tmp.write("forest.toml", &entries);
+    let err = load_scene(&path).expect_err("over the cap").to_string();
+    assert!(
+        err.contains("forest.toml") && err.contains("mesh[1024]") && err.contains("67174400"),
+        "{err}"
+    );
+}

@@ -8,13 +8,14 @@
 //! `validate_*` function that names the key, apply it in [`load`], and
 //! document it in docs/scene-format.md.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 use glam::{DVec3, Mat3, Mat4, Quat, Vec3};
 use serde::Deserialize;
 
-use super::builder::{SceneBuilder, DEFAULT_AMBIENT};
+use super::builder::{SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES};
 use crate::effects::ShadowMode;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
 
@@ -184,15 +185,35 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     validate(&file).map_err(|m| b.invalid(m))?;
 
     let dir = path.parent().unwrap_or(Path::new(""));
-    let meshes = file
-        .mesh
-        .iter()
-        .enumerate()
-        .map(|(i, m)| load_mesh(dir, i, m).map_err(|msg| b.invalid(msg)))
-        .collect::<Result<Vec<_>, _>>()?;
+    // A file listed under many entries (a forest of one tree) is read once.
+    let mut files: HashMap<PathBuf, Rc<Scene>> = HashMap::new();
+    let mut meshes = Vec::with_capacity(file.mesh.len());
+    let mut placed = 0usize;
+    for (i, entry) in file.mesh.iter().enumerate() {
+        let scene = read_mesh(dir, i, entry, &mut files).map_err(|msg| b.invalid(msg))?;
+        // Before any instance is placed or copied: a few lines listing a
+        // large mesh many times would otherwise run out of memory, which
+        // aborts without naming the file.
+        placed = placed.saturating_add(scene.triangles.len());
+        if placed > MAX_TRIANGLES {
+            return Err(b.invalid(format!(
+                "mesh[{i}]: another {} triangles of `{}` bring the scene to {placed}, more than \
+                 the {MAX_TRIANGLES} the renderer takes",
+                scene.triangles.len(),
+                entry.file.display()
+            )));
+        }
+        let xf = Xform::new(entry);
+        check_placement(i, entry, &scene, &xf).map_err(|msg| b.invalid(msg))?;
+        meshes.push((scene, xf));
+    }
 
     let mut used_defs = vec![false; file.material.len()];
     let mut forced_ids: HashMap<&str, u32> = HashMap::new();
+    // Per file, not per entry: the ids of its own materials, so that its
+    // instances share them (and its warnings are said once).
+    let mut own_ids: HashMap<*const Scene, Vec<u32>> = HashMap::new();
+    let mut warned = HashSet::new();
     let (mut mesh_lights, mut mesh_camera) = (Vec::new(), None);
     for (i, (entry, (scene, xf))) in file.mesh.iter().zip(&meshes).enumerate() {
         let forced = match entry.material.as_deref() {
@@ -210,15 +231,19 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
             },
             None => None,
         };
-        add_mesh(
-            &mut b,
-            entry,
-            scene,
-            xf,
-            forced,
-            &file.material,
-            &mut used_defs,
-        );
+        let file_id = Rc::as_ptr(scene);
+        if warned.insert(file_id) {
+            for w in &scene.warnings {
+                b.warn(format!("{}: {w}", entry.file.display()));
+            }
+        }
+        let ids = match forced {
+            Some(id) => &vec![id; scene.materials.len()],
+            None => own_ids
+                .entry(file_id)
+                .or_insert_with(|| own_materials(&mut b, scene, &file.material, &mut used_defs)),
+        };
+        add_mesh(&mut b, entry, scene, xf, ids);
         mesh_lights.extend(scene.lights.iter().map(|l| PointLight {
             position: xf.point(l.position),
             ..l.clone()
@@ -469,8 +494,17 @@ fn normal_matrix(rotation: Quat, scale: Vec3) -> Mat3 {
     Mat3::from_quat(rotation) * Mat3::from_diagonal(relative.as_vec3())
 }
 
-fn load_mesh(dir: &Path, i: usize, e: &MeshEntry) -> Result<(Scene, Xform), String> {
+/// The mesh file of entry `i`, read on its first use.
+fn read_mesh(
+    dir: &Path,
+    i: usize,
+    e: &MeshEntry,
+    files: &mut HashMap<PathBuf, Rc<Scene>>,
+) -> Result<Rc<Scene>, String> {
     let file = dir.join(&e.file);
+    if let Some(scene) = files.get(&file) {
+        return Ok(Rc::clone(scene));
+    }
     let ext = file
         .extension()
         .and_then(|x| x.to_str())
@@ -490,9 +524,9 @@ fn load_mesh(dir: &Path, i: usize, e: &MeshEntry) -> Result<(Scene, Xform), Stri
     }
     let scene = super::load_scene(&file)
         .map_err(|err| format!("mesh[{i}].file `{}`: {err}", e.file.display()))?;
-    let xf = Xform::new(e);
-    check_placement(i, e, &scene, &xf)?;
-    Ok((scene, xf))
+    let scene = Rc::new(scene);
+    files.insert(file, Rc::clone(&scene));
+    Ok(scene)
 }
 
 /// Refuses a placement that leaves triangles whose normal length, from
@@ -573,7 +607,7 @@ fn resolve_material(
     b: &mut SceneBuilder,
     name: &str,
     defs: &[MaterialEntry],
-    meshes: &[(Scene, Xform)],
+    meshes: &[(Rc<Scene>, Xform)],
     used: &mut [bool],
 ) -> Option<u32> {
     let base = meshes
@@ -590,31 +624,25 @@ fn resolve_material(
     Some(b.add_material(m))
 }
 
-fn add_mesh(
+/// The file's own materials, with the [[material]] tables laid over them.
+fn own_materials(
     b: &mut SceneBuilder,
-    entry: &MeshEntry,
     scene: &Scene,
-    xf: &Xform,
-    forced: Option<u32>,
     defs: &[MaterialEntry],
     used: &mut [bool],
-) {
-    let label = entry.file.display().to_string();
-    for w in &scene.warnings {
-        b.warn(format!("{label}: {w}"));
-    }
-    let ids: Vec<u32> = match forced {
-        Some(id) => vec![id; scene.materials.len()],
-        None => scene
-            .materials
-            .iter()
-            .map(|m| {
-                let mut m = m.clone();
-                apply_defs(&mut m, defs, used);
-                b.add_material(m)
-            })
-            .collect(),
-    };
+) -> Vec<u32> {
+    scene
+        .materials
+        .iter()
+        .map(|m| {
+            let mut m = m.clone();
+            apply_defs(&mut m, defs, used);
+            b.add_material(m)
+        })
+        .collect()
+}
+
+fn add_mesh(b: &mut SceneBuilder, entry: &MeshEntry, scene: &Scene, xf: &Xform, ids: &[u32]) {
     let tris = scene.triangles.as_slice();
     for o in &scene.objects {
         let name = match (&entry.name, scene.objects.len()) {
