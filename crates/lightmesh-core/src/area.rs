@@ -15,17 +15,25 @@ use crate::{Counters, ShadePoint, Visibility};
 /// Salt of the per-(point, light) seed.
 const AREA_SALT: u64 = 0x6d63_2d61_7265_6100;
 
-/// V_i(P) = the fraction of the sphere of radius R around light i, as seen
-/// from P, that is unoccluded: (1/N) sum_k unblocked(P -> y_k), with y_k
-/// uniform in solid angle over the cone the sphere subtends at P (pbrt's
+/// V_i(P) = the cosine-weighted fraction of the sphere of radius R around
+/// light i, as seen from P, that is unoccluded:
+/// sum_k unblocked(P -> y_k) cos+_k / sum_k cos_k, with y_k uniform in
+/// solid angle over the cone the sphere subtends at P (pbrt's
 /// `Sphere::Sample(ref)`), jittered-stratified in (cos theta, phi) on a
-/// near-square grid.
+/// near-square grid, and cos_k the cosine between P's normal and the
+/// direction to y_k.
 ///
 /// Shading keeps the point light's I / d^2 and its centre direction: a
 /// uniformly emitting sphere of the same total power gives a point outside
-/// it the same unoccluded irradiance, so the fraction is the only change
-/// (`docs/references.md`). Samples below P's tangent plane count as
-/// blocked, without a ray; a point inside a light sphere is fully lit.
+/// it the same unoccluded irradiance (L times the integral of cos over the
+/// cone), so V times the point light's irradiance is the sphere's
+/// irradiance, the integral of L V cos, which pbrt estimates
+/// (`docs/references.md`). An unweighted fraction of the cone would not
+/// be: half a cone blocked at 60 degrees incidence with R / d = 0.3 gives
+/// 0.613, not 0.5. The ratio of sums makes a fully lit point exactly 1.
+/// Samples below P's tangent plane add no light, without a ray; where the
+/// horizon cuts the cone V is at most 1; a point inside a light sphere is
+/// fully lit.
 #[derive(Debug)]
 pub struct AreaLightMc<'a> {
     accel: &'a dyn Accelerator,
@@ -81,16 +89,25 @@ impl Visibility for AreaLightMc<'_> {
         let origin = sp.ray_origin(self.accel.triangles());
         let seed = point_seed(sp.p, AREA_SALT ^ light as u64);
         let mut rng = Pcg32::seed_from_u64(seed);
-        let mut lit = 0u32;
+        let (mut lit, mut all) = (0.0f32, 0.0f32);
         for k in 0..self.strata.samples() {
-            let y = cone.point(self.strata.sample(k, &mut rng));
-            if sp.n.dot(y - sp.p) <= 0.0 {
+            let (w, y) = cone.sample(self.strata.sample(k, &mut rng));
+            let cos = sp.n.dot(w);
+            all += cos;
+            if cos <= 0.0 {
                 continue;
             }
             counters.shadow_rays += 1;
-            lit += u32::from(!blocked_from(self.accel, origin, y));
+            if !blocked_from(self.accel, origin, y) {
+                lit += cos;
+            }
         }
-        lit as f32 / self.strata.samples() as f32
+        // A cone mostly below the horizon (its centre barely above): the
+        // shading term there is about 0 whatever V is.
+        if all <= 0.0 {
+            return 0.0;
+        }
+        (lit / all).min(1.0)
     }
 
     /// Lights whose centre is behind the surface get 0 and no rays (their
@@ -150,10 +167,11 @@ impl Cone {
         })
     }
 
-    /// The point of the near sphere surface in direction `u` of [0, 1)^2:
-    /// cos theta uniform in [cos theta_max, 1] (u[0]) and phi uniform (u[1])
-    /// make the directions uniform in solid angle over the cone.
-    fn point(&self, u: [f32; 2]) -> Vec3 {
+    /// The unit direction `u` of [0, 1)^2 stands for, and the point of the
+    /// near sphere surface along it: cos theta uniform in
+    /// [cos theta_max, 1] (u[0]) and phi uniform (u[1]) make the directions
+    /// uniform in solid angle over the cone.
+    fn sample(&self, u: [f32; 2]) -> (Vec3, Vec3) {
         let z = u[0] * self.one_minus_cos_max;
         let cos = 1.0 - z;
         let sin = (z * (2.0 - z)).max(0.0).sqrt();
@@ -161,7 +179,7 @@ impl Cone {
         let w = cos * self.axis + sin * (cp * self.t + sp * self.b);
         let reach = self.radius * self.radius - self.d * self.d * sin * sin;
         let dist = self.d * cos - reach.max(0.0).sqrt();
-        self.p + dist * w
+        (w, self.p + dist * w)
     }
 }
 
@@ -176,7 +194,7 @@ mod tests {
         let cone = Cone::new(p, c, r).expect("outside");
         let mut rng = Pcg32::seed_from_u64(3);
         for _ in 0..1000 {
-            let y = cone.point([rng.gen(), rng.gen()]);
+            let (_, y) = cone.sample([rng.gen(), rng.gen()]);
             assert!(((y - c).length() - r).abs() < 1e-4, "off the sphere");
             // Near side: the surface faces P.
             assert!((y - c).dot(p - y) >= -1e-4, "far side");
@@ -194,7 +212,8 @@ mod tests {
         let mut inner = 0u32;
         let mut right = 0u32;
         for k in 0..s.samples() {
-            let w = (cone.point(s.sample(k, &mut rng)) - p).normalize();
+            let (w, y) = cone.sample(s.sample(k, &mut rng));
+            assert!(((y - p).normalize() - w).length() < 1e-5);
             inner += u32::from(w.z > 0.5 * (1.0 + cos_max));
             right += u32::from(w.x > 0.0);
         }

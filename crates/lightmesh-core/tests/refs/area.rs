@@ -1,4 +1,5 @@
-//! `AreaLightMc`: the unoccluded fraction of a sphere light's cone.
+//! `AreaLightMc`: the cosine-weighted unoccluded fraction of a sphere
+//! light's cone.
 
 use geometry::Vec3;
 use lightmesh_core::{AreaLightMc, Counters, HardShadows, ReferenceError, ShadePoint, Visibility};
@@ -34,13 +35,60 @@ fn cone_fraction_above(axis: Vec3, alpha: f64, m: Vec3) -> f64 {
     simpson(ring, lo, 1.0, 20_000) / (1.0 - lo)
 }
 
+/// The cosine-weighted fraction of the same cut cone, for a surface of
+/// unit normal `n` that sees the whole cone above its horizon: the
+/// integral of n . d over the directions d with m . d > 0, over its
+/// integral over the cone. With t the unit part of `m` across the axis
+/// and b = axis x t, a ring at cos theta = c keeps phi in (-phi_m, phi_m)
+/// (the same cut as above), over which n . d = c n.axis + s (cos phi n.t +
+/// sin phi n.b) integrates in closed form to 2 phi_m c n.axis +
+/// 2 sin(phi_m) s n.t; Simpson's rule integrates that over c.
+fn cone_cos_fraction_above(axis: Vec3, alpha: f64, m: Vec3, n: Vec3) -> f64 {
+    let axis = axis.as_dvec3();
+    let (m, n) = (m.as_dvec3(), n.as_dvec3());
+    let n_axis = n.dot(axis);
+    assert!(n_axis > alpha.sin(), "the horizon cuts the cone");
+    let sin_b = m.dot(axis).clamp(-1.0, 1.0);
+    let across = m - sin_b * axis;
+    let cos_b = across.length();
+    let lo = alpha.cos();
+    let whole = n_axis * (1.0 - lo * lo) / 2.0 * std::f64::consts::TAU;
+    if cos_b < 1e-12 {
+        return if sin_b > 0.0 { 1.0 } else { 0.0 };
+    }
+    let n_t = n.dot(across / cos_b);
+    let ring = |c: f64| {
+        let s = (1.0 - c * c).max(0.0).sqrt();
+        let phi_m = if s < 1e-12 {
+            if c * sin_b > 0.0 {
+                std::f64::consts::PI
+            } else {
+                0.0
+            }
+        } else {
+            (-c * sin_b / (s * cos_b)).clamp(-1.0, 1.0).acos()
+        };
+        2.0 * phi_m * c * n_axis + 2.0 * phi_m.sin() * s * n_t
+    };
+    simpson(ring, lo, 1.0, 20_000) / whole
+}
+
 /// The edge scene's sphere light radius for single-setting tests.
 const R: f32 = 0.5;
 
-/// The unoccluded fraction of the sphere of `radius` around `EDGE_LIGHT`
-/// (entirely above the slab for radius < 1.99) from ground point `p` of the
-/// edge scene: the cone cut by the plane through P and the slab's edge.
+/// The cosine-weighted unoccluded fraction of the sphere of `radius`
+/// around `EDGE_LIGHT` (entirely above the slab for radius < 1.99) from
+/// ground point `p` of the edge scene: the cone cut by the plane through P
+/// and the slab's edge.
 fn edge_fraction(p: Vec3, radius: f32) -> f64 {
+    let to = EDGE_LIGHT - p;
+    let alpha = f64::from(radius / to.length()).asin();
+    let cut = Vec3::new(1.0, p.x, 0.0).normalize();
+    cone_cos_fraction_above(to.normalize(), alpha, cut, UP)
+}
+
+/// The same without the cosine: the share of the cone's solid angle.
+fn edge_solid_angle_fraction(p: Vec3, radius: f32) -> f64 {
     let to = EDGE_LIGHT - p;
     let alpha = f64::from(radius / to.length()).asin();
     cone_fraction_above(to.normalize(), alpha, Vec3::new(1.0, p.x, 0.0).normalize())
@@ -194,21 +242,51 @@ fn area_noise_falls_with_the_sample_count() {
     }
 }
 
+/// pbrt's estimate of a sphere light's irradiance weighs each direction by
+/// its cosine to the normal, so the part of the cone an edge leaves open
+/// counts by where it lies: a large sphere seen obliquely, where the
+/// weighted and the solid-angle fractions differ by more than 0.03, and
+/// the renderer's value must be the weighted one within 0.01.
 #[test]
-fn samples_below_the_horizon_count_as_blocked() {
-    // Nothing in the scene but far away; the sphere's centre slightly above
-    // P's tangent plane, so the plane cuts its cone.
-    let accel = accel(&[(Vec3::splat(50.0), Vec3::splat(51.0))]);
-    let s = sp(Vec3::ZERO, UP);
+fn a_sphere_behind_an_edge_is_weighted_by_the_cosine() {
+    let accel = edge_scene();
+    let radius = 1.2;
+    let area = AreaLightMc::new(&accel, vec![EDGE_LIGHT], radius, 4096).expect("valid");
     let mut c = Counters::default();
+    let mut apart = 0;
+    for x in [-1.4f32, -1.2, -1.0, -0.8, -0.6, -0.4] {
+        let s = sp(Vec3::new(x, 0.0, 0.1), UP);
+        let (want, unweighted) = (
+            edge_fraction(s.p, radius),
+            edge_solid_angle_fraction(s.p, radius),
+        );
+        let got = f64::from(all(&area, &s, 1, &mut c)[0]);
+        assert!(
+            (got - want).abs() < 0.01,
+            "x {x}: {got} vs {want} (unweighted {unweighted})"
+        );
+        apart += usize::from((want - unweighted).abs() > 0.03);
+    }
+    assert!(apart >= 2, "the probes cannot tell the weighting apart");
+}
+
+/// Where P's tangent plane cuts the cone, samples below it add no light
+/// and cast no ray; with nothing in the way the light is fully visible
+/// (the shading term's cosine carries the falloff), and behind a wall it
+/// is dark.
+#[test]
+fn a_cone_the_horizon_cuts_is_lit_by_its_part_above() {
+    let open = accel(&[(Vec3::splat(50.0), Vec3::splat(51.0))]);
+    let walled = accel(&[(Vec3::new(0.5, -1.0, -5.0), Vec3::new(0.6, 5.0, 5.0))]);
+    let s = sp(Vec3::ZERO, UP);
     for y in [0.05f32, 0.2, 0.4] {
         let light = Vec3::new(2.0, y, 0.5);
-        let area = AreaLightMc::new(&accel, vec![light], 0.5, 4096).expect("valid");
-        let to = light - s.p;
-        let want = cone_fraction_above(to.normalize(), f64::from(0.5 / to.length()).asin(), UP);
-        let got = f64::from(area.visibility(&s, 0, &mut c));
-        assert!((got - want).abs() < 0.01, "y {y}: {got} vs {want}");
-        assert!(want < 0.99);
+        let mut c = Counters::default();
+        let lit = AreaLightMc::new(&open, vec![light], 0.5, 1024).expect("valid");
+        assert_eq!(lit.visibility(&s, 0, &mut c), 1.0, "y {y}");
+        assert!(c.shadow_rays < 1024, "y {y}: rays below the horizon");
+        let dark = AreaLightMc::new(&walled, vec![light], 0.5, 1024).expect("valid");
+        assert_eq!(dark.visibility(&s, 0, &mut c), 0.0, "y {y}");
     }
 }
 
