@@ -978,6 +978,25 @@ mod tests {
         assert!(assemble(Mode::TriangleStrip, &idx[..2]).is_empty());
     }
 
+    /// Each extension the pre-check lets a file require must also pass the
+    /// gltf crate's own validation, which accepts only the extensions its
+    /// enabled features name (`KHR_texture_transform` was listed here but
+    /// refused there).
+    #[test]
+    fn every_extension_a_file_may_require_loads() {
+        let dir = crate::load::obj::tests::TestDir::new("gltf-required");
+        for ext in SUPPORTED_REQUIRED {
+            let json = format!(
+                r#"{{"asset": {{"version": "2.0"}}, "extensionsUsed": ["{ext}"],
+                    "extensionsRequired": ["{ext}"], "scenes": [{{"nodes": []}}]}}"#
+            );
+            let path = dir.write(&format!("{ext}.gltf"), &json);
+            if let Err(e) = load(&path) {
+                panic!("{ext}: {e}");
+            }
+        }
+    }
+
     fn err_of(r: Result<(), String>) -> String {
         r.err().unwrap_or_default()
     }
