@@ -148,11 +148,13 @@ fn a_camera_inside_a_closed_convex_room_sees_it_dark_from_a_light_outside() {
 /// just on its segment to the light: LMM's set and lmm-limit's half-ball
 /// within r, an area light's whole sphere. A unit cube with a thin bar
 /// 0.05 beside its top edge (neither box meets the box the other spans
-/// with the light) and a light grazing the cube's top face: the plan may
-/// skip only what the method would find unblocked, so every soft method
-/// gives the same image with the proof as without it. Before the proof
-/// grew the object's box by the reach, `ct` differed by 0.2 along the
-/// edge, `none` by 0.5, lmm-limit by 0.11 and mc-area by 0.41.
+/// with the light, whose sphere of radius 1.5 under mc-area reaches past
+/// the bar): the plan may skip only what the method would find unblocked,
+/// so every soft method gives the same image with the proof as without
+/// it. Before the proof grew the object's box by the reach, `ct` differed
+/// by 0.2 along the edge, `none` by 0.5 and lmm-limit by 0.11 (and
+/// mc-area by 0.41 on a face its light grazed, when samples below the
+/// horizon still counted as blocked).
 #[test]
 fn the_occluder_proof_covers_what_soft_shadows_read_around_a_point() {
     let bar = box_mesh(Vec3::new(1.05, 1.03, 0.0), Vec3::new(1.1, 2.0, 1.0));
@@ -171,14 +173,6 @@ fn the_occluder_proof_covers_what_soft_shadows_read_around_a_point() {
             ],
             &[(Vec3::new(0.5, 5.0, 0.5), Vec3::splat(25.0))],
             camera(Vec3::new(0.5, 3.0, -1.5), Vec3::new(0.7, 1.0, 0.5)),
-            (24, 24),
-        )
-    };
-    let grazed = || {
-        scene(
-            vec![Part::new("cube", cube.clone())],
-            &[(Vec3::new(0.5, 1.1, -2.5), Vec3::splat(9.0))],
-            camera(Vec3::new(2.0, 2.5, -2.5), Vec3::splat(0.5)),
             (24, 24),
         )
     };
@@ -204,10 +198,10 @@ fn the_occluder_proof_covers_what_soft_shadows_read_around_a_point() {
         ),
         (
             Method::McArea {
-                radius: 0.5,
+                radius: 1.5,
                 samples: 64,
             },
-            grazed(),
+            beside_a_bar(),
         ),
     ];
     for (method, s) in methods {
@@ -271,12 +265,65 @@ fn per_light_shadow_modes_are_honoured() {
     let lines = prepare_scene(s.clone(), &job)
         .expect("prepare")
         .plan
-        .describe(&s);
+        .describe(&s, Some("lmm"));
     assert_eq!(lines[0], "light 'light0': no shadows, never tested");
     assert!(
         lines[1].starts_with("light 'second': hard shadows, may be occluded on"),
         "{lines:?}"
     );
+}
+
+/// The plan names the soft visibility the method builds: a light mesh (and
+/// where `ct` falls back) only under `lmm`; the references build none, so
+/// their plan said "light mesh: needed" for a mesh that was never built.
+#[test]
+fn the_plan_names_the_soft_visibility_the_method_builds() {
+    let s = two_lights([ShadowMode::Auto, ShadowMode::Auto]);
+    let methods = [
+        (lmm(), Some("light mesh: needed")),
+        (
+            Method::LmmLimit {
+                cc: 20,
+                ki: 2.0,
+                samples: 16,
+            },
+            Some("soft visibility (lmm-limit): needed"),
+        ),
+        (
+            Method::McArea {
+                radius: 0.1,
+                samples: 16,
+            },
+            Some("soft visibility (mc-area): needed"),
+        ),
+        (Method::Rt, None),
+    ];
+    for (method, want) in methods {
+        let mut job = RenderJob::new("effects-test");
+        job.method = method;
+        let prepared = prepare_scene(s.clone(), &job).expect("prepare");
+        let plan = prepared.plan.describe(&s, method.soft_name());
+        let soft: Vec<&str> = plan
+            .iter()
+            .map(String::as_str)
+            .filter(|l| l.contains("light mesh") || l.contains("soft visibility"))
+            .collect();
+        assert_eq!(
+            soft,
+            want.into_iter().collect::<Vec<_>>(),
+            "{}",
+            method.name()
+        );
+        let local = plan.iter().any(|l| l.starts_with("local visibility"));
+        assert_eq!(local, method == lmm(), "{}: {plan:?}", method.name());
+        let vis = make_visibility(method, &prepared).expect("visibility");
+        assert_eq!(
+            vis.light_mesh_stats().is_some(),
+            method == lmm(),
+            "{}",
+            method.name()
+        );
+    }
 }
 
 /// With every light soft, the routing hands the interpolation set's values

@@ -31,7 +31,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         Method::Lmm(lmm).soft_reach(b),
         &EffectsOverride::default(),
     )
-    .describe(&scene);
+    .describe(&scene, Method::Lmm(lmm).soft_name());
     if args.json {
         let objects: Vec<_> = scene
             .objects

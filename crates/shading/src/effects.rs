@@ -100,8 +100,9 @@ pub struct EffectsPlan {
     pub reflection_depth: u32,
     /// Materials with k_r > 0.
     pub reflective_materials: usize,
-    /// Whether the LMM light mesh is needed at all.
-    pub light_mesh: bool,
+    /// Whether any soft visibility is needed at all (some soft light may be
+    /// occluded somewhere): under `lmm`, whether the light mesh is built.
+    pub soft_visibility: bool,
     /// Objects that are not closed: near them `ct` falls back to `ot`.
     pub open_objects: Vec<String>,
     /// Textures are never sampled by this renderer; loaders warn about them.
@@ -133,8 +134,21 @@ impl EffectsPlan {
             .collect()
     }
 
-    /// A multi-line description for the summary.
-    pub fn describe(&self, scene: &Scene) -> Vec<String> {
+    /// Where LMM's `ct` is exact parity and where it falls back to `ot`.
+    fn describe_local_visibility(&self) -> String {
+        if self.open_objects.is_empty() {
+            return "local visibility: every object closed, ct is exact parity everywhere".into();
+        }
+        format!(
+            "local visibility: {} open objects ({}), ct falls back to ot near them",
+            self.open_objects.len(),
+            abbreviate(&self.open_objects, 4)
+        )
+    }
+
+    /// A multi-line description for the summary; `soft_method` names the
+    /// method that makes the soft shadows (`None` for hard-shadow methods).
+    pub fn describe(&self, scene: &Scene, soft_method: Option<&str>) -> Vec<String> {
         let mut lines = Vec::new();
         for (i, light) in scene.lights.iter().enumerate() {
             if self.shadows[i] == ShadowMode::None {
@@ -156,23 +170,19 @@ impl EffectsPlan {
                 self.reflection_depth, self.reflective_materials
             )
         });
-        lines.push(format!(
-            "light mesh: {}",
-            if self.light_mesh {
-                "needed"
-            } else {
-                "not needed"
-            }
-        ));
-        lines.push(if self.open_objects.is_empty() {
-            "local visibility: every object closed, ct is exact parity everywhere".to_string()
+        let needed = if self.soft_visibility {
+            "needed"
         } else {
-            format!(
-                "local visibility: {} open objects ({}), ct falls back to ot near them",
-                self.open_objects.len(),
-                abbreviate(&self.open_objects, 4)
-            )
-        });
+            "not needed"
+        };
+        match soft_method {
+            None => {}
+            Some("lmm") => {
+                lines.push(format!("light mesh: {needed}"));
+                lines.push(self.describe_local_visibility());
+            }
+            Some(method) => lines.push(format!("soft visibility ({method}): {needed}")),
+        }
         lines.push("textures: none sampled".to_string());
         lines
     }
@@ -227,7 +237,7 @@ pub fn plan_effects(
         .filter(|m| m.kr.max_element() > 0.0)
         .count();
     let reflects = forced.reflections.unwrap_or(reflective_materials > 0);
-    let light_mesh = (0..scene.lights.len())
+    let soft_visibility = (0..scene.lights.len())
         .any(|i| shadows[i] == ShadowMode::Soft && may_be_shadowed.iter().any(|o| o[i]));
     let tested = if shadows.len() <= 64 {
         may_be_shadowed
@@ -251,7 +261,7 @@ pub fn plan_effects(
             0
         },
         reflective_materials,
-        light_mesh,
+        soft_visibility,
         open_objects: scene
             .objects
             .iter()

@@ -56,6 +56,12 @@ impl Method {
         !matches!(self, Method::Rt)
     }
 
+    /// The method's name if it makes soft shadows, as the plan's
+    /// description takes it.
+    pub fn soft_name(&self) -> Option<&'static str> {
+        self.is_soft().then(|| self.name())
+    }
+
     /// How far from a shaded point its soft visibility reads the scene
     /// (the occluder proof must cover it), for a scene of box `bounds`.
     /// LMM's set lies within r of P snapped to the template's subgrid, so
@@ -408,7 +414,7 @@ fn load_template(
     let Method::Lmm(params) = job.method else {
         return Ok(None);
     };
-    if !params.templates || !plan.light_mesh {
+    if !params.templates || !plan.soft_visibility {
         return Ok(None);
     }
     let tp = params
@@ -551,7 +557,7 @@ pub fn make_visibility<'a>(
         source,
     };
     let soft = match method {
-        _ if !prepared.plan.light_mesh => None,
+        _ if !prepared.plan.soft_visibility => None,
         Method::Rt => None,
         Method::Lmm(params) => {
             let open_prims = scene
@@ -857,7 +863,7 @@ pub fn run(
             .count(),
         lights: scene.lights.len(),
         notes: [prepared.notes.clone(), degraded_paths(&counters.visibility)].concat(),
-        plan: prepared.plan.describe(scene),
+        plan: prepared.plan.describe(scene, job.method.soft_name()),
         accel: prepared.accel.stats(),
         times: prepared.times,
         counters,
