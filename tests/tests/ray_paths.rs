@@ -112,10 +112,12 @@ fn the_shipped_scenes_render_the_same_through_the_bins() {
     ] {
         light_binned += usize::from(assert_same_image(&job(workspace(scene), (72, 54))));
     }
-    // The cow has too many triangles for so few pixels to pay for bins.
+    // The cow has too many triangles for so few pixels to pay for bins,
+    // and nothing can shadow the box (the plan proves its light
+    // unoccluded), so neither gets them.
     assert_eq!(
-        light_binned, 3,
-        "the light bins were not built where they pay"
+        light_binned, 2,
+        "the light bins were not built exactly where they pay"
     );
 }
 

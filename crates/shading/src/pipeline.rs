@@ -130,13 +130,17 @@ const LIGHT_POINT_RAYS_AHEAD: u64 = 2;
 /// (about 15 k a light on the child park at CC 100 and 1024², 262 k on
 /// the gazebo at CC 400 and 512²): they are binned during the render,
 /// after [`LIGHT_POINT_RAYS_PER_TRIANGLE`]. A soft light's rays that do
-/// not end at it (area samples) never count.
+/// not end at it (area samples) never count. A light the plan proved
+/// unoccluded on every object is never asked, so never binned.
 fn lights_to_bin(job: &RenderJob, plan: &EffectsPlan, rays: u64, tris: usize) -> Vec<Binning> {
     let bins = job.shadow_rays == ShadowRays::LightBins;
     let tris = tris as u64;
+    let objects = plan.may_be_shadowed.len();
     plan.shadows
         .iter()
-        .map(|&mode| match mode {
+        .enumerate()
+        .map(|(i, &mode)| match mode {
+            _ if !(0..objects).any(|o| plan.needs_test(o, i)) => Binning::Never,
             ShadowMode::Hard if bins && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris => Binning::Now,
             ShadowMode::Soft if bins => Binning::After {
                 asked: LIGHT_POINT_RAYS_PER_TRIANGLE * tris,
