@@ -550,6 +550,29 @@ fn region_parts_assemble_into_the_full_render() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let read = |f: &str| shading::output::read_image(Path::new(f)).expect("read");
     assert_eq!(read(&joined), read(&full));
+    // A whole image rendered over a part takes the part's sidecar with
+    // it: assembling the stale pair had put a 40x13 image where its old
+    // region said, silently.
+    let o = lmm(&[
+        "render",
+        "scenes/paper/gazebo.toml",
+        "--width",
+        "40",
+        "--height",
+        "13",
+        "-q",
+        "--out",
+        &top,
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(!Path::new(&format!("{top}.part")).exists());
+    let o = lmm(&["assemble", &top, &bottom, "--out", &joined]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("top.png.part"),
+        "{}",
+        text(&o.stderr)
+    );
 }
 
 #[test]

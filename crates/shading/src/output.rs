@@ -117,6 +117,21 @@ impl PartInfo {
         })
     }
 
+    /// Removes the sidecar of an earlier region render to `image`, which a
+    /// whole image written there makes stale: assembled with other parts
+    /// it would place the new image by the old region.
+    pub fn remove_stale(image: &Path) -> Result<(), OutputError> {
+        let path = Self::sidecar(image);
+        match std::fs::remove_file(&path) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(OutputError::Part {
+                path,
+                message: format!("stale, and cannot be removed: {e}"),
+            }),
+        }
+    }
+
     pub fn read(image: &Path) -> Result<PartInfo, OutputError> {
         let path = Self::sidecar(image);
         let bad = |message: String| OutputError::Part {

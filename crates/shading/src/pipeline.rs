@@ -844,6 +844,8 @@ pub fn run(
                 full_height: frame.full_height,
             };
             info.write(out)?;
+        } else {
+            PartInfo::remove_stale(out)?;
         }
     }
     // Template loading in `prepare` counts as setup too.
