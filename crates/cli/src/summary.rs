@@ -91,6 +91,7 @@ pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
         let (how, path) = match origin {
             Origin::Loaded { path } => ("loaded", path),
             Origin::Generated { written } => ("generated", written),
+            Origin::Unwritten { path, .. } => ("generated in memory, not written to", path),
         };
         writeln!(
         out,
@@ -184,6 +185,9 @@ pub fn json(r: &RenderReport) -> Value {
         "template": r.template.as_ref().map(|o| match o {
             Origin::Loaded { path } => json!({ "file": path, "generated": false }),
             Origin::Generated { written } => json!({ "file": written, "generated": true }),
+            Origin::Unwritten { path, error } => {
+                json!({ "file": path, "generated": true, "written": false, "error": error })
+            }
         }),
         "light_mesh": r.light_mesh.map(|m| json!({
             "points_total": m.points_total,

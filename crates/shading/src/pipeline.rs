@@ -436,14 +436,25 @@ fn load_template(
     )
     .entered();
     let (template, origin) = load_or_generate(dir, tp)?;
-    if let Origin::Generated { written } = &origin {
-        // Expected on first use (the README's quick start), not a fault:
-        // info, and the summary's note says it.
-        tracing::info!(path = %written.display(), "template file missing: generated and written");
-        notes.push(format!(
-            "template file {} was missing: generated it ({tp}) and wrote it there",
-            written.display()
-        ));
+    match &origin {
+        Origin::Loaded { .. } => {}
+        Origin::Generated { written } => {
+            // Expected on first use (the README's quick start), not a
+            // fault: info, and the summary's note says it.
+            tracing::info!(path = %written.display(), "template file missing: generated and written");
+            notes.push(format!(
+                "template file {} was missing: generated it ({tp}) and wrote it there",
+                written.display()
+            ));
+        }
+        Origin::Unwritten { path, error } => {
+            // The render is the same; only the next one pays again.
+            tracing::warn!(path = %path.display(), %error, "template generated but not written");
+            notes.push(format!(
+                "template file {} was missing: generated it ({tp}) for this render, but could not write it ({error}); every render will generate it again until it can",
+                path.display()
+            ));
+        }
     }
     Ok(Some(LoadedTemplate {
         template: Arc::new(template),

@@ -1,13 +1,13 @@
 //! Template files on disk: naming, atomic writes, loading.
 
 use std::fs;
-use std::io::{self, Write};
+use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use thiserror::Error;
 
-use crate::format::FormatError;
+use crate::format::{declared_len, FormatError, HEADER_LEN};
 use crate::params::Params;
 use crate::template::Template;
 
@@ -18,13 +18,31 @@ pub enum TemplateError {
     Io { path: PathBuf, source: io::Error },
     #[error("template file {} is corrupt or does not match: {kind}", path.display())]
     Format { path: PathBuf, kind: FormatError },
+    #[error("template file {}: writing it through {}: {source}", path.display(), tmp.display())]
+    Write {
+        path: PathBuf,
+        tmp: PathBuf,
+        source: io::Error,
+    },
+    #[error("template directory {}: {source}", path.display())]
+    Dir { path: PathBuf, source: io::Error },
 }
 
 /// How [`load_or_generate`] obtained its template.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Origin {
-    Loaded { path: PathBuf },
-    Generated { written: PathBuf },
+    Loaded {
+        path: PathBuf,
+    },
+    Generated {
+        written: PathBuf,
+    },
+    /// Generated, but the file could not be written (a read-only or
+    /// missing directory): the template is used from memory.
+    Unwritten {
+        path: PathBuf,
+        error: String,
+    },
 }
 
 impl Template {
@@ -57,26 +75,54 @@ impl Template {
         let n = NEXT.fetch_add(1, Ordering::Relaxed);
         tmp_name.push(format!(".tmp{}-{n}", std::process::id()));
         let tmp = path.with_file_name(tmp_name);
-        let written = write_synced(&tmp, &self.to_bytes()).and_then(|()| fs::rename(&tmp, path));
-        if let Err(e) = written {
+        if let Err(source) = write_synced(&tmp, &self.to_bytes()) {
             // Best effort: the temporary file is ours and useless now.
+            let _ = fs::remove_file(&tmp);
+            return Err(TemplateError::Write {
+                path: path.to_path_buf(),
+                tmp,
+                source,
+            });
+        }
+        if let Err(e) = fs::rename(&tmp, path) {
             let _ = fs::remove_file(&tmp);
             return Err(io_err(e));
         }
         Ok(())
     }
 
-    /// Reads and validates the file at `path` written for `expected`.
+    /// Reads and validates the file at `path` written for `expected`. The
+    /// header is checked before the body is read, and no more is read
+    /// than it declares (plus a byte, to see trailing data): a large
+    /// stray file or a device such as `/dev/zero` under the template's
+    /// name is an error, not an unbounded read.
     pub fn read_from(path: &Path, expected: Params) -> Result<Self, TemplateError> {
         let _span = tracing::debug_span!("read_template", path = %path.display()).entered();
-        let bytes = fs::read(path).map_err(|source| TemplateError::Io {
+        let io_err = |source| TemplateError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        Template::from_bytes(&bytes, expected).map_err(|kind| TemplateError::Format {
+        };
+        let format_err = |kind| TemplateError::Format {
             path: path.to_path_buf(),
             kind,
-        })
+        };
+        let mut file = fs::File::open(path).map_err(io_err)?;
+        let mut bytes = Vec::with_capacity(HEADER_LEN);
+        (&mut file)
+            .take(HEADER_LEN as u64)
+            .read_to_end(&mut bytes)
+            .map_err(io_err)?;
+        let needed = declared_len(&bytes, expected).map_err(format_err)?;
+        let on_disk = file.metadata().map_err(io_err)?;
+        if on_disk.is_file() && on_disk.len() > needed {
+            return Err(format_err(FormatError::Inconsistent(format!(
+                "{} bytes after the checksum",
+                on_disk.len() - needed
+            ))));
+        }
+        let rest = (needed + 1).saturating_sub(bytes.len() as u64);
+        file.take(rest).read_to_end(&mut bytes).map_err(io_err)?;
+        Template::from_bytes(&bytes, expected).map_err(format_err)
     }
 }
 
@@ -89,20 +135,36 @@ fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<()> {
 /// Loads `dir/`[`Template::file_name`]`(params)`; when the file does not
 /// exist, generates the template, creates `dir` if needed and writes the
 /// file. A file that exists but fails validation is an error naming it and
-/// is left as it is: it is never silently replaced.
+/// is left as it is: it is never silently replaced. A file that cannot be
+/// written is no reason to refuse the template just generated: it comes
+/// back as [`Origin::Unwritten`] with the reason, for the caller to say.
 pub fn load_or_generate(dir: &Path, params: Params) -> Result<(Template, Origin), TemplateError> {
     let path = dir.join(Template::file_name(params));
     match Template::read_from(&path, params) {
         Ok(t) => Ok((t, Origin::Loaded { path })),
-        Err(TemplateError::Io { source, .. }) if source.kind() == io::ErrorKind::NotFound => {
+        // No file there: also when a component of `dir` is a file.
+        Err(TemplateError::Io { source, .. })
+            if matches!(
+                source.kind(),
+                io::ErrorKind::NotFound | io::ErrorKind::NotADirectory
+            ) =>
+        {
             tracing::info!(path = %path.display(), "template file missing, generating it");
             let t = Template::generate(params);
-            fs::create_dir_all(dir).map_err(|source| TemplateError::Io {
-                path: dir.to_path_buf(),
-                source,
-            })?;
-            t.write_to(&path)?;
-            Ok((t, Origin::Generated { written: path }))
+            let written = fs::create_dir_all(dir)
+                .map_err(|source| TemplateError::Dir {
+                    path: dir.to_path_buf(),
+                    source,
+                })
+                .and_then(|()| t.write_to(&path));
+            let origin = match written {
+                Ok(()) => Origin::Generated { written: path },
+                Err(e) => Origin::Unwritten {
+                    path,
+                    error: e.to_string(),
+                },
+            };
+            Ok((t, origin))
         }
         Err(e) => Err(e),
     }
@@ -224,6 +286,18 @@ mod tests {
                 p,
                 |k| matches!(k, FormatError::ChecksumMismatch { .. }),
             ),
+            (
+                "offset count",
+                [&good[..24], &u32::MAX.to_le_bytes(), &good[28..]].concat(),
+                p,
+                |k| matches!(k, FormatError::Inconsistent(m) if m.contains("offsets declared")),
+            ),
+            (
+                "trailing",
+                [good.as_slice(), &[0u8; 5]].concat(),
+                p,
+                |k| matches!(k, FormatError::Inconsistent(m) if m.starts_with("5 bytes after")),
+            ),
         ];
         for (what, bytes, expected, is_kind) in cases {
             fs::write(&path, &bytes).unwrap();
@@ -233,12 +307,64 @@ mod tests {
                     assert_eq!(q, &path);
                     assert!(is_kind(kind), "{what}: {err}");
                 }
-                TemplateError::Io { .. } => panic!("{what}: {err}"),
+                _ => panic!("{what}: {err}"),
             }
             assert!(err.to_string().contains("t.bin"), "{what}: {err}");
         }
         let missing = Template::read_from(&dir.path().join("none.bin"), p).unwrap_err();
         assert!(matches!(missing, TemplateError::Io { .. }));
         assert!(missing.to_string().contains("none.bin"));
+    }
+
+    /// A directory that cannot be made, or a file that cannot be written:
+    /// the template is still generated and returned, with the reason
+    /// naming the directory or the temporary file that failed.
+    #[test]
+    fn an_unwritable_directory_still_gives_the_template() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = params(2, 2.0);
+        let blocker = dir.path().join("not-a-dir");
+        fs::write(&blocker, b"").unwrap();
+        let (t, origin) = load_or_generate(&blocker.join("templates"), p).unwrap();
+        assert_eq!(t, Template::generate(p));
+        match origin {
+            Origin::Unwritten { path, error } => {
+                assert_eq!(path, blocker.join("templates").join(Template::file_name(p)));
+                assert!(error.starts_with("template directory "), "{error}");
+                assert!(error.contains("not-a-dir"), "{error}");
+            }
+            o => panic!("{o:?}"),
+        }
+        let err = t.write_to(&blocker.join("t.bin")).unwrap_err();
+        assert!(
+            matches!(&err, TemplateError::Write { tmp, .. } if tmp.to_string_lossy().contains(".t.bin.tmp")),
+            "{err}"
+        );
+    }
+
+    /// An endless file under the template's name is refused from its
+    /// header; reading it whole had run out of memory.
+    #[cfg(unix)]
+    #[test]
+    fn an_endless_file_is_refused_without_reading_it_whole() {
+        let zero = Path::new("/dev/zero");
+        if !zero.exists() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = params(16, 2.0);
+        let path = dir.path().join(Template::file_name(p));
+        std::os::unix::fs::symlink(zero, &path).unwrap();
+        let err = load_or_generate(dir.path(), p).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                TemplateError::Format {
+                    kind: FormatError::BadMagic { .. },
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }

@@ -19,7 +19,7 @@ use crate::template::{Entry, Template};
 
 pub const MAGIC: [u8; 8] = *b"LMMTMPL\n";
 pub const FORMAT_VERSION: u32 = 1;
-const HEADER_LEN: usize = 28;
+pub(crate) const HEADER_LEN: usize = 28;
 const ENTRY_LEN: usize = 8;
 const CHECKSUM_LEN: usize = 4;
 
@@ -83,24 +83,9 @@ impl Template {
     /// group is strictly increasing in `(dk, dj, di)` order (no duplicates).
     /// Sphere membership itself is not re-derived.
     pub fn from_bytes(bytes: &[u8], expected: Params) -> Result<Self, FormatError> {
-        let header = Header::parse(bytes)?;
-        if header.ns != expected.ns() || header.ki_bits != expected.ki().to_bits() {
-            return Err(FormatError::ParamsMismatch {
-                found_ns: header.ns,
-                found_ki: f32::from_bits(header.ki_bits),
-                expected,
-            });
-        }
+        let (header, needed) = Header::parse_for(bytes, expected)?;
         let n = header.points as usize;
-        if n != expected.subgrid_points() {
-            return Err(FormatError::Inconsistent(format!(
-                "{n} subgrid points declared, ns³ = {}",
-                expected.subgrid_points()
-            )));
-        }
-        // In u64 so that a hostile offset count cannot overflow usize.
-        let body_end = (HEADER_LEN + ENTRY_LEN * n) as u64 + 3 * u64::from(header.offsets);
-        let needed = body_end + CHECKSUM_LEN as u64;
+        let body_end = needed - CHECKSUM_LEN as u64;
         let len = bytes.len() as u64;
         if len < needed {
             return Err(FormatError::Truncated {
@@ -142,7 +127,48 @@ struct Header {
     offsets: u32,
 }
 
+/// The length in bytes of the file whose first bytes are `prefix` (at
+/// least the header's [`HEADER_LEN`] where the file has them), checked
+/// against the parameters it was written for: what a reader may read
+/// without trusting the file any further.
+pub(crate) fn declared_len(prefix: &[u8], expected: Params) -> Result<u64, FormatError> {
+    Header::parse_for(prefix, expected).map(|(_, needed)| needed)
+}
+
 impl Header {
+    /// The header of a file written for `expected`, and the file's length.
+    fn parse_for(bytes: &[u8], expected: Params) -> Result<(Self, u64), FormatError> {
+        let header = Header::parse(bytes)?;
+        if header.ns != expected.ns() || header.ki_bits != expected.ki().to_bits() {
+            return Err(FormatError::ParamsMismatch {
+                found_ns: header.ns,
+                found_ki: f32::from_bits(header.ki_bits),
+                expected,
+            });
+        }
+        let n = header.points as usize;
+        if n != expected.subgrid_points() {
+            return Err(FormatError::Inconsistent(format!(
+                "{n} subgrid points declared, ns³ = {}",
+                expected.subgrid_points()
+            )));
+        }
+        // Before a reader allocates for them: no template of these
+        // parameters holds more offsets than generation tests.
+        if u64::from(header.offsets) > expected.candidates() {
+            return Err(FormatError::Inconsistent(format!(
+                "{} offsets declared, more than the {} a template of ns = {} and kI = {} can hold",
+                header.offsets,
+                expected.candidates(),
+                expected.ns(),
+                expected.ki()
+            )));
+        }
+        // In u64 so that a hostile offset count cannot overflow usize.
+        let body_end = (HEADER_LEN + ENTRY_LEN * n) as u64 + 3 * u64::from(header.offsets);
+        Ok((header, body_end + CHECKSUM_LEN as u64))
+    }
+
     fn parse(bytes: &[u8]) -> Result<Self, FormatError> {
         if bytes.len() < MAGIC.len() {
             return Err(FormatError::Truncated {

@@ -49,12 +49,18 @@ impl Params {
         if !(ki.is_finite() && ki > 0.0 && ki <= KI_MAX) {
             return Err(ParamError::KiInvalid(ki));
         }
-        let side = 2 * u64::from(ns) * ki.ceil() as u64;
-        let candidates = side.pow(3);
+        let params = Self { ns, ki };
+        let candidates = params.candidates();
         if candidates > MAX_CANDIDATES {
             return Err(ParamError::TooLarge { ns, ki, candidates });
         }
-        Ok(Self { ns, ki })
+        Ok(params)
+    }
+
+    /// `ns³ * (2 ceil(kI))³`: the offsets generation tests, so an upper
+    /// bound on the offsets a template of these parameters holds.
+    pub fn candidates(&self) -> u64 {
+        (2 * u64::from(self.ns) * self.ki.ceil() as u64).pow(3)
     }
 
     pub fn ns(&self) -> u32 {
