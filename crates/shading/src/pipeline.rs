@@ -65,17 +65,22 @@ impl Method {
     /// How far from a shaded point its soft visibility reads the scene
     /// (the occluder proof must cover it), for a scene of box `bounds`.
     /// LMM's set lies within r of P snapped to the template's subgrid, so
-    /// within r + h (the snap moves P by less than h); a lattice that
-    /// cannot be built makes its error later, and no proof is made.
+    /// within r plus the snap's reach (`LmmParams::snap_bound`, tested in
+    /// templates-gen: `candidates_lie_within_ki_plus_the_snap_of_the_unsnapped_point`);
+    /// a lattice that cannot be built makes its error later, and no proof
+    /// is made.
     pub fn soft_reach(&self, bounds: Aabb) -> SoftReach {
-        let within = |cc: u32, ki: f32, snap: bool| match Lattice::new(bounds, cc, ki) {
-            Ok(l) => SoftReach::Within(l.r() + if snap { l.h() } else { 0.0 }),
+        // LMM's snap moves P (`snap_bound` is 0 without templates);
+        // lmm-limit's half-ball is centred on P itself.
+        let within = |cc: u32, ki: f32, lmm: Option<&LmmParams>| match Lattice::new(bounds, cc, ki)
+        {
+            Ok(l) => SoftReach::Within(l.r() + lmm.map_or(0.0, |p| p.snap_bound(l.h()))),
             Err(_) => SoftReach::Unbounded,
         };
-        match *self {
+        match self {
             Method::Rt => SoftReach::Within(0.0),
-            Method::Lmm(p) => within(p.cc, p.ki, p.templates),
-            Method::LmmLimit { cc, ki, .. } => within(cc, ki, false),
+            Method::Lmm(p) => within(p.cc, p.ki, Some(p)),
+            Method::LmmLimit { cc, ki, .. } => within(*cc, *ki, None),
             Method::McArea { .. } => SoftReach::Unbounded,
         }
     }

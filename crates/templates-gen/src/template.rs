@@ -386,6 +386,38 @@ mod tests {
         }
     }
 
+    /// Every candidate of a snapped point lies within kI + sqrt(3) / (2 ns)
+    /// of the point before the snap (in mesh steps), the reach the
+    /// renderer's occluder proof grows objects by (`LmmParams::snap_bound`);
+    /// and some lie beyond kI, so that term is needed.
+    #[test]
+    fn candidates_lie_within_ki_plus_the_snap_of_the_unsnapped_point() {
+        for (ns, ki) in [(1, 2.0f32), (2, 1.1), (3, 2.5), (16, 2.0)] {
+            let t = Template::generate(Params::new(ns, ki).unwrap());
+            let bound = f64::from(ki) + 0.5 * 3f64.sqrt() / f64::from(ns);
+            let (mut farthest, mut beyond) = (0.0f64, 0);
+            for k in 0..3000u32 {
+                // A low-discrepancy walk through a few cells, signs included.
+                let u = |a: f64| (f64::from(k) * a).fract() * 6.0 - 3.0;
+                let p = [u(0.618_034), u(0.754_878), u(0.569_840)];
+                let s = t.snap(p).unwrap();
+                for d in t.set_at(&s).unwrap().all() {
+                    let dist = (0..3)
+                        .map(|i| (s.base[i] as f64 + f64::from(d[i]) - p[i]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    farthest = farthest.max(dist);
+                    beyond += usize::from(dist >= f64::from(ki));
+                }
+            }
+            assert!(
+                farthest < bound + 1e-9,
+                "ns {ns} kI {ki}: {farthest} > {bound}"
+            );
+            assert!(beyond > 0, "ns {ns} kI {ki}: no candidate beyond kI");
+        }
+    }
+
     #[test]
     fn set_for_rejects_out_of_range_subgrid_points() {
         let t = Template::generate(Params::new(4, 2.0).unwrap());
