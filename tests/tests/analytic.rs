@@ -79,6 +79,7 @@ fn lit_plane_matches_formula_one_per_pixel() {
             background,
             region: Region::full(w, h),
             primary: PrimaryRays::default(),
+            light_visibility: false,
         },
     };
     let (frame, counters) = integrator.render(&|_| {});
@@ -136,6 +137,7 @@ fn render_16(scene: &Scene, light: Vec3, camera: Camera) -> (Frame, RenderCounte
             background: Vec3::ZERO,
             region: Region::full(16, 16),
             primary: PrimaryRays::default(),
+            light_visibility: false,
         },
     };
     integrator.render(&|_| {})

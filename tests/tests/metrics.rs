@@ -1,6 +1,7 @@
 //! Error metrics through the image files the renderer writes: EXR round
 //! trips exactly, so the numbers must equal hand-computed ones; and the
-//! penumbra region exposes a hard shadow that the whole-image PSNR hides.
+//! penumbra region exposes a hard shadow that the whole-image PSNR hides,
+//! and is per light on a scene with several.
 
 use std::path::Path;
 
@@ -8,6 +9,9 @@ use glam::Vec3;
 use lightmesh_tests::TempDir;
 use shading::metrics::{self, Plane};
 use shading::output::{read_image, write_frame, Aov};
+use shading::pipeline::{
+    make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
+};
 use shading::render::Frame;
 
 fn write_rgb(path: &Path, width: u32, height: u32, pixels: Vec<Vec3>) {
@@ -190,4 +194,94 @@ fn sixteen_bit_pngs_keep_their_precision_and_transparency_is_refused() {
         .expect_err("transparent pixels")
         .to_string();
     assert!(e.contains("clear.png") && e.contains("transparent"), "{e}");
+}
+
+/// Two lights over the box: the ground sees one, the other or both, so
+/// the mean over lights takes 0.5 on whole regions that are no penumbra.
+fn two_light_render(method: Method) -> Frame {
+    let mut scene = lightmesh_tests::box_over_ground((48, 36));
+    let first = scene.lights[0].clone();
+    scene.lights.push(shading::PointLight {
+        name: "second".into(),
+        position: Vec3::new(-2.5, 3.5, 0.5),
+        ..first
+    });
+    let mut job = RenderJob::new("two-lights");
+    job.method = method;
+    job.light_visibility = true;
+    let prepared = prepare_scene(scene, &job).expect("prepare");
+    let vis = make_visibility(method, &prepared).expect("visibility");
+    render_prepared(&prepared, &vis, &NoProgress).0
+}
+
+fn penumbra_pixels(frame: &Frame) -> (usize, usize) {
+    let count = |m: Vec<bool>| m.iter().filter(|&&p| p).count();
+    let per_light = metrics::penumbra_mask_per_light(
+        &frame.light_visibility,
+        frame.visibility.len(),
+        0.02,
+        0.98,
+    )
+    .expect("one value per light and pixel");
+    let mean = metrics::penumbra_mask(&frame.visibility, 0.02, 0.98);
+    (count(per_light), count(mean))
+}
+
+/// The penumbra is per light: hard shadows from two lights have none,
+/// though their mean visibility is 0.5 wherever one light is blocked;
+/// soft shadows from the same lights do.
+#[test]
+fn hard_shadows_of_two_lights_have_no_penumbra_and_soft_ones_do() {
+    let hard = two_light_render(Method::Rt);
+    assert_eq!(hard.lights, 2);
+    // Each light's value is one shadow ray's answer: 0 or 1, and their
+    // mean is the visibility buffer.
+    for (k, v) in hard.light_visibility.chunks_exact(2).enumerate() {
+        assert!(v.iter().all(|&v| v == 0.0 || v == 1.0), "pixel {k}: {v:?}");
+        assert_eq!((v[0] + v[1]) / 2.0, hard.visibility[k], "pixel {k}");
+    }
+    let (per_light, mean) = penumbra_pixels(&hard);
+    assert_eq!(per_light, 0, "hard shadows have no penumbra");
+    assert!(
+        mean > 100,
+        "the mean reads one lit light of two as 0.5 ({mean} pixels)"
+    );
+
+    let soft = two_light_render(Method::LmmLimit {
+        cc: 40,
+        ki: 2.0,
+        samples: 64,
+    });
+    let (per_light, _) = penumbra_pixels(&soft);
+    assert!(
+        per_light > 20,
+        "soft shadows have penumbrae ({per_light} pixels)"
+    );
+    for (k, v) in soft.light_visibility.chunks_exact(2).enumerate() {
+        assert!(((v[0] + v[1]) / 2.0 - soft.visibility[k]).abs() < 1e-6);
+    }
+}
+
+/// NaN is below nothing, so an opacity test `alpha < 1` lets it through:
+/// an EXR with a NaN alpha is refused, naming the file.
+#[test]
+fn a_nan_alpha_is_refused_naming_the_file() {
+    let tmp = TempDir::new("metrics-nan-alpha");
+    let dir = tmp.root();
+    let write = |name: &str, alpha: f32| {
+        let path = dir.join(name);
+        let data: Vec<f32> = (0..4)
+            .flat_map(|k| [0.1 * k as f32, 0.2, 0.3, alpha])
+            .collect();
+        image::Rgba32FImage::from_raw(2, 2, data)
+            .expect("buffer")
+            .save(&path)
+            .expect("write rgba exr");
+        path
+    };
+    let fine = write("opaque.exr", 1.0);
+    assert!(read_image(&fine).is_ok(), "an opaque alpha is fine");
+    let bad = write("nan-alpha.exr", f32::NAN);
+    let e = read_image(&bad).expect_err("NaN alpha").to_string();
+    assert!(e.contains("nan-alpha.exr") && e.contains("alpha"), "{e}");
 }

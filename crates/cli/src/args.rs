@@ -44,15 +44,21 @@ pub struct CompareArgs {
     /// The reference (.exr linear, or .png).
     pub reference: PathBuf,
     /// The reference's visibility buffer (`render --aov visibility`, .exr):
-    /// pixels where it lies strictly inside (lo, hi) form the penumbra region.
+    /// pixels where it lies strictly inside (lo, hi) form the penumbra
+    /// region. Grey: a file whose channels differ is refused, unless
+    /// --per-light says it is a light-visibility AOV.
     #[arg(long)]
     pub reference_visibility: Option<PathBuf>,
-    /// Lower penumbra bound on the reference visibility (the mean over
-    /// lights, in [0, 1]).
+    /// The --reference-visibility file is `render --aov light-visibility`
+    /// (one light a channel, up to 3 lights): a pixel is penumbra when some
+    /// light's visibility lies inside (lo, hi). Exact with several lights,
+    /// where the grey mean reads "lit by one light of two" as 0.5.
+    #[arg(long, requires = "reference_visibility")]
+    pub per_light: bool,
+    /// Lower penumbra bound on the reference visibility, in [0, 1].
     #[arg(long, default_value_t = 0.02)]
     pub penumbra_lo: f32,
-    /// Upper penumbra bound on the reference visibility (the mean over
-    /// lights, in [0, 1]).
+    /// Upper penumbra bound on the reference visibility, in [0, 1].
     #[arg(long, default_value_t = 0.98)]
     pub penumbra_hi: f32,
     /// Write an error heat map PNG here.
@@ -281,6 +287,9 @@ pub enum PrimaryArg {
 pub enum AovArg {
     Color,
     Visibility,
+    /// Each light's visibility in a channel of its own (scenes of up to 3
+    /// lights), for `compare --reference-visibility` on several lights.
+    LightVisibility,
 }
 
 /// Render options and the methods that read them (clap's ids: the field
@@ -328,6 +337,7 @@ impl RenderArgs {
         job.aov = match self.aov {
             AovArg::Color => Aov::Color,
             AovArg::Visibility => Aov::Visibility,
+            AovArg::LightVisibility => Aov::LightVisibility,
         };
         job.width = self.width;
         job.height = self.height;

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde_json::json;
 use shading::metrics::{self, Metrics, Plane};
-use shading::output::{self, Image};
+use shading::output::{self, Image, ImageFormat};
 
 use crate::args::CompareArgs;
 
@@ -27,6 +27,9 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
     let image = output::read_image(&args.image)?;
     let reference = output::read_image(&args.reference)?;
     same_size(&image, &args.image, &reference, &args.reference)?;
+    if let Some(w) = format_mismatch(&args.image, &args.reference) {
+        tracing::warn!("{w}");
+    }
     let (w, h) = (image.width as usize, image.height as usize);
     let a = metrics::rgb_values(&image.pixels);
     let b = metrics::rgb_values(&reference.pixels);
@@ -44,9 +47,24 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
         Some(path) => {
             let vis = output::read_image(path)?;
             same_size(&vis, path, &reference, &args.reference)?;
-            // The visibility AOV is grey: every channel holds the same value.
-            let v: Vec<f32> = vis.pixels.iter().map(|p| p.x).collect();
-            let mask = metrics::penumbra_mask(&v, lo, hi);
+            let mask = if args.per_light {
+                let v = metrics::rgb_values(&vis.pixels);
+                metrics::penumbra_mask_per_light(&v, vis.pixels.len(), lo, hi)?
+            } else {
+                // Reading one channel of a colour image would make up a
+                // region without a word.
+                if let Some(k) = vis.pixels.iter().position(|p| p.x != p.y || p.x != p.z) {
+                    anyhow::bail!(
+                        "{}: not a grey visibility buffer: its channels differ at pixel \
+                         ({}, {}); for `render --aov light-visibility` add --per-light",
+                        path.display(),
+                        k as u32 % vis.width,
+                        k as u32 / vis.width
+                    );
+                }
+                let v: Vec<f32> = vis.pixels.iter().map(|p| p.x).collect();
+                metrics::penumbra_mask(&v, lo, hi)
+            };
             let pixels = mask.iter().filter(|&&m| m).count();
             Some(Penumbra {
                 pixels,
@@ -77,6 +95,31 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
     }
 }
 
+/// A warning when one file is PNG and the other EXR: the two hold
+/// different things, so their difference is partly the format's.
+fn format_mismatch(image: &Path, reference: &Path) -> Option<String> {
+    let (a, b) = (
+        ImageFormat::of(image).ok()?,
+        ImageFormat::of(reference).ok()?,
+    );
+    if a == b {
+        return None;
+    }
+    let name = |f| match f {
+        ImageFormat::Png => "PNG",
+        ImageFormat::Exr => "EXR",
+    };
+    Some(format!(
+        "{} is {} but {} is {}: a PNG holds sRGB clamped to [0, 1] and rounded to \
+         8 or 16 bits, an EXR the linear values as rendered (above 1 too), so the \
+         numbers include the PNG's clamping and rounding; compare two EXRs",
+        image.display(),
+        name(a),
+        reference.display(),
+        name(b)
+    ))
+}
+
 fn same_size(a: &Image, a_path: &Path, b: &Image, b_path: &Path) -> anyhow::Result<()> {
     anyhow::ensure!(
         (a.width, a.height) == (b.width, b.height),
@@ -102,6 +145,7 @@ fn print_json(
     let penumbra = match (penumbra, &args.reference_visibility) {
         (Some(p), Some(path)) => json!({
             "visibility": path,
+            "per_light": args.per_light,
             "lo": args.penumbra_lo,
             "hi": args.penumbra_hi,
             "pixels": p.pixels,
@@ -148,11 +192,12 @@ fn print_table(
     if let (Some(p), Some(path)) = (penumbra, &args.reference_visibility) {
         writeln!(
             out,
-            "penumbra   {:.2}% of pixels ({} of {}): {} < visibility < {} in {}",
+            "penumbra   {:.2}% of pixels ({} of {}): {} < visibility{} < {} in {}",
             100.0 * p.fraction,
             p.pixels,
             whole.pixels,
             args.penumbra_lo,
+            if args.per_light { " of some light" } else { "" },
             args.penumbra_hi,
             path.display()
         )?;

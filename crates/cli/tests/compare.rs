@@ -117,7 +117,7 @@ fn json_reports_whole_and_penumbra_metrics_and_writes_the_heat_map() {
 }
 
 #[test]
-fn identical_images_have_infinite_psnr_in_table_and_null_in_json() {
+fn identical_images_have_infinite_psnr_in_table_and_json() {
     let tmp = temp_dir("identical");
     let dir = tmp.path();
     let (w, h, soft, _) = soft_and_hard();
@@ -138,7 +138,8 @@ fn identical_images_have_infinite_psnr_in_table_and_null_in_json() {
     );
     let out = lmm(&[&a, &b, Path::new("--json")]);
     let v: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("JSON");
-    assert!(v["whole"]["psnr_db"].is_null());
+    // As in the accuracy study's runs.json: `null` means "not computed".
+    assert_eq!(v["whole"]["psnr_db"], "inf");
     assert_eq!(v["whole"]["rmse"], 0.0);
     assert!(v["penumbra"].is_null());
 }
@@ -221,4 +222,112 @@ fn a_non_finite_pixel_names_its_file() {
         err.contains("the reference has a non-finite value"),
         "{err}"
     );
+}
+
+fn render(args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lmm-cli"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+        .arg("render")
+        .args(args)
+        .output()
+        .expect("run lmm-cli");
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+fn penumbra_pixels(v: &serde_json::Value) -> u64 {
+    v.pointer("/penumbra/pixels")
+        .and_then(|p| p.as_u64())
+        .expect("penumbra pixels")
+}
+
+/// The gazebo has two lights: with hard shadows (RT) every light is 0 or
+/// 1 at every pixel, so there is no penumbra, yet the grey mean reads 0.5
+/// wherever one light is blocked. The light-visibility AOV with
+/// --per-light finds none; the grey file, many; a file whose channels
+/// differ is refused as grey.
+#[test]
+fn per_light_visibility_finds_no_penumbra_in_hard_shadows_of_two_lights() {
+    let tmp = temp_dir("per-light");
+    let dir = tmp.path();
+    let (grey, per_light) = (dir.join("v.exr"), dir.join("lv.exr"));
+    for (aov, path) in [("visibility", &grey), ("light-visibility", &per_light)] {
+        render(&[
+            "scenes/paper/gazebo.toml",
+            "--width",
+            "48",
+            "--height",
+            "48",
+            "--method",
+            "rt",
+            "--aov",
+            aov,
+            "--out",
+            path.to_str().expect("utf8"),
+        ]);
+    }
+    let json = |extra: &[&Path]| {
+        let mut args: Vec<&Path> = vec![&grey, &grey, Path::new("--json")];
+        args.extend_from_slice(extra);
+        let out = lmm(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str::<serde_json::Value>(&stdout(&out)).expect("JSON")
+    };
+    let v = json(&[
+        Path::new("--reference-visibility"),
+        &per_light,
+        Path::new("--per-light"),
+    ]);
+    assert_eq!(penumbra_pixels(&v), 0, "{v}");
+    assert_eq!(v["penumbra"]["per_light"], true);
+    let v = json(&[Path::new("--reference-visibility"), &grey]);
+    assert!(penumbra_pixels(&v) > 100, "the mean over lights: {v}");
+
+    // Each channel of the AOV is one light's 0 or 1, the third empty.
+    let img = read_image(&per_light).expect("light visibility");
+    let mean = read_image(&grey).expect("visibility");
+    for (p, m) in img.pixels.iter().zip(&mean.pixels) {
+        assert!([p.x, p.y].iter().all(|&v| v == 0.0 || v == 1.0), "{p}");
+        assert_eq!(p.z, 0.0);
+        assert_eq!((p.x + p.y) / 2.0, m.x);
+    }
+
+    let out = lmm(&[
+        &grey,
+        &grey,
+        Path::new("--reference-visibility"),
+        &per_light,
+    ]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("lv.exr") && err.contains("--per-light"),
+        "{err}"
+    );
+}
+
+/// A PNG holds clamped, rounded sRGB and an EXR linear HDR values: their
+/// difference is mostly the format's, and compare says so.
+#[test]
+fn a_png_against_an_exr_is_warned_about() {
+    let tmp = temp_dir("formats");
+    let dir = tmp.path();
+    let (w, h, soft, _) = soft_and_hard();
+    let (png, exr, exr2) = (dir.join("a.png"), dir.join("b.exr"), dir.join("c.exr"));
+    write_exr(&exr, w, h, soft.clone());
+    write_exr(&exr2, w, h, soft.clone());
+    write_frame(
+        &Frame::full(w, h, soft, vec![0.0; (w * h) as usize]),
+        Aov::Color,
+        &png,
+    )
+    .expect("write png");
+    let out = lmm(&[&png, &exr]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("a.png is PNG but") && err.contains("is EXR"),
+        "{err}"
+    );
+    let out = lmm(&[&exr2, &exr]);
+    assert!(!stderr(&out).contains("PNG"), "{}", stderr(&out));
 }

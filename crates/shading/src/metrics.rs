@@ -9,8 +9,9 @@
 //! - PSNR uses the peak [`PSNR_PEAK`] = 1.0 for every buffer: linear white
 //!   and a fully visible light are both 1.0, and a fixed peak keeps numbers
 //!   comparable between images (the reference's maximum would let one
-//!   highlight move every PSNR). Identical images have infinite PSNR, which
-//!   serde_json writes as `null`.
+//!   highlight move every PSNR). Identical images have infinite PSNR,
+//!   serialised as the string `"inf"` (JSON has no infinity, and `null`
+//!   already means "not computed", as for SSIM).
 //! - p99 is the nearest-rank 99th percentile of the absolute errors.
 //! - SSIM is Wang et al. (2004): an 11x11 Gaussian window with sigma 1.5,
 //!   K1 = 0.01, K2 = 0.03, dynamic range L = [`PSNR_PEAK`], averaged over the
@@ -70,6 +71,8 @@ pub enum MetricsError {
         x: usize,
         y: usize,
     },
+    #[error("{values} per-light visibility values do not divide among {pixels} pixels")]
+    LightLength { values: usize, pixels: usize },
     #[error("the heat-map scale must be positive and finite, got {0}")]
     BadScale(f32),
     #[error("the image is empty ({0})")]
@@ -203,7 +206,8 @@ pub fn rgb_values(pixels: &[Vec3]) -> Vec<f32> {
 pub struct Metrics {
     /// Root of the mean squared difference over channel values.
     pub rmse: f64,
-    /// `20 log10(PSNR_PEAK / rmse)`; infinite (JSON `null`) when rmse is 0.
+    /// `20 log10(PSNR_PEAK / rmse)`; infinite (JSON `"inf"`) when rmse is 0.
+    #[serde(serialize_with = "finite_or_inf")]
     pub psnr_db: f64,
     /// Largest absolute difference of a channel value.
     pub max_abs: f64,
@@ -216,6 +220,16 @@ pub struct Metrics {
     pub ssim: Option<f64>,
     /// Pixels counted (not channel values).
     pub pixels: usize,
+}
+
+/// A number as itself, or a non-finite one as its name (`"inf"`): serde_json
+/// would write `null`, which reads as "no value".
+fn finite_or_inf<S: serde::Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if x.is_finite() {
+        s.serialize_f64(*x)
+    } else {
+        s.collect_str(x)
+    }
 }
 
 /// Metrics over the whole image.
@@ -286,6 +300,43 @@ pub fn penumbra_mask(reference_visibility: &[f32], lo: f32, hi: f32) -> Vec<bool
         .iter()
         .map(|&v| lo < v && v < hi)
         .collect()
+}
+
+/// The penumbra region of a scene with several lights: pixels where some
+/// light's visibility lies strictly between `lo` and `hi`. `per_light`
+/// holds the same number of values for each of `pixels` pixels (one per
+/// light, as in `Frame::light_visibility`, or the channels of a
+/// light-visibility image); a light behind the surface reads 0 and is
+/// never penumbra there. The mean over lights would not do: a pixel lit by
+/// one light and shadowed from the other reads 0.5, a hard edge.
+pub fn penumbra_mask_per_light(
+    per_light: &[f32],
+    pixels: usize,
+    lo: f32,
+    hi: f32,
+) -> Result<Vec<bool>, MetricsError> {
+    let bad = || MetricsError::LightLength {
+        values: per_light.len(),
+        pixels,
+    };
+    if pixels == 0 {
+        return if per_light.is_empty() {
+            Ok(Vec::new())
+        } else {
+            Err(bad())
+        };
+    }
+    if per_light.len() % pixels != 0 {
+        return Err(bad());
+    }
+    let lights = per_light.len() / pixels;
+    if lights == 0 {
+        return Ok(vec![false; pixels]);
+    }
+    Ok(per_light
+        .chunks_exact(lights)
+        .map(|v| v.iter().any(|&v| lo < v && v < hi))
+        .collect())
 }
 
 /// Heat map of the absolute error per pixel (the largest over channels),
@@ -511,6 +562,28 @@ mod tests {
         assert_eq!(
             penumbra_mask(&v, 0.02, 0.98),
             [false, false, true, true, true, false, false, false]
+        );
+    }
+
+    /// Two lights: lit by one and shadowed from the other (0.5 on average)
+    /// is no penumbra; a soft edge of either light is.
+    #[test]
+    fn the_per_light_mask_asks_each_light() {
+        let v = [1.0, 0.0, 0.0, 1.0, 1.0, 0.5, 0.01, 1.0, 0.0, 0.0];
+        assert_eq!(
+            penumbra_mask_per_light(&v, 5, 0.02, 0.98),
+            Ok(vec![false, false, true, false, false])
+        );
+        assert_eq!(
+            penumbra_mask_per_light(&[], 3, 0.02, 0.98),
+            Ok(vec![false; 3])
+        );
+        assert_eq!(
+            penumbra_mask_per_light(&[0.5; 7], 3, 0.02, 0.98),
+            Err(MetricsError::LightLength {
+                values: 7,
+                pixels: 3
+            })
         );
     }
 

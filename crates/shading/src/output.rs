@@ -30,6 +30,24 @@ pub enum OutputError {
          flatten it onto its background first"
     )]
     Transparent { path: PathBuf },
+    #[error("{path}: the image has a non-finite alpha value {value} at pixel ({x}, {y})")]
+    NonFiniteAlpha {
+        path: PathBuf,
+        value: f32,
+        x: u32,
+        y: u32,
+    },
+    #[error(
+        "{path}: the light-visibility AOV holds one light a channel, at most \
+         {LIGHT_CHANNELS}, but the scene has {lights} lights: render a scene \
+         file with fewer lights"
+    )]
+    TooManyLights { path: PathBuf, lights: usize },
+    #[error(
+        "{path}: the frame has no per-light visibility to write (render with \
+         RenderJob::light_visibility or the light-visibility AOV)"
+    )]
+    NoLightVisibility { path: PathBuf },
     #[error("{path}: cannot write image: {dir} is not an existing directory")]
     NoDirectory { path: PathBuf, dir: PathBuf },
 }
@@ -54,10 +72,26 @@ pub fn read_image(path: &Path) -> Result<Image, OutputError> {
     let img = image::open(path).map_err(err)?;
     let (width, height) = (img.width(), img.height());
     let color = img.color();
-    if color.has_alpha() && img.to_rgba32f().pixels().any(|p| p.0[3] < 1.0) {
-        return Err(OutputError::Transparent {
-            path: path.to_path_buf(),
-        });
+    if color.has_alpha() {
+        // A NaN compares false with 1.0: it must be refused before the
+        // opacity test, or it would pass for opaque.
+        let rgba = img.to_rgba32f();
+        if let Some((x, y, p)) = rgba
+            .enumerate_pixels()
+            .find(|(_, _, p)| !p.0[3].is_finite())
+        {
+            return Err(OutputError::NonFiniteAlpha {
+                path: path.to_path_buf(),
+                value: p.0[3],
+                x,
+                y,
+            });
+        }
+        if rgba.pixels().any(|p| p.0[3] < 1.0) {
+            return Err(OutputError::Transparent {
+                path: path.to_path_buf(),
+            });
+        }
     }
     let is_exr = path
         .extension()
@@ -237,6 +271,26 @@ pub enum Aov {
     Color,
     /// The visibility factor averaged over lights, as grey in [0, 1].
     Visibility,
+    /// Each light's visibility in a channel of its own (light 0 red,
+    /// 1 green, 2 blue; channels past the light count 0), for scenes of up
+    /// to [`LIGHT_CHANNELS`] lights: the penumbra is per light, and the
+    /// mean over lights reads a pixel lit by one light of two as 0.5.
+    LightVisibility,
+}
+
+/// Lights the light-visibility AOV holds: one per colour channel.
+pub const LIGHT_CHANNELS: usize = 3;
+
+/// Whether a frame of a scene with `lights` lights can be written to `path`
+/// as the light-visibility AOV.
+pub fn check_light_channels(lights: usize, path: &Path) -> Result<(), OutputError> {
+    if lights > LIGHT_CHANNELS {
+        return Err(OutputError::TooManyLights {
+            path: path.to_path_buf(),
+            lights,
+        });
+    }
+    Ok(())
 }
 
 /// The image formats [`write_frame`] writes, by the path's extension.
@@ -286,6 +340,7 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
     let pixels: Vec<Vec3> = match aov {
         Aov::Color => frame.pixels.clone(),
         Aov::Visibility => frame.visibility.iter().map(|&v| Vec3::splat(v)).collect(),
+        Aov::LightVisibility => light_channels(frame, path)?,
     };
     let err = |source| OutputError::Write {
         path: path.to_path_buf(),
@@ -313,6 +368,27 @@ pub fn write_frame(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputErr
             img.save(path).map_err(err)
         }
     }
+}
+
+/// The frame's per-light visibility as colour channels.
+fn light_channels(frame: &Frame, path: &Path) -> Result<Vec<Vec3>, OutputError> {
+    check_light_channels(frame.lights, path)?;
+    let n = frame.lights;
+    let pixels = frame.visibility.len();
+    if n == 0 || frame.light_visibility.len() != pixels * n {
+        return Err(OutputError::NoLightVisibility {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(frame
+        .light_visibility
+        .chunks_exact(n)
+        .map(|v| {
+            let mut c = [0.0; LIGHT_CHANNELS];
+            c[..n].copy_from_slice(v);
+            Vec3::from_array(c)
+        })
+        .collect())
 }
 
 /// The sRGB transfer function, rounded to 8 bits; values outside [0, 1]

@@ -20,7 +20,9 @@ use lightmesh_core::{
 };
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode, SoftReach};
-use crate::output::{check_destination, write_frame, Aov, OutputError, PartInfo};
+use crate::output::{
+    check_destination, check_light_channels, write_frame, Aov, OutputError, PartInfo,
+};
 use crate::render::{Frame, Integrator, PrimaryRays, Region, RenderCounters, RenderOptions};
 use crate::{load_scene, RenderSettings, Scene, SceneError};
 
@@ -167,6 +169,10 @@ pub struct RenderJob {
     /// written to when missing (default `templates/` in the working
     /// directory).
     pub templates_dir: PathBuf,
+    /// Keep every light's visibility per pixel in the frame
+    /// ([`Frame::light_visibility`]), for per-light penumbra masks; the
+    /// `light-visibility` AOV keeps it whatever this says.
+    pub light_visibility: bool,
 }
 
 impl RenderJob {
@@ -187,6 +193,7 @@ impl RenderJob {
             region: None,
             effects: EffectsOverride::default(),
             templates_dir: PathBuf::from(DEFAULT_TEMPLATES_DIR),
+            light_visibility: false,
         }
     }
 }
@@ -382,6 +389,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         background: scene.settings.background,
         region,
         primary: job.primary,
+        light_visibility: job.light_visibility || job.aov == Aov::LightVisibility,
     };
     Ok(Prepared {
         scene,
@@ -816,6 +824,10 @@ pub fn run(
         check_destination(out)?;
     }
     let mut prepared = prepare(job)?;
+    if let (Some(out), Aov::LightVisibility) = (&job.out, job.aov) {
+        // Before the render, not after it.
+        check_light_channels(prepared.scene.lights.len(), out)?;
+    }
     let t = Instant::now();
     let vis = make_visibility(job.method, &prepared)?;
     let setup = t.elapsed();

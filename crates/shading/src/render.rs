@@ -31,6 +31,11 @@ pub struct RenderOptions {
     /// The pixels to render, in full-image coordinates.
     pub region: Region,
     pub primary: PrimaryRays,
+    /// Keep every light's visibility per pixel ([`Frame::light_visibility`]):
+    /// the penumbra of a scene with several lights is per light, which the
+    /// mean over lights cannot tell (one light lit and one shadowed reads
+    /// 0.5). Off by default: it costs a float per pixel and light.
+    pub light_visibility: bool,
 }
 
 /// How camera rays find their first hit. Both give the same hits, bit for
@@ -92,6 +97,13 @@ pub struct Frame {
     /// behind the surface counts as 0) at the first hit
     /// (the average over samples), for the `visibility` AOV.
     pub visibility: Vec<f32>,
+    /// The scene's light count, when `light_visibility` is kept.
+    pub lights: usize,
+    /// With [`RenderOptions::light_visibility`]: per pixel, each light's
+    /// visibility at the first hit (0 for a light behind the surface),
+    /// averaged over samples, `lights` values a pixel (pixel `k`, light `i`
+    /// at `k * lights + i`); their mean is `visibility`. Else empty.
+    pub light_visibility: Vec<f32>,
 }
 
 impl Frame {
@@ -106,7 +118,19 @@ impl Frame {
             full_height: height,
             pixels,
             visibility,
+            lights: 0,
+            light_visibility: Vec::new(),
         }
+    }
+
+    /// Light `i`'s visibility per pixel, when the frame keeps it.
+    pub fn light_plane(&self, i: usize) -> Option<Vec<f32>> {
+        (i < self.lights && !self.light_visibility.is_empty()).then(|| {
+            self.light_visibility
+                .chunks_exact(self.lights)
+                .map(|v| v[i])
+                .collect()
+        })
     }
 }
 
@@ -186,6 +210,7 @@ impl Integrator<'_> {
             })
             .collect();
         let (w, h) = (r.width(), r.height());
+        let lights = self.kept_lights();
         let mut frame = Frame {
             width: w,
             height: h,
@@ -194,9 +219,11 @@ impl Integrator<'_> {
             full_height: self.camera.height(),
             pixels: vec![Vec3::ZERO; (w * h) as usize],
             visibility: vec![0.0; (w * h) as usize],
+            lights,
+            light_visibility: vec![0.0; (w * h) as usize * lights],
         };
         let mut counters = RenderCounters::default();
-        for (tile, (px, vis, c)) in tiles.iter().zip(results) {
+        for (tile, (px, vis, lv, c)) in tiles.iter().zip(results) {
             counters += c;
             let tw = tile.width();
             for (i, (p, v)) in px.into_iter().zip(vis).enumerate() {
@@ -205,9 +232,21 @@ impl Integrator<'_> {
                 let k = (y * w + x) as usize;
                 frame.pixels[k] = p;
                 frame.visibility[k] = v;
+                frame.light_visibility[k * lights..(k + 1) * lights]
+                    .copy_from_slice(&lv[i * lights..(i + 1) * lights]);
             }
         }
         (frame, counters)
+    }
+
+    /// Values per pixel of the per-light visibility: the light count when
+    /// it is kept, else 0 (no buffer).
+    fn kept_lights(&self) -> usize {
+        if self.options.light_visibility {
+            self.scene.lights.len()
+        } else {
+            0
+        }
     }
 
     // Never inlined: its inclusive count is the render stage's per-pixel
@@ -218,32 +257,40 @@ impl Integrator<'_> {
         tile: &Region,
         bins: Option<&TileBins>,
         parent: &tracing::Span,
-    ) -> (Vec<Vec3>, Vec<f32>, RenderCounters) {
+    ) -> (Vec<Vec3>, Vec<f32>, Vec<f32>, RenderCounters) {
         let _span =
             tracing::trace_span!(parent: parent, "render_tile", x = tile.x0, y = tile.y0).entered();
         let n = (tile.width() * tile.height()) as usize;
+        let lights = self.kept_lights();
         let mut px = Vec::with_capacity(n);
         let mut vis = Vec::with_capacity(n);
+        let mut lv = vec![0.0; n * lights];
         let mut c = RenderCounters::default();
+        let mut k = 0;
         for y in tile.y0..tile.y1 {
             for x in tile.x0..tile.x1 {
-                let (p, v) = self.pixel(x, y, bins, &mut c);
+                let per_light = &mut lv[k * lights..(k + 1) * lights];
+                let (p, v) = self.pixel(x, y, bins, &mut c, per_light);
                 px.push(p);
                 vis.push(v);
+                k += 1;
             }
         }
-        (px, vis, c)
+        (px, vis, lv, c)
     }
 
     /// One pixel: `spp` samples, one in each cell of a `strata` grid,
     /// jittered by a hash of (pixel, sample) so the image is reproducible;
-    /// a single sample is the pixel's centre.
+    /// a single sample is the pixel's centre. `per_light` (empty, or one
+    /// value per light, zeroed) gets each light's visibility averaged over
+    /// the samples.
     fn pixel(
         &self,
         x: u32,
         y: u32,
         bins: Option<&TileBins>,
         c: &mut RenderCounters,
+        per_light: &mut [f32],
     ) -> (Vec3, f32) {
         let spp = self.options.spp.max(1);
         let (cols, rows) = strata(spp);
@@ -266,9 +313,12 @@ impl Integrator<'_> {
             let hit = bins
                 .and_then(|b| b.nearest(px, py, &ray))
                 .unwrap_or_else(|| self.accel.intersect(&ray, 0.0, f32::INFINITY));
-            let (l, v) = self.shade_first(&ray, hit, 0, c);
+            let (l, v) = self.shade_first(&ray, hit, 0, c, per_light);
             sum += l;
             vis_sum += v;
+        }
+        for v in per_light.iter_mut() {
+            *v /= spp as f32;
         }
         (sum / spp as f32, vis_sum / spp as f32)
     }
@@ -276,24 +326,33 @@ impl Integrator<'_> {
     /// Radiance along `ray`, and the light visibility averaged over lights at its hit.
     fn trace(&self, ray: &Ray, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
         let hit = self.accel.intersect(ray, 0.0, f32::INFINITY);
-        self.shade_first(ray, hit, depth, c)
+        self.shade_first(ray, hit, depth, c, &mut [])
     }
 
-    /// Radiance along `ray` whose first hit is `hit`.
+    /// Radiance along `ray` whose first hit is `hit`; each light's
+    /// visibility there is added to `per_light` (when not empty).
     fn shade_first(
         &self,
         ray: &Ray,
         hit: Option<Hit>,
         depth: u32,
         c: &mut RenderCounters,
+        per_light: &mut [f32],
     ) -> (Vec3, f32) {
         match hit {
-            Some(hit) => self.shade(ray, &hit, depth, c),
+            Some(hit) => self.shade(ray, &hit, depth, c, per_light),
             None => (self.options.background, 0.0),
         }
     }
 
-    fn shade(&self, ray: &Ray, hit: &Hit, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+    fn shade(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        depth: u32,
+        c: &mut RenderCounters,
+        per_light: &mut [f32],
+    ) -> (Vec3, f32) {
         let scene = self.scene;
         // The point from barycentrics, not ray.at(t): its error is relative
         // to its own coordinates, which is what the origin offset of
@@ -363,6 +422,9 @@ impl Integrator<'_> {
             }
             let v = vis[i];
             vis_total += v;
+            if let Some(kept) = per_light.get_mut(i) {
+                *kept += v;
+            }
             if v <= 0.0 {
                 continue;
             }
