@@ -82,7 +82,7 @@ pub struct RefSummary {
     pub penumbra_pixels: usize,
 }
 
-/// Error between a reference and the same reference at more samples.
+/// Error between a reference render at N samples and at 4N.
 #[derive(Clone, Debug)]
 pub struct Convergence {
     pub coarse: String,
@@ -90,6 +90,35 @@ pub struct Convergence {
     pub vis_pen_rmse: f64,
     pub vis_whole_rmse: f64,
     pub vis_pen_max: f64,
+    /// Which of the two the study judges runs against.
+    pub reference_is_coarse: bool,
+    /// err(N) / err(4N) assumed for this kind of reference.
+    pub rho: f64,
+}
+
+impl Convergence {
+    /// The reference's own penumbra error, from the N-against-4N figure
+    /// D = sqrt(err(N)^2 + err(4N)^2) (independent samples) and rho.
+    pub fn reference_error(&self) -> f64 {
+        let rho2 = self.rho * self.rho;
+        if self.reference_is_coarse {
+            self.vis_pen_rmse / (1.0 + 1.0 / rho2).sqrt()
+        } else {
+            self.vis_pen_rmse / (1.0 + rho2).sqrt()
+        }
+    }
+}
+
+/// err(N) / err(4N) of stratified sampling of an indicator (N^(-2/3) for
+/// `lmm-limit`'s 3D ball, N^(-3/4) for `mc-area`'s 2D cone; measured in
+/// `docs/references.md`).
+pub fn limit_rho() -> f64 {
+    4f64.powf(2.0 / 3.0)
+}
+
+/// See [`limit_rho`].
+pub fn mc_rho() -> f64 {
+    4f64.powf(0.75)
 }
 
 /// How the Monte Carlo light radius R was chosen.
@@ -241,16 +270,22 @@ fn reference_method(r: &Reference) -> Method {
 }
 
 /// Reference renders of one scene, each made once.
-struct Refs<'a> {
-    job: &'a RenderJob,
+struct Refs {
+    /// The scene's job, keeping each light's visibility for the per-light
+    /// penumbra mask (only references need it; the timed runs do not pay
+    /// for it).
+    job: RenderJob,
     cache: HashMap<String, RefRender>,
     order: Vec<String>,
 }
 
-impl<'a> Refs<'a> {
-    fn new(job: &'a RenderJob) -> Self {
+impl Refs {
+    fn new(job: &RenderJob) -> Self {
         Refs {
-            job,
+            job: RenderJob {
+                light_visibility: true,
+                ..job.clone()
+            },
             cache: HashMap::new(),
             order: Vec::new(),
         }
@@ -260,9 +295,10 @@ impl<'a> Refs<'a> {
         let id = r.id();
         if !self.cache.contains_key(&id) {
             let t = Instant::now();
-            let m = measure(self.job, reference_method(&r), 1)?;
+            let m = measure(&self.job, reference_method(&r), 1)?;
             eprintln!("  reference {id}: {:.1} s", t.elapsed().as_secs_f64());
-            self.cache.insert(id.clone(), RefRender::new(id.clone(), m));
+            self.cache
+                .insert(id.clone(), RefRender::new(id.clone(), m)?);
             self.order.push(id.clone());
         }
         Ok(&self.cache[&id])
@@ -291,10 +327,7 @@ fn study_scene(study: &Study, path: &Path, args: &Args, out: &Path) -> anyhow::R
         .file_stem()
         .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
     eprintln!("accuracy: {} at {s}x{s}", path.display(), s = study.size);
-    let mut job = RenderJob::new(path);
-    job.width = Some(study.size);
-    job.height = Some(study.size);
-    job.templates_dir = args.templates_dir.clone();
+    let job = scene_job(study, path, &args.templates_dir);
     let bounds = prepare(&job)
         .with_context(|| format!("{}", path.display()))?
         .scene
@@ -387,6 +420,19 @@ fn study_scene(study: &Study, path: &Path, args: &Args, out: &Path) -> anyhow::R
     })
 }
 
+/// The job every render of a scene starts from.
+fn scene_job(study: &Study, path: &Path, templates_dir: &Path) -> RenderJob {
+    let mut job = RenderJob::new(path);
+    job.width = Some(study.size);
+    job.height = Some(study.size);
+    // Not the scene file's: at more than one sample a pixel on a
+    // silhouette averages lit and shadowed samples, and its intermediate
+    // visibility would count as penumbra.
+    job.spp = Some(study.spp);
+    job.templates_dir = templates_dir.to_path_buf();
+    job
+}
+
 fn method_of(kind: &Kind, mc_radius: f32) -> Method {
     match *kind {
         Kind::Rt => Method::Rt,
@@ -429,17 +475,25 @@ fn judge(
     Ok(row)
 }
 
-/// Error of the `coarse` reference against the `fine` one (more samples).
+/// Error of the `coarse` reference against the `fine` one (4x the
+/// samples). `lmm-limit` runs are judged against the coarse render (the
+/// fine one exists only for this), `mc-area` runs against the fine one.
 fn converge(refs: &mut Refs, coarse: Reference, fine: Reference) -> anyhow::Result<Convergence> {
     let coarse_frame = refs.get(coarse)?.frame().clone();
     let f = refs.get(fine)?;
     let e = errors(&coarse_frame, f)?;
+    let (reference_is_coarse, rho) = match coarse {
+        Reference::Limit { .. } => (true, limit_rho()),
+        Reference::Mc { .. } => (false, mc_rho()),
+    };
     Ok(Convergence {
         coarse: coarse.id(),
         fine: fine.id(),
         vis_pen_rmse: e.vis_penumbra_rmse(),
         vis_whole_rmse: e.vis_whole.rmse,
-        vis_pen_max: e.vis_penumbra.map_or(0.0, |m| m.max_abs),
+        vis_pen_max: e.vis_penumbra.map_or(f64::NAN, |m| m.max_abs),
+        reference_is_coarse,
+        rho,
     })
 }
 
@@ -538,7 +592,9 @@ fn write_images(
     }
     let mut lmm: Vec<&Row> = rows
         .iter()
-        .filter(|r| matches!(r.kind, Kind::Lmm(_)) && r.config != default_id)
+        .filter(|r| {
+            matches!(r.kind, Kind::Lmm(_)) && r.config != default_id && !r.vis_pen_rmse().is_nan()
+        })
         .collect();
     lmm.sort_by(|a, b| b.vis_pen_rmse().total_cmp(&a.vis_pen_rmse()));
     lmm.dedup_by(|a, b| a.config == b.config);

@@ -11,7 +11,7 @@ use lightmesh_core::LocalVisibility;
 use super::data::Row;
 use super::measure::{PENUMBRA_HI, PENUMBRA_LO};
 use super::plot::Plot;
-use super::study::{config_id, default_params, Kind, Study, FIXED_R, GRID, MC};
+use super::study::{boundary_rule, config_id, default_params, Kind, Study, FIXED_R, GRID, MC};
 use super::SceneResult;
 
 /// Facts about the run itself, for the header.
@@ -127,11 +127,16 @@ fn header(
     writeln!(md, "## How it was measured\n")?;
     writeln!(
         md,
-        "- **Scenes**: {} at {size}x{size} pixels, 1 sample per pixel, the scenes' own \
-         camera and lights. Every render runs in-process through `shading::pipeline` \
-         (prepare once per configuration, then `make_visibility` + `render_prepared`).",
+        "- **Scenes**: {} at {size}x{size} pixels, {spp} sample{plural} per pixel (set for \
+         every render, whatever the scene file says: at more samples a pixel on a \
+         silhouette averages lit and shadowed samples and would count as penumbra), \
+         the scenes' own camera and lights. Every render runs in-process through \
+         `shading::pipeline` (prepare once per configuration, then `make_visibility` + \
+         `render_prepared`).",
         names.join(", "),
-        size = study.size
+        size = study.size,
+        spp = study.spp,
+        plural = if study.spp == 1 { "" } else { "s" }
     )?;
     writeln!(
         md,
@@ -157,9 +162,13 @@ fn header(
         "- **Errors**: against the run's reference, on the visibility buffer (mean over \
          lights, in [0, 1]) and on the final linear RGB image: RMSE, PSNR (peak 1.0), max, \
          p99 and SSIM (`shading::metrics`, `docs/metrics.md`), over the whole image and \
-         over the penumbra, the pixels where the reference's visibility lies in \
-         ({PENUMBRA_LO}, {PENUMBRA_HI}). The headline number is the visibility RMSE in \
-         the penumbra: lit areas and umbrae are right for every method and would dilute it."
+         over the penumbra, the pixels where some light's visibility in the reference \
+         lies in ({PENUMBRA_LO}, {PENUMBRA_HI}) (per light, from the reference's \
+         per-light visibility, `metrics::penumbra_mask_per_light`; a light behind the \
+         surface reads 0: the mean over lights would count a pixel lit by one light \
+         and shadowed from the other as penumbra). The headline number is the \
+         visibility RMSE in the penumbra: lit areas and umbrae are right for every \
+         method and would dilute it. \"no penumbra\" marks a run whose reference has none."
     )?;
     writeln!(
         md,
@@ -167,8 +176,9 @@ fn header(
          same CC, kI (the same r = kI h), {} samples per shaded point; Monte Carlo runs \
          against `mc-area` at {} samples per light at the same light radius R; RT against \
          the `lmm-limit` default. Each reference is rendered once per scene and reused. \
-         Convergence (below, per scene): the reference against the same reference at 4x \
-         the samples.",
+         Convergence (below, per scene): each kind of reference rendered at N and at 4N \
+         samples and compared; for `lmm-limit` the N render is the reference the runs \
+         are judged against, for `mc-area` the 4N one.",
         study.limit_samples, study.mc_ref_samples
     )?;
     writeln!(
@@ -197,7 +207,8 @@ fn header(
          the CC x kI grid with `ct` (CC in {:?}, kI in {:?}); CC at the default radius \
          (kI = {} CC / {}, so every run shares the default's reference: CC {:?}); ns in \
          {:?} and templates off; local visibility `none`, `ct`, `ot`, `ot` + \
-         boundary-first{}; Monte Carlo area lights at {:?} samples per light; RT. The full \
+         boundary-first{}; Monte Carlo area lights at {:?} samples per light per shaded \
+         point (the labels' \"MC N per light\"; not per pixel); RT. The full \
          Cartesian product would be hundreds of renders, most answering no question. A \
          configuration in several sweeps is measured once and listed in each.\n",
         d.cc,
@@ -210,10 +221,14 @@ fn header(
         d.cc,
         study.fixed_r_cc,
         study.ns,
-        if study.boundary_cut_off {
-            " (with and without the half-space cut layer counted as boundary)"
+        if study.boundary_cut_both {
+            format!(
+                " (the default rule, {}, and the other, {})",
+                boundary_rule(d.boundary_cut),
+                boundary_rule(!d.boundary_cut)
+            )
         } else {
-            ""
+            format!(" (the default rule, {})", boundary_rule(d.boundary_cut))
         },
         study.mc_samples
     )?;
@@ -226,6 +241,15 @@ fn f3(x: f64) -> String {
 
 fn f4(x: f64) -> String {
     format!("{x:.4}")
+}
+
+/// A penumbra figure; NaN when the reference has no penumbra.
+fn pen4(x: f64) -> String {
+    if x.is_nan() {
+        "no penumbra".into()
+    } else {
+        f4(x)
+    }
 }
 
 fn db(x: Option<f64>) -> String {
@@ -277,17 +301,17 @@ fn references(md: &mut String, s: &SceneResult) -> anyhow::Result<()> {
         "LMM radius at the default: r = {:.4}. Calibrated MC light radius: R = {:.4} \
          ({:.2} r). Calibration trials (R: penumbra visibility RMSE against the default \
          `lmm-limit`): {}. At the chosen R, the converged MC reference differs from the \
-         `lmm-limit` default by a penumbra visibility RMSE of {:.4}: the two soft-shadow \
+         `lmm-limit` default by a penumbra visibility RMSE of {}: the two soft-shadow \
          models do not have the same shape, whatever the sample counts.\n",
         c.r,
         c.radius,
         c.radius / c.r,
         c.trials
             .iter()
-            .map(|(r, e)| format!("{r:.3}: {e:.4}"))
+            .map(|(r, e)| format!("{r:.3}: {}", pen4(*e)))
             .collect::<Vec<_>>()
             .join(", "),
-        s.model_gap
+        pen4(s.model_gap)
     )?;
     writeln!(
         md,
@@ -303,30 +327,43 @@ fn references(md: &mut String, s: &SceneResult) -> anyhow::Result<()> {
     }
     writeln!(
         md,
-        "\nConvergence of the references (coarse against 4x the samples):\n"
+        "\nConvergence of the references (N against 4N samples):\n"
     )?;
     writeln!(
         md,
-        "| coarse | fine | vis RMSE, penumbra | vis max, penumbra | vis RMSE, whole |"
+        "| coarse (N) | fine (4N) | vis RMSE, penumbra | vis max, penumbra | vis RMSE, whole | reference used | its own error, about |"
     )?;
-    writeln!(md, "|---|---|---:|---:|---:|")?;
+    writeln!(md, "|---|---|---:|---:|---:|---|---:|")?;
     for c in &s.convergence {
         writeln!(
             md,
-            "| `{}` | `{}` | {} | {} | {} |",
+            "| `{}` | `{}` | {} | {} | {} | {} | {} |",
             c.coarse,
             c.fine,
-            f4(c.vis_pen_rmse),
-            f4(c.vis_pen_max),
-            f4(c.vis_whole_rmse)
+            pen4(c.vis_pen_rmse),
+            pen4(c.vis_pen_max),
+            f4(c.vis_whole_rmse),
+            if c.reference_is_coarse {
+                "coarse"
+            } else {
+                "fine"
+            },
+            pen4(c.reference_error()),
         )?;
     }
     writeln!(
         md,
-        "\nA reference's own error is about the coarse-against-fine figure divided by \
-         sqrt(1 + (err(N)/err(4N))^2), i.e. roughly 1/3 of it for stratified sampling \
-         (ratio ~2.5-2.8, `docs/references.md`); the LMM errors below are to be read \
-         against that floor.\n"
+        "\nThe N-against-4N figure D mixes both renders' errors: with err(N) / err(4N) = \
+         rho, err(4N) = D / sqrt(1 + rho^2) and err(N) = D / sqrt(1 + 1/rho^2). The last \
+         column takes rho = 4^(2/3) = {:.2} for `lmm-limit` (stratified 3D indicator) and \
+         4^(3/4) = {:.2} for `mc-area` (2D), the rates `docs/references.md` measures: the \
+         `lmm-limit` reference is the coarse render, so its own error is about {:.2} D; \
+         the `mc-area` reference is the fine one, about {:.2} D. The LMM errors below \
+         are to be read against that floor.\n",
+        super::limit_rho(),
+        super::mc_rho(),
+        super::limit_rho() / (1.0 + super::limit_rho().powi(2)).sqrt(),
+        1.0 / (1.0 + super::mc_rho().powi(2)).sqrt(),
     )?;
     Ok(())
 }
@@ -353,24 +390,22 @@ fn acceleration_rows() -> Vec<(String, String, String)> {
         ));
     }
     rows.push(("ot (templates, no boundary-first)".into(), id(ot), id(ot)));
-    rows.push((
-        "ot + boundary-first".into(),
-        id(lightmesh_core::LmmParams {
-            boundary_first: true,
-            boundary_cut: true,
-            ..ot
-        }),
-        id(ot),
-    ));
-    rows.push((
-        "ot + boundary-first, outer layer only".into(),
-        id(lightmesh_core::LmmParams {
-            boundary_first: true,
-            boundary_cut: false,
-            ..ot
-        }),
-        id(ot),
-    ));
+    for cut in [d.boundary_cut, !d.boundary_cut] {
+        let default = if cut == d.boundary_cut {
+            " (default)"
+        } else {
+            ""
+        };
+        rows.push((
+            format!("ot + boundary-first, {}{default}", boundary_rule(cut)),
+            id(lightmesh_core::LmmParams {
+                boundary_first: true,
+                boundary_cut: cut,
+                ..ot
+            }),
+            id(ot),
+        ));
+    }
     rows.push(("ct instead of ot".into(), id(d), id(ot)));
     rows.push((
         "none instead of ot".into(),
@@ -410,7 +445,7 @@ fn acceleration_table(md: &mut String, s: &SceneResult) -> anyhow::Result<()> {
             b.label,
             f3(r.time_s()),
             100.0 * (1.0 - r.time_s() / b.time_s()),
-            f4(r.vis_pen_rmse()),
+            pen4(r.vis_pen_rmse()),
             r.vis_pen_rmse() - b.vis_pen_rmse(),
             vp.map_or("-".into(), |m| f4(m.max_abs)),
             vp.map_or("-".into(), |m| f4(m.p99_abs)),
@@ -439,7 +474,7 @@ fn cc_row(md: &mut String, r: &Row) -> anyhow::Result<()> {
         kib(lm.map(|s| s.memory_bytes)),
         kib(lm.map(|s| s.ct_grid_bytes)),
         r.penumbra_pixels,
-        f4(r.vis_pen_rmse()),
+        pen4(r.vis_pen_rmse()),
         db(r.errors.vis_penumbra.map(|m| m.psnr_db)),
         db(r.errors.img_penumbra.map(|m| m.psnr_db)),
     )?;
@@ -506,7 +541,8 @@ pub struct Crossing {
 
 /// `points` are (samples, noise, time) ascending in samples.
 pub fn crossing(points: &[(f64, f64, f64)], target: f64) -> Option<Crossing> {
-    if points.len() < 2 || target <= 0.0 {
+    // NaN (no penumbra) has no crossing either.
+    if points.len() < 2 || target.is_nan() || target <= 0.0 {
         return None;
     }
     let l = |x: f64| x.max(1e-12).ln();
@@ -571,8 +607,8 @@ fn mc_table(md: &mut String, s: &SceneResult, link: &str) -> anyhow::Result<()> 
             r.label,
             f3(r.time_s()),
             r.measured.counters.visibility.shadow_rays,
-            f4(r.vis_pen_rmse()),
-            r.alt.first().map_or("-".into(), |a| f4(a.1)),
+            pen4(r.vis_pen_rmse()),
+            r.alt.first().map_or("-".into(), |a| pen4(a.1)),
             db(r.errors.img_penumbra.map(|m| m.psnr_db)),
         )?;
     }
@@ -584,8 +620,8 @@ fn mc_table(md: &mut String, s: &SceneResult, link: &str) -> anyhow::Result<()> 
             r.label,
             f3(r.time_s()),
             r.measured.counters.visibility.shadow_rays,
-            f4(r.vis_pen_rmse()),
-            f4(r.vis_pen_rmse()),
+            pen4(r.vis_pen_rmse()),
+            pen4(r.vis_pen_rmse()),
             db(r.errors.img_penumbra.map(|m| m.psnr_db)),
         )?;
     }
@@ -595,7 +631,7 @@ fn mc_table(md: &mut String, s: &SceneResult, link: &str) -> anyhow::Result<()> 
             "| RT (hard) | {} | {} | - | {} | - |",
             f3(r.time_s()),
             r.measured.counters.visibility.shadow_rays,
-            f4(r.vis_pen_rmse()),
+            pen4(r.vis_pen_rmse()),
         )?;
     }
     if let Some(r) = lmm {
@@ -608,7 +644,7 @@ fn mc_table(md: &mut String, s: &SceneResult, link: &str) -> anyhow::Result<()> 
                  discretisation against its limit, {} (penumbra visibility RMSE). MC \
                  reaches the same RMSE against *its* limit at about {:.0} samples per \
                  light ({}), which takes {:.3} s against LMM's {:.3} s: {:.1}x LMM's time.\n",
-                f4(target),
+                pen4(target),
                 c.samples,
                 if c.extrapolated {
                     "extrapolated beyond the measured counts along the last segment's slope"
@@ -663,7 +699,7 @@ fn worst_cases(md: &mut String, s: &SceneResult, link: &str) -> anyhow::Result<(
             "| {} (`{}`) | {} | ![]({link}{}) | ![]({link}{}) | ![]({link}{}) |",
             w.label,
             w.config,
-            f4(w.vis_pen_rmse),
+            pen4(w.vis_pen_rmse),
             w.visibility,
             w.reference,
             w.heatmap
@@ -734,7 +770,7 @@ fn recommendations(md: &mut String, scenes: &[SceneResult]) -> anyhow::Result<()
                 r.label,
                 r.config,
                 f3(r.time_s()),
-                f4(r.vis_pen_rmse()),
+                pen4(r.vis_pen_rmse()),
                 db(r.errors.img_penumbra.map(|m| m.psnr_db)),
                 kib(r.light_mesh_bytes()),
             )?;
@@ -775,38 +811,40 @@ fn findings(md: &mut String, scenes: &[SceneResult]) -> anyhow::Result<()> {
             def.time_s(),
             off.time_s(),
             pct(def.time_s(), off.time_s()),
-            f4(def.vis_pen_rmse()),
-            f4(off.vis_pen_rmse())
+            pen4(def.vis_pen_rmse()),
+            pen4(off.vis_pen_rmse())
         )?;
         if let Some(ns1) = get(lightmesh_core::LmmParams { ns: 1, ..d }) {
             writeln!(
                 md,
                 "- Snapping to the light points themselves (ns 1) gives penumbra RMSE {} \
                  ({:.3} s).",
-                f4(ns1.vis_pen_rmse()),
+                pen4(ns1.vis_pen_rmse()),
                 ns1.time_s()
             )?;
         }
+        // The shipped rule's numbers; the other rule is in table (1).
         let b = get(lightmesh_core::LmmParams {
             boundary_first: true,
-            boundary_cut: true,
+            boundary_cut: d.boundary_cut,
             ..ot
         });
         if let (Some(ot_row), Some(b)) = (get(ot), b) {
             writeln!(
                 md,
-                "- Boundary-first under `ot`: {:.3} s against {:.3} s ({:+.0}%), penumbra \
-                 RMSE {} against {}. `ct` against `ot`: {:.3} s against {:.3} s, RMSE {} \
-                 against {}.",
+                "- Boundary-first under `ot` (the default rule, {}): {:.3} s against {:.3} s \
+                 ({:+.0}%), penumbra RMSE {} against {}. `ct` against `ot`: {:.3} s against \
+                 {:.3} s, RMSE {} against {}.",
+                boundary_rule(d.boundary_cut),
                 b.time_s(),
                 ot_row.time_s(),
                 pct(b.time_s(), ot_row.time_s()),
-                f4(b.vis_pen_rmse()),
-                f4(ot_row.vis_pen_rmse()),
+                pen4(b.vis_pen_rmse()),
+                pen4(ot_row.vis_pen_rmse()),
                 def.time_s(),
                 ot_row.time_s(),
-                f4(def.vis_pen_rmse()),
-                f4(ot_row.vis_pen_rmse())
+                pen4(def.vis_pen_rmse()),
+                pen4(ot_row.vis_pen_rmse())
             )?;
         }
         if let Some(none) = get(lightmesh_core::LmmParams {
@@ -818,8 +856,8 @@ fn findings(md: &mut String, scenes: &[SceneResult]) -> anyhow::Result<()> {
                 md,
                 "- No local visibility (`none`): penumbra RMSE {} against `ct`'s {} \
                  (image PSNR in the penumbra {} dB against {} dB).",
-                f4(none.vis_pen_rmse()),
-                f4(def.vis_pen_rmse()),
+                pen4(none.vis_pen_rmse()),
+                pen4(def.vis_pen_rmse()),
                 db(none.errors.img_penumbra.map(|m| m.psnr_db)),
                 db(def.errors.img_penumbra.map(|m| m.psnr_db))
             )?;

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use lightmesh_core::LightMeshStats;
-use shading::metrics::{self, compare, compare_masked, penumbra_mask, Metrics, Plane};
+use shading::metrics::{self, compare, compare_masked, penumbra_mask_per_light, Metrics, Plane};
 use shading::pipeline::{
     make_visibility, peak_memory_bytes, prepare, render_prepared, Method, NoProgress, Prepared,
     RenderJob,
@@ -92,6 +92,7 @@ pub fn measure_all(
                 // Keep one frame per configuration, not one per run.
                 run.frame.pixels = Vec::new();
                 run.frame.visibility = Vec::new();
+                run.frame.light_visibility = Vec::new();
             }
             done[k].push(run);
         }
@@ -155,9 +156,21 @@ pub struct RefRender {
 }
 
 impl RefRender {
-    pub fn new(id: String, measured: Measured) -> Self {
-        let mask = penumbra_mask(&measured.frame.visibility, PENUMBRA_LO, PENUMBRA_HI);
-        RefRender { id, measured, mask }
+    /// The penumbra is per light: the frame must keep every light's
+    /// visibility (`RenderJob::light_visibility`).
+    pub fn new(id: String, measured: Measured) -> anyhow::Result<Self> {
+        let f = &measured.frame;
+        anyhow::ensure!(
+            f.lights > 0,
+            "reference {id}: rendered without per-light visibility"
+        );
+        let mask = penumbra_mask_per_light(
+            &f.light_visibility,
+            f.visibility.len(),
+            PENUMBRA_LO,
+            PENUMBRA_HI,
+        )?;
+        Ok(RefRender { id, measured, mask })
     }
 
     pub fn frame(&self) -> &Frame {
@@ -179,10 +192,11 @@ pub struct Errors {
 }
 
 impl Errors {
-    /// The headline number: visibility RMSE in the penumbra (0 when the
-    /// reference has no penumbra, where every method is exact).
+    /// The headline number: visibility RMSE in the penumbra; NaN when the
+    /// reference has no penumbra, where there is nothing to measure (not
+    /// 0: a soft method is not exact just because its reference is hard).
     pub fn vis_penumbra_rmse(&self) -> f64 {
-        self.vis_penumbra.map_or(0.0, |m| m.rmse)
+        self.vis_penumbra.map_or(f64::NAN, |m| m.rmse)
     }
 }
 

@@ -15,6 +15,8 @@ use lightmesh_core::{LmmParams, LocalVisibility};
 pub struct Study {
     /// Image width and height (square images).
     pub size: u32,
+    /// Samples per pixel of every render, whatever the scene file says.
+    pub spp: u32,
     /// Timed renders per configuration; the median is reported.
     pub runs: usize,
     pub grid_cc: Vec<u32>,
@@ -23,8 +25,10 @@ pub struct Study {
     /// r = kI * h stays the default's, and all share one reference.
     pub fixed_r_cc: Vec<u32>,
     pub ns: Vec<u32>,
-    /// Also run `ot` + boundary-first without the cut layer as boundary.
-    pub boundary_cut_off: bool,
+    /// Also run `ot` + boundary-first with the other boundary rule than
+    /// the shipped default's (the half-space cut layer counted as boundary
+    /// or not).
+    pub boundary_cut_both: bool,
     pub mc_samples: Vec<u32>,
     /// Samples per shaded point of every `lmm-limit` reference.
     pub limit_samples: u32,
@@ -41,12 +45,13 @@ impl Study {
     pub fn full() -> Self {
         Study {
             size: 256,
+            spp: 1,
             runs: 3,
             grid_cc: vec![50, 100, 200, 400],
             grid_ki: vec![1.1, 2.0, 3.0],
             fixed_r_cc: vec![50, 200, 400],
             ns: vec![1, 2, 4, 8, 16],
-            boundary_cut_off: true,
+            boundary_cut_both: true,
             mc_samples: vec![1, 4, 16, 64, 256],
             limit_samples: 1024,
             mc_ref_samples: 4096,
@@ -60,12 +65,13 @@ impl Study {
     pub fn quick() -> Self {
         Study {
             size: 64,
+            spp: 1,
             runs: 1,
             grid_cc: vec![50, 100],
             grid_ki: vec![2.0],
             fixed_r_cc: vec![],
             ns: vec![1, 4, 16],
-            boundary_cut_off: false,
+            boundary_cut_both: false,
             mc_samples: vec![4, 16, 64],
             limit_samples: 256,
             mc_ref_samples: 1024,
@@ -140,7 +146,8 @@ pub fn specs(study: &Study) -> Vec<Spec> {
     for &samples in &study.mc_samples {
         out.push(Spec {
             sweep: MC,
-            label: format!("MC {samples} spp"),
+            // Samples per light per shaded point, not per pixel.
+            label: format!("MC {samples} per light"),
             kind: Kind::Mc { samples },
         });
     }
@@ -173,18 +180,27 @@ fn local_vis_specs(study: &Study, d: LmmParams) -> Vec<Spec> {
         ),
         lmm(
             LOCAL_VIS,
-            "ot+b".into(),
-            with(LocalVisibility::Ot, true, true),
+            format!("ot+b, {} (default)", boundary_rule(d.boundary_cut)),
+            with(LocalVisibility::Ot, true, d.boundary_cut),
         ),
     ];
-    if study.boundary_cut_off {
+    if study.boundary_cut_both {
         out.push(lmm(
             LOCAL_VIS,
-            "ot+b, outer layer only".into(),
-            with(LocalVisibility::Ot, true, false),
+            format!("ot+b, {}", boundary_rule(!d.boundary_cut)),
+            with(LocalVisibility::Ot, true, !d.boundary_cut),
         ));
     }
     out
+}
+
+/// What boundary-first tests first, for labels.
+pub fn boundary_rule(cut: bool) -> &'static str {
+    if cut {
+        "with the cut layer"
+    } else {
+        "outer layer only"
+    }
 }
 
 fn lmm(sweep: &'static str, label: String, p: LmmParams) -> Spec {
