@@ -981,3 +981,69 @@ fn extreme_ki_and_cc_keep_an_unoccluded_ground_fully_lit() {
         }
     }
 }
+
+/// A prism whose sloped face is the plane y = x, at round coordinates on a
+/// ground slab, seen face on, every pixel more than r from the face's
+/// edges and lit by the one light. One lattice shift for all three axes
+/// cancels along x - y, so a whole plane of light points lay on that face
+/// (within 4e-8), their own face shadowed some of them by rounding, and
+/// the face came out striped (visibility down to 0.73 under `ct` and `ot`,
+/// found by a review). With a shift per axis no light point lies on it,
+/// and every mode gives exactly RT's 1 there. The occluder proof is off:
+/// it would prove the convex prism unoccluded and hide the face's sets.
+#[test]
+fn a_45_degree_ramp_at_round_coordinates_is_lit_evenly() {
+    let tmp = TempDir::new("ramp");
+    let prism = {
+        let [a, b, c] = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+        ];
+        let (n, f) = (Vec3::new(0.0, 0.0, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        let mut t = vec![[a + n, c + n, b + n], [a + f, b + f, c + f]];
+        t.extend(quad(a + n, b + n, b + f, a + f));
+        t.extend(quad(b + n, c + n, c + f, b + f));
+        t.extend(quad(a + n, a + f, c + f, c + n));
+        t
+    };
+    let ramp = || {
+        scene(
+            vec![
+                Part::new(
+                    "ground",
+                    box_mesh(Vec3::new(-5.0, -0.5, -5.0), Vec3::new(5.0, 0.0, 5.0)),
+                ),
+                Part::new("prism", prism.clone()),
+            ],
+            &[(Vec3::new(-2.0, 5.0, 1.0), Vec3::splat(10.0))],
+            CameraSpec {
+                eye: Vec3::new(-1.5, 2.5, 0.0),
+                target: Vec3::new(0.5, 0.5, 0.0),
+                up: Vec3::Y,
+                vfov_deg: 12.0,
+            },
+            (32, 32),
+        )
+    };
+    assert!(ramp().objects.iter().all(|o| o.closed.is_closed()));
+    let (exact, _) = render(ramp(), Method::Rt);
+    assert!(
+        exact.visibility.iter().all(|&v| v == 1.0),
+        "RT: the face is lit"
+    );
+    for mode in LocalVisibility::ALL {
+        for boundary_first in [false, true] {
+            let Method::Lmm(mut p) = lmm_t(100, 2.0, mode, 16) else {
+                unreachable!("lmm_t makes LMM")
+            };
+            p.boundary_first = boundary_first;
+            let (frame, _) = render_with(ramp(), Method::Lmm(p), |j| {
+                j.templates_dir = tmp.root().to_path_buf();
+                j.effects.no_occluder_proof = true;
+            });
+            let darkest = frame.visibility.iter().copied().fold(1.0f32, f32::min);
+            assert_eq!(darkest, 1.0, "{mode}, boundary-first {boundary_first}");
+        }
+    }
+}

@@ -10,12 +10,18 @@ pub type LatticeIndex = [u32; 3];
 /// wall in the YZ plane would otherwise get an absurdly fine mesh).
 const FLAT_X: f32 = 1e-4;
 
-/// Fraction of h by which the lattice is shifted off the padded box corner
-/// (1 - 1/golden ratio). Scenes often have faces at round coordinates, such
-/// as a floor at the box's lower face; an irrational-looking shift keeps
-/// light points off them, where a point's shadow ray would be decided by
-/// rounding.
-const SHIFT: f32 = 0.381_966;
+/// Fractions of h by which the lattice is shifted off the padded box
+/// corner, per axis: sqrt(2) - 1, 1 - 1/golden ratio, (sqrt(3) - 1) / 2.
+/// Scenes often have faces at round coordinates, such as a floor at the
+/// box's lower face; irrational shifts keep light points off them, where a
+/// point's shadow ray would be decided by rounding (its own face shadowing
+/// it). They differ by axis because one shift for all three cancels along
+/// every plane whose normal sums to zero: a 45 degree ramp x - y = 0 held
+/// a whole plane of light points and came out striped (found by a review).
+/// No integer combination a sx + b sy + c sz with |a|, |b|, |c| <= 8 lies
+/// within 3.6e-4 of an integer, so no plane of small integer normal
+/// through round coordinates comes within 3.6e-4 h / |n| of a light point.
+const SHIFT: [f32; 3] = [0.414_214, 0.381_966, 0.366_025];
 
 /// The step must stay this many ulps of the largest coordinate, or light
 /// points would collapse onto the same f32 positions.
@@ -97,10 +103,10 @@ impl Lattice {
         // Whole steps beyond r, so that the shift off the box's faces is
         // SHIFT for every kI: with r itself, kI = 1.618034 put a layer of
         // light points exactly on the box's lower faces (a floor).
-        let pad = (ki.ceil() + 1.0 + SHIFT) * h;
+        let pad = Vec3::from(SHIFT.map(|s| (ki.ceil() + 1.0 + s) * h));
         let mut dims64 = [0u64; 3];
         for (k, d) in dims64.iter_mut().enumerate() {
-            let span = (f64::from(ext[k]) + 2.0 * f64::from(pad)) / f64::from(h);
+            let span = (f64::from(ext[k]) + 2.0 * f64::from(pad[k])) / f64::from(h);
             *d = span.ceil() as u64 + 1;
         }
         let chunks: u64 = dims64
@@ -111,7 +117,7 @@ impl Lattice {
             return Err(LmmError::LatticeTooLarge { dims: dims64 });
         }
         Ok(Lattice {
-            origin: bounds.min - Vec3::splat(pad),
+            origin: bounds.min - pad,
             h,
             r,
             dims: dims64.map(|d| d as u32),
@@ -299,19 +305,19 @@ mod tests {
         }
     }
 
-    /// The light points nearest the box's lower faces lie SHIFT h outside
-    /// them whatever kI is, never on them (where a floor would decide their
+    /// The light points nearest the box's lower faces lie their axis's SHIFT
+    /// h outside them whatever kI is, never on them (where a floor would decide their
     /// shadow rays by rounding).
     #[test]
     fn light_points_stay_off_the_boxs_lower_faces_for_every_ki() {
         let b = Aabb::new(Vec3::new(-3.0, 0.0, -2.0), Vec3::new(7.0, 4.0, 1.0));
         for ki in [0.4f32, 1.0, 1.1, 1.618_034, 2.0, 2.618_034, 3.7] {
             let l = Lattice::new(b, 10, ki).expect("valid");
-            for axis in 0..3 {
+            for (axis, &shift) in SHIFT.iter().enumerate() {
                 let steps = f64::from(b.min[axis] - l.origin()[axis]) / f64::from(l.h());
                 let frac = steps - steps.floor();
                 assert!(
-                    (frac - f64::from(SHIFT)).abs() < 1e-4,
+                    (frac - f64::from(shift)).abs() < 1e-4,
                     "kI {ki}, axis {axis}: the nearest light point is {frac} h off the face"
                 );
             }
