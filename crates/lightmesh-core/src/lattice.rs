@@ -11,17 +11,21 @@ pub type LatticeIndex = [u32; 3];
 const FLAT_X: f32 = 1e-4;
 
 /// Fractions of h by which the lattice is shifted off the padded box
-/// corner, per axis: sqrt(2) - 1, 1 - 1/golden ratio, (sqrt(3) - 1) / 2.
-/// Scenes often have faces at round coordinates, such as a floor at the
-/// box's lower face; irrational shifts keep light points off them, where a
-/// point's shadow ray would be decided by rounding (its own face shadowing
-/// it). They differ by axis because one shift for all three cancels along
-/// every plane whose normal sums to zero: a 45 degree ramp x - y = 0 held
-/// a whole plane of light points and came out striped (found by a review).
-/// No integer combination a sx + b sy + c sz with |a|, |b|, |c| <= 8 lies
-/// within 3.6e-4 of an integer, so no plane of small integer normal
-/// through round coordinates comes within 3.6e-4 h / |n| of a light point.
-const SHIFT: [f32; 3] = [0.414_214, 0.381_966, 0.366_025];
+/// corner, per axis: e - 2, e/pi - 1/2, pi/4. Scenes often have faces at round
+/// coordinates, such as a floor at the box's lower face; irrational shifts
+/// keep light points off them, where a point's shadow ray would be decided
+/// by rounding (its own face shadowing it). They differ by axis because one
+/// shift for all three cancels along every plane whose normal sums to zero:
+/// a 45 degree ramp x - y = 0 held a whole plane of light points and came
+/// out striped (found by a review). They are transcendental because
+/// algebraic ones recur in geometry: sqrt(2) - 1 on X put layers of light
+/// points on the child park's 45 degree features (surface fallbacks 122 ->
+/// 4382). No a sx + b sy + c sz over integers |a|, |b|, |c| <= 8, not all
+/// 0, lies within 6.7e-4 of an integer (tested), so no plane of small
+/// integer normal through round coordinates comes within 6.7e-4 h / |n| of
+/// a light point. Of the triples of such constants with that margin, this
+/// one met the fewest faces over the shipped scenes (`docs/lmm.md`).
+const SHIFT: [f32; 3] = [0.718_282, 0.365_256, 0.785_398];
 
 /// The step must stay this many ulps of the largest coordinate, or light
 /// points would collapse onto the same f32 positions.
@@ -322,6 +326,30 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// What `SHIFT`'s comment promises: no plane of small integer normal
+    /// through lattice-round coordinates comes near a whole layer of light
+    /// points.
+    #[test]
+    fn no_small_integer_combination_of_the_shifts_is_near_an_integer() {
+        let s = SHIFT.map(f64::from);
+        let mut nearest = f64::INFINITY;
+        for a in -8i32..=8 {
+            for b in -8i32..=8 {
+                for c in -8i32..=8 {
+                    if (a, b, c) == (0, 0, 0) {
+                        continue;
+                    }
+                    let v = f64::from(a) * s[0] + f64::from(b) * s[1] + f64::from(c) * s[2];
+                    nearest = nearest.min((v - v.round()).abs());
+                }
+            }
+        }
+        assert!(
+            nearest > 6.7e-4,
+            "a combination lies {nearest} from an integer"
+        );
     }
 
     #[test]
