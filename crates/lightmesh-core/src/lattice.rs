@@ -25,7 +25,10 @@ const FLAT_X: f32 = 1e-4;
 /// integer normal through round coordinates comes within 6.7e-4 h / |n| of
 /// a light point. Of the triples of such constants with that margin, this
 /// one met the fewest faces over the shipped scenes (`docs/lmm.md`).
-const SHIFT: [f32; 3] = [0.718_282, 0.365_256, 0.785_398];
+const SHIFT: [f32; 3] = {
+    use std::f32::consts::{E, FRAC_PI_4, PI};
+    [E - 2.0, E / PI - 0.5, FRAC_PI_4]
+};
 
 /// The step must stay this many ulps of the largest coordinate, or light
 /// points would collapse onto the same f32 positions.
