@@ -269,7 +269,11 @@ impl Integrator<'_> {
         let mut k = 0;
         for y in tile.y0..tile.y1 {
             for x in tile.x0..tile.x1 {
-                let per_light = &mut lv[k * lights..(k + 1) * lights];
+                // No slicing (and its bounds checks) when nothing is kept.
+                let per_light = match lights {
+                    0 => &mut [][..],
+                    _ => &mut lv[k * lights..(k + 1) * lights],
+                };
                 let (p, v) = self.pixel(x, y, bins, &mut c, per_light);
                 px.push(p);
                 vis.push(v);
