@@ -10,10 +10,13 @@ use crate::args::InfoArgs;
 
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let mut scene = shading::load_scene(&args.scene)?;
-    let notes = complete_scene(&mut scene);
+    let mut notes = complete_scene(&mut scene);
     let b = scene.bounds();
     let mesh =
         suggest(b, args.step).map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    if let Ok(lattice) = &mesh.lattice {
+        notes.extend(elongation_note(b, lattice));
+    }
     let out = &mut std::io::stdout().lock();
     let requested = scene.shadow_modes();
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
@@ -60,8 +63,10 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "camera": {"eye": camera.eye.to_array(), "target": camera.target.to_array(), "up": camera.up.to_array(), "vfov_deg": camera.vfov_deg},
             "bounds": {"min": b.min.to_array(), "max": b.max.to_array()},
             "suggested_cc": mesh.cc,
-            "step": mesh.step.as_ref().ok(),
-            "light_mesh_refused": mesh.step.as_ref().err().map(ToString::to_string),
+            "step": mesh.lattice.as_ref().ok().map(Lattice::h),
+            "lattice_dims": mesh.lattice.as_ref().ok().map(Lattice::dims),
+            "lattice_points": mesh.lattice.as_ref().ok().map(Lattice::points_total),
+            "light_mesh_refused": mesh.lattice.as_ref().err().map(ToString::to_string),
             "plan": plan,
             "notes": notes,
         });
@@ -111,8 +116,17 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         b.max,
         b.extent()
     )?;
-    match &mesh.step {
-        Ok(h) => writeln!(out, "light mesh: CC = {} gives step h = {h}", mesh.cc)?,
+    match &mesh.lattice {
+        Ok(l) => {
+            writeln!(out, "light mesh: CC = {} gives step h = {}", mesh.cc, l.h())?;
+            let [nx, ny, nz] = l.dims();
+            writeln!(
+                out,
+                "light mesh: {nx} x {ny} x {nz} light points, {} in all (render computes \
+                 only those its shaded points need)",
+                l.points_total()
+            )?;
+        }
         Err(e) => writeln!(
             out,
             "light mesh: CC = {} is refused by render: {e}",
@@ -129,11 +143,33 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
 }
 
 /// The light mesh `info` describes: the CC for the asked step (render's
-/// default CC without one) and the step h that CC gives, or why render
+/// default CC without one) and the lattice that CC gives, or why render
 /// would refuse that CC.
 struct MeshSuggestion {
     cc: u32,
-    step: Result<f32, LmmError>,
+    lattice: Result<Lattice, LmmError>,
+}
+
+/// Sides longer than this many times the side CC counts along get a note.
+const ELONGATED: f32 = 10.0;
+
+/// A note when the scene is far longer along Y or Z than along X, where CC
+/// counts the lattice's steps (the paper's definition): a scene thin in X
+/// gets a fine step for its size, and the light points a render computes
+/// grow with its surfaces' area over h^2.
+fn elongation_note(b: Aabb, lattice: &Lattice) -> Option<String> {
+    let (ext, span) = (b.extent(), Lattice::cc_span(b));
+    let axis = if ext.z > ext.y { 2 } else { 1 };
+    let ratio = ext[axis] / span;
+    let name = ["X", "Y", "Z"][axis];
+    (ratio > ELONGATED).then(|| {
+        format!(
+            "the scene is {ratio:.0}x as long along {name} as along X, where CC counts the light \
+         mesh's steps: {} steps along {name}; the light points a render computes grow with \
+         the surfaces' area over h^2, so a lower --cc (or a longer --step) keeps it small",
+            lattice.dims()[axis]
+        )
+    })
 }
 
 /// A `--step` whose CC render would refuse is an error; the default CC is
@@ -148,18 +184,18 @@ fn suggest(b: Aabb, step: Option<f32>) -> Result<MeshSuggestion, String> {
             ..LmmParams::default()
         };
         params.validate()?;
-        Ok::<_, LmmError>(Lattice::new(b, cc, params.ki)?.h())
+        Lattice::new(b, cc, params.ki)
     };
     let Some(asked) = step else {
         let cc = LmmParams::default().cc;
         return Ok(MeshSuggestion {
             cc,
-            step: step_of(cc),
+            lattice: step_of(cc),
         });
     };
     let cc = cc_for_step(Lattice::cc_span(b), asked)?;
     match step_of(cc) {
-        Ok(h) => Ok(MeshSuggestion { cc, step: Ok(h) }),
+        Ok(l) => Ok(MeshSuggestion { cc, lattice: Ok(l) }),
         Err(e) => Err(format!(
             "--step {asked} gives CC = {cc}, which render refuses: {e}"
         )),

@@ -1,6 +1,6 @@
 //! `lmm-cli info --step H`: the CC it suggests is the one render would be
-//! given, the step it prints is the one that CC gives, and a step whose CC
-//! render refuses is refused here too.
+//! given, the step and the lattice it prints are the ones that CC gives,
+//! and a step whose CC render refuses is refused here too.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -169,5 +169,71 @@ fn info_plans_at_the_cc_it_prints() {
     assert!(
         plans[1].as_str().is_some_and(|l| l.contains("on 0 of 2")),
         "{plans:?}"
+    );
+}
+
+/// The lattice `info` describes is the one render builds (the same total
+/// of light points), and a scene far longer along Z than along X, where CC
+/// counts the steps, is told so; a cube is not.
+#[test]
+fn info_describes_renders_lattice_and_notes_a_scene_thin_in_x() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let templates = tmp.path().join("templates");
+    let mut notes = Vec::new();
+    for (name, max) in [("cube", [1.0, 1.0, 1.0]), ("plank", [0.1, 0.5, 3.0])] {
+        std::fs::write(
+            tmp.path().join(format!("{name}.obj")),
+            box_obj(name, [0.0; 3], max, 1),
+        )
+        .expect("write obj");
+        let scene = tmp.path().join(format!("{name}.toml"));
+        std::fs::write(
+            &scene,
+            format!(
+                "[[light]]\nposition = [0.5, 5.0, 0.5]\nintensity = 25\n\
+                 [[mesh]]\nfile = \"{name}.obj\"\n"
+            ),
+        )
+        .expect("write scene");
+        let scene = scene.to_str().expect("utf8");
+        let info = info_json(scene, &["--step", "0.05"]);
+        let cc = info["suggested_cc"].to_string();
+        let o = lmm(&[
+            "render",
+            scene,
+            "--method",
+            "lmm",
+            "--cc",
+            &cc,
+            "--width",
+            "4",
+            "--height",
+            "4",
+            "--templates-dir",
+            templates.to_str().expect("utf8"),
+            "--out",
+            tmp.path().join("p.png").to_str().expect("utf8"),
+            // A lone convex box cannot shadow itself: without the proof
+            // the light mesh is still built.
+            "--effects",
+            "occluder-proof=off",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let render: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(
+            info["lattice_points"], render["light_mesh"]["points_total"],
+            "{name}: {info} {render}"
+        );
+        let dims = info["lattice_dims"].as_array().expect("dims").clone();
+        let product: u64 = dims.iter().map(|d| d.as_u64().expect("dim")).product();
+        assert_eq!(info["lattice_points"], product, "{name}");
+        notes.push(info["notes"].to_string());
+    }
+    assert!(!notes[0].contains("as long along"), "cube: {}", notes[0]);
+    assert!(
+        notes[1].contains("30x as long along Z as along X"),
+        "plank: {}",
+        notes[1]
     );
 }
