@@ -101,6 +101,33 @@ fn a_step_whose_cc_render_refuses_is_an_error() {
     );
 }
 
+/// `render --method lmm --cc CC --json` of `scene` at 8x8, its templates
+/// and image in `dir`, with `extra` arguments.
+fn render_json(scene: &str, cc: &str, dir: &Path, extra: &[&str]) -> serde_json::Value {
+    let templates = dir.join("templates");
+    let out = dir.join("p.png");
+    let args = [
+        "render",
+        scene,
+        "--method",
+        "lmm",
+        "--cc",
+        cc,
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--templates-dir",
+        templates.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+        "--json",
+    ];
+    let o = lmm(&[&args[..], extra].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
 /// A closed box as an OBJ object of 12 triangles (geometry's own closed
 /// box mesh), its vertices numbered from `first`.
 fn box_obj(name: &str, min: [f32; 3], max: [f32; 3], first: usize) -> String {
@@ -134,31 +161,11 @@ fn info_plans_at_the_cc_it_prints() {
     )
     .expect("write scene");
     let scene = scene.to_str().expect("utf8");
-    let templates = tmp.path().join("templates");
     let mut plans = Vec::new();
     for (step, cc) in [("0.1001", 11), ("0.001001", 1099)] {
         let info = info_json(scene, &["--step", step]);
         assert_eq!(info["suggested_cc"], cc, "{info}");
-        let cc = cc.to_string();
-        let o = lmm(&[
-            "render",
-            scene,
-            "--method",
-            "lmm",
-            "--cc",
-            &cc,
-            "--width",
-            "8",
-            "--height",
-            "8",
-            "--templates-dir",
-            templates.to_str().expect("utf8"),
-            "--out",
-            tmp.path().join("p.png").to_str().expect("utf8"),
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", text(&o.stderr));
-        let render: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let render = render_json(scene, &cc.to_string(), tmp.path(), &[]);
         assert_eq!(info["plan"], render["plan"], "CC {cc}");
         plans.push(info["plan"][0].clone());
     }
@@ -178,7 +185,6 @@ fn info_plans_at_the_cc_it_prints() {
 #[test]
 fn info_describes_renders_lattice_and_notes_a_scene_thin_in_x() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let templates = tmp.path().join("templates");
     let mut notes = Vec::new();
     for (name, max) in [("cube", [1.0, 1.0, 1.0]), ("plank", [0.1, 0.5, 3.0])] {
         std::fs::write(
@@ -197,30 +203,11 @@ fn info_describes_renders_lattice_and_notes_a_scene_thin_in_x() {
         .expect("write scene");
         let scene = scene.to_str().expect("utf8");
         let info = info_json(scene, &["--step", "0.05"]);
+        // A lone convex box cannot shadow itself: without the proof the
+        // light mesh is still built.
+        let extra = ["--effects", "occluder-proof=off"];
         let cc = info["suggested_cc"].to_string();
-        let o = lmm(&[
-            "render",
-            scene,
-            "--method",
-            "lmm",
-            "--cc",
-            &cc,
-            "--width",
-            "4",
-            "--height",
-            "4",
-            "--templates-dir",
-            templates.to_str().expect("utf8"),
-            "--out",
-            tmp.path().join("p.png").to_str().expect("utf8"),
-            // A lone convex box cannot shadow itself: without the proof
-            // the light mesh is still built.
-            "--effects",
-            "occluder-proof=off",
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", text(&o.stderr));
-        let render: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let render = render_json(scene, &cc, tmp.path(), &extra);
         assert_eq!(
             info["lattice_points"], render["light_mesh"]["points_total"],
             "{name}: {info} {render}"
