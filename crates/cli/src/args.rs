@@ -321,7 +321,7 @@ impl RenderArgs {
             .iter()
             .filter(|(id, _, users)| given(id) && !users.contains(&self.method))
             .map(|(_, flag, users)| {
-                let names: Vec<&str> = users.iter().map(|m| method_name(*m)).collect();
+                let names: Vec<String> = users.iter().map(|m| method_name(*m)).collect();
                 format!(
                     "{flag} has no effect under --method {} (it applies to --method {})",
                     method_name(self.method),
@@ -451,11 +451,10 @@ fn parse_accel(s: &str) -> Result<AccelKind, String> {
     s.parse::<AccelKind>().map_err(|e| e.to_string())
 }
 
-fn method_name(m: MethodArg) -> &'static str {
-    match m {
-        MethodArg::Rt => "rt",
-        MethodArg::Lmm => "lmm",
-        MethodArg::LmmLimit => "lmm-limit",
-        MethodArg::McArea => "mc-area",
-    }
+/// The method's name as `--method` takes it (clap's own, so the two
+/// cannot drift apart).
+fn method_name(m: MethodArg) -> String {
+    clap::ValueEnum::to_possible_value(&m)
+        .map(|v| v.get_name().to_owned())
+        .unwrap_or_default()
 }

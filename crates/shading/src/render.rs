@@ -122,16 +122,6 @@ impl Frame {
             light_visibility: Vec::new(),
         }
     }
-
-    /// Light `i`'s visibility per pixel, when the frame keeps it.
-    pub fn light_plane(&self, i: usize) -> Option<Vec<f32>> {
-        (i < self.lights && !self.light_visibility.is_empty()).then(|| {
-            self.light_visibility
-                .chunks_exact(self.lights)
-                .map(|v| v[i])
-                .collect()
-        })
-    }
 }
 
 /// Rays and events counted during a render.
