@@ -175,10 +175,10 @@ fn elongation_note(b: Aabb, lattice: &Lattice) -> Option<String> {
 /// A `--step` whose CC render would refuse is an error; the default CC is
 /// only reported as refused, since `info` still describes the scene.
 fn suggest(b: Aabb, step: Option<f32>) -> Result<MeshSuggestion, String> {
-    // The step as render makes it, through the same checks: the
+    // The lattice as render makes it, through the same checks: the
     // parameters' own, then the lattice's (a step lost in f32 rounding, a
     // lattice too large), with render's default kI.
-    let step_of = |cc: u32| {
+    let lattice_of = |cc: u32| {
         let params = LmmParams {
             cc,
             ..LmmParams::default()
@@ -190,11 +190,11 @@ fn suggest(b: Aabb, step: Option<f32>) -> Result<MeshSuggestion, String> {
         let cc = LmmParams::default().cc;
         return Ok(MeshSuggestion {
             cc,
-            lattice: step_of(cc),
+            lattice: lattice_of(cc),
         });
     };
     let cc = cc_for_step(Lattice::cc_span(b), asked)?;
-    match step_of(cc) {
+    match lattice_of(cc) {
         Ok(l) => Ok(MeshSuggestion { cc, lattice: Ok(l) }),
         Err(e) => Err(format!(
             "--step {asked} gives CC = {cc}, which render refuses: {e}"
