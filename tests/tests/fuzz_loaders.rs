@@ -994,7 +994,7 @@ fn fuzz_template_reader() {
                 vec![glam::Vec3::new(0.3, 2.0, 0.1)],
                 accel_grid::Accelerator::triangles(&accel).bounds(),
                 lmm,
-                vec![false; 12],
+                &[lightmesh_core::ObjectSpan::closed(0..12)],
                 Some(std::sync::Arc::new(t)),
             );
             prop_assert!(vis.is_ok(), "{:?}", vis.err());

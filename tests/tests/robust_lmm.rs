@@ -11,7 +11,7 @@ use geometry::{Aabb, Camera, Ray, Triangles, Vec3};
 use glam::DVec3;
 use lightmesh_core::{
     Counters, Lattice, LightMesh, LmmParams, LmmVisibility, LocalClass, LocalVisibility,
-    ShadePoint, Visibility,
+    ObjectSpan, ShadePoint, Visibility,
 };
 use lightmesh_tests::robust::{
     lmm, lmm_t, render, render_with, shadow_errors, ShadowScene, TempDir,
@@ -406,7 +406,7 @@ fn ct_light_mesh(accel: &dyn Accelerator, bounds: Aabb, cc: u32) -> LmmVisibilit
         templates: false,
         ..LmmParams::default()
     };
-    let open = vec![false; accel.triangles().len()];
+    let objects = [ObjectSpan::closed(0..accel.triangles().len() as u32)];
     // A light beyond every face: a shaded point with every light behind
     // it forms no set, and each face's points are to reach the light
     // points around them.
@@ -418,7 +418,7 @@ fn ct_light_mesh(accel: &dyn Accelerator, bounds: Aabb, cc: u32) -> LmmVisibilit
         Vec3::new(0.4, 0.5, 5.0),
         Vec3::new(0.4, 0.5, -5.0),
     ];
-    LmmVisibility::new(accel, lights.to_vec(), bounds, params, open, None).expect("light mesh")
+    LmmVisibility::new(accel, lights.to_vec(), bounds, params, &objects, None).expect("light mesh")
 }
 
 /// A light mesh under `ct` over [`solids`], fed the shaded points that
@@ -430,7 +430,7 @@ fn classify(
     keep: impl Fn(f64) -> bool,
     extra: &dyn Fn(&[Solid]) -> Vec<ShadePoint>,
     eye: Option<Vec3>,
-) -> (usize, usize, Vec<String>, usize, Counters) {
+) -> (Audit, usize, Counters) {
     let bounds = Aabb::new(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 1.3, 2.0));
     let l = Lattice::new(bounds, 20, 2.0).expect("lattice");
     let solids = make(&l);
@@ -488,8 +488,7 @@ fn classify(
         vis.visibility_all(&sp, &mut out, &mut c);
         assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "{out:?}");
     }
-    let (inside, outside, failures) = audit(vis.mesh(), &solids);
-    (inside, outside, failures, shaded, c)
+    (audit(vis.mesh(), &solids), shaded, c)
 }
 
 fn assert_no_misclassified(failures: &[String]) {
@@ -510,8 +509,16 @@ fn assert_no_misclassified(failures: &[String]) {
 fn inside_bit_near_edges_corners_and_thin_features_is_right() {
     // By parity segments only, and with the eye, by classes from the light.
     for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
-        let (inside, outside, failures, shaded, c) =
-            classify(solids, |d| d > 1e-8, &|_| Vec::new(), eye);
+        let (
+            Audit {
+                inside,
+                outside,
+                failures,
+                ..
+            },
+            shaded,
+            c,
+        ) = classify(solids, |d| d > 1e-8, &|_| Vec::new(), eye);
         assert_no_misclassified(&failures);
         eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
         let decided = c.parity_segments + c.lit_classes;
@@ -553,7 +560,16 @@ fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
         }
         pts
     };
-    let (inside, outside, failures, shaded, c) = classify(solids, |d| d >= -1e-6, &contact, None);
+    let (
+        Audit {
+            inside,
+            outside,
+            failures,
+            ..
+        },
+        shaded,
+        c,
+    ) = classify(solids, |d| d >= -1e-6, &contact, None);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(c.ambiguous_parity > 50, "{c:?}");
@@ -603,7 +619,16 @@ fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
         }
         pts
     };
-    let (inside, outside, failures, shaded, c) = classify(leaning_solids, |_| true, &wedge, None);
+    let (
+        Audit {
+            inside,
+            outside,
+            failures,
+            ..
+        },
+        shaded,
+        c,
+    ) = classify(leaning_solids, |_| true, &wedge, None);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(c.ambiguous_parity > 20, "{c:?}");
@@ -611,6 +636,61 @@ fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
         inside > 20 && outside > 500,
         "{inside} inside, {outside} outside"
     );
+}
+
+/// Solids sunk into each other, as models built from overlapping parts
+/// are: a cross of two beams on the ground (one tilted about the vertical),
+/// and a post through the ground slab. Light points in an overlap are
+/// inside two closed surfaces, so their parity over all closed triangles
+/// is even; ground points next to the cross reach them.
+fn interpenetrating_solids(_: &Lattice) -> Vec<Solid> {
+    let turn = glam::Quat::from_rotation_y(0.4);
+    let centre = Vec3::new(-0.8, 0.0, -0.8);
+    vec![
+        Solid {
+            name: "ground",
+            tris: box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        },
+        Solid {
+            name: "beam along x",
+            tris: box_mesh(Vec3::new(-1.5, 0.0, -1.05), Vec3::new(-0.1, 0.7, -0.55)),
+        },
+        Solid {
+            name: "beam along z, turned",
+            tris: mapped_box(
+                Vec3::new(-0.25, 0.0, -0.7),
+                Vec3::new(0.25, 0.7, 0.7),
+                |v| centre + turn * v,
+            ),
+        },
+        Solid {
+            name: "post through the ground",
+            tris: box_mesh(Vec3::new(0.6, -0.25, 0.6), Vec3::new(1.0, 0.8, 1.0)),
+        },
+    ]
+}
+
+/// Every light point `ct` classifies among interpenetrating solids agrees
+/// with the closed form (inside when inside any solid), those inside two
+/// solids included: parity is taken per closed shell. Over all closed
+/// triangles at once they came out outside, and the ground next to the
+/// cross took dark points from inside it into its sets.
+#[test]
+fn inside_bit_among_interpenetrating_solids_is_right() {
+    for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
+        let (a, shaded, c) = classify(interpenetrating_solids, |d| d > 1e-8, &|_| Vec::new(), eye);
+        eprintln!(
+            "{shaded} shaded points, {} inside ({} in two), {c:?}",
+            a.inside, a.in_two
+        );
+        assert_no_misclassified(&a.failures);
+        assert!(
+            a.in_two > 10,
+            "{} classified points inside two solids",
+            a.in_two
+        );
+        assert!(a.outside > 1000, "{} outside", a.outside);
+    }
 }
 
 /// A small box resting on a large tilted slab near the origin: shaded
@@ -685,7 +765,12 @@ fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
         vis.visibility_all(sp, &mut out, &mut c);
         assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "{out:?}");
     }
-    let (inside, outside, failures) = audit(vis.mesh(), &[slab, small]);
+    let Audit {
+        inside,
+        outside,
+        failures,
+        ..
+    } = audit(vis.mesh(), &[slab, small]);
     eprintln!("{inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(
@@ -694,12 +779,21 @@ fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
     );
 }
 
-/// Compares every classified light point with the solids; returns the
-/// inside and outside counts and the disagreements.
-fn audit(mesh: &LightMesh, solids: &[Solid]) -> (usize, usize, Vec<String>) {
+/// The classified light points of a light mesh against the solids.
+struct Audit {
+    inside: usize,
+    outside: usize,
+    /// Inside points that lie inside two or more solids.
+    in_two: usize,
+    /// The disagreements.
+    failures: Vec<String>,
+}
+
+/// Compares every classified light point with the solids.
+fn audit(mesh: &LightMesh, solids: &[Solid]) -> Audit {
     let l = mesh.lattice();
     let [nx, ny, nz] = l.dims();
-    let (mut inside, mut outside, mut failures) = (0, 0, Vec::new());
+    let (mut inside, mut outside, mut in_two, mut failures) = (0, 0, 0, Vec::new());
     for k in 0..nz {
         for j in 0..ny {
             for i in 0..nx {
@@ -716,6 +810,8 @@ fn audit(mesh: &LightMesh, solids: &[Solid]) -> (usize, usize, Vec<String>) {
                     .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a });
                 if want_inside {
                     inside += 1;
+                    let within = solids.iter().filter(|s| s.signed_distance(x) < 0.0);
+                    in_two += usize::from(within.count() >= 2);
                 } else {
                     outside += 1;
                 }
@@ -728,7 +824,12 @@ fn audit(mesh: &LightMesh, solids: &[Solid]) -> (usize, usize, Vec<String>) {
             }
         }
     }
-    (inside, outside, failures)
+    Audit {
+        inside,
+        outside,
+        in_two,
+        failures,
+    }
 }
 
 // -------------------------------------------------------------- lights

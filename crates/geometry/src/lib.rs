@@ -23,5 +23,5 @@ pub use aabb::Aabb;
 pub use camera::{Camera, CameraError};
 pub use glam::Vec3;
 pub use ray::{offset_ray_origin, ray_offset, ray_offset_bound, Ray};
-pub use topology::{check_closed, ClosedReport};
+pub use topology::{check_closed, shells, ClosedReport};
 pub use triangle::{unit_direction, PackedTriangle, TriHit, Triangles, WatertightRay};

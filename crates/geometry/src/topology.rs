@@ -1,5 +1,6 @@
-use std::collections::{HashMap, HashSet};
-
+// foldhash: these maps hash every vertex and edge of a scene at load, where
+// std's SipHash took most of the time; no key here comes from an adversary.
+use foldhash::{HashMap, HashMapExt, HashSet, HashSetExt};
 use glam::Vec3;
 
 /// What [`check_closed`] found about one object's triangles.
@@ -33,15 +34,11 @@ impl ClosedReport {
 /// Vertices are matched by exact position, so UV or normal seams in the
 /// source file do not open the mesh.
 pub fn check_closed(tris: &[[Vec3; 3]]) -> ClosedReport {
-    let mut ids: HashMap<[u32; 3], u32> = HashMap::new();
-    let mut id = |p: Vec3| {
-        let key = [norm_bits(p.x), norm_bits(p.y), norm_bits(p.z)];
-        let n = ids.len() as u32;
-        *ids.entry(key).or_insert(n)
-    };
+    let mut ids = VertexIds::for_triangles(tris.len());
+    let mut id = |p: Vec3| ids.id(p);
     // Directed edge (a, b) with a < b -> (count a->b, count b->a).
-    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
-    let mut faces: HashSet<[u32; 3]> = HashSet::new();
+    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(tris.len() * 3 / 2);
+    let mut faces: HashSet<[u32; 3]> = HashSet::with_capacity(tris.len());
     let mut report = ClosedReport::default();
     for t in tris {
         let v = [id(t[0]), id(t[1]), id(t[2])];
@@ -72,6 +69,72 @@ pub fn check_closed(tris: &[[Vec3; 3]]) -> ClosedReport {
         }
     }
     report
+}
+
+/// The shell of each triangle: triangles joined through shared edges
+/// (vertices matched by exact position, as in [`check_closed`]) share a
+/// shell, numbered from 0 in order of first appearance. In a closed
+/// object each shell is a closed surface of its own, so crossing parity
+/// can be taken per shell: a point inside two interpenetrating solids of
+/// one object crosses each shell an odd number of times, where the sum
+/// over both is even.
+pub fn shells(tris: &[[Vec3; 3]]) -> Vec<u32> {
+    let mut ids = VertexIds::for_triangles(tris.len());
+    let mut first_with_edge: HashMap<(u32, u32), u32> = HashMap::with_capacity(tris.len() * 3 / 2);
+    let mut parent: Vec<u32> = (0..tris.len() as u32).collect();
+    for (t, tri) in tris.iter().enumerate() {
+        let v = tri.map(|p| ids.id(p));
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            if a == b {
+                continue;
+            }
+            let other = *first_with_edge
+                .entry((a.min(b), a.max(b)))
+                .or_insert(t as u32);
+            union(&mut parent, t as u32, other);
+        }
+    }
+    let mut number: HashMap<u32, u32> = HashMap::new();
+    (0..tris.len() as u32)
+        .map(|t| {
+            let root = find(&mut parent, t);
+            let next = number.len() as u32;
+            *number.entry(root).or_insert(next)
+        })
+        .collect()
+}
+
+/// Union-find over triangle indices (by path halving; the smaller root
+/// wins, so roots do not depend on the order of unions).
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        let up = parent[parent[x as usize] as usize];
+        parent[x as usize] = up;
+        x = up;
+    }
+    x
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    parent[ra.max(rb) as usize] = ra.min(rb);
+}
+
+/// Numbers distinct vertex positions in order of first appearance.
+struct VertexIds(HashMap<[u32; 3], u32>);
+
+impl VertexIds {
+    /// A closed triangle mesh has about half as many vertices as triangles.
+    fn for_triangles(n: usize) -> Self {
+        VertexIds(HashMap::with_capacity(n / 2 + 3))
+    }
+
+    fn id(&mut self, p: Vec3) -> u32 {
+        let key = [norm_bits(p.x), norm_bits(p.y), norm_bits(p.z)];
+        let n = self.0.len() as u32;
+        *self.0.entry(key).or_insert(n)
+    }
 }
 
 /// Bits of a float with -0.0 folded into +0.0, so both match.
@@ -134,5 +197,29 @@ mod tests {
         let shifted: Vec<_> = cube().into_iter().map(|t| t.map(|v| v + Vec3::X)).collect();
         let two: Vec<_> = cube().into_iter().chain(shifted).collect();
         assert!(check_closed(&two).doubled_faces == 2 && !check_closed(&two).is_closed());
+    }
+
+    /// Two interpenetrating cubes of one object are two shells; a cube
+    /// whose triangles come interleaved with another's, one shell each.
+    #[test]
+    fn shells_are_the_edge_connected_surfaces() {
+        let moved = |d: Vec3| -> Vec<_> { cube().into_iter().map(|t| t.map(|v| v + d)).collect() };
+        let overlapping: Vec<_> = cube().into_iter().chain(moved(Vec3::splat(0.5))).collect();
+        assert!(check_closed(&overlapping).is_closed());
+        let s = shells(&overlapping);
+        assert_eq!(s, [vec![0; 12], vec![1; 12]].concat());
+        let far = moved(Vec3::splat(5.0));
+        let interleaved: Vec<_> = cube()
+            .into_iter()
+            .zip(far)
+            .flat_map(|(a, b)| [b, a])
+            .collect();
+        let s = shells(&interleaved);
+        assert!(
+            s.iter().step_by(2).all(|&k| k == 0) && s.iter().skip(1).step_by(2).all(|&k| k == 1)
+        );
+        // Touching at one corner only: still two surfaces.
+        let corner: Vec<_> = cube().into_iter().chain(moved(Vec3::ONE)).collect();
+        assert_eq!(shells(&corner).iter().max(), Some(&1));
     }
 }

@@ -22,7 +22,9 @@ use std::time::Duration;
 use accel_grid::{AccelConfig, Accelerator, NestedGrid};
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use geometry::{Aabb, Triangles, Vec3};
-use lightmesh_core::{Counters, LmmParams, LmmVisibility, LocalVisibility, ShadePoint, Visibility};
+use lightmesh_core::{
+    Counters, LmmParams, LmmVisibility, LocalVisibility, ObjectSpan, ShadePoint, Visibility,
+};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -137,7 +139,7 @@ fn interpolation(c: &mut Criterion) {
             LIGHTS.to_vec(),
             bounds,
             params,
-            vec![false; n_tris],
+            &[ObjectSpan::closed(0..n_tris as u32)],
             template,
         )
         .expect("valid light mesh")

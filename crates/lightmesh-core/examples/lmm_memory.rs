@@ -14,7 +14,9 @@ use std::time::Instant;
 
 use accel_grid::{build_accelerator, AccelConfig, AccelKind};
 use geometry::{Camera, Triangles, Vec3};
-use lightmesh_core::{Counters, LmmParams, LmmVisibility, LocalVisibility, ShadePoint, Visibility};
+use lightmesh_core::{
+    Counters, LmmParams, LmmVisibility, LocalVisibility, ObjectSpan, ShadePoint, Visibility,
+};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -105,7 +107,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         lights,
         bounds,
         params,
-        vec![false; n_tris],
+        &[ObjectSpan::closed(0..n_tris as u32)],
         template,
     )?;
     println!(

@@ -9,7 +9,8 @@
 //! [`HardShadows`], one shadow ray per light per point, and
 //! [`LmmVisibility`], formula (2) over a lazily computed [`LightMesh`] (dense
 //! for small lattices, sparse bricks for large ones)
-//! with the local visibility modes of [`LocalVisibility`] and the
+//! with the local visibility modes of [`LocalVisibility`] (`ct` told
+//! which triangles form closed objects by [`ObjectSpan`]s) and the
 //! template accelerations of `docs/templates.md` ([`templates`]), with the
 //! sets as bit masks over the template's offset box and a per-thread memo
 //! of each cell's light points (`cell_masks.rs`). [`LmmLimit`] (LMM's
@@ -35,6 +36,7 @@ mod lmm;
 mod mesh;
 mod params;
 pub mod reference;
+mod shells;
 
 pub use area::AreaLightMc;
 pub use hard::{segment_blocked, HardShadows, Lights};
@@ -43,6 +45,7 @@ pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};
 pub use lmm::LmmVisibility;
 pub use mesh::{Layout, LightMesh, LightMeshStats, LocalClass, PointState, DENSE_MAX_BYTES};
 pub use params::{LmmError, LmmParams, LocalVisibility, DEFAULT_NS, MAX_KI};
+pub use shells::ObjectSpan;
 /// The template crate, re-exported so that renderers reach the template
 /// types (and `load_or_generate`) through the crate that uses them.
 pub use templates_gen as templates;

@@ -17,6 +17,7 @@ use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
     OPEN_NEAR, SURFACE_NEAR, VIS_INIT,
 };
+use crate::shells::{spans_cover, ObjectSpan, ShellKeys};
 use crate::{Counters, LmmError, LmmParams, LocalVisibility, ShadePoint, Visibility};
 
 thread_local! {
@@ -82,11 +83,12 @@ enum Filter {
     Ct(Box<CtSupport>),
 }
 
-/// What `ct` needs besides the light mesh: which triangles are open, and
-/// range grids to decide per light point whether parity can be trusted.
+/// What `ct` needs besides the light mesh: which closed shell each
+/// triangle lies on (none for open objects), and range grids to decide
+/// per light point whether parity can be trusted.
 #[derive(Debug)]
 struct CtSupport {
-    open_prims: Vec<bool>,
+    shells: ShellKeys,
     open: TriangleBuckets,
     closed: TriangleBuckets,
     /// A light point with an open triangle this close is `OPEN_NEAR`.
@@ -320,8 +322,9 @@ pub struct LmmVisibility<'a> {
 
 impl<'a> LmmVisibility<'a> {
     /// The light mesh over `bounds` (the scene box) for `lights`.
-    /// `open_prims[t]` says triangle `t` of `accel` belongs to an object that
-    /// is not closed; only `ct` uses it, but its length is checked always.
+    /// `objects` are the scene's objects in order, covering the triangles
+    /// of `accel`, each closed or open; only `ct` uses them (its parity is
+    /// taken per closed shell), but their cover is checked always.
     /// `template` is required when `params.templates` is on and must have
     /// the parameters' (ns, kI); it is ignored otherwise.
     pub fn new(
@@ -329,7 +332,7 @@ impl<'a> LmmVisibility<'a> {
         lights: impl Into<Lights>,
         bounds: Aabb,
         params: LmmParams,
-        open_prims: Vec<bool>,
+        objects: &[ObjectSpan],
         template: Option<Arc<Template>>,
     ) -> Result<Self, LmmError> {
         params.validate()?;
@@ -343,10 +346,9 @@ impl<'a> LmmVisibility<'a> {
             return Err(LmmError::NonFiniteLight(i));
         }
         let tris = accel.triangles();
-        if open_prims.len() != tris.len() {
-            return Err(LmmError::OpenPrimsLength {
-                got: open_prims.len(),
-                expected: tris.len(),
+        if !spans_cover(objects, tris.len()) {
+            return Err(LmmError::ObjectSpans {
+                triangles: tris.len(),
             });
         }
         let lattice = Lattice::new(bounds, params.cc, params.ki)?;
@@ -367,7 +369,7 @@ impl<'a> LmmVisibility<'a> {
             LocalVisibility::Ot => Filter::Ot,
             LocalVisibility::Ct => Filter::Ct(Box::new(ct_support(
                 tris.as_slice(),
-                open_prims,
+                ShellKeys::new(tris.as_slice(), objects),
                 &lattice,
                 bounds,
                 params.snap_bound(lattice.h()),
@@ -1064,10 +1066,11 @@ impl<'a> LmmVisibility<'a> {
             || offset_crosses(ct, tris, &origin)
         {
             c.ambiguous_parity += 1;
-            closed_parity(self.accel, ct, x, ct.viewpoint)
+            closed_parity(self.accel, ct, x, ct.viewpoint) != 0
         } else {
             closed_parity_near(ct, tris, origin.at, x)
                 .unwrap_or_else(|| closed_parity(self.accel, ct, origin.at, x))
+                != 0
         }
     }
 
@@ -1159,16 +1162,15 @@ fn checked_template(
     })
 }
 
-/// Whether the segment from `a` to `b` crosses closed triangles an odd
-/// number of times.
-fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> bool {
-    let mut odd = false;
+/// The parity of the segment from `a` to `b` over the closed shells: the
+/// XOR of the keys of the closed triangles it crosses, 0 when it crosses
+/// every shell an even number of times (`shells.rs`).
+fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> u64 {
+    let mut parity = 0;
     accel.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |prim, _| {
-        if !ct.open_prims[prim as usize] {
-            odd = !odd;
-        }
+        parity ^= ct.shells.key(prim as usize);
     });
-    odd
+    parity
 }
 
 /// Whether a closed surface other than the shaded point's own triangle
@@ -1201,13 +1203,18 @@ const NEAR_CROSSINGS: usize = 8;
 /// light-mesh steps long: a cell or two of the range grid, where the
 /// accelerator's walk sets up a DDA in two levels. `None` past
 /// [`NEAR_CROSSINGS`] distinct crossings.
-fn closed_parity_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<bool> {
+fn closed_parity_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<u64> {
     let w = WatertightRay::new(&Ray::segment(a, b));
     let mut hits = FewDistinct::<usize, NEAR_CROSSINGS>::new();
     let overflow = ct.closed.any_in_box(a.min(b), a.max(b), |t| {
         w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0) && !hits.insert(t)
     });
-    (!overflow).then_some(hits.len % 2 == 1)
+    let parity = || {
+        hits.items[..hits.len]
+            .iter()
+            .fold(0, |p, &t| p ^ ct.shells.key(t))
+    };
+    (!overflow).then(parity)
 }
 
 /// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
@@ -1244,7 +1251,7 @@ fn light_classes(
             continue;
         }
         let bit = 1 << (FLAG_BITS + i);
-        if direct {
+        if direct != 0 {
             inside |= bit;
         } else {
             outside |= bit;
@@ -1266,14 +1273,14 @@ fn blocked_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> bool {
 /// templates): a candidate can lie that much farther than r from it.
 fn ct_support(
     tris: &[[Vec3; 3]],
-    open_prims: Vec<bool>,
+    shells: ShellKeys,
     lattice: &Lattice,
     bounds: Aabb,
     snap: f32,
 ) -> CtSupport {
     let _span = tracing::info_span!("ct_range_grids", n_tris = tris.len()).entered();
-    let open = TriangleBuckets::new(tris, |t| open_prims[t]);
-    let closed = TriangleBuckets::new(tris, |t| !open_prims[t]);
+    let open = TriangleBuckets::new(tris, |t| shells.is_open(t));
+    let closed = TriangleBuckets::new(tris, |t| !shells.is_open(t));
     let (h, r) = (lattice.h(), lattice.r());
     let margin_blocks = (1u32 << MARGIN_BLOCK_SHIFT) as f32 * h < closed.cell_side();
     // Triangles may reach far beyond the box the lattice covers, and the
@@ -1303,7 +1310,7 @@ fn ct_support(
     };
     let viewpoint = far[0];
     CtSupport {
-        open_prims,
+        shells,
         open,
         closed,
         open_radius,
@@ -1347,6 +1354,10 @@ mod tests {
 
     use super::*;
     use crate::LocalVisibility;
+
+    fn one_closed_object(tris: &[[Vec3; 3]]) -> [ObjectSpan; 1] {
+        [ObjectSpan::closed(0..tris.len() as u32)]
+    }
 
     fn setup(cc: u32, ki: f32, ns: u32) -> (Lattice, Templates) {
         let bounds = Aabb::new(Vec3::new(-1.0, 0.0, -0.5), Vec3::new(1.0, 0.7, 1.5));
@@ -1405,16 +1416,42 @@ mod tests {
     fn range_grid_short_rays_and_parity_equal_the_accelerators() {
         let mut rng = Pcg64::seed_from_u64(21);
         let mut tris: Vec<[Vec3; 3]> = Vec::new();
-        let mut open = Vec::new();
-        for i in 0..6 {
-            let at = Vec3::new(-2.0 + 0.8 * i as f32, 0.0, -1.0 + 0.3 * i as f32);
-            let b = Aabb::new(at, at + Vec3::new(0.5, 0.3 + 0.1 * i as f32, 0.6));
-            tris.extend(b.surface_triangles());
-            open.extend([false; 12]);
-            let (a, c) = (at + Vec3::new(0.0, 0.0, 1.0), at + Vec3::new(0.7, 0.9, 1.0));
-            let (q0, q1, q2, q3) = (a, Vec3::new(c.x, a.y, a.z), c, Vec3::new(a.x, c.y, a.z));
-            tris.extend([[q0, q1, q2], [q0, q2, q3]]);
-            open.extend([true; 2]);
+        let mut objects = Vec::new();
+        // The box each closed triangle bounds.
+        let mut box_of: Vec<Option<usize>> = Vec::new();
+        for pair in 0..3 {
+            let mut boxes = Vec::new();
+            for i in [2 * pair, 2 * pair + 1] {
+                let at = Vec3::new(-2.0 + 0.8 * i as f32, 0.0, -1.0 + 0.3 * i as f32);
+                let (a, c) = (at + Vec3::new(0.0, 0.0, 1.0), at + Vec3::new(0.7, 0.9, 1.0));
+                let (q0, q1, q2, q3) = (a, Vec3::new(c.x, a.y, a.z), c, Vec3::new(a.x, c.y, a.z));
+                let start = tris.len() as u32;
+                tris.extend([[q0, q1, q2], [q0, q2, q3]]);
+                objects.push(ObjectSpan::open(start..start + 2));
+                box_of.extend([None; 2]);
+                // The second box of a pair sinks into the first: points
+                // inside both have even parity over all closed triangles.
+                let sink = if i % 2 == 1 { -0.6 } else { 0.0 };
+                let b = Aabb::new(
+                    at + Vec3::new(sink, 0.0, 0.0),
+                    at + Vec3::new(0.5, 0.3 + 0.1 * i as f32, 0.6),
+                );
+                boxes.push((i, b.surface_triangles()));
+            }
+            // The first pair as two objects, the others as one object of
+            // two shells.
+            let mut start = tris.len() as u32;
+            for (i, b) in boxes {
+                tris.extend(b);
+                box_of.extend([Some(i); 12]);
+                if pair == 0 {
+                    objects.push(ObjectSpan::closed(start..tris.len() as u32));
+                    start = tris.len() as u32;
+                }
+            }
+            if pair > 0 {
+                objects.push(ObjectSpan::closed(start..tris.len() as u32));
+            }
         }
         for _ in 0..200 {
             let p = Vec3::new(
@@ -1429,13 +1466,16 @@ mod tests {
                     rng.gen_range(-0.3..0.3),
                 )
             };
-            let tri = [p, p + e(), p + e()];
-            tris.push(tri);
-            open.push(true);
+            let start = tris.len() as u32;
+            tris.push([p, p + e(), p + e()]);
+            objects.push(ObjectSpan::open(start..start + 1));
+            box_of.push(None);
         }
+        assert!(spans_cover(&objects, tris.len()));
         let bounds = Aabb::from_points(tris.iter().flatten().copied());
         let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
-        let ct = ct_support(&tris, open, &lattice, bounds, 0.0);
+        let shells = ShellKeys::new(&tris, &objects);
+        let ct = ct_support(&tris, shells, &lattice, bounds, 0.0);
         let brute = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
         let accels: Vec<Box<dyn Accelerator>> = accel_grid::AccelKind::ALL
             .iter()
@@ -1452,7 +1492,7 @@ mod tests {
             .iter()
             .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
             .collect();
-        let (mut blocked, mut odd) = (0, 0);
+        let (mut blocked, mut odd, mut even_total) = (0, 0, 0);
         for n in 0..20_000 {
             let pick = |rng: &mut Pcg64| -> Vec3 {
                 if n % 3 == 0 {
@@ -1486,22 +1526,29 @@ mod tests {
                 assert_eq!(accel.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END), want);
             }
             blocked += usize::from(want);
-            let mut want_odd = false;
+            // Per shell: crossings counted by the box each closed
+            // triangle bounds.
+            let mut per_box = [0u32; 6];
             brute.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |p, _| {
-                want_odd ^= !ct.open_prims[p as usize];
+                if let Some(k) = box_of[p as usize] {
+                    per_box[k] += 1;
+                }
             });
-            let near = closed_parity_near(&ct, &tris, a, b);
-            assert_eq!(near, Some(want_odd), "parity of {a:?} -> {b:?}");
+            let want_odd = per_box.iter().any(|&n| n % 2 == 1);
+            let near = closed_parity_near(&ct, &tris, a, b).expect("a few crossings");
+            assert_eq!(near != 0, want_odd, "parity of {a:?} -> {b:?}");
             for accel in &accels {
-                assert_eq!(closed_parity(accel.as_ref(), &ct, a, b), want_odd);
+                assert_eq!(closed_parity(accel.as_ref(), &ct, a, b), near);
             }
             odd += usize::from(want_odd);
+            even_total += usize::from(want_odd && per_box.iter().sum::<u32>() % 2 == 0);
         }
         assert!(
             blocked > 2000 && blocked < 18_000,
             "{blocked} of 20000 blocked"
         );
         assert!(odd > 300 && odd < 10_000, "{odd} of 20000 odd");
+        assert!(even_total > 20, "{even_total} odd per box but even in all");
     }
 
     /// The surface-margin test through a thread's block lists answers as
@@ -1532,14 +1579,20 @@ mod tests {
             vec![Vec3::new(0.0, 3.0, 0.0)],
             bounds,
             params,
-            vec![false; tris.len()],
+            &one_closed_object(&tris),
             None,
         )
         .expect("builds");
         // The support on the same lattice, its surface margin made wide
         // so that many light points are near.
         let lattice = vis.mesh.lattice();
-        let mut ct = ct_support(&tris, vec![false; tris.len()], lattice, bounds, 0.0);
+        let mut ct = ct_support(
+            &tris,
+            ShellKeys::new(&tris, &one_closed_object(&tris)),
+            lattice,
+            bounds,
+            0.0,
+        );
         ct.surface_eps = 0.6 * lattice.h();
         assert!(
             ct.margin_blocks,
@@ -1569,7 +1622,13 @@ mod tests {
         let accel = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
         let bounds = ground.union(Aabb::new(Vec3::splat(-2.0), Vec3::splat(2.0)));
         let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
-        let mut ct = ct_support(&tris, vec![false; tris.len()], &lattice, bounds, 0.0);
+        let mut ct = ct_support(
+            &tris,
+            ShellKeys::new(&tris, &one_closed_object(&tris)),
+            &lattice,
+            bounds,
+            0.0,
+        );
         ct.surface_eps = 0.0;
         ct.viewpoint = Vec3::new(0.5, 2.0, 1.9);
         // The farthest light point from (1.7, y, 1.6) is the corner

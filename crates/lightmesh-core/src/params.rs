@@ -193,8 +193,11 @@ pub enum LmmError {
     NonFiniteBounds { min: [f32; 3], max: [f32; 3] },
     #[error("light {0} has a non-finite position")]
     NonFiniteLight(usize),
-    #[error("open_prims has {got} entries but the accelerator holds {expected} triangles")]
-    OpenPrimsLength { got: usize, expected: usize },
+    #[error(
+        "the objects' triangle ranges do not cover the accelerator's {triangles} triangles \
+         in order, each once"
+    )]
+    ObjectSpans { triangles: usize },
     #[error(
         "mesh step h = {h} is too small for coordinates of magnitude {magnitude}: \
          light points would collapse in f32; lower CC"

@@ -16,7 +16,7 @@ use lightmesh_core::templates::{
 };
 use lightmesh_core::{
     AreaLightMc, Counters, HardShadows, Lattice, LightMeshStats, Lights, LmmError, LmmLimit,
-    LmmParams, LmmVisibility, ReferenceError, ShadePoint, Visibility,
+    LmmParams, LmmVisibility, ObjectSpan, ReferenceError, ShadePoint, Visibility,
 };
 
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode, SoftReach};
@@ -588,14 +588,17 @@ pub fn make_visibility<'a>(
         _ if !prepared.plan.soft_visibility => None,
         Method::Rt => None,
         Method::Lmm(params) => {
-            let open_prims = scene
-                .object_of
+            let objects: Vec<ObjectSpan> = scene
+                .objects
                 .iter()
-                .map(|&o| !scene.objects[o as usize].closed.is_closed())
+                .map(|o| ObjectSpan {
+                    triangles: o.triangles.clone(),
+                    closed: o.closed.is_closed(),
+                })
                 .collect();
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
             let bounds = scene.bounds();
-            let lmm = LmmVisibility::new(accel, positions, bounds, params, open_prims, template)
+            let lmm = LmmVisibility::new(accel, positions, bounds, params, &objects, template)
                 .map_err(err)?
                 .with_viewpoint(prepared.camera.eye);
             Some(SoftVisibility::Lmm(lmm))

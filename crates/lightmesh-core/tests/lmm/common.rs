@@ -3,28 +3,32 @@
 use accel_grid::{Accelerator, BruteForce};
 use geometry::{check_closed, Aabb, Triangles, Vec3};
 use lightmesh_core::{
-    Counters, HardShadows, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ShadePoint,
-    Visibility,
+    Counters, HardShadows, LmmParams, LmmVisibility, LocalClass, LocalVisibility, ObjectSpan,
+    ShadePoint, Visibility,
 };
 
-/// A triangle soup with, per triangle, whether its object is open.
+/// A triangle soup in objects, each closed or open.
 #[derive(Default)]
 pub struct Scene {
     pub tris: Vec<[Vec3; 3]>,
-    pub open: Vec<bool>,
+    pub objects: Vec<ObjectSpan>,
 }
 
 impl Scene {
-    pub fn closed(mut self, tris: Vec<[Vec3; 3]>) -> Self {
+    pub fn closed(self, tris: Vec<[Vec3; 3]>) -> Self {
         assert!(check_closed(&tris).is_closed(), "test object is not closed");
-        self.open.extend(std::iter::repeat_n(false, tris.len()));
-        self.tris.extend(tris);
-        self
+        self.object(tris, true)
     }
 
-    pub fn open(mut self, tris: Vec<[Vec3; 3]>) -> Self {
-        self.open.extend(std::iter::repeat_n(true, tris.len()));
+    pub fn open(self, tris: Vec<[Vec3; 3]>) -> Self {
+        self.object(tris, false)
+    }
+
+    fn object(mut self, tris: Vec<[Vec3; 3]>, closed: bool) -> Self {
+        let start = self.tris.len() as u32;
         self.tris.extend(tris);
+        let triangles = start..self.tris.len() as u32;
+        self.objects.push(ObjectSpan { triangles, closed });
         self
     }
 
@@ -106,15 +110,8 @@ pub fn lmm<'a>(
     p: LmmParams,
 ) -> LmmVisibility<'a> {
     let template = p.generate_template().expect("valid template parameters");
-    LmmVisibility::new(
-        accel,
-        lights.to_vec(),
-        bounds,
-        p,
-        scene.open.clone(),
-        template,
-    )
-    .expect("valid light mesh")
+    LmmVisibility::new(accel, lights.to_vec(), bounds, p, &scene.objects, template)
+        .expect("valid light mesh")
 }
 
 pub fn sp(p: Vec3, n: Vec3) -> ShadePoint {

@@ -225,12 +225,14 @@ fn contact_line_parity_goes_to_the_eye_inside_a_closed_room() {
         "{inside} inside, {outside} outside"
     );
 
-    // Without the eye every one of those classes comes out flipped (the
-    // room's air taken for the inside of an object).
+    // Without the eye the room's air is taken for the inside of an object:
+    // every outside class comes out flipped. (The insides of the solids in
+    // the room stay inside: parity is per shell, and they lie inside the
+    // room's shell and their own.)
     let blind = ct_vis(&accel, &s, &lights);
     shade(&blind, &contact, 1);
     let flipped = count_differing(&classes(&blind), &classes(&ct));
-    assert_eq!(flipped, inside + outside);
+    assert_eq!(flipped, outside);
 }
 
 /// An eye on a closed surface cannot say which side it is on; it is not

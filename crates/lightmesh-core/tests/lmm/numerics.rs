@@ -3,7 +3,9 @@
 
 use accel_grid::Accelerator;
 use geometry::{Aabb, Ray, Vec3};
-use lightmesh_core::{Counters, Lattice, LmmError, LmmVisibility, LocalVisibility, ShadePoint};
+use lightmesh_core::{
+    Counters, Lattice, LmmError, LmmVisibility, LocalVisibility, ObjectSpan, ShadePoint,
+};
 
 use crate::common::*;
 
@@ -175,25 +177,31 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     let accel = scene.accel();
     let p = params(10, 2.0, LocalVisibility::Ct);
     let bounds = scene.bounds();
-    let error = |lights: Vec<Vec3>, bounds: Aabb, open: Vec<bool>| {
-        LmmVisibility::new(&accel, lights, bounds, p, open, None).expect_err("a bad input")
+    let error = |lights: Vec<Vec3>, bounds: Aabb, objects: &[ObjectSpan]| {
+        LmmVisibility::new(&accel, lights, bounds, p, objects, None).expect_err("a bad input")
     };
     let tris = accel.triangles().len();
-    assert_eq!(
-        error(vec![Vec3::Y], bounds, vec![false; 3]),
-        LmmError::OpenPrimsLength {
-            got: 3,
-            expected: tris
-        }
-    );
+    let n = tris as u32;
+    for objects in [
+        vec![ObjectSpan::closed(0..3)],
+        vec![ObjectSpan::closed(0..n), ObjectSpan::open(n..n + 1)],
+        vec![ObjectSpan::closed(1..n)],
+        vec![ObjectSpan::open(0..2), ObjectSpan::closed(1..n)],
+    ] {
+        assert_eq!(
+            error(vec![Vec3::Y], bounds, &objects),
+            LmmError::ObjectSpans { triangles: tris },
+            "{objects:?}"
+        );
+    }
     let nan_light = vec![Vec3::Y, Vec3::new(f32::NAN, 1.0, 0.0)];
     assert_eq!(
-        error(nan_light, bounds, scene.open.clone()),
+        error(nan_light, bounds, &scene.objects),
         LmmError::NonFiniteLight(1)
     );
     let bad_bounds = Aabb::new(Vec3::ZERO, Vec3::splat(f32::INFINITY));
     assert_eq!(
-        error(vec![Vec3::Y], bad_bounds, scene.open.clone()),
+        error(vec![Vec3::Y], bad_bounds, &scene.objects),
         LmmError::NonFiniteBounds {
             min: [0.0; 3],
             max: [f32::INFINITY; 3]

@@ -381,15 +381,7 @@ fn template_parameters_and_the_template_itself_are_checked() {
     let scene = floating_box();
     let accel = scene.accel();
     let make = |p: LmmParams, t: Option<Arc<Template>>| {
-        LmmVisibility::new(
-            &accel,
-            vec![Vec3::Y],
-            scene.bounds(),
-            p,
-            scene.open.clone(),
-            t,
-        )
-        .map(|_| ())
+        LmmVisibility::new(&accel, vec![Vec3::Y], scene.bounds(), p, &scene.objects, t).map(|_| ())
     };
     let p = params_t(40, 2.0, LocalVisibility::Ct, 8);
     assert_eq!(

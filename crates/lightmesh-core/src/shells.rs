@@ -1,0 +1,159 @@
+//! Which closed surface each triangle lies on, for `ct`'s crossing parity.
+//!
+//! A segment's parity over all closed triangles says whether its end is
+//! inside a solid only while no two solids overlap: a point inside two
+//! interpenetrating boxes (a table leg sunk into a floor slab, a model
+//! built from overlapping parts) crosses two surfaces and would count as
+//! outside. Parity is therefore taken per shell, a connected closed
+//! surface (`geometry::shells`), and a point is inside when it is inside
+//! any shell.
+//!
+//! Rather than a count per shell, each shell gets a fixed pseudo-random
+//! 64-bit key, and a segment's parity is the XOR of the keys of the
+//! closed triangles it crosses: shells crossed an even number of times cancel, so the result
+//! is the XOR of the keys of the shells crossed an odd number of times.
+//! It is 0 when every shell is crossed evenly; it is nonzero when an odd
+//! number of shells is crossed oddly (every key is odd), and otherwise
+//! unless the keys of that set XOR to 0 (for well-mixed keys, about 2^-63
+//! for a given set). One surface that passes through itself is one
+//! shell: the region it wraps twice has even parity. Parities of
+//! segments compose by XOR as single bits did, so every argument made for
+//! one parity bit (a route through a third point, a light's class) carries
+//! over.
+
+use std::ops::Range;
+
+use geometry::Vec3;
+
+/// One object of the scene as `ct` needs it: a range of the accelerator's
+/// triangles, and whether the object's surface is closed (every edge
+/// shared by two triangles of opposite orientation, as
+/// `geometry::check_closed` says).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ObjectSpan {
+    pub triangles: Range<u32>,
+    pub closed: bool,
+}
+
+impl ObjectSpan {
+    pub fn closed(triangles: Range<u32>) -> Self {
+        ObjectSpan {
+            triangles,
+            closed: true,
+        }
+    }
+
+    pub fn open(triangles: Range<u32>) -> Self {
+        ObjectSpan {
+            triangles,
+            closed: false,
+        }
+    }
+}
+
+/// Whether `objects` cover triangles `0..n` in order, each exactly once.
+pub(crate) fn spans_cover(objects: &[ObjectSpan], n: usize) -> bool {
+    let mut next = 0u32;
+    for o in objects {
+        if o.triangles.start != next || o.triangles.end < o.triangles.start {
+            return false;
+        }
+        next = o.triangles.end;
+    }
+    next as usize == n
+}
+
+/// Per triangle, the key of its shell; 0 for a triangle of an open
+/// object, which parity ignores.
+#[derive(Debug)]
+pub(crate) struct ShellKeys(Vec<u64>);
+
+impl ShellKeys {
+    /// `objects` must cover `tris` ([`spans_cover`]). Shells are found
+    /// per closed object: two objects touching along an edge stay two.
+    pub(crate) fn new(tris: &[[Vec3; 3]], objects: &[ObjectSpan]) -> Self {
+        let mut keys = vec![0; tris.len()];
+        let mut first = 0u64;
+        for o in objects.iter().filter(|o| o.closed) {
+            let range = o.triangles.start as usize..o.triangles.end as usize;
+            let shells = geometry::shells(&tris[range.clone()]);
+            for (key, &s) in keys[range].iter_mut().zip(&shells) {
+                *key = shell_key(first + u64::from(s));
+            }
+            first += shells.iter().max().map_or(0, |&m| u64::from(m) + 1);
+        }
+        ShellKeys(keys)
+    }
+
+    #[inline]
+    pub(crate) fn key(&self, t: usize) -> u64 {
+        self.0[t]
+    }
+
+    pub(crate) fn is_open(&self, t: usize) -> bool {
+        self.0[t] == 0
+    }
+}
+
+/// The key of shell `s`: the SplitMix64 finaliser (a bijection of u64
+/// that mixes every input bit into every output bit; a five-line mix is
+/// all this needs, hence no crate), made odd so that no key is 0 and an
+/// odd number of keys never cancels.
+fn shell_key(s: u64) -> u64 {
+    let mut z = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) | 1
+}
+
+#[cfg(test)]
+mod tests {
+    use geometry::Aabb;
+
+    use super::*;
+
+    #[test]
+    fn spans_must_cover_the_triangles_in_order() {
+        let s = |r: Range<u32>| ObjectSpan::closed(r);
+        assert!(spans_cover(&[s(0..3), ObjectSpan::open(3..5)], 5));
+        assert!(spans_cover(&[], 0));
+        assert!(!spans_cover(&[s(0..3)], 5));
+        assert!(!spans_cover(&[s(0..3), s(2..5)], 5));
+        assert!(!spans_cover(&[s(3..5), s(0..3)], 5));
+        assert!(!spans_cover(&[s(0..6)], 5));
+    }
+
+    /// Each closed object's shells get their own keys, open triangles 0,
+    /// and two objects never share a key even when their shells are
+    /// numbered alike within each.
+    #[test]
+    fn keys_per_shell_of_each_closed_object() {
+        let cube = |at: f32| Aabb::new(Vec3::splat(at), Vec3::splat(at + 1.0)).surface_triangles();
+        let two: Vec<_> = cube(0.0).into_iter().chain(cube(0.5)).collect();
+        let tris: Vec<_> = two
+            .iter()
+            .copied()
+            .chain(cube(3.0))
+            .chain(cube(6.0))
+            .collect();
+        let objects = [
+            ObjectSpan::closed(0..24),
+            ObjectSpan::open(24..36),
+            ObjectSpan::closed(36..48),
+        ];
+        let keys = ShellKeys::new(&tris, &objects);
+        let distinct = |r: Range<usize>| {
+            let mut k: Vec<u64> = r.map(|t| keys.key(t)).collect();
+            k.sort_unstable();
+            k.dedup();
+            k
+        };
+        assert_eq!(distinct(0..12).len(), 1);
+        assert_eq!(distinct(12..24).len(), 1);
+        assert_eq!(distinct(24..36), [0]);
+        assert!((24..36).all(|t| keys.is_open(t)));
+        let all = distinct(0..48);
+        assert_eq!(all.len(), 4, "three shells and the open object's 0");
+        assert!(all.iter().all(|&k| k == 0 || k % 2 == 1));
+    }
+}
