@@ -366,10 +366,11 @@ fn is_convex(tris: &[[Vec3; 3]]) -> bool {
     let b = Aabb::from_points(tris.iter().flatten().copied());
     let tol = 1e-5 * b.extent().max_element().max(f32::MIN_POSITIVE);
     let mut verts: Vec<Vec3> = tris.iter().flatten().copied().collect();
-    verts.sort_by(|a, b| {
-        a.to_array()
-            .partial_cmp(&b.to_array())
-            .unwrap_or(std::cmp::Ordering::Equal)
+    // The dedup only saves work: order and ties do not change the answer.
+    verts.sort_unstable_by(|a, b| {
+        (a.x.total_cmp(&b.x))
+            .then(a.y.total_cmp(&b.y))
+            .then(a.z.total_cmp(&b.z))
     });
     verts.dedup();
     // Faces without a normal (no area) say nothing; an object made only

@@ -37,7 +37,7 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
 fn load_text(path: &Path, text: &str) -> Result<Scene, SceneError> {
     let mut b = SceneBuilder::new(path);
     let scan = prescan(text).map_err(|message| b.invalid(message))?;
-    let filtered = filter(text, scan.keep_normals);
+    let filtered = &scan.filtered;
 
     let libs = MaterialLibs {
         dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
@@ -75,6 +75,67 @@ struct Prescan {
     /// Distinct `usemtl` names with the line of first use.
     usemtl: Vec<(String, u32)>,
     warnings: Vec<String>,
+    /// The records tobj needs, cleaned up (see [`Filtered`]).
+    filtered: String,
+}
+
+/// The records tobj is given, built in the same pass as the checks:
+/// texture coordinates, lines, points, smoothing groups and comments are
+/// dropped (we use none of them, and tobj turns `l` records into faces);
+/// normals are dropped when they cannot be trusted; vertex colours are cut
+/// off (tobj rejects a file where only some vertices have one);
+/// `usemtl`/`mtllib` get a single space after the keyword, which tobj's
+/// name split needs.
+#[derive(Default)]
+struct Filtered {
+    /// The `mtllib` records. tobj looks a `usemtl` name up when it reads
+    /// the statement, so they all go first: a file that names its library
+    /// after its first `usemtl` (legal OBJ) would otherwise lose that
+    /// material silently.
+    libs: String,
+    body: String,
+}
+
+impl Filtered {
+    fn with_capacity(n: usize) -> Self {
+        Filtered {
+            libs: String::new(),
+            body: String::with_capacity(n),
+        }
+    }
+
+    fn line(&mut self, line: &str) {
+        self.body.push_str(line);
+        self.body.push('\n');
+    }
+
+    /// `v x y z` of a vertex record, without its colour.
+    fn vertex(&mut self, line: &str) {
+        if line.split_whitespace().count() <= 5 {
+            return self.line(line);
+        }
+        self.body.push('v');
+        for w in line.split_whitespace().skip(1).take(3) {
+            self.body.push(' ');
+            self.body.push_str(w);
+        }
+        self.body.push('\n');
+    }
+
+    /// The text for tobj; `vn` records dropped unless `keep_normals`
+    /// (known only at the end of the file, so they are cut out then).
+    fn finish(self, keep_normals: bool) -> String {
+        let mut out = self.libs;
+        if keep_normals {
+            out.push_str(&self.body);
+            return out;
+        }
+        for line in self.body.lines().filter(|l| keyword(l) != "vn") {
+            out.push_str(line);
+            out.push('\n');
+        }
+        out
+    }
 }
 
 /// Running counts of the records seen so far: what an index, absolute or
@@ -113,7 +174,14 @@ impl<'a> Records<'a> {
         if self.rest.is_empty() {
             return None;
         }
-        let end = self.rest.find(['\n', '\r']).unwrap_or(self.rest.len());
+        // A byte search: both ends are ASCII, which never occurs inside a
+        // multi-byte UTF-8 sequence (a `char` pattern decoded every
+        // character and took most of the load time).
+        let end = self
+            .rest
+            .bytes()
+            .position(|b| b == b'\n' || b == b'\r')
+            .unwrap_or(self.rest.len());
         let (line, tail) = self.rest.split_at(end);
         let eol = if tail.starts_with("\r\n") {
             2
@@ -157,24 +225,29 @@ impl<'a> Iterator for Records<'a> {
 /// named `wood#2` is the same name in both files.
 pub(super) fn strip_comment(line: &str) -> &str {
     let bytes = line.as_bytes();
-    let cut = (0..bytes.len())
-        .find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));
-    cut.map_or(line, |i| &line[..i])
+    let mut from = 0;
+    while let Some(k) = bytes[from..].iter().position(|&b| b == b'#') {
+        let i = from + k;
+        if i == 0 || bytes[i - 1].is_ascii_whitespace() {
+            return &line[..i];
+        }
+        from = i + 1;
+    }
+    line
 }
 
 fn keyword(line: &str) -> &str {
     line.split_whitespace().next().unwrap_or("")
 }
 
-/// Checks the records; an `Err` is the message for [`SceneError::Invalid`].
+/// Checks the records and filters them for tobj, in one pass; an `Err`
+/// is the message for [`SceneError::Invalid`].
 fn prescan(text: &str) -> Result<Prescan, String> {
     let mut seen = Counts::default();
-    let mut scan = Prescan {
-        keep_normals: true,
-        ..Prescan::default()
-    };
+    let mut scan = Prescan::default();
     let mut bad_normal: Option<String> = None;
     let (mut lines_skipped, mut points_skipped, mut empty_usemtl) = (0usize, 0usize, 0usize);
+    let mut out = Filtered::with_capacity(text.len());
     for (no, line) in records(text) {
         let line: &str = &line;
         let at = |msg: String| format!("line {no}: {msg}");
@@ -183,12 +256,14 @@ fn prescan(text: &str) -> Result<Prescan, String> {
             "v" => {
                 check_position(words).map_err(at)?;
                 seen.v += 1;
+                out.vertex(line);
             }
             "vn" => {
                 if let Err(e) = check_numbers(words, 3, "normal") {
                     bad_normal.get_or_insert(at(e));
                 }
                 seen.vn += 1;
+                out.line(line);
             }
             "f" => {
                 let has_normals = check_face(words, seen, &mut bad_normal, no).map_err(at)?;
@@ -196,7 +271,9 @@ fn prescan(text: &str) -> Result<Prescan, String> {
                     line: no,
                     has_normals,
                 });
+                out.line(line);
             }
+            "o" | "g" => out.line(line),
             "l" => lines_skipped += 1,
             "p" => points_skipped += 1,
             "usemtl" => {
@@ -206,12 +283,15 @@ fn prescan(text: &str) -> Result<Prescan, String> {
                 } else if !scan.usemtl.iter().any(|(n, _)| n == name) {
                     scan.usemtl.push((name.to_string(), no));
                 }
+                push_named(&mut out.body, "usemtl", line);
             }
+            "mtllib" => push_named(&mut out.libs, "mtllib", line),
             _ => {}
         }
     }
+    scan.keep_normals = bad_normal.is_none();
+    scan.filtered = out.finish(scan.keep_normals);
     if let Some(why) = bad_normal {
-        scan.keep_normals = false;
         scan.warnings.push(format!(
             "vertex normals ignored ({why}): geometric normals used"
         ));
@@ -239,24 +319,35 @@ fn prescan(text: &str) -> Result<Prescan, String> {
 /// tobj reads. Anything else (a fifth number, a word) is an error, not
 /// silently dropped: it is a broken or misread file.
 fn check_position<'a>(words: impl Iterator<Item = &'a str>) -> Result<(), String> {
-    let words: Vec<&str> = words.collect();
-    if words.len() < 3 {
-        return Err(format!(
-            "vertex record needs 3 coordinates, got {}",
-            words.len()
-        ));
+    // The first seven words (the longest form and one more) and the
+    // count: no allocation for the records that make up most files.
+    let mut w = [""; 7];
+    let mut n = 0;
+    for word in words {
+        if let Some(slot) = w.get_mut(n) {
+            *slot = word;
+        }
+        n += 1;
     }
-    let xyz = parse_numbers(&words[..3], "vertex coordinate")?;
-    match &words[3..] {
+    if n < 3 {
+        return Err(format!("vertex record needs 3 coordinates, got {n}"));
+    }
+    let xyz = parse_numbers::<3>(&w[..3], "vertex coordinate")?;
+    match &w[3..n.min(7)] {
+        _ if n > 7 => Err(format!(
+            "vertex record has {} values after its coordinates: expected none, \
+             a weight w, or a colour r g b",
+            n - 3
+        )),
         [] => Ok(()),
-        [w] => {
-            let w = parse_numbers(&[w], "vertex weight")?[0];
+        [weight] => {
+            let [w] = parse_numbers::<1>(&[weight], "vertex weight")?;
             if w == 0.0 || xyz.iter().any(|c| !(c / w).is_finite()) {
                 return Err(format!("vertex weight {w} gives a non-finite position"));
             }
             Ok(())
         }
-        rgb @ [_, _, _] => parse_numbers(rgb, "vertex colour").map(|_| ()),
+        rgb @ [_, _, _] => parse_numbers::<3>(rgb, "vertex colour").map(|_| ()),
         extra => Err(format!(
             "vertex record has {} values after its coordinates (`{}`): expected none, \
              a weight w, or a colour r g b",
@@ -271,25 +362,28 @@ fn check_numbers<'a>(
     n: usize,
     what: &str,
 ) -> Result<(), String> {
-    let words: Vec<&str> = words.collect();
-    if words.len() < n {
-        return Err(format!(
-            "{what} record needs {n} numbers, got {}",
-            words.len()
-        ));
+    let mut got = 0;
+    for w in words.take(n) {
+        parse_numbers::<1>(&[w], what)?;
+        got += 1;
     }
-    parse_numbers(&words[..n], what).map(|_| ())
+    if got < n {
+        return Err(format!("{what} record needs {n} numbers, got {got}"));
+    }
+    Ok(())
 }
 
-fn parse_numbers(words: &[&str], what: &str) -> Result<Vec<f32>, String> {
-    words
-        .iter()
-        .map(|w| match w.parse::<f32>() {
-            Ok(x) if x.is_finite() => Ok(x),
-            Ok(_) => Err(format!("{what} `{w}` is not a finite number")),
-            Err(_) => Err(format!("cannot parse {what} `{w}`")),
-        })
-        .collect()
+/// The `N` numbers of `words` (which has `N` entries), each finite.
+fn parse_numbers<const N: usize>(words: &[&str], what: &str) -> Result<[f32; N], String> {
+    let mut out = [0.0; N];
+    for (x, w) in out.iter_mut().zip(words) {
+        *x = match w.parse::<f32>() {
+            Ok(x) if x.is_finite() => x,
+            Ok(_) => return Err(format!("{what} `{w}` is not a finite number")),
+            Err(_) => return Err(format!("cannot parse {what} `{w}`")),
+        };
+    }
+    Ok(out)
 }
 
 /// Checks the corners `v`, `v/vt`, `v//vn`, `v/vt/vn` of a face. Vertex
@@ -304,8 +398,10 @@ fn check_face<'a>(
 ) -> Result<bool, String> {
     let mut all_normals = true;
     for corner in corners {
-        let parts: Vec<&str> = corner.split('/').collect();
-        if parts.len() > 3 {
+        let mut split = corner.split('/');
+        let parts = [split.next(), split.next(), split.next()].map(Option::unwrap_or_default);
+        let given = 1 + corner.bytes().filter(|&b| b == b'/').count();
+        if given > 3 {
             return Err(format!(
                 "face corner `{corner}` has more than three indices"
             ));
@@ -353,50 +449,6 @@ fn resolve(index: i64, seen: usize) -> Result<(), String> {
         ));
     }
     Ok(())
-}
-
-/// The records tobj needs, cleaned up: texture coordinates, lines, points,
-/// smoothing groups and comments are dropped (we use none of them, and
-/// tobj turns `l` records into faces); normals are dropped when they cannot
-/// be trusted; vertex colours are cut off (tobj rejects a file where only
-/// some vertices have one); `usemtl`/`mtllib` get a single space after the
-/// keyword, which tobj's name split needs.
-fn filter(text: &str, keep_normals: bool) -> String {
-    // tobj looks a `usemtl` name up when it reads the statement, so every
-    // `mtllib` goes first: a file that names its library after its first
-    // `usemtl` (legal OBJ) would otherwise lose that material silently.
-    let mut out = String::with_capacity(text.len());
-    for (_, line) in records(text) {
-        if keyword(&line) == "mtllib" {
-            push_named(&mut out, "mtllib", &line);
-        }
-    }
-    for (_, line) in records(text) {
-        let line: &str = &line;
-        match keyword(line) {
-            "v" => {
-                let n = line.split_whitespace().count();
-                if n <= 5 {
-                    out.push_str(line);
-                } else {
-                    out.push('v');
-                    for w in line.split_whitespace().skip(1).take(3) {
-                        out.push(' ');
-                        out.push_str(w);
-                    }
-                }
-            }
-            "vn" if keep_normals => out.push_str(line),
-            "f" | "o" | "g" => out.push_str(line),
-            "usemtl" => {
-                push_named(&mut out, "usemtl", line);
-                continue;
-            }
-            _ => continue,
-        }
-        out.push('\n');
-    }
-    out
 }
 
 /// `kw name` and a newline for the record `line` of keyword `kw`, with one
