@@ -346,11 +346,7 @@ impl<'a> LmmVisibility<'a> {
             return Err(LmmError::NonFiniteLight(i));
         }
         let tris = accel.triangles();
-        if !spans_cover(objects, tris.len()) {
-            return Err(LmmError::ObjectSpans {
-                triangles: tris.len(),
-            });
-        }
+        spans_cover(objects, tris.len())?;
         let lattice = Lattice::new(bounds, params.cc, params.ki)?;
         let _span = tracing::info_span!(
             "light_mesh",
@@ -1471,7 +1467,7 @@ mod tests {
             objects.push(ObjectSpan::open(start..start + 1));
             box_of.push(None);
         }
-        assert!(spans_cover(&objects, tris.len()));
+        assert_eq!(spans_cover(&objects, tris.len()), Ok(()));
         let bounds = Aabb::from_points(tris.iter().flatten().copied());
         let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
         let shells = ShellKeys::new(&tris, &objects);

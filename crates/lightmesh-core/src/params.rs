@@ -194,10 +194,11 @@ pub enum LmmError {
     #[error("light {0} has a non-finite position")]
     NonFiniteLight(usize),
     #[error(
-        "the objects' triangle ranges do not cover the accelerator's {triangles} triangles \
-         in order, each once"
+        "object span {span} does not start where the one before it ends, or ends before it starts"
     )]
-    ObjectSpans { triangles: usize },
+    ObjectSpanOutOfOrder { span: usize },
+    #[error("the object spans cover {covered} triangles but the accelerator holds {triangles}")]
+    ObjectSpansCover { covered: usize, triangles: usize },
     #[error(
         "mesh step h = {h} is too small for coordinates of magnitude {magnitude}: \
          light points would collapse in f32; lower CC"

@@ -25,6 +25,8 @@ use std::ops::Range;
 
 use geometry::Vec3;
 
+use crate::LmmError;
+
 /// One object of the scene as `ct` needs it: a range of the accelerator's
 /// triangles, and whether the object's surface is closed (every edge
 /// shared by two triangles of opposite orientation, as
@@ -51,16 +53,22 @@ impl ObjectSpan {
     }
 }
 
-/// Whether `objects` cover triangles `0..n` in order, each exactly once.
-pub(crate) fn spans_cover(objects: &[ObjectSpan], n: usize) -> bool {
+/// Checks that `objects` cover triangles `0..n` in order, each once.
+pub(crate) fn spans_cover(objects: &[ObjectSpan], n: usize) -> Result<(), LmmError> {
     let mut next = 0u32;
-    for o in objects {
+    for (span, o) in objects.iter().enumerate() {
         if o.triangles.start != next || o.triangles.end < o.triangles.start {
-            return false;
+            return Err(LmmError::ObjectSpanOutOfOrder { span });
         }
         next = o.triangles.end;
     }
-    next as usize == n
+    if next as usize != n {
+        return Err(LmmError::ObjectSpansCover {
+            covered: next as usize,
+            triangles: n,
+        });
+    }
+    Ok(())
 }
 
 /// Per triangle, the key of its shell; 0 for a triangle of an open
@@ -115,12 +123,17 @@ mod tests {
     #[test]
     fn spans_must_cover_the_triangles_in_order() {
         let s = |r: Range<u32>| ObjectSpan::closed(r);
-        assert!(spans_cover(&[s(0..3), ObjectSpan::open(3..5)], 5));
-        assert!(spans_cover(&[], 0));
-        assert!(!spans_cover(&[s(0..3)], 5));
-        assert!(!spans_cover(&[s(0..3), s(2..5)], 5));
-        assert!(!spans_cover(&[s(3..5), s(0..3)], 5));
-        assert!(!spans_cover(&[s(0..6)], 5));
+        let order = |span| Err(LmmError::ObjectSpanOutOfOrder { span });
+        let cover = |covered, triangles| Err(LmmError::ObjectSpansCover { covered, triangles });
+        assert_eq!(spans_cover(&[s(0..3), ObjectSpan::open(3..5)], 5), Ok(()));
+        assert_eq!(spans_cover(&[], 0), Ok(()));
+        assert_eq!(spans_cover(&[s(0..3)], 5), cover(3, 5));
+        assert_eq!(spans_cover(&[s(0..3), s(2..5)], 5), order(1));
+        assert_eq!(spans_cover(&[s(3..5), s(0..3)], 5), order(0));
+        assert_eq!(spans_cover(&[s(0..6)], 5), cover(6, 5));
+        #[allow(clippy::reversed_empty_ranges)]
+        let backwards = s(3..1);
+        assert_eq!(spans_cover(&[s(0..3), backwards], 1), order(1));
     }
 
     /// Each closed object's shells get their own keys, open triangles 0,

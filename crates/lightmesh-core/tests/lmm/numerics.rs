@@ -182,17 +182,24 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     };
     let tris = accel.triangles().len();
     let n = tris as u32;
-    for objects in [
-        vec![ObjectSpan::closed(0..3)],
-        vec![ObjectSpan::closed(0..n), ObjectSpan::open(n..n + 1)],
-        vec![ObjectSpan::closed(1..n)],
-        vec![ObjectSpan::open(0..2), ObjectSpan::closed(1..n)],
+    let cover = |covered| LmmError::ObjectSpansCover {
+        covered,
+        triangles: tris,
+    };
+    let order = |span| LmmError::ObjectSpanOutOfOrder { span };
+    for (objects, want) in [
+        (vec![ObjectSpan::closed(0..3)], cover(3)),
+        (
+            vec![ObjectSpan::closed(0..n), ObjectSpan::open(n..n + 1)],
+            cover(tris + 1),
+        ),
+        (vec![ObjectSpan::closed(1..n)], order(0)),
+        (
+            vec![ObjectSpan::open(0..2), ObjectSpan::closed(1..n)],
+            order(1),
+        ),
     ] {
-        assert_eq!(
-            error(vec![Vec3::Y], bounds, &objects),
-            LmmError::ObjectSpans { triangles: tris },
-            "{objects:?}"
-        );
+        assert_eq!(error(vec![Vec3::Y], bounds, &objects), want, "{objects:?}");
     }
     let nan_light = vec![Vec3::Y, Vec3::new(f32::NAN, 1.0, 0.0)];
     assert_eq!(
