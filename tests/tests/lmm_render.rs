@@ -201,3 +201,63 @@ fn open_wall_does_not_leak_under_ct() {
         );
     }
 }
+
+/// A cross of two beams standing on the ground, with `ground` and a
+/// light that reaches the cross's four inner corners: as one object of two
+/// overlapping shells (a model built from parts), or as the same solid cut
+/// into a beam and two half beams that only touch it.
+fn cross(overlapping: bool) -> Scene {
+    let beam_x = box_mesh(Vec3::new(-1.5, 0.0, -0.3), Vec3::new(1.5, 0.8, 0.3));
+    let mut parts = vec![Part::new(
+        "ground",
+        box_mesh(Vec3::new(-3.0, -0.3, -3.0), Vec3::new(3.0, 0.0, 3.0)),
+    )];
+    if overlapping {
+        let beam_z = box_mesh(Vec3::new(-0.3, 0.0, -1.5), Vec3::new(0.3, 0.8, 1.5));
+        parts.push(Part::new("cross", [beam_x, beam_z].concat()));
+    } else {
+        parts.push(Part::new("beam x", beam_x));
+        for (z0, z1, name) in [(-1.5, -0.3, "half z-"), (0.3, 1.5, "half z+")] {
+            let half = box_mesh(Vec3::new(-0.3, 0.0, z0), Vec3::new(0.3, 0.8, z1));
+            parts.push(Part::new(name, half));
+        }
+    }
+    scene(
+        parts,
+        &[(Vec3::new(0.4, 6.0, 0.7), Vec3::splat(30.0))],
+        CameraSpec {
+            eye: Vec3::new(0.5, 5.0, 3.5),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            vfov_deg: 45.0,
+        },
+        (64, 64),
+    )
+}
+
+/// Overlapping solids shade like their union under `ct`: parity is taken
+/// per closed shell, so the light points inside both beams are inside.
+/// With one parity over all closed triangles they counted as outside,
+/// unlit, and the ground at the cross's inner corners came out darker.
+#[test]
+fn interpenetrating_solids_shade_like_their_union_under_ct() {
+    // h = 6 / 30 = 0.2, r = 0.4: the inner corners' ground points reach
+    // into the 0.6-wide column where the beams overlap.
+    let method = lmm(30, 2.0, LocalVisibility::Ct);
+    let (parts, pc) = render(cross(true), method);
+    let (union, uc) = render(cross(false), method);
+    assert_eq!(
+        pc.visibility.open_fallbacks + uc.visibility.open_fallbacks,
+        0
+    );
+    let diff: Vec<f32> = parts
+        .visibility
+        .iter()
+        .zip(&union.visibility)
+        .map(|(a, b)| (a - b).abs())
+        .collect();
+    let worst = diff.iter().copied().fold(0.0, f32::max);
+    let off = diff.iter().filter(|&&d| d > 1e-3).count();
+    eprintln!("worst {worst}, {off} pixels off by more than 1e-3");
+    assert!(worst < 0.02 && off <= 4, "worst {worst}, {off} pixels");
+}
