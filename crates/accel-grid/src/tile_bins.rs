@@ -359,7 +359,7 @@ pub(crate) fn distance_order(eye: DVec3, tris: &Triangles) -> Vec<(f32, u32)> {
         .filter_map(|prim| Some((distance_bound(eye, tris.get(prim))?, prim)))
         .collect();
     // The bounds are at least 0, where an f32's bits order as it does.
-    order.sort_unstable_by_key(|&(lb, prim)| (u64::from(lb.to_bits()) << 32) | u64::from(prim));
+    order.par_sort_unstable_by_key(|&(lb, prim)| (u64::from(lb.to_bits()) << 32) | u64::from(prim));
     order
 }
 

@@ -180,8 +180,7 @@ struct Level {
 
 impl Level {
     /// The level of `lattice` holding members `(cell, member)` of `pairs`.
-    fn new(lattice: CellLattice, mut pairs: Vec<(u32, u32)>) -> Self {
-        pairs.sort_unstable();
+    fn new(lattice: CellLattice, pairs: Vec<(u32, u32)>) -> Self {
         let mut start = vec![0u32; lattice.cells() + 1];
         for &(c, _) in &pairs {
             start[c as usize + 1] += 1;
@@ -189,10 +188,27 @@ impl Level {
         for c in 0..lattice.cells() {
             start[c + 1] += start[c];
         }
+        // A counting sort by cell, linear where sorting the pairs was most
+        // of a range grid's build (213 M of the garden's instructions).
+        // Members arrive in ascending order from both callers; a cell that
+        // did not is sorted, so the cells hold what a full sort gives.
+        let mut next = start.clone();
+        let mut refs = vec![0u32; pairs.len()];
+        for &(c, m) in &pairs {
+            let k = &mut next[c as usize];
+            refs[*k as usize] = m;
+            *k += 1;
+        }
+        for c in 0..lattice.cells() {
+            let cell = &mut refs[start[c] as usize..start[c + 1] as usize];
+            if !cell.is_sorted() {
+                cell.sort_unstable();
+            }
+        }
         Level {
             lattice,
             start,
-            refs: pairs.into_iter().map(|(_, m)| m).collect(),
+            refs,
         }
     }
 
@@ -718,6 +734,36 @@ mod tests {
             }
         }
         best
+    }
+
+    /// A level's cells hold what sorting the pairs gives, for pairs in
+    /// member order (as the grids push them) and shuffled.
+    #[test]
+    fn a_level_holds_each_cells_members_in_order() {
+        let mut rng = Pcg64::seed_from_u64(5);
+        let lattice = CellLattice::new(Vec3::ZERO, Vec3::ONE, [4, 3, 2]);
+        let mut pairs: Vec<(u32, u32)> = (0..500u32)
+            .flat_map(|m| [(m * 7 % 24, m), (m * 11 % 24, m)])
+            .collect();
+        pairs.dedup();
+        for shuffled in [false, true] {
+            if shuffled {
+                for i in (1..pairs.len()).rev() {
+                    pairs.swap(i, rng.gen_range(0..=i));
+                }
+            }
+            let level = Level::new(lattice, pairs.clone());
+            let mut sorted = pairs.clone();
+            sorted.sort_unstable();
+            for c in 0..lattice.cells() {
+                let want: Vec<u32> = sorted
+                    .iter()
+                    .filter(|p| p.0 as usize == c)
+                    .map(|p| p.1)
+                    .collect();
+                assert_eq!(level.cell(c), want, "cell {c}, shuffled {shuffled}");
+            }
+        }
     }
 
     #[test]
