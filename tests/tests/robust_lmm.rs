@@ -509,16 +509,8 @@ fn assert_no_misclassified(failures: &[String]) {
 fn inside_bit_near_edges_corners_and_thin_features_is_right() {
     // By parity segments only, and with the eye, by classes from the light.
     for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
-        let (
-            Audit {
-                inside,
-                outside,
-                failures,
-                ..
-            },
-            shaded,
-            c,
-        ) = classify(solids, |d| d > 1e-8, &|_| Vec::new(), eye);
+        let (audit, shaded, c) = classify(solids, |d| d > 1e-8, &|_| Vec::new(), eye);
+        let (inside, outside, failures) = (audit.inside, audit.outside, audit.failures);
         assert_no_misclassified(&failures);
         eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
         let decided = c.parity_segments + c.lit_classes;
@@ -560,16 +552,8 @@ fn inside_bit_from_shaded_points_in_contact_with_another_solid() {
         }
         pts
     };
-    let (
-        Audit {
-            inside,
-            outside,
-            failures,
-            ..
-        },
-        shaded,
-        c,
-    ) = classify(solids, |d| d >= -1e-6, &contact, None);
+    let (audit, shaded, c) = classify(solids, |d| d >= -1e-6, &contact, None);
+    let (inside, outside, failures) = (audit.inside, audit.outside, audit.failures);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(c.ambiguous_parity > 50, "{c:?}");
@@ -619,16 +603,8 @@ fn inside_bit_from_shaded_points_whose_offset_origin_is_inside_a_leaning_box() {
         }
         pts
     };
-    let (
-        Audit {
-            inside,
-            outside,
-            failures,
-            ..
-        },
-        shaded,
-        c,
-    ) = classify(leaning_solids, |_| true, &wedge, None);
+    let (audit, shaded, c) = classify(leaning_solids, |_| true, &wedge, None);
+    let (inside, outside, failures) = (audit.inside, audit.outside, audit.failures);
     eprintln!("{shaded} shaded points, {inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(c.ambiguous_parity > 20, "{c:?}");
@@ -765,12 +741,8 @@ fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
         vis.visibility_all(sp, &mut out, &mut c);
         assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "{out:?}");
     }
-    let Audit {
-        inside,
-        outside,
-        failures,
-        ..
-    } = audit(vis.mesh(), &[slab, small]);
+    let audit = audit(vis.mesh(), &[slab, small]);
+    let (inside, outside, failures) = (audit.inside, audit.outside, audit.failures);
     eprintln!("{inside} inside, {outside} outside, {c:?}");
     assert_no_misclassified(&failures);
     assert!(
