@@ -8,6 +8,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use geometry::{Aabb, Vec3};
+use rayon::prelude::*;
 
 use crate::Scene;
 
@@ -316,9 +317,10 @@ fn occluder_proof(scene: &Scene, eye: Vec3, reach: &[Option<f32>]) -> Vec<Vec<bo
             )
         })
         .collect();
+    // In parallel: the convexity test is quadratic in an object's size.
     scene
         .objects
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(k, o)| {
             let own = &tris[o.triangles.start as usize..o.triangles.end as usize];
