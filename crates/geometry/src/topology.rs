@@ -95,12 +95,15 @@ pub fn shells(tris: &[[Vec3; 3]]) -> Vec<u32> {
             union(&mut parent, t as u32, other);
         }
     }
-    let mut number: HashMap<u32, u32> = HashMap::new();
+    let (mut number, mut shells) = (vec![u32::MAX; tris.len()], 0);
     (0..tris.len() as u32)
         .map(|t| {
-            let root = find(&mut parent, t);
-            let next = number.len() as u32;
-            *number.entry(root).or_insert(next)
+            let root = find(&mut parent, t) as usize;
+            if number[root] == u32::MAX {
+                number[root] = shells;
+                shells += 1;
+            }
+            number[root]
         })
         .collect()
 }

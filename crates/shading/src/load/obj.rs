@@ -86,7 +86,6 @@ struct Prescan {
 /// off (tobj rejects a file where only some vertices have one);
 /// `usemtl`/`mtllib` get a single space after the keyword, which tobj's
 /// name split needs.
-#[derive(Default)]
 struct Filtered {
     /// The `mtllib` records. tobj looks a `usemtl` name up when it reads
     /// the statement, so they all go first: a file that names its library
