@@ -461,6 +461,20 @@ impl TriangleBuckets {
         (!over).then_some((list.items, list.len))
     }
 
+    /// [`Self::near_box`] as triangle ids, for tests made outside the grid.
+    pub(crate) fn near_box_triangles<const N: usize>(
+        &self,
+        lo: Vec3,
+        hi: Vec3,
+        d: f32,
+    ) -> Option<([u32; N], usize)> {
+        let (mut list, n) = self.near_box::<N>(lo, hi, d)?;
+        for m in &mut list[..n] {
+            *m = self.members[*m as usize];
+        }
+        Some((list, n))
+    }
+
     /// [`Self::any_within`] for a point of a box whose [`Self::near_box`]
     /// list is `members`: the same answer, from the same tests.
     pub(crate) fn any_within_listed(

@@ -25,40 +25,76 @@ thread_local! {
     /// loop does not allocate.
     static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch::new()) };
     /// Per-thread lists of the closed triangles near blocks of light
-    /// points, for `ct`'s surface-margin test (see `MarginBlocks`).
-    static MARGIN: RefCell<MarginBlocks> = const { RefCell::new(MarginBlocks::new()) };
+    /// points, for `ct`'s surface-margin test (see [`BlockLists`]).
+    static MARGIN: RefCell<BlockLists<MARGIN_LIST>> = const { RefCell::new(BlockLists::new()) };
+    /// Per-thread lists of the triangles within reach of the short rays to
+    /// blocks of light points, for `ct`'s exact fallbacks.
+    static NEAR: RefCell<BlockLists<NEAR_LIST>> = const { RefCell::new(BlockLists::new()) };
 }
 
-/// Light points per block axis of [`MarginBlocks`], as a shift.
+/// Light points per block axis of [`BlockLists`], as a shift.
 const MARGIN_BLOCK_SHIFT: u32 = 2;
-/// Triangles a block's list holds at most; a block with more takes the
-/// whole query for each of its points.
+/// Triangles a block's margin list holds at most; a block with more takes
+/// the whole query for each of its points.
 const MARGIN_LIST: usize = 8;
+/// Triangles a block's short-ray list holds at most (open and closed).
+const NEAR_LIST: usize = 16;
 /// Blocks remembered per thread (direct-mapped; a power of two).
 const MARGIN_BLOCKS: usize = 256;
 
-/// The closed triangles that may come within the surface margin of some
-/// light point of a block of 4^3, for the blocks recently met on this
-/// thread. Every light point is tested once when classified; a query
-/// through the range grid scans some ten references of its cell (the
-/// gazebo at CC 400), while the triangles near a block of four light-mesh
-/// steps are one or two. The answer is the range grid's exactly
-/// (`TriangleBuckets::near_box`), so what is remembered, and on which
-/// thread, changes nothing.
-struct MarginBlocks {
+/// Lists of the triangles near blocks of 4^3 light points, for the
+/// blocks recently met on this thread: the closed triangles that may come
+/// within the surface margin of one of its points (every light point is
+/// tested once when classified; a query through the range grid scans some
+/// ten references of its cell on the gazebo at CC 400, while the
+/// triangles near a block of four light-mesh steps are one or two), or
+/// every triangle a short ray to one of its points may meet (`ct`'s exact
+/// fallbacks, many per light point next to open geometry). Each list
+/// holds what the range grids would offer, so the answers are theirs
+/// exactly, and what is remembered, and on which thread, changes nothing.
+struct BlockLists<const L: usize> {
     /// The `LmmVisibility::id` the blocks belong to.
     owner: u64,
     /// Packed block coordinates (`u64::MAX`: empty), the list's length
     /// (`u8::MAX`: too many, use the full query) and the list.
-    blocks: [(u64, u8, [u32; MARGIN_LIST]); MARGIN_BLOCKS],
+    blocks: [(u64, u8, [u32; L]); MARGIN_BLOCKS],
 }
 
-impl MarginBlocks {
+impl<const L: usize> BlockLists<L> {
     const fn new() -> Self {
-        MarginBlocks {
+        BlockLists {
             owner: u64::MAX,
-            blocks: [(u64::MAX, 0, [0; MARGIN_LIST]); MARGIN_BLOCKS],
+            blocks: [(u64::MAX, 0, [0; L]); MARGIN_BLOCKS],
         }
+    }
+
+    /// The list of the block of light point `idx` for instance `owner`,
+    /// made by `make` from the block's first and last light points when
+    /// not remembered; `None` when it has too many triangles.
+    fn get(
+        &mut self,
+        owner: u64,
+        idx: LatticeIndex,
+        make: impl FnOnce(LatticeIndex, LatticeIndex) -> Option<([u32; L], usize)>,
+    ) -> Option<&[u32]> {
+        if self.owner != owner {
+            *self = Self::new();
+            self.owner = owner;
+        }
+        let key = block_key(idx, MARGIN_BLOCK_SHIFT);
+        // Fibonacci hashing: the top bits of the product mix all three
+        // coordinates.
+        let slot = key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - MARGIN_BLOCKS.ilog2());
+        let entry = &mut self.blocks[slot as usize];
+        if entry.0 != key {
+            let side = (1 << MARGIN_BLOCK_SHIFT) - 1;
+            let first = idx.map(|v| v >> MARGIN_BLOCK_SHIFT << MARGIN_BLOCK_SHIFT);
+            *entry = match make(first, first.map(|v| v + side)) {
+                Some((list, n)) => (key, n as u8, list),
+                None => (key, u8::MAX, [0; L]),
+            };
+        }
+        (entry.1 != u8::MAX).then(|| &entry.2[..usize::from(entry.1)])
     }
 }
 
@@ -938,8 +974,20 @@ impl<'a> LmmVisibility<'a> {
         c: &mut Counters,
     ) -> bool {
         c.short_rays += 1;
-        let x = self.mesh.lattice().point(idx);
-        !blocked_near(ct, self.accel.triangles().as_slice(), origin.at, x)
+        let lattice = self.mesh.lattice();
+        let (tris, x) = (self.accel.triangles().as_slice(), lattice.point(idx));
+        NEAR.with(|cell| {
+            let Ok(mut blocks) = cell.try_borrow_mut() else {
+                return !blocked_near(ct, tris, origin.at, x);
+            };
+            let list = blocks.get(self.id, idx, |first, last| {
+                near_triangles(ct, lattice.point(first), lattice.point(last))
+            });
+            match list {
+                Some(list) => !blocked_listed(tris, list, origin.at, x),
+                None => !blocked_near(ct, tris, origin.at, x),
+            }
+        })
     }
 
     /// The light point's class bits, deciding them on first use.
@@ -1012,30 +1060,14 @@ impl<'a> LmmVisibility<'a> {
             let Ok(mut blocks) = cell.try_borrow_mut() else {
                 return ct.closed.any_within(tris, x, d);
             };
-            if blocks.owner != self.id {
-                *blocks = MarginBlocks::new();
-                blocks.owner = self.id;
-            }
-            let key = block_key(idx, MARGIN_BLOCK_SHIFT);
-            // Fibonacci hashing: the top bits of the product mix all three
-            // coordinates.
-            let slot = key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - MARGIN_BLOCKS.ilog2());
-            let entry = &mut blocks.blocks[slot as usize];
-            if entry.0 != key {
-                let side = (1 << MARGIN_BLOCK_SHIFT) - 1;
-                let first = idx.map(|v| v >> MARGIN_BLOCK_SHIFT << MARGIN_BLOCK_SHIFT);
-                let lattice = self.mesh.lattice();
-                let (lo, hi) = (lattice.point(first), lattice.point(first.map(|v| v + side)));
-                *entry = match ct.closed.near_box::<MARGIN_LIST>(lo, hi, d) {
-                    Some((list, n)) => (key, n as u8, list),
-                    None => (key, u8::MAX, [0; MARGIN_LIST]),
-                };
-            }
-            match entry.1 {
-                u8::MAX => ct.closed.any_within(tris, x, d),
-                n => ct
-                    .closed
-                    .any_within_listed(tris, &entry.2[..usize::from(n)], x, d),
+            let lattice = self.mesh.lattice();
+            let list = blocks.get(self.id, idx, |first, last| {
+                ct.closed
+                    .near_box::<MARGIN_LIST>(lattice.point(first), lattice.point(last), d)
+            });
+            match list {
+                Some(list) => ct.closed.any_within_listed(tris, list, x, d),
+                None => ct.closed.any_within(tris, x, d),
             }
         })
     }
@@ -1254,6 +1286,34 @@ fn light_classes(
         }
     }
     (outside, inside)
+}
+
+/// Every triangle, open or closed, that a segment from a point within
+/// `ct.open_radius` of a light point in the box [lo, hi] to that light
+/// point may meet: those of `ct`'s range grids that come within that
+/// distance of the box (the segment lies within it, and a triangle it
+/// crosses has a point on it), as triangle ids. `None` past [`NEAR_LIST`]
+/// of them. (Testing each one's box against the segment's first, as the
+/// grids do, cost more than it saved: 5 % more instructions on the
+/// Cornell box, whose walls' boxes meet most segments.)
+fn near_triangles(ct: &CtSupport, lo: Vec3, hi: Vec3) -> Option<([u32; NEAR_LIST], usize)> {
+    let d = ct.open_radius;
+    let (mut list, n_open) = ct.open.near_box_triangles::<NEAR_LIST>(lo, hi, d)?;
+    let (closed, n_closed) = ct.closed.near_box_triangles::<NEAR_LIST>(lo, hi, d)?;
+    let n = n_open + n_closed;
+    if n > NEAR_LIST {
+        return None;
+    }
+    list[n_open..n].copy_from_slice(&closed[..n_closed]);
+    Some((list, n))
+}
+
+/// [`blocked_near`] from a [`near_triangles`] list that holds every
+/// triangle the segment `a` -> `b` may meet: the same test on them.
+fn blocked_listed(tris: &[[Vec3; 3]], list: &[u32], a: Vec3, b: Vec3) -> bool {
+    let w = WatertightRay::new(&Ray::segment(a, b));
+    list.iter()
+        .any(|&t| w.hits_packed(&PackedTriangle::new(&tris[t as usize]), 0.0, SEGMENT_END))
 }
 
 /// [`blocked_from`]'s answer for the segment `a` -> `b`, from the triangles
@@ -1545,6 +1605,88 @@ mod tests {
         );
         assert!(odd > 300 && odd < 10_000, "{odd} of 20000 odd");
         assert!(even_total > 20, "{even_total} odd per box but even in all");
+    }
+
+    /// A block's list of the triangles near it answers every short ray
+    /// of `ct`'s fallbacks to its light points as the range grids and
+    /// brute force do: segments from random points within the fallbacks'
+    /// reach (`open_radius`) of random light points, among boxes, open
+    /// quads and a random soup, and from points on the reach's sphere.
+    #[test]
+    fn block_lists_answer_short_rays_as_the_range_grids() {
+        let mut rng = Pcg64::seed_from_u64(8);
+        let mut tris: Vec<[Vec3; 3]> = Vec::new();
+        let mut objects = Vec::new();
+        for i in 0..5 {
+            let at = Vec3::new(-2.0 + 0.9 * i as f32, 0.1 * i as f32, -1.0 + 0.4 * i as f32);
+            let start = tris.len() as u32;
+            tris.extend(Aabb::new(at, at + Vec3::new(0.5, 0.4, 0.6)).surface_triangles());
+            objects.push(ObjectSpan::closed(start..tris.len() as u32));
+            let (a, c) = (at + Vec3::new(0.0, 0.0, 0.8), at + Vec3::new(0.7, 0.9, 0.8));
+            let (q0, q1, q2, q3) = (a, Vec3::new(c.x, a.y, a.z), c, Vec3::new(a.x, c.y, a.z));
+            tris.extend([[q0, q1, q2], [q0, q2, q3]]);
+            objects.push(ObjectSpan::open(start + 12..start + 14));
+        }
+        let start = tris.len() as u32;
+        for _ in 0..60 {
+            let p = Vec3::new(
+                rng.gen_range(-2.5..2.5),
+                rng.gen_range(0.0..1.5),
+                rng.gen_range(-1.5..2.0),
+            );
+            let mut e = || Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 0.3;
+            tris.push([p, p + e(), p + e()]);
+        }
+        objects.push(ObjectSpan::open(start..tris.len() as u32));
+        let bounds = Aabb::from_points(tris.iter().flatten().copied());
+        let lattice = Lattice::new(bounds, 40, 2.0).expect("valid");
+        let ct = ct_support(
+            &tris,
+            ShellKeys::new(&tris, &objects),
+            &lattice,
+            bounds,
+            0.0,
+        );
+        let brute = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
+        let dims = lattice.dims();
+        let (mut listed, mut blocked, mut overflow) = (0, 0, 0);
+        let (o, h) = (lattice.origin(), lattice.h());
+        for n in 0..20_000 {
+            // The light point nearest a random point of a random triangle.
+            let t = tris[rng.gen_range(0..tris.len())];
+            let (u, v) = (rng.gen::<f32>(), rng.gen::<f32>());
+            let (u, v) = if u + v > 1.0 {
+                (1.0 - u, 1.0 - v)
+            } else {
+                (u, v)
+            };
+            let on = t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+            let idx =
+                [0, 1, 2].map(|k| (((on[k] - o[k]) / h).round().max(0.0) as u32).min(dims[k] - 1));
+            let x = lattice.point(idx);
+            let first = idx.map(|v| v >> MARGIN_BLOCK_SHIFT << MARGIN_BLOCK_SHIFT);
+            let last = first.map(|v| v + (1 << MARGIN_BLOCK_SHIFT) - 1);
+            let Some((list, len)) = near_triangles(&ct, lattice.point(first), lattice.point(last))
+            else {
+                overflow += 1;
+                continue;
+            };
+            let dir = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 2.0 - 1.0;
+            let dir = dir.normalize_or(Vec3::Y);
+            let reach = if n % 4 == 0 { 1.0 } else { rng.gen::<f32>() };
+            let from = x + dir * (reach * ct.open_radius);
+            let want = brute.occluded(&Ray::segment(from, x), 0.0, SEGMENT_END);
+            assert_eq!(blocked_near(&ct, &tris, from, x), want);
+            assert_eq!(
+                blocked_listed(&tris, &list[..len], from, x),
+                want,
+                "{from:?} -> {x:?}"
+            );
+            listed += 1;
+            blocked += usize::from(want);
+        }
+        assert!(listed > 15_000, "{listed} listed, {overflow} too many");
+        assert!(blocked > 3_000, "{blocked} of {listed} blocked");
     }
 
     /// The surface-margin test through a thread's block lists answers as
