@@ -966,6 +966,11 @@ impl<'a> LmmVisibility<'a> {
     /// test could report is offered), without a walk through the whole
     /// accelerator's cells. A short segment next to open geometry meets a
     /// few triangles, where the walk sets up and steps a DDA in two levels.
+    /// The triangles come from this thread's list for the light point's
+    /// block ([`near_triangles`]) when it has one: every light point of a
+    /// block takes these rays from many shaded points, and the list spares
+    /// each of them the two range-grid queries (Cornell box: 18 % of the
+    /// whole run's instructions).
     fn local_ray_clear(
         &self,
         ct: &CtSupport,
