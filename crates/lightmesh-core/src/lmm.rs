@@ -1317,15 +1317,22 @@ fn near_triangles(ct: &CtSupport, lo: Vec3, hi: Vec3) -> Option<([u32; NEAR_LIST
 /// triangle the segment `a` -> `b` may meet: the same test on them.
 fn blocked_listed(tris: &[[Vec3; 3]], list: &[u32], a: Vec3, b: Vec3) -> bool {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    list.iter()
-        .any(|&t| w.hits_packed(&PackedTriangle::new(&tris[t as usize]), 0.0, SEGMENT_END))
+    list.iter().any(|&t| short_ray_hits(&w, &tris[t as usize]))
+}
+
+/// Whether the short segment `w` hits `tri`, by the test and range of
+/// [`blocked_from`]: the one test of [`blocked_near`] and
+/// [`blocked_listed`], so that the two answer alike.
+#[inline(always)]
+fn short_ray_hits(w: &WatertightRay, tri: &[Vec3; 3]) -> bool {
+    w.hits_packed(&PackedTriangle::new(tri), 0.0, SEGMENT_END)
 }
 
 /// [`blocked_from`]'s answer for the segment `a` -> `b`, from the triangles
 /// of `ct`'s range grids near it (see `LmmVisibility::local_ray_clear`).
 fn blocked_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> bool {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    let hit = |t: usize| w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, SEGMENT_END);
+    let hit = |t: usize| short_ray_hits(&w, &tris[t]);
     let (lo, hi) = (a.min(b), a.max(b));
     ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit)
 }

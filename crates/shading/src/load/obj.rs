@@ -108,9 +108,9 @@ impl Filtered {
         self.body.push('\n');
     }
 
-    /// `v x y z` of a vertex record, without its colour.
-    fn vertex(&mut self, line: &str) {
-        if line.split_whitespace().count() <= 5 {
+    /// `v x y z` of a vertex record, without its colour if it has one.
+    fn vertex(&mut self, line: &str, coloured: bool) {
+        if !coloured {
             return self.line(line);
         }
         self.body.push('v');
@@ -253,9 +253,9 @@ fn prescan(text: &str) -> Result<Prescan, String> {
         let mut words = line.split_whitespace();
         match words.next().unwrap_or("") {
             "v" => {
-                check_position(words).map_err(at)?;
+                let coloured = check_position(words).map_err(at)?;
                 seen.v += 1;
-                out.vertex(line);
+                out.vertex(line, coloured);
             }
             "vn" => {
                 if let Err(e) = check_numbers(words, 3, "normal") {
@@ -316,8 +316,9 @@ fn prescan(text: &str) -> Result<Prescan, String> {
 /// `v x y z`, `v x y z w` or `v x y z r g b` (the colour is ignored): the
 /// forms of the OBJ specification and of the vertex-colour extension that
 /// tobj reads. Anything else (a fifth number, a word) is an error, not
-/// silently dropped: it is a broken or misread file.
-fn check_position<'a>(words: impl Iterator<Item = &'a str>) -> Result<(), String> {
+/// silently dropped: it is a broken or misread file. Returns whether the
+/// record carries a colour (which the text for tobj leaves out).
+fn check_position<'a>(words: impl Iterator<Item = &'a str>) -> Result<bool, String> {
     // The first seven words (the longest form and one more) and the
     // count: no allocation for the records that make up most files.
     let mut w = [""; 7];
@@ -338,15 +339,15 @@ fn check_position<'a>(words: impl Iterator<Item = &'a str>) -> Result<(), String
              a weight w, or a colour r g b",
             n - 3
         )),
-        [] => Ok(()),
+        [] => Ok(false),
         [weight] => {
             let [w] = parse_numbers::<1>(&[weight], "vertex weight")?;
             if w == 0.0 || xyz.iter().any(|c| !(c / w).is_finite()) {
                 return Err(format!("vertex weight {w} gives a non-finite position"));
             }
-            Ok(())
+            Ok(false)
         }
-        rgb @ [_, _, _] => parse_numbers::<3>(rgb, "vertex colour").map(|_| ()),
+        rgb @ [_, _, _] => parse_numbers::<3>(rgb, "vertex colour").map(|_| true),
         extra => Err(format!(
             "vertex record has {} values after its coordinates (`{}`): expected none, \
              a weight w, or a colour r g b",
