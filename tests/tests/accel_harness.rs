@@ -10,7 +10,7 @@ use accel_grid::{
     build_accelerator, AccelConfig, AccelKind, Accelerator, Binning, BruteForce, NestedGrid,
     UniformGrid, WithLightBins,
 };
-use geometry::{Ray, Triangles, Vec3};
+use geometry::{Crossing, Ray, Triangles, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -327,9 +327,9 @@ fn close(a: f32, b: f32) -> bool {
     (a - b).abs() <= 1e-5 * a.abs().max(b.abs()).max(1.0)
 }
 
-fn sorted_crossings(a: &dyn Accelerator, q: &Query) -> Vec<(u32, f32)> {
+fn sorted_crossings(a: &dyn Accelerator, q: &Query) -> Vec<(u32, Crossing)> {
     let mut v = Vec::new();
-    a.crossings(&q.0, q.1, q.2, &mut |p, t| v.push((p, t)));
+    a.crossings(&q.0, q.1, q.2, &mut |p, c| v.push((p, c)));
     v.sort_by_key(|c| c.0);
     v
 }
@@ -338,7 +338,7 @@ fn sorted_crossings(a: &dyn Accelerator, q: &Query) -> Vec<(u32, f32)> {
 struct Expected {
     hit: Option<accel_grid::Hit>,
     occluded: bool,
-    crossings: Vec<(u32, f32)>,
+    crossings: Vec<(u32, Crossing)>,
 }
 
 impl Expected {
@@ -377,7 +377,7 @@ fn compare_one(kind: AccelKind, a: &dyn Accelerator, want: &Expected, q: &Query)
         && got
             .iter()
             .zip(&want.crossings)
-            .all(|(g, w)| g.0 == w.0 && close(g.1, w.1));
+            .all(|(g, w)| g.0 == w.0 && g.1.side == w.1.side && close(g.1.t, w.1.t));
     if !same {
         return Some(format!(
             "{kind} crossings: got {got:?}, brute force {:?}",

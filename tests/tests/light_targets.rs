@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use accel_grid::{AccelStats, Accelerator, Hit};
-use geometry::{Ray, Triangles, Vec3};
+use geometry::{Crossing, Ray, Triangles, Vec3};
 use lightmesh_core::{LmmParams, LocalVisibility};
 use lightmesh_tests::{box_mesh, box_over_ground_camera, box_over_ground_parts, Part, TempDir};
 use shading::effects::ShadowMode;
@@ -142,7 +142,7 @@ impl Accelerator for TargetSpy {
         self.inner.occluded_towards(ray, t_min, t_max, target)
     }
 
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         self.inner.crossings(ray, t_min, t_max, visit)
     }
 

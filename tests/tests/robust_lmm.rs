@@ -279,25 +279,53 @@ fn points_whose_snap_is_a_tie_get_a_neighbouring_subgrid_points_set() {
 // -------------------------------------------------------------- parity
 
 /// A closed convex solid and its outward face planes.
+/// A solid: its closed surface, and convex pieces whose union it is
+/// (the closed form of its inside).
 struct Solid {
     name: &'static str,
     tris: Vec<[Vec3; 3]>,
+    pieces: Vec<Vec<[Vec3; 3]>>,
 }
 
 impl Solid {
-    /// Signed distance to the solid's boundary: negative inside (f64, exact
-    /// up to rounding of the face normals).
-    fn signed_distance(&self, x: Vec3) -> f64 {
-        let x = x.as_dvec3();
-        self.tris
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|v| v.as_dvec3());
-                let n = (b - a).cross(c - a).normalize();
-                n.dot(x - a)
-            })
-            .fold(f64::NEG_INFINITY, f64::max)
+    /// A convex solid: its surface is its one piece.
+    fn convex(name: &'static str, tris: Vec<[Vec3; 3]>) -> Self {
+        Solid {
+            name,
+            pieces: vec![tris.clone()],
+            tris,
+        }
     }
+
+    /// Signed distance to the solid's boundary: negative inside (f64, exact
+    /// up to rounding of the face normals), from its pieces' (where they
+    /// overlap, the sign is right and the magnitude a bound).
+    fn signed_distance(&self, x: Vec3) -> f64 {
+        self.pieces
+            .iter()
+            .map(|p| convex_signed_distance(p, x))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// How many of its pieces hold `x`.
+    fn pieces_holding(&self, x: Vec3) -> usize {
+        self.pieces
+            .iter()
+            .filter(|p| convex_signed_distance(p, x) < 0.0)
+            .count()
+    }
+}
+
+/// Signed distance to a convex solid's boundary from its outward faces.
+fn convex_signed_distance(tris: &[[Vec3; 3]], x: Vec3) -> f64 {
+    let x = x.as_dvec3();
+    tris.iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| v.as_dvec3());
+            let n = (b - a).cross(c - a).normalize();
+            n.dot(x - a)
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// Outward-facing triangles of the convex hull of `corners` given as a box
@@ -336,41 +364,41 @@ fn solids(l: &Lattice) -> Vec<Solid> {
     let tilt = glam::Quat::from_rotation_y(0.52) * glam::Quat::from_rotation_x(0.35);
     let centre = Vec3::new(0.9, 0.75, 0.9);
     vec![
-        Solid {
-            name: "ground",
-            tris: box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
-        },
-        Solid {
-            name: "standing box",
-            tris: box_mesh(
+        Solid::convex(
+            "ground",
+            box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        ),
+        Solid::convex(
+            "standing box",
+            box_mesh(
                 Vec3::new(node(0, 0.3), 0.0, node(2, -1.2)),
                 Vec3::new(node(0, 1.0), node(1, 0.6), node(2, -0.5)),
             ),
-        },
-        Solid {
-            name: "thin slab",
-            tris: box_mesh(
+        ),
+        Solid::convex(
+            "thin slab",
+            box_mesh(
                 Vec3::new(-1.5, node(1, 0.15) - 0.15 * h, -1.5),
                 Vec3::new(-0.3, node(1, 0.15) + 0.15 * h, -0.3),
             ),
-        },
-        Solid {
-            name: "tilted box",
-            tris: mapped_box(
+        ),
+        Solid::convex(
+            "tilted box",
+            mapped_box(
                 Vec3::new(-0.35, -0.2, -0.3),
                 Vec3::new(0.35, 0.2, 0.3),
                 |v| centre + tilt * v,
             ),
-        },
-        Solid {
-            name: "tetrahedron",
-            tris: tetrahedron([
+        ),
+        Solid::convex(
+            "tetrahedron",
+            tetrahedron([
                 Vec3::new(-1.3, 0.3, 0.8),
                 Vec3::new(-0.7, 0.3, 0.8),
                 Vec3::new(-1.0, 0.3, 1.4),
                 Vec3::new(-1.0, 1.0, 1.0),
             ]),
-        },
+        ),
     ]
 }
 
@@ -569,14 +597,14 @@ fn leaning_solids(_: &Lattice) -> Vec<Solid> {
     let (s, c) = (0.5f32, 0.75f32.sqrt());
     let lean = move |v: Vec3| Vec3::new(0.2 + c * v.x - s * v.y, s * v.x + c * v.y, 0.3 + v.z);
     vec![
-        Solid {
-            name: "ground",
-            tris: box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
-        },
-        Solid {
-            name: "leaning box",
-            tris: mapped_box(Vec3::new(0.0, 0.0, -0.5), Vec3::new(0.6, 0.4, 0.5), lean),
-        },
+        Solid::convex(
+            "ground",
+            box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        ),
+        Solid::convex(
+            "leaning box",
+            mapped_box(Vec3::new(0.0, 0.0, -0.5), Vec3::new(0.6, 0.4, 0.5), lean),
+        ),
     ]
 }
 
@@ -623,26 +651,26 @@ fn interpenetrating_solids(_: &Lattice) -> Vec<Solid> {
     let turn = glam::Quat::from_rotation_y(0.4);
     let centre = Vec3::new(-0.8, 0.0, -0.8);
     vec![
-        Solid {
-            name: "ground",
-            tris: box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
-        },
-        Solid {
-            name: "beam along x",
-            tris: box_mesh(Vec3::new(-1.5, 0.0, -1.05), Vec3::new(-0.1, 0.7, -0.55)),
-        },
-        Solid {
-            name: "beam along z, turned",
-            tris: mapped_box(
+        Solid::convex(
+            "ground",
+            box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        ),
+        Solid::convex(
+            "beam along x",
+            box_mesh(Vec3::new(-1.5, 0.0, -1.05), Vec3::new(-0.1, 0.7, -0.55)),
+        ),
+        Solid::convex(
+            "beam along z, turned",
+            mapped_box(
                 Vec3::new(-0.25, 0.0, -0.7),
                 Vec3::new(0.25, 0.7, 0.7),
                 |v| centre + turn * v,
             ),
-        },
-        Solid {
-            name: "post through the ground",
-            tris: box_mesh(Vec3::new(0.6, -0.25, 0.6), Vec3::new(1.0, 0.8, 1.0)),
-        },
+        ),
+        Solid::convex(
+            "post through the ground",
+            box_mesh(Vec3::new(0.6, -0.25, 0.6), Vec3::new(1.0, 0.8, 1.0)),
+        ),
     ]
 }
 
@@ -669,6 +697,100 @@ fn inside_bit_among_interpenetrating_solids_is_right() {
     }
 }
 
+/// Two triangles of the quad `a, b, c, d` (a planar ring of corners),
+/// wound so that they face away from `centre`.
+fn quad_facing_out(a: Vec3, b: Vec3, c: Vec3, d: Vec3, centre: Vec3) -> [[Vec3; 3]; 2] {
+    let n = (b - a).cross(c - a);
+    if n.dot(a - centre) > 0.0 {
+        [[a, b, c], [a, c, d]]
+    } else {
+        [[a, c, b], [a, d, c]]
+    }
+}
+
+/// The ground and a square tube along the closed path of a bow tie (two
+/// diagonals and two sides), mitred at its corners: one connected closed
+/// surface whose diagonals pass through each other, so the column where
+/// they cross is wound twice. Its pieces are the segments' convex prisms.
+fn self_crossing_tube(_: &Lattice) -> Vec<Solid> {
+    let joints =
+        [(-1.0, -1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.0, z));
+    let (half_width, y0, y1) = (0.35, 0.15, 0.85);
+    let n = joints.len();
+    // Left normals of the segments in the ground plane, and the mitre
+    // offsets at the joints (half a width from both segments' sides).
+    let normals: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let d = (joints[(i + 1) % n] - joints[i]).normalize();
+            Vec3::new(-d.z, 0.0, d.x)
+        })
+        .collect();
+    let mitre: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let (a, b) = (normals[(i + n - 1) % n], normals[i]);
+            (a + b) * (half_width / (1.0 + a.dot(b)))
+        })
+        .collect();
+    let up = |v: Vec3, y: f32| Vec3::new(v.x, y, v.z);
+    let (mut tube, mut pieces) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let (l0, r0) = (joints[i] + mitre[i], joints[i] - mitre[i]);
+        let (l1, r1) = (joints[j] + mitre[j], joints[j] - mitre[j]);
+        let centre = up((joints[i] + joints[j]) * 0.5, 0.5 * (y0 + y1));
+        let q = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| quad_facing_out(a, b, c, d, centre);
+        let sides = [
+            q(up(l0, y0), up(l1, y0), up(l1, y1), up(l0, y1)),
+            q(up(r0, y0), up(r1, y0), up(r1, y1), up(r0, y1)),
+            q(up(l0, y0), up(l1, y0), up(r1, y0), up(r0, y0)),
+            q(up(l0, y1), up(l1, y1), up(r1, y1), up(r0, y1)),
+        ];
+        let ends = [
+            q(up(l0, y0), up(r0, y0), up(r0, y1), up(l0, y1)),
+            q(up(l1, y0), up(r1, y0), up(r1, y1), up(l1, y1)),
+        ];
+        tube.extend(sides.iter().flatten());
+        pieces.push(sides.iter().chain(&ends).flatten().copied().collect());
+    }
+    vec![
+        Solid::convex(
+            "ground",
+            box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+        ),
+        Solid {
+            name: "self-crossing tube",
+            tris: tube,
+            pieces,
+        },
+    ]
+}
+
+/// Every light point `ct` classifies around a closed surface that passes
+/// through itself agrees with the closed form, those the surface winds
+/// around twice included: the crossings are signed, so the winding number
+/// there is 2, where parity was even and called them outside.
+#[test]
+fn inside_bit_where_one_surface_passes_through_itself_is_right() {
+    let tube = self_crossing_tube(
+        &Lattice::new(Aabb::new(Vec3::ZERO, Vec3::ONE), 4, 2.0).expect("lattice"),
+    );
+    assert_eq!(
+        geometry::shells(&tube[1].tris).iter().max(),
+        Some(&0),
+        "the tube is one shell"
+    );
+    for eye in [None, Some(Vec3::new(0.5, 3.0, 2.5))] {
+        let (a, shaded, c) = classify(self_crossing_tube, |d| d > 1e-8, &|_| Vec::new(), eye);
+        eprintln!(
+            "{shaded} shaded points, {} inside ({} in two), {c:?}",
+            a.inside, a.in_two
+        );
+        assert_no_misclassified(&a.failures);
+        assert!(a.in_two > 10, "{} classified points wound twice", a.in_two);
+        assert!(a.outside > 1000, "{} outside", a.outside);
+    }
+}
+
 /// A small box resting on a large tilted slab near the origin: shaded
 /// points on the box's faces a hair above the slab start their parity
 /// segments closer to the slab than a segment from there can be told to
@@ -678,24 +800,24 @@ fn inside_bit_among_interpenetrating_solids_is_right() {
 #[test]
 fn inside_bit_from_small_objects_touching_a_large_tilted_slab() {
     let tilt = glam::Quat::from_rotation_z(0.3);
-    let slab = Solid {
-        name: "slab",
-        tris: mapped_box(
+    let slab = Solid::convex(
+        "slab",
+        mapped_box(
             Vec3::new(-100.0, -1.0, -100.0),
             Vec3::new(100.0, 0.0, 100.0),
             |v| tilt * v,
         ),
-    };
+    );
     // The box's base on the slab's top plane, its sides upright in the
     // slab's frame.
-    let small = Solid {
-        name: "small box",
-        tris: mapped_box(
+    let small = Solid::convex(
+        "small box",
+        mapped_box(
             Vec3::new(-0.05, 0.0, -0.05),
             Vec3::new(0.05, 0.1, 0.05),
             |v| tilt * v,
         ),
-    };
+    );
     let tris: Vec<[Vec3; 3]> = slab.tris.iter().chain(&small.tris).copied().collect();
     let accel = build_accelerator(
         AccelKind::Nested,
@@ -782,8 +904,8 @@ fn audit(mesh: &LightMesh, solids: &[Solid]) -> Audit {
                     .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a });
                 if want_inside {
                     inside += 1;
-                    let within = solids.iter().filter(|s| s.signed_distance(x) < 0.0);
-                    in_two += usize::from(within.count() >= 2);
+                    let within: usize = solids.iter().map(|s| s.pieces_holding(x)).sum();
+                    in_two += usize::from(within >= 2);
                 } else {
                     outside += 1;
                 }

@@ -1,6 +1,6 @@
 use geometry::{Ray, Triangles, WatertightRay};
 
-use crate::{AccelStats, Accelerator, Hit};
+use crate::{AccelStats, Accelerator, Crossing, Hit};
 
 /// Tests every triangle: the slow, obviously right reference.
 #[derive(Debug)]
@@ -45,11 +45,11 @@ impl Accelerator for BruteForce {
             .any(|tri| w.intersect(tri, t_min, t_max).is_some())
     }
 
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         let w = WatertightRay::new(ray);
         for (i, tri) in self.tris.as_slice().iter().enumerate() {
-            if let Some(h) = w.intersect(tri, t_min, t_max) {
-                visit(i as u32, h.t);
+            if let Some(c) = w.crossing(tri, t_min, t_max) {
+                visit(i as u32, c);
             }
         }
     }

@@ -60,6 +60,8 @@ pub use registry::{build_accelerator, AccelConfig, AccelError, AccelKind};
 pub use tile_bins::{TileBins, TileGrid};
 pub use uniform::UniformGrid;
 
+pub use geometry::{Crossing, Side};
+
 use geometry::{Ray, Triangles, Vec3};
 
 /// The nearest hit found on a ray.
@@ -149,10 +151,12 @@ pub trait Accelerator: Send + Sync + std::fmt::Debug {
         self.occluded(ray, t_min, t_max)
     }
 
-    /// Calls `visit(prim, t)` once for every triangle the ray crosses with
-    /// `t_min < t < t_max`, in no particular order. Used for parity (inside
-    /// tests) and for finding which objects a segment crosses.
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32));
+    /// Calls `visit(prim, crossing)` once for every triangle the ray
+    /// crosses with `t_min < t < t_max`, in no particular order, with the
+    /// side it crosses from (the watertight test's own). Used for inside
+    /// tests (signed crossings sum to a winding number) and for finding
+    /// which objects a segment crosses.
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing));
 
     /// The number of crossings with `t_min < t < t_max`.
     fn count_crossings(&self, ray: &Ray, t_min: f32, t_max: f32) -> u32 {

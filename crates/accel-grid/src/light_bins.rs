@@ -37,7 +37,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::tile_bins::{distance_order, Bins, TileGrid, View, MARGIN_PX};
-use crate::{AccelStats, Accelerator, Hit};
+use crate::{AccelStats, Accelerator, Crossing, Hit};
 
 /// Face pixels per tile side: as the camera's bins, the pixel boxes of the
 /// entries then prefilter within a tile.
@@ -633,7 +633,7 @@ impl Accelerator for WithLightBins {
         self.inner.occluded_towards(ray, t_min, t_max, target)
     }
 
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         self.inner.crossings(ray, t_min, t_max, visit);
     }
 

@@ -10,7 +10,7 @@ use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
 use crate::reach::{Occupancy, TargetReach};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
-use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
+use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Cells per triangle of the automatic first level: much coarser than the
 /// uniform grid, since dense cells get their own subgrid, so that a ray
@@ -396,7 +396,7 @@ impl Accelerator for NestedGrid {
         q.found
     }
 
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         let mut q = Crossings::new(WatertightRay::new(ray), &self.packed, t_min, t_max, visit);
         self.walk(ray, t_min, t_max, &mut q);
     }

@@ -6,7 +6,7 @@ use std::ops::ControlFlow;
 use geometry::{PackedTriangle, WatertightRay};
 
 use crate::lattice::Span;
-use crate::Hit;
+use crate::{Crossing, Hit};
 
 /// What a query does with the primitives of each cell the ray visits, in
 /// order along the ray.
@@ -43,31 +43,33 @@ impl Mailbox {
     }
 }
 
-/// A mailbox that also keeps each tested primitive's hit t (NaN: no hit),
-/// for `crossings`, which may need a triangle's t again in a later cell.
+/// A mailbox that also keeps each tested primitive's crossing (`None`:
+/// no hit), for `crossings`, which may need a triangle's t again in a
+/// later cell.
 #[derive(Clone, Copy, Debug)]
 struct HitMailbox {
     prim: [u32; MAILBOX_SLOTS],
-    t: [f32; MAILBOX_SLOTS],
+    hit: [Option<Crossing>; MAILBOX_SLOTS],
 }
 
 impl HitMailbox {
     fn new() -> Self {
         HitMailbox {
             prim: [u32::MAX; MAILBOX_SLOTS],
-            t: [f32::NAN; MAILBOX_SLOTS],
+            hit: [None; MAILBOX_SLOTS],
         }
     }
 
-    /// The hit t of `p`, computing and caching it when `p` is not cached.
+    /// The crossing of `p`, computing and caching it when `p` is not
+    /// cached.
     #[inline]
-    fn t_of(&mut self, p: u32, test: impl FnOnce() -> f32) -> f32 {
+    fn crossing_of(&mut self, p: u32, test: impl FnOnce() -> Option<Crossing>) -> Option<Crossing> {
         let i = p as usize % MAILBOX_SLOTS;
         if self.prim[i] != p {
             self.prim[i] = p;
-            self.t[i] = test();
+            self.hit[i] = test();
         }
-        self.t[i]
+        self.hit[i]
     }
 }
 
@@ -172,7 +174,7 @@ pub(crate) struct Crossings<'a, 'v> {
     tris: &'a [PackedTriangle],
     t_min: f32,
     t_max: f32,
-    visit: &'v mut dyn FnMut(u32, f32),
+    visit: &'v mut dyn FnMut(u32, Crossing),
     mailbox: HitMailbox,
 }
 
@@ -191,7 +193,7 @@ impl<'a, 'v> Crossings<'a, 'v> {
         tris: &'a [PackedTriangle],
         t_min: f32,
         t_max: f32,
-        visit: &'v mut dyn FnMut(u32, f32),
+        visit: &'v mut dyn FnMut(u32, Crossing),
     ) -> Self {
         Crossings {
             w,
@@ -209,12 +211,11 @@ impl CellVisitor for Crossings<'_, '_> {
     fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()> {
         for &p in prims {
             let (w, tri, t_min, t_max) = (&self.w, &self.tris[p as usize], self.t_min, self.t_max);
-            let t = self.mailbox.t_of(p, || {
-                w.intersect_packed(tri, t_min, t_max)
-                    .map_or(f32::NAN, |h| h.t)
-            });
-            if t >= span.lo && t < span.hi {
-                (self.visit)(p, t);
+            let hit = self
+                .mailbox
+                .crossing_of(p, || w.crossing_packed(tri, t_min, t_max));
+            if let Some(c) = hit.filter(|c| c.t >= span.lo && c.t < span.hi) {
+                (self.visit)(p, c);
             }
         }
         ControlFlow::Continue(())

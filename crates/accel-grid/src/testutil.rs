@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 use crate::lattice::Lattice;
-use crate::{Accelerator, BruteForce};
+use crate::{Accelerator, BruteForce, Crossing};
 
 pub fn rng(seed: u64) -> Pcg64 {
     Pcg64::seed_from_u64(seed)
@@ -76,16 +76,16 @@ pub fn assert_agrees(accel: &dyn Accelerator, brute: &BruteForce, ray: &Ray, t0:
     let mut want = collect_crossings(brute, ray, t0, t1);
     got.sort_by_key(|c| c.0);
     want.sort_by_key(|c| c.0);
-    let ids = |v: &[(u32, f32)]| v.iter().map(|c| c.0).collect::<Vec<_>>();
+    let ids = |v: &[(u32, Crossing)]| v.iter().map(|c| (c.0, c.1.side)).collect::<Vec<_>>();
     assert_eq!(ids(&got), ids(&want), "crossings {ray:?} ({t0}, {t1})");
     for (g, w) in got.iter().zip(&want) {
-        assert!(close(g.1, w.1), "crossing t {g:?} vs {w:?}");
+        assert!(close(g.1.t, w.1.t), "crossing t {g:?} vs {w:?}");
     }
 }
 
-pub fn collect_crossings(a: &dyn Accelerator, ray: &Ray, t0: f32, t1: f32) -> Vec<(u32, f32)> {
+pub fn collect_crossings(a: &dyn Accelerator, ray: &Ray, t0: f32, t1: f32) -> Vec<(u32, Crossing)> {
     let mut v = Vec::new();
-    a.crossings(ray, t0, t1, &mut |p, t| v.push((p, t)));
+    a.crossings(ray, t0, t1, &mut |p, c| v.push((p, c)));
     v
 }
 

@@ -6,7 +6,7 @@ use crate::cells::{
 };
 use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
-use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Hit};
+use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Cells per triangle of the automatic resolution. Two to four is the usual
 /// range for uniform grids over triangles; three measured best on the
@@ -149,7 +149,7 @@ impl Accelerator for UniformGrid {
         q.found
     }
 
-    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, f32)) {
+    fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         let mut q = Crossings::new(WatertightRay::new(ray), &self.packed, t_min, t_max, visit);
         self.walk(ray, t_min, t_max, &mut q);
     }

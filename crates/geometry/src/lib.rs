@@ -3,7 +3,9 @@
 //! Main types: [`Ray`], [`Aabb`], [`Triangles`] (triangle soup stored for fast
 //! intersection), [`WatertightRay`] with [`WatertightRay::intersect`] (Woop,
 //! Benthin and Wald, JCGT 2013, with a half-open tie-break so that a ray
-//! through a shared edge or vertex hits exactly one triangle), [`offset_ray_origin`]
+//! through a shared edge or vertex hits exactly one triangle; with
+//! [`WatertightRay::crossing`] also the [`Side`] it comes from, for winding
+//! numbers), [`offset_ray_origin`]
 //! and [`ray_offset`] (after Waechter and Binder, Ray Tracing Gems ch. 6, but
 //! scaled by the largest coordinate of the point and of its triangle's
 //! vertices, with no absolute floor, so that the offset scales with the
@@ -24,4 +26,6 @@ pub use camera::{Camera, CameraError};
 pub use glam::Vec3;
 pub use ray::{offset_ray_origin, ray_offset, ray_offset_bound, Ray};
 pub use topology::{check_closed, shells, ClosedReport};
-pub use triangle::{unit_direction, PackedTriangle, TriHit, Triangles, WatertightRay};
+pub use triangle::{
+    unit_direction, Crossing, PackedTriangle, Side, TriHit, Triangles, WatertightRay,
+};

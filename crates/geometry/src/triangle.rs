@@ -86,6 +86,26 @@ pub struct TriHit {
     pub v: f32,
 }
 
+/// Which side of a triangle a ray crosses it from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// Against the triangle's winding normal `(v1 - v0) x (v2 - v0)`: into
+    /// a closed surface whose triangles face out.
+    Front,
+    /// Along the winding normal: out of such a surface.
+    Back,
+}
+
+/// A ray's crossing of one triangle: its ray parameter and the side it
+/// crosses from. Along a segment, the crossings of a closed, consistently
+/// oriented surface counted +1 from the front and -1 from the back sum to
+/// the change of the surface's winding number between the ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Crossing {
+    pub t: f32,
+    pub side: Side,
+}
+
 /// A triangle laid out for [`WatertightRay::intersect_packed`]: lane i of
 /// `axis[k]` is coordinate k of vertex i (lane 3 is zero), so that one SIMD
 /// operation handles a coordinate of all three vertices, and the ray picks
@@ -225,6 +245,28 @@ impl WatertightRay {
         self.test::<true>(tri, t_min, t_max).is_some()
     }
 
+    /// [`Self::intersect_packed`]'s decision with the side the ray comes
+    /// from instead of the barycentrics: the sign of the same exact edge
+    /// functions that decided the hit, so the side is as watertight as the
+    /// hit (a crossing through a shared edge is counted once, from the one
+    /// triangle that owns it).
+    #[inline(always)]
+    pub fn crossing_packed(
+        &self,
+        tri: &PackedTriangle,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Crossing> {
+        self.exact::<false>(tri, t_min, t_max)
+            .map(ExactHit::crossing)
+    }
+
+    /// [`Self::crossing_packed`] on an unpacked triangle.
+    #[inline]
+    pub fn crossing(&self, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<Crossing> {
+        self.crossing_packed(&PackedTriangle::new(tri), t_min, t_max)
+    }
+
     #[inline(always)]
     fn test<const QUICK_T: bool>(
         &self,
@@ -232,6 +274,17 @@ impl WatertightRay {
         t_min: f32,
         t_max: f32,
     ) -> Option<TriHit> {
+        self.exact::<QUICK_T>(tri, t_min, t_max)
+            .map(ExactHit::tri_hit)
+    }
+
+    #[inline(always)]
+    fn exact<const QUICK_T: bool>(
+        &self,
+        tri: &PackedTriangle,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<ExactHit> {
         if !self.sz.x.is_finite() {
             return None;
         }
@@ -259,7 +312,7 @@ impl WatertightRay {
         }
         // The barycentrics are divided out here, inlined, so that a caller
         // that only asks whether there is a hit does not pay for them.
-        exact_hit(&Sheared { x: px, y: py, z }, t_min, t_max).map(ExactHit::tri_hit)
+        exact_hit(&Sheared { x: px, y: py, z }, t_min, t_max)
     }
 }
 
@@ -317,6 +370,22 @@ impl ExactHit {
             t: self.t,
             u: (self.v / self.det) as f32,
             v: (self.w / self.det) as f32,
+        }
+    }
+
+    /// The sheared frame keeps the winding of the projected triangle (the
+    /// swap in [`WatertightRay::new`]), so the edge functions' common sign
+    /// is the side: positive where the ray runs against the winding
+    /// normal.
+    #[inline(always)]
+    fn crossing(self) -> Crossing {
+        Crossing {
+            t: self.t,
+            side: if self.det > 0.0 {
+                Side::Front
+            } else {
+                Side::Back
+            },
         }
     }
 }
@@ -624,6 +693,71 @@ mod tests {
             kept > 20_000 && dropped > 20_000,
             "{kept} kept, {dropped} dropped"
         );
+    }
+
+    /// The side is the sign of the winding normal against the direction,
+    /// wherever that sign is clear in f64, for rays along every axis in
+    /// both senses (the sheared frame's axes and its swap); the hit and t
+    /// are `intersect`'s.
+    #[test]
+    fn crossing_side_is_the_winding_normal_against_the_ray() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64::seed_from_u64(9);
+        let (mut front, mut back) = (0, 0);
+        for i in 0..20_000 {
+            let q = |r: &mut rand_pcg::Pcg64| Vec3::new(r.gen(), r.gen(), r.gen()) * 2.0 - 1.0;
+            let tri = [q(&mut r), q(&mut r), q(&mut r)];
+            let mut dir = q(&mut r);
+            // A dominant axis in either sense picks each sheared frame.
+            dir[i % 3] += if i % 2 == 0 { 4.0 } else { -4.0 };
+            let ray = Ray::new(-dir, dir);
+            let w = WatertightRay::new(&ray);
+            let got = w.crossing(&tri, 0.0, f32::INFINITY);
+            let hit = w.intersect(&tri, 0.0, f32::INFINITY);
+            assert_eq!(got.map(|c| c.t), hit.map(|h| h.t), "case {i}");
+            let Some(c) = got else { continue };
+            let [a, b, cc] = tri.map(|v| v.as_dvec3());
+            let facing = (b - a).cross(cc - a).dot(dir.as_dvec3());
+            if facing.abs() < 1e-9 {
+                continue;
+            }
+            let want = if facing < 0.0 {
+                Side::Front
+            } else {
+                Side::Back
+            };
+            assert_eq!(c.side, want, "case {i}: tri {tri:?} dir {dir}");
+            front += usize::from(c.side == Side::Front);
+            back += usize::from(c.side == Side::Back);
+        }
+        assert!(front > 1000 && back > 1000, "{front} front, {back} back");
+    }
+
+    /// Through a shared edge, the one triangle that reports the crossing
+    /// gives the same side as its neighbour would: the two are oriented
+    /// alike, so a segment's signed count does not depend on which owns it.
+    #[test]
+    fn crossing_through_a_shared_edge_counts_once_with_its_side() {
+        let tris = quad();
+        for dir in [
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::new(0.3, -0.2, 1.0),
+            Vec3::new(-0.3, 0.2, -1.0),
+        ] {
+            for i in 1..10 {
+                let s = i as f32 / 10.0;
+                let ray = Ray::new(Vec3::new(s, s, 0.0) - 2.0 * dir, dir);
+                let w = WatertightRay::new(&ray);
+                let sides: Vec<Side> = tris
+                    .iter()
+                    .filter_map(|t| w.crossing(t, 0.0, f32::INFINITY))
+                    .map(|c| c.side)
+                    .collect();
+                let want = if dir.z < 0.0 { Side::Front } else { Side::Back };
+                assert_eq!(sides, [want], "s={s} dir={dir:?}");
+            }
+        }
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::mesh::{
     add_bits, BrickCursor, LightMesh, LightMeshStats, PointSlot, CLASS_KNOWN, FLAG_BITS, INSIDE,
     OPEN_NEAR, SURFACE_NEAR, VIS_INIT,
 };
-use crate::shells::{spans_cover, ObjectSpan, ShellKeys};
+use crate::shells::{spans_cover, ObjectSpan, ShellKeys, Winding};
 use crate::{Counters, LmmError, LmmParams, LocalVisibility, ShadePoint, Visibility};
 
 thread_local! {
@@ -1099,11 +1099,11 @@ impl<'a> LmmVisibility<'a> {
             || offset_crosses(ct, tris, &origin)
         {
             c.ambiguous_parity += 1;
-            closed_parity(self.accel, ct, x, ct.viewpoint) != 0
+            !closed_winding(self.accel, ct, x, ct.viewpoint).is_zero()
         } else {
-            closed_parity_near(ct, tris, origin.at, x)
-                .unwrap_or_else(|| closed_parity(self.accel, ct, origin.at, x))
-                != 0
+            !closed_winding_near(ct, tris, origin.at, x)
+                .unwrap_or_else(|| closed_winding(self.accel, ct, origin.at, x))
+                .is_zero()
         }
     }
 
@@ -1195,15 +1195,15 @@ fn checked_template(
     })
 }
 
-/// The parity of the segment from `a` to `b` over the closed shells: the
-/// XOR of the keys of the closed triangles it crosses, 0 when it crosses
-/// every shell an even number of times (`shells.rs`).
-fn closed_parity(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> u64 {
-    let mut parity = 0;
-    accel.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |prim, _| {
-        parity ^= ct.shells.key(prim as usize);
+/// The winding changes of the closed shells along the segment from `a` to
+/// `b`: the keyed sum of its closed crossings signed by side, zero when it
+/// changes no shell's winding number (`shells.rs`).
+fn closed_winding(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> Winding {
+    let mut winding = Winding::default();
+    accel.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |prim, c| {
+        winding = winding + ct.shells.crossing(prim as usize, c.side);
     });
-    parity
+    winding
 }
 
 /// Whether a closed surface other than the shaded point's own triangle
@@ -1224,30 +1224,31 @@ fn offset_crosses(ct: &CtSupport, tris: &[[Vec3; 3]], o: &Origin) -> bool {
         })
 }
 
-/// Most crossings a segment may have for [`closed_parity_near`] to count
+/// Most crossings a segment may have for [`closed_winding_near`] to count
 /// them; more send it to the accelerator.
 const NEAR_CROSSINGS: usize = 8;
 
-/// [`closed_parity`] from the closed triangles of `ct`'s range grid near
+/// [`closed_winding`] from the closed triangles of `ct`'s range grid near
 /// the segment, with the accelerators' watertight test and range: every
 /// triangle that test could report is offered (some more than once,
-/// which the list of the hits found so far absorbs), so the count is the
+/// which the list of the hits found so far absorbs), so the sum is the
 /// accelerator's. A parity segment from a shaded point is at most a few
 /// light-mesh steps long: a cell or two of the range grid, where the
 /// accelerator's walk sets up a DDA in two levels. `None` past
 /// [`NEAR_CROSSINGS`] distinct crossings.
-fn closed_parity_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<u64> {
+fn closed_winding_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> Option<Winding> {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    let mut hits = FewDistinct::<usize, NEAR_CROSSINGS>::new();
+    let mut hits = FewDistinct::<(usize, Winding), NEAR_CROSSINGS>::new();
     let overflow = ct.closed.any_in_box(a.min(b), a.max(b), |t| {
-        w.hits_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0) && !hits.insert(t)
+        w.crossing_packed(&PackedTriangle::new(&tris[t]), 0.0, 1.0)
+            .is_some_and(|c| !hits.insert((t, ct.shells.crossing(t, c.side))))
     });
-    let parity = || {
+    let winding = || {
         hits.items[..hits.len]
             .iter()
-            .fold(0, |p, &t| p ^ ct.shells.key(t))
+            .fold(Winding::default(), |sum, &(_, w)| sum + w)
     };
-    (!overflow).then(parity)
+    (!overflow).then(winding)
 }
 
 /// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
@@ -1276,15 +1277,15 @@ fn light_classes(
         if ct.closed.any_within(tris, light, margin) {
             continue;
         }
-        let direct = closed_parity(accel, ct, light, v);
+        let direct = closed_winding(accel, ct, light, v);
         let agree = ct.far.iter().all(|&f| {
-            closed_parity(accel, ct, light, f) ^ closed_parity(accel, ct, v, f) == direct
+            closed_winding(accel, ct, light, f) - closed_winding(accel, ct, v, f) == direct
         });
         if !agree {
             continue;
         }
         let bit = 1 << (FLAG_BITS + i);
-        if direct != 0 {
+        if !direct.is_zero() {
             inside |= bit;
         } else {
             outside |= bit;
@@ -1422,6 +1423,7 @@ mod tests {
 
     use super::*;
     use crate::LocalVisibility;
+    use geometry::Side;
 
     fn one_closed_object(tris: &[[Vec3; 3]]) -> [ObjectSpan; 1] {
         [ObjectSpan::closed(0..tris.len() as u32)]
@@ -1476,7 +1478,10 @@ mod tests {
 
     /// The range-grid short test of `ct`'s fallbacks gives the answer of
     /// every accelerator's `occluded` (and of brute force), and the
-    /// range-grid parity the closed crossings' parity, on segments
+    /// range-grid winding the accelerators', nonzero exactly where a box's
+    /// winding number changes (its signed crossings, which between points
+    /// clear of its faces are whether the end is inside less whether the
+    /// start is), on segments
     /// among open quads, closed boxes and a random soup: random ones, ones
     /// from and to triangle vertices and edge midpoints (where rounding
     /// decides), and ones lying in a face's plane.
@@ -1560,7 +1565,17 @@ mod tests {
             .iter()
             .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
             .collect();
-        let (mut blocked, mut odd, mut even_total) = (0, 0, 0);
+        let boxes: Vec<Aabb> = (0..6)
+            .map(|k| {
+                let first = box_of.iter().position(|&b| b == Some(k)).expect("each box");
+                Aabb::from_points(tris[first..first + 12].iter().flatten().copied())
+            })
+            .collect();
+        let clear = |p: Vec3, b: &Aabb| {
+            let d = (p - b.min).abs().min((p - b.max).abs()).min_element();
+            d > 1e-4
+        };
+        let (mut blocked, mut odd, mut even_total, mut checked) = (0, 0, 0, 0);
         for n in 0..20_000 {
             let pick = |rng: &mut Pcg64| -> Vec3 {
                 if n % 3 == 0 {
@@ -1594,19 +1609,28 @@ mod tests {
                 assert_eq!(accel.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END), want);
             }
             blocked += usize::from(want);
-            // Per shell: crossings counted by the box each closed
-            // triangle bounds.
-            let mut per_box = [0u32; 6];
-            brute.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |p, _| {
+            // Per shell: crossings counted, and signed, by the box each
+            // closed triangle bounds.
+            let (mut per_box, mut signed) = ([0u32; 6], [0i32; 6]);
+            brute.crossings(&Ray::segment(a, b), 0.0, 1.0, &mut |p, c| {
                 if let Some(k) = box_of[p as usize] {
                     per_box[k] += 1;
+                    signed[k] += if c.side == Side::Front { 1 } else { -1 };
                 }
             });
+            for (k, bx) in boxes.iter().enumerate() {
+                if clear(a, bx) && clear(b, bx) {
+                    let want = i32::from(bx.contains(b)) - i32::from(bx.contains(a));
+                    assert_eq!(signed[k], want, "box {k}: {a:?} -> {b:?}");
+                    checked += 1;
+                }
+            }
             let want_odd = per_box.iter().any(|&n| n % 2 == 1);
-            let near = closed_parity_near(&ct, &tris, a, b).expect("a few crossings");
-            assert_eq!(near != 0, want_odd, "parity of {a:?} -> {b:?}");
+            assert_eq!(signed.iter().any(|&w| w != 0), want_odd, "{a:?} -> {b:?}");
+            let near = closed_winding_near(&ct, &tris, a, b).expect("a few crossings");
+            assert_eq!(!near.is_zero(), want_odd, "winding of {a:?} -> {b:?}");
             for accel in &accels {
-                assert_eq!(closed_parity(accel.as_ref(), &ct, a, b), near);
+                assert_eq!(closed_winding(accel.as_ref(), &ct, a, b), near);
             }
             odd += usize::from(want_odd);
             even_total += usize::from(want_odd && per_box.iter().sum::<u32>() % 2 == 0);
@@ -1617,6 +1641,7 @@ mod tests {
         );
         assert!(odd > 300 && odd < 10_000, "{odd} of 20000 odd");
         assert!(even_total > 20, "{even_total} odd per box but even in all");
+        assert!(checked > 50_000, "{checked} ends clear of a box");
     }
 
     /// A block's list of the triangles near it answers every short ray

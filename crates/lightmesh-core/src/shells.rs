@@ -1,29 +1,36 @@
-//! Which closed surface each triangle lies on, for `ct`'s crossing parity.
+//! Which closed surface each triangle lies on, for `ct`'s inside test.
 //!
-//! A segment's parity over all closed triangles says whether its end is
-//! inside a solid only while no two solids overlap: a point inside two
-//! interpenetrating boxes (a table leg sunk into a floor slab, a model
-//! built from overlapping parts) crosses two surfaces and would count as
-//! outside. Parity is therefore taken per shell, a connected closed
-//! surface (`geometry::shells`), and a point is inside when it is inside
-//! any shell.
+//! A segment's crossing parity over all closed triangles says whether its
+//! end is inside a solid only while no two solids overlap and no surface
+//! passes through itself: a point inside two interpenetrating boxes (a
+//! table leg sunk into a floor slab, a model built from overlapping
+//! parts) crosses two surfaces and would count as outside, and so would a
+//! point that one self-intersecting surface wraps twice (an arm passing
+//! through a torso of the same mesh). The test is therefore taken per
+//! shell, a connected closed surface (`geometry::shells`), and with signed
+//! crossings: a closed object's surface is consistently oriented (every
+//! edge shared by two triangles of opposite orientation), so the
+//! crossings of a segment counted +1 from a triangle's front and -1 from
+//! its back sum to the change of the shell's winding number between its
+//! ends. A point is inside when some shell winds around it a nonzero
+//! number of times, relative to the eye.
 //!
 //! Rather than a count per shell, each shell gets a fixed pseudo-random
-//! 64-bit key, and a segment's parity is the XOR of the keys of the
-//! closed triangles it crosses: shells crossed an even number of times cancel, so the result
-//! is the XOR of the keys of the shells crossed an odd number of times.
-//! It is 0 when every shell is crossed evenly; it is nonzero when an odd
-//! number of shells is crossed oddly (every key is odd), and otherwise
-//! unless the keys of that set XOR to 0 (for well-mixed keys, about 2^-63
-//! for a given set). One surface that passes through itself is one
-//! shell: the region it wraps twice has even parity. Parities of
-//! segments compose by XOR as single bits did, so every argument made for
-//! one parity bit (a route through a third point, a light's class) carries
-//! over.
+//! odd 64-bit key, and a segment's [`Winding`] is the wrapping sum of the
+//! keys of the closed triangles it crosses, signed by side: the sum over
+//! shells of each winding change times its key. It is 0 when every
+//! shell's winding is unchanged; one changed shell can never give 0 (an
+//! odd key is invertible modulo 2^64 and windings are small), and several
+//! give 0 only if their multiples of the keys cancel (for well-mixed keys,
+//! about 2^-64 for a given set). Windings of segments compose by addition
+//! (a route through a third point, a light's class) as single parity bits
+//! composed by XOR.
 
 use std::ops::Range;
 
-use geometry::Vec3;
+use std::ops::{Add, Sub};
+
+use geometry::{Side, Vec3};
 
 use crate::LmmError;
 
@@ -93,9 +100,15 @@ impl ShellKeys {
         ShellKeys(keys)
     }
 
+    /// The winding change of crossing triangle `t` from `side` (zero for
+    /// an open triangle).
     #[inline]
-    pub(crate) fn key(&self, t: usize) -> u64 {
-        self.0[t]
+    pub(crate) fn crossing(&self, t: usize, side: Side) -> Winding {
+        let key = self.0[t];
+        Winding(match side {
+            Side::Front => key,
+            Side::Back => key.wrapping_neg(),
+        })
     }
 
     pub(crate) fn is_open(&self, t: usize) -> bool {
@@ -103,10 +116,35 @@ impl ShellKeys {
     }
 }
 
+/// The windings of the closed shells a segment changes, each times its
+/// shell's key (module docs); zero when it changes none.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Winding(u64);
+
+impl Winding {
+    pub(crate) fn is_zero(self) -> bool {
+        self.0 == 0
+    }
+}
+
+impl Add for Winding {
+    type Output = Winding;
+    fn add(self, o: Winding) -> Winding {
+        Winding(self.0.wrapping_add(o.0))
+    }
+}
+
+impl Sub for Winding {
+    type Output = Winding;
+    fn sub(self, o: Winding) -> Winding {
+        Winding(self.0.wrapping_sub(o.0))
+    }
+}
+
 /// The key of shell `s`: the SplitMix64 finaliser (a bijection of u64
 /// that mixes every input bit into every output bit; a five-line mix is
-/// all this needs, hence no crate), made odd so that no key is 0 and an
-/// odd number of keys never cancels.
+/// all this needs, hence no crate), made odd so that no multiple of a
+/// key by a small nonzero winding is 0.
 fn shell_key(s: u64) -> u64 {
     let mut z = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -156,7 +194,7 @@ mod tests {
         ];
         let keys = ShellKeys::new(&tris, &objects);
         let distinct = |r: Range<usize>| {
-            let mut k: Vec<u64> = r.map(|t| keys.key(t)).collect();
+            let mut k: Vec<u64> = r.map(|t| keys.0[t]).collect();
             k.sort_unstable();
             k.dedup();
             k
@@ -168,5 +206,26 @@ mod tests {
         let all = distinct(0..48);
         assert_eq!(all.len(), 4, "three shells and the open object's 0");
         assert!(all.iter().all(|&k| k == 0 || k % 2 == 1));
+    }
+
+    /// Crossing a shell in and out again cancels, in twice does not (a
+    /// surface wound twice), nor does in through one shell and out
+    /// through another; routes compose by addition.
+    #[test]
+    fn windings_sum_signed_crossings_per_shell() {
+        let tris: Vec<_> = [0.0, 3.0]
+            .iter()
+            .flat_map(|&at| Aabb::new(Vec3::splat(at), Vec3::splat(at + 1.0)).surface_triangles())
+            .collect();
+        let keys = ShellKeys::new(&tris, &[ObjectSpan::closed(0..24)]);
+        let (a_in, a_out) = (keys.crossing(0, Side::Front), keys.crossing(5, Side::Back));
+        let (b_in, b_out) = (keys.crossing(12, Side::Front), keys.crossing(20, Side::Back));
+        assert!((a_in + a_out).is_zero());
+        assert!((b_in + b_out + a_in + a_out).is_zero());
+        assert!(!(a_in + a_in).is_zero());
+        assert!(!(a_in + b_out).is_zero());
+        assert!(!a_in.is_zero() && !b_out.is_zero());
+        assert_eq!((a_in + b_in) - b_in, a_in);
+        assert!(keys.crossing(0, Side::Back) == Winding::default() - a_in);
     }
 }
