@@ -219,7 +219,10 @@ mod tests {
             .collect();
         let keys = ShellKeys::new(&tris, &[ObjectSpan::closed(0..24)]);
         let (a_in, a_out) = (keys.crossing(0, Side::Front), keys.crossing(5, Side::Back));
-        let (b_in, b_out) = (keys.crossing(12, Side::Front), keys.crossing(20, Side::Back));
+        let (b_in, b_out) = (
+            keys.crossing(12, Side::Front),
+            keys.crossing(20, Side::Back),
+        );
         assert!((a_in + a_out).is_zero());
         assert!((b_in + b_out + a_in + a_out).is_zero());
         assert!(!(a_in + a_in).is_zero());
