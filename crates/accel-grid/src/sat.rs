@@ -11,6 +11,14 @@ use glam::DVec3;
 /// Whether triangle `tri` meets the closed box `b`. A degenerate triangle
 /// (a segment or a point) is tested as that segment or point.
 pub(crate) fn tri_overlaps_box(tri: &[Vec3; 3], b: &Aabb) -> bool {
+    // A vertex in the box answers at once: of the garden's 829 k tests
+    // (cells within a triangle's bounds, at build), 549 k have one, and
+    // the axes below cost some 1,400 instructions a test there.
+    tri.iter().any(|&v| b.contains(v)) || separated_on_no_axis(tri, b)
+}
+
+/// The separating axis test proper.
+fn separated_on_no_axis(tri: &[Vec3; 3], b: &Aabb) -> bool {
     let c = (b.min.as_dvec3() + b.max.as_dvec3()) * 0.5;
     let h = (b.max.as_dvec3() - b.min.as_dvec3()) * 0.5;
     let v = [
@@ -121,6 +129,49 @@ mod tests {
 
     fn v3() -> impl Strategy<Value = Vec3> {
         (-2.0f32..3.0, -2.0f32..3.0, -2.0f32..3.0).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+    }
+
+    /// The vertex shortcut gives the axes' answer: every triangle with a
+    /// vertex in the box (on its faces and corners included, at scales and
+    /// offsets where f64 rounding of the box centre matters) is one no axis
+    /// separates.
+    #[test]
+    fn a_vertex_in_the_box_is_what_the_axes_say() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64::seed_from_u64(3);
+        let mut with_vertex = 0;
+        for i in 0..20_000 {
+            let (scale, offset) = [(1.0, 0.0), (1e-3, 40.0), (1e3, -7e4)][i % 3];
+            let lo = Vec3::splat(offset);
+            let b = Aabb::new(lo, lo + Vec3::splat(scale));
+            let q = |r: &mut rand_pcg::Pcg64| {
+                let snap = |x: f32| {
+                    if i % 2 == 0 {
+                        (x * 4.0).round() / 4.0
+                    } else {
+                        x
+                    }
+                };
+                lo + scale
+                    * Vec3::new(
+                        r.gen_range(-0.5..1.5),
+                        r.gen_range(-0.5..1.5),
+                        r.gen_range(-0.5..1.5),
+                    )
+                    .map(snap)
+            };
+            let tri = [q(&mut r), q(&mut r), q(&mut r)];
+            if tri.iter().any(|&v| b.contains(v)) {
+                with_vertex += 1;
+                assert!(separated_on_no_axis(&tri, &b), "case {i}: {tri:?} in {b:?}");
+            }
+            assert_eq!(
+                tri_overlaps_box(&tri, &b),
+                separated_on_no_axis(&tri, &b),
+                "case {i}: {tri:?} and {b:?}"
+            );
+        }
+        assert!(with_vertex > 5_000, "{with_vertex} with a vertex inside");
     }
 
     proptest! {
