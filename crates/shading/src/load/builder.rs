@@ -6,7 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
-use geometry::{check_closed, Triangles, Vec3};
+use geometry::{check_closed, ClosedReport, Triangles, Vec3};
+use rayon::prelude::*;
 
 use crate::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
 
@@ -181,11 +182,11 @@ impl SceneBuilder {
         if start == end {
             return;
         }
-        let closed = check_closed(&self.tris[start as usize..end as usize]);
+        // Closedness is found for all objects at once, in `finish`.
         self.objects.push(Object {
             name,
             triangles: start..end,
-            closed,
+            closed: ClosedReport::default(),
         });
     }
 
@@ -266,6 +267,12 @@ impl SceneBuilder {
         if self.tris.is_empty() {
             self.warn("the scene has no triangles");
         }
+        // Objects in parallel: on the garden (150 objects, 231,672
+        // triangles) this is 300 M instructions, a sixth of the load.
+        let tris = &self.tris;
+        self.objects.par_iter_mut().for_each(|o| {
+            o.closed = check_closed(&tris[o.triangles.start as usize..o.triangles.end as usize]);
+        });
         let materials = if self.materials.is_empty() {
             vec![Material::default()]
         } else {
