@@ -31,6 +31,7 @@ use std::ops::Range;
 use std::ops::{Add, Sub};
 
 use geometry::{Side, Vec3};
+use rayon::prelude::*;
 
 use crate::LmmError;
 
@@ -87,12 +88,18 @@ impl ShellKeys {
     /// `objects` must cover `tris` ([`spans_cover`]). Shells are found
     /// per closed object: two objects touching along an edge stay two.
     pub(crate) fn new(tris: &[[Vec3; 3]], objects: &[ObjectSpan]) -> Self {
+        let range = |o: &ObjectSpan| o.triangles.start as usize..o.triangles.end as usize;
+        // Objects in parallel (the garden's 150 take 150 M instructions),
+        // numbered in order after.
+        let closed: Vec<&ObjectSpan> = objects.iter().filter(|o| o.closed).collect();
+        let shells: Vec<Vec<u32>> = closed
+            .par_iter()
+            .map(|o| geometry::shells(&tris[range(o)]))
+            .collect();
         let mut keys = vec![0; tris.len()];
         let mut first = 0u64;
-        for o in objects.iter().filter(|o| o.closed) {
-            let range = o.triangles.start as usize..o.triangles.end as usize;
-            let shells = geometry::shells(&tris[range.clone()]);
-            for (key, &s) in keys[range].iter_mut().zip(&shells) {
+        for (o, shells) in closed.iter().zip(&shells) {
+            for (key, &s) in keys[range(o)].iter_mut().zip(shells) {
                 *key = shell_key(first + u64::from(s));
             }
             first += shells.iter().max().map_or(0, |&m| u64::from(m) + 1);
