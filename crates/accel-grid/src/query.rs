@@ -44,8 +44,8 @@ impl Mailbox {
 }
 
 /// A mailbox that also keeps each tested primitive's crossing (`None`:
-/// no hit), for `crossings`, which may need a triangle's t again in a
-/// later cell.
+/// no hit), for `crossings`, which may need a triangle's crossing again in
+/// a later cell (reported in the cell that holds its t).
 #[derive(Clone, Copy, Debug)]
 struct HitMailbox {
     prim: [u32; MAILBOX_SLOTS],

@@ -13,7 +13,10 @@ use glam::DVec3;
 pub(crate) fn tri_overlaps_box(tri: &[Vec3; 3], b: &Aabb) -> bool {
     // A vertex in the box answers at once: of the garden's 829 k tests
     // (cells within a triangle's bounds, at build), 549 k have one, and
-    // the axes below cost some 1,400 instructions a test there.
+    // the axes below cost some 1,400 instructions a test there. It is the
+    // axes' answer wherever their f64 box centre is exact; where that
+    // rounds (box bounds some 2^29 apart in magnitude) it keeps a cell
+    // the rounding would have dropped, which is the right answer.
     tri.iter().any(|&v| b.contains(v)) || separated_on_no_axis(tri, b)
 }
 
@@ -132,8 +135,8 @@ mod tests {
     }
 
     /// The vertex shortcut gives the axes' answer: every triangle with a
-    /// vertex in the box (on its faces and corners included, at scales and
-    /// offsets where f64 rounding of the box centre matters) is one no axis
+    /// vertex in the box (on its faces and corners included, at scales
+    /// and offsets a grid meets, far from the origin too) is one no axis
     /// separates.
     #[test]
     fn a_vertex_in_the_box_is_what_the_axes_say() {

@@ -3,7 +3,8 @@
 //! Main types: [`Ray`], [`Aabb`], [`Triangles`] (triangle soup stored for fast
 //! intersection), [`WatertightRay`] with [`WatertightRay::intersect`] (Woop,
 //! Benthin and Wald, JCGT 2013, with a half-open tie-break so that a ray
-//! through a shared edge or vertex hits exactly one triangle; with
+//! crossing a surface through a shared edge or vertex hits exactly one
+//! triangle; with
 //! [`WatertightRay::crossing`] also the [`Side`] it comes from, for winding
 //! numbers), [`offset_ray_origin`]
 //! and [`ray_offset`] (after Waechter and Binder, Ray Tracing Gems ch. 6, but

@@ -17,14 +17,15 @@ pub struct ClosedReport {
     /// winding: a "double-sided" sheet exported as a face and its reverse,
     /// or a face two solids of one object share. Their edges pair up as a
     /// closed surface's do, yet a segment through them crosses twice at
-    /// one place, so crossing parity says nothing about being inside.
+    /// one place, so crossings say nothing about being inside.
     pub doubled_faces: usize,
 }
 
 impl ClosedReport {
     /// Closed: every edge is shared by exactly two triangles of opposite
-    /// orientation and no face is doubled, so the object bounds a solid and
-    /// crossing parity works.
+    /// orientation and no face is doubled, so the object bounds a solid,
+    /// consistently oriented, and signed crossings along a segment sum to
+    /// the change of its winding number.
     pub fn is_closed(&self) -> bool {
         self.boundary_edges == 0 && self.bad_edges == 0 && self.doubled_faces == 0
     }
@@ -74,10 +75,10 @@ pub fn check_closed(tris: &[[Vec3; 3]]) -> ClosedReport {
 /// The shell of each triangle: triangles joined through shared edges
 /// (vertices matched by exact position, as in [`check_closed`]) share a
 /// shell, numbered from 0 in order of first appearance. In a closed
-/// object each shell is a closed surface of its own, so crossing parity
+/// object each shell is a closed surface of its own, so the inside test
 /// can be taken per shell: a point inside two interpenetrating solids of
-/// one object crosses each shell an odd number of times, where the sum
-/// over both is even.
+/// one object is inside each shell, where the crossings over both sum to
+/// an even number.
 pub fn shells(tris: &[[Vec3; 3]]) -> Vec<u32> {
     let mut ids = VertexIds::for_triangles(tris.len());
     let mut first_with_edge: HashMap<(u32, u32), u32> = HashMap::with_capacity(tris.len() * 3 / 2);

@@ -148,9 +148,11 @@ impl Triangles {
 /// - an edge function that is exactly zero (the ray passes through an edge or
 ///   a vertex) is resolved by a half-open rule: the point counts as inside iff
 ///   moving it by a fixed infinitesimal offset moves it inside. So a ray
-///   through a shared edge or vertex of a closed mesh hits exactly one of the
-///   triangles around it, which keeps images free of pinholes and keeps
-///   crossing parity right for LMM's inside test.
+///   that crosses a closed mesh through a shared edge or vertex hits
+///   exactly one of the triangles around it (one that only grazes a fold
+///   of the surface hits both sides of the fold or neither, which cancel),
+///   keeping images free of pinholes and the signed crossings of LMM's
+///   inside test exact.
 ///
 /// The per-ray constants are stored splatted over the four lanes, and the
 /// axes as a three-valued type: the test runs some ten times per ray, and
@@ -758,6 +760,84 @@ mod tests {
                 assert_eq!(sides, [want], "s={s} dir={dir:?}");
             }
         }
+    }
+
+    /// A closed octahedron and a cube cut into quads: a whole line through
+    /// it (through vertices, along edges' planes, grazing its folds at a
+    /// vertex or an edge) has signed crossings summing to 0, and a
+    /// segment from outside to the centre sums to +1 (one front crossing
+    /// net), whichever triangles own the edges and vertices it passes.
+    #[test]
+    fn signed_crossings_of_closed_meshes_sum_to_the_winding_change() {
+        let p = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+        let mut octahedron = Vec::new();
+        for &x in &p[..2] {
+            for &y in &p[2..4] {
+                for &z in &p[4..] {
+                    let t = [x, y, z];
+                    let n = (t[1] - t[0]).cross(t[2] - t[0]);
+                    octahedron.push(if n.dot(x + y + z) > 0.0 { t } else { [x, z, y] });
+                }
+            }
+        }
+        let cube = crate::Aabb::new(Vec3::splat(-1.0), Vec3::ONE)
+            .surface_triangles()
+            .to_vec();
+        let sum = |tris: &[[Vec3; 3]], from: Vec3, to: Vec3, t_max: f32| -> i32 {
+            let w = WatertightRay::new(&Ray::new(from, to - from));
+            tris.iter()
+                .filter_map(|t| w.crossing(t, f32::NEG_INFINITY, t_max))
+                .map(|c| if c.side == Side::Front { 1 } else { -1 })
+                .sum()
+        };
+        let mut targets: Vec<Vec3> = Vec::new();
+        for tris in [&octahedron, &cube] {
+            for t in tris.iter() {
+                targets.extend(t);
+                targets.extend([
+                    0.5 * (t[0] + t[1]),
+                    0.5 * (t[1] + t[2]),
+                    (t[0] + t[1] + t[2]) / 3.0,
+                ]);
+            }
+        }
+        let (mut lines, mut entries) = (0, 0);
+        for (tris, name) in [(&octahedron, "octahedron"), (&cube, "cube")] {
+            for &target in &targets {
+                for from in [
+                    Vec3::new(3.0, 0.0, 0.0),
+                    Vec3::new(0.0, 3.0, 0.0),
+                    Vec3::new(2.0, 2.0, 0.0),
+                    Vec3::new(3.0, 2.0, 1.0),
+                    Vec3::new(-2.5, 1.5, 3.0),
+                    target + Vec3::new(1.0, 0.0, 0.0),
+                    target + Vec3::new(1.0, 1.0, 0.0),
+                ] {
+                    if from == target {
+                        continue;
+                    }
+                    assert_eq!(
+                        sum(tris, from, target, f32::INFINITY),
+                        0,
+                        "{name}: line {from} -> {target}"
+                    );
+                    lines += 1;
+                }
+            }
+            for from in [
+                Vec3::new(3.0, 0.0, 0.0),
+                Vec3::new(2.0, 2.0, 2.0),
+                Vec3::new(-3.0, 1.0, 0.5),
+            ] {
+                assert_eq!(
+                    sum(tris, from, Vec3::ZERO, 1.0),
+                    1,
+                    "{name}: {from} -> centre"
+                );
+                entries += 1;
+            }
+        }
+        assert!(lines > 1000 && entries == 6, "{lines} lines");
     }
 
     #[test]

@@ -121,7 +121,7 @@ enum Filter {
 
 /// What `ct` needs besides the light mesh: which closed shell each
 /// triangle lies on (none for open objects), and range grids to decide
-/// per light point whether parity can be trusted.
+/// per light point whether its crossings can be trusted.
 #[derive(Debug)]
 struct CtSupport {
     shells: ShellKeys,
@@ -137,17 +137,17 @@ struct CtSupport {
     /// several cells' triangles for the few light points of a block that
     /// a render classifies, and costs more than it saves.
     margin_blocks: bool,
-    /// A point in the parity class of every shaded point's origin (the
+    /// A point in the class of every shaded point's origin (the
     /// eye, from which primary and reflection rays reach them without
     /// crossing a surface), clear of closed triangles by `surface_eps`.
     /// Light points first met by a shaded point whose own origin is
-    /// ambiguous take their parity on the segment to it.
+    /// ambiguous take their winding on the segment to it.
     viewpoint: Vec3,
     /// Two points beyond the box of all triangles (outside every object),
     /// on opposite corners: second and third routes for a light's class.
     far: [Vec3; 2],
     /// Flag-word bits (`FLAG_BITS + i`) of the lights whose class is
-    /// known, outside resp. inside the viewpoint's parity class: a light
+    /// known, outside resp. inside the viewpoint's class: a light
     /// point that sees such a light shares its class (see
     /// [`LmmVisibility::class_by_light`]). Both are 0 until
     /// `with_viewpoint` is given an eye: the default viewpoint is a guess
@@ -359,8 +359,10 @@ pub struct LmmVisibility<'a> {
 impl<'a> LmmVisibility<'a> {
     /// The light mesh over `bounds` (the scene box) for `lights`.
     /// `objects` are the scene's objects in order, covering the triangles
-    /// of `accel`, each closed or open; only `ct` uses them (its parity is
-    /// taken per closed shell), but their cover is checked always.
+    /// of `accel`, each closed or open; only `ct` uses them (its winding
+    /// numbers are taken per closed shell, which must be consistently
+    /// oriented, as `geometry::check_closed` requires), but their cover is
+    /// checked always.
     /// `template` is required when `params.templates` is on and must have
     /// the parameters' (ns, kI); it is ignored otherwise.
     pub fn new(
@@ -422,7 +424,7 @@ impl<'a> LmmVisibility<'a> {
 
     /// Where the shaded points are seen from (the camera's eye), for `ct`:
     /// a light point first met by a shaded point on another solid's surface
-    /// (a contact line) takes its inside bit from the parity of the segment
+    /// (a contact line) takes its inside bit from the crossings of the segment
     /// to `eye` instead. Without it the eye is taken to be outside every
     /// closed object. The eye also gives each light its class, so that
     /// light points that see a light can take that class
@@ -447,7 +449,7 @@ impl<'a> LmmVisibility<'a> {
                 ct.viewpoint = ct.far[0];
                 tracing::warn!(
                     ?eye,
-                    "ct: the eye is not finite or lies on a closed surface; contact-line parity assumes an eye outside every object, and no light decides a class"
+                    "ct: the eye is not finite or lies on a closed surface; contact-line inside tests assume an eye outside every object, and no light decides a class"
                 );
             }
         }
@@ -1018,10 +1020,10 @@ impl<'a> LmmVisibility<'a> {
     /// The decision must not depend on `origin` (which shaded point came
     /// first): the open-near and surface-near tests look at `x` only; a
     /// light that `x` sees gives its class, a function of `x` and the
-    /// viewpoint alone; else parity is taken on the segment from `origin`
+    /// viewpoint alone; else the winding is taken on the segment from `origin`
     /// when it is clear of closed surfaces, where it is the same for every
     /// shaded point, and otherwise on the segment from `x` to the
-    /// viewpoint, which every shaded point's origin shares a parity class
+    /// viewpoint, which every shaded point's origin shares a class
     /// with (docs/lmm.md, "Why parity from the first P is safe").
     #[cold]
     #[inline(never)]
@@ -1079,7 +1081,7 @@ impl<'a> LmmVisibility<'a> {
 
     /// Whether light point `idx` at `x`, clear of every surface by the
     /// margins, is inside a closed object: from a light it sees if one
-    /// decides, else by the parity of a segment.
+    /// decides, else by the winding of a segment.
     fn inside(
         &self,
         ct: &CtSupport,
@@ -1110,7 +1112,7 @@ impl<'a> LmmVisibility<'a> {
     /// The class of light point `idx` (clear of every surface by the
     /// margins) from its own visibility bits, computed here if they are
     /// not yet: a clear shadow segment crosses no triangle, so the light
-    /// point is in the parity class of a light it sees. `None` when it sees
+    /// point is in the class of a light it sees. `None` when it sees
     /// no light of known class, or lights of both classes (possible only
     /// through a degenerate segment).
     ///
@@ -1212,7 +1214,7 @@ fn closed_winding(accel: &dyn Accelerator, ct: &CtSupport, a: Vec3, b: Vec3) -> 
 /// point in the wedge under a leaning box, within an offset of the edge it
 /// rests on; a point of the box's face on that edge, offset into the
 /// floor), where no surface need come within `Origin::gap` of it, and a
-/// parity counted from it would be flipped. The step is tested from as far
+/// winding counted from it would be wrong. The step is tested from as far
 /// behind P as the origin is in front, so that a surface through P itself
 /// is met inside the segment, not at its end.
 fn offset_crosses(ct: &CtSupport, tris: &[[Vec3; 3]], o: &Origin) -> bool {
@@ -1252,7 +1254,7 @@ fn closed_winding_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> 
 }
 
 /// The `lit_outside` and `lit_inside` masks of [`CtSupport`]. A light's
-/// class is its parity relative to the viewpoint, taken on three routes
+/// class is its winding relative to the viewpoint, taken on three routes
 /// (directly, and through each far point) that must agree; a light whose
 /// routes disagree, or that a closed surface passes close to, decides
 /// nothing. The margin around the light covers the part of a light
@@ -1367,7 +1369,7 @@ fn ct_support(
     // Far above the rounding of a crossing's t near the segment's end
     // (ulps of the coordinates and of triangle sizes up to the scene
     // extent), and above the 1e-5 end gap of `ot`'s short rays, so that
-    // parity and `ot` agree on every point outside this margin.
+    // crossings and `ot` agree on every point outside this margin.
     let surface_eps = 1e-3 * h + 1e-4 * r + 64.0 * f32::EPSILON * magnitude;
     // Until `with_viewpoint` says otherwise, the eye is taken to be outside
     // every closed object: beyond the box of all triangles.

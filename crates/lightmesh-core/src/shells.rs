@@ -26,9 +26,7 @@
 //! (a route through a third point, a light's class) as single parity bits
 //! composed by XOR.
 
-use std::ops::Range;
-
-use std::ops::{Add, Sub};
+use std::ops::{Add, Range, Sub};
 
 use geometry::{Side, Vec3};
 use rayon::prelude::*;
@@ -38,7 +36,10 @@ use crate::LmmError;
 /// One object of the scene as `ct` needs it: a range of the accelerator's
 /// triangles, and whether the object's surface is closed (every edge
 /// shared by two triangles of opposite orientation, as
-/// `geometry::check_closed` says).
+/// `geometry::check_closed` says). `ct` relies on it: the crossings of a
+/// surface called closed are summed as winding numbers, which a surface
+/// with a hole or inconsistently oriented faces does not have (debug
+/// builds check it).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ObjectSpan {
     pub triangles: Range<u32>,
@@ -92,6 +93,12 @@ impl ShellKeys {
         // Objects in parallel (the garden's 150 take 150 M instructions),
         // numbered in order after.
         let closed: Vec<&ObjectSpan> = objects.iter().filter(|o| o.closed).collect();
+        debug_assert!(
+            closed
+                .iter()
+                .all(|o| geometry::check_closed(&tris[range(o)]).is_closed()),
+            "an object span called closed is not"
+        );
         let shells: Vec<Vec<u32>> = closed
             .par_iter()
             .map(|o| geometry::shells(&tris[range(o)]))
