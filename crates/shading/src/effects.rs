@@ -135,10 +135,10 @@ impl EffectsPlan {
             .collect()
     }
 
-    /// Where LMM's `ct` is exact parity and where it falls back to `ot`.
+    /// Where LMM's `ct` takes exact winding numbers and where it falls back to `ot`.
     fn describe_local_visibility(&self) -> String {
         if self.open_objects.is_empty() {
-            return "local visibility: every object closed, ct is exact parity everywhere".into();
+            return "local visibility: every object closed, ct takes exact winding numbers everywhere".into();
         }
         format!(
             "local visibility: {} open objects ({}), ct falls back to ot near them",
