@@ -244,7 +244,7 @@ impl WatertightRay {
     /// hits, the attempt costs more than it saves.
     #[inline(always)]
     pub fn hits_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> bool {
-        self.test::<true>(tri, t_min, t_max).is_some()
+        self.exact::<true>(tri, t_min, t_max).is_some()
     }
 
     /// [`Self::intersect_packed`]'s decision with the side the ray comes

@@ -1478,6 +1478,146 @@ mod tests {
         tie
     }
 
+    /// A closed tube of triangular section along a jittered figure of
+    /// eight: one oriented shell that passes through itself where the path
+    /// crosses, and wherever a sharp turn folds its inner side.
+    fn random_tube(rng: &mut Pcg64, joints: usize, radius: f32) -> Vec<[Vec3; 3]> {
+        let path: Vec<Vec3> = (0..joints)
+            .map(|i| {
+                // A figure of eight that passes within 0.2 of itself at its
+                // middle, jittered.
+                let a = std::f32::consts::TAU * i as f32 / joints as f32;
+                Vec3::new(a.cos(), 0.1 * a.sin(), 0.5 * (2.0 * a).sin())
+                    + 0.1 * Vec3::new(rng.gen(), rng.gen(), rng.gen())
+            })
+            .collect();
+        let ring: Vec<[Vec3; 3]> = (0..joints)
+            .map(|i| {
+                let d = path[(i + 1) % joints] - path[(i + joints - 1) % joints];
+                let u = d.cross(Vec3::Y).normalize();
+                let v = u.cross(d).normalize();
+                [0.0f32, 1.0, 2.0].map(|k| {
+                    let a = std::f32::consts::TAU * k / 3.0;
+                    path[i] + radius * (a.cos() * u + a.sin() * v)
+                })
+            })
+            .collect();
+        let mut tris = Vec::new();
+        for i in 0..joints {
+            let (a, b) = (ring[i], ring[(i + 1) % joints]);
+            for k in 0..3 {
+                let l = (k + 1) % 3;
+                tris.push([a[k], a[l], b[l]]);
+                tris.push([a[k], b[l], b[k]]);
+            }
+        }
+        tris
+    }
+
+    /// The generalised winding number of the closed mesh `tris` around
+    /// `x`: its triangles' signed solid angles (Van Oosterom and
+    /// Strackee) over 4 pi, in f64, computed without a ray.
+    fn solid_angle_winding(tris: &[[Vec3; 3]], x: Vec3) -> f64 {
+        let x = x.as_dvec3();
+        let omega: f64 = tris
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| v.as_dvec3() - x);
+                let (la, lb, lc) = (a.length(), b.length(), c.length());
+                let num = a.dot(b.cross(c));
+                let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+                2.0 * num.atan2(den)
+            })
+            .sum();
+        omega / (4.0 * std::f64::consts::PI)
+    }
+
+    /// The distance from `x` to triangle `t` (f64, by the closest point).
+    fn distance_to_triangle(t: &[Vec3; 3], x: Vec3) -> f64 {
+        let [a, b, c] = t.map(|v| v.as_dvec3());
+        let p = x.as_dvec3();
+        let n = (b - a).cross(c - a);
+        let inside = [(a, b), (b, c), (c, a)]
+            .iter()
+            .all(|&(u, v)| (v - u).cross(p - u).dot(n) >= 0.0);
+        if inside {
+            return (p - a).dot(n).abs() / n.length();
+        }
+        [(a, b), (b, c), (c, a)]
+            .iter()
+            .map(|&(u, v)| {
+                let e = v - u;
+                let s = ((p - u).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+                (p - (u + s * e)).length()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// On random self-crossing tubes, the keyed winding of a segment from a
+    /// point outside everything to x is the shell's key times the winding
+    /// number the solid angles give at x (0, 1, 2 or -1 where the tube's
+    /// twist turns it inside out), through every accelerator; and the
+    /// range grids' sum equals it on short segments between such points.
+    #[test]
+    fn windings_of_self_crossing_tubes_match_the_solid_angles() {
+        let mut rng = Pcg64::seed_from_u64(33);
+        let mut seen = std::collections::BTreeMap::new();
+        for _ in 0..4 {
+            let tris = random_tube(&mut rng, 16, 0.25);
+            let objects = one_closed_object(&tris);
+            assert!(geometry::check_closed(&tris).is_closed());
+            let bounds = Aabb::from_points(tris.iter().flatten().copied()).padded(0.1);
+            let lattice = Lattice::new(bounds, 20, 2.0).expect("valid");
+            let shells = ShellKeys::new(&tris, &objects);
+            let unit = shells.crossing(0, Side::Front);
+            let ct = ct_support(&tris, shells, &lattice, bounds, 0.0);
+            let accels: Vec<Box<dyn Accelerator>> = accel_grid::AccelKind::ALL
+                .iter()
+                .map(|&k| {
+                    let tris = geometry::Triangles::new(tris.clone());
+                    accel_grid::build_accelerator(k, tris, &accel_grid::AccelConfig::default())
+                        .expect("builds")
+                })
+                .collect();
+            let far = bounds.max + Vec3::splat(3.0);
+            let mut last: Option<(Vec3, i64)> = None;
+            for _ in 0..400 {
+                // Half of them around the path's crossing.
+                let (lo, extent) = if rng.gen::<bool>() {
+                    (Vec3::splat(-0.35), Vec3::splat(0.7))
+                } else {
+                    (bounds.min, bounds.extent())
+                };
+                let x = lo + extent * Vec3::new(rng.gen(), rng.gen(), rng.gen());
+                if tris.iter().any(|t| distance_to_triangle(t, x) < 1e-3) {
+                    continue;
+                }
+                let w = solid_angle_winding(&tris, x);
+                let n = w.round() as i64;
+                assert!((w - n as f64).abs() < 1e-6, "winding {w} at {x}");
+                let want = unit.times(n);
+                assert_eq!(want.is_zero(), n == 0);
+                for a in &accels {
+                    assert_eq!(closed_winding(a.as_ref(), &ct, far, x), want, "{x}: {n}");
+                }
+                if let Some((y, m)) = last.filter(|(y, _)| (*y - x).length() < 0.5) {
+                    if let Some(near) = closed_winding_near(&ct, &tris, y, x) {
+                        assert_eq!(near, unit.times(n - m), "{y} -> {x}");
+                    }
+                }
+                last = Some((x, n));
+                *seen.entry(n).or_insert(0) += 1;
+            }
+        }
+        eprintln!("windings seen: {seen:?}");
+        assert!(seen.get(&0).is_some_and(|&c| c > 200), "{seen:?}");
+        assert!(
+            seen.keys().any(|&n| n.abs() >= 2),
+            "no point wound twice: {seen:?}"
+        );
+        assert!(seen.keys().any(|&n| n.abs() == 1), "{seen:?}");
+    }
+
     /// The range-grid short test of `ct`'s fallbacks gives the answer of
     /// every accelerator's `occluded` (and of brute force), and the
     /// range-grid winding the accelerators', nonzero exactly where a box's

@@ -139,6 +139,13 @@ impl Winding {
     pub(crate) fn is_zero(self) -> bool {
         self.0 == 0
     }
+
+    /// `n` times this winding, by multiplication (the tests' reference
+    /// for sums of `n` crossings).
+    #[cfg(test)]
+    pub(crate) fn times(self, n: i64) -> Winding {
+        Winding(self.0.wrapping_mul(n as u64))
+    }
 }
 
 impl Add for Winding {
