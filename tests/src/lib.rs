@@ -31,6 +31,66 @@ pub fn box_mesh(min: Vec3, max: Vec3) -> Vec<[Vec3; 3]> {
     .concat()
 }
 
+/// Two triangles of the quad `a, b, c, d` (a planar ring of corners),
+/// wound so that they face away from `centre`.
+fn quad_facing_out(a: Vec3, b: Vec3, c: Vec3, d: Vec3, centre: Vec3) -> [[Vec3; 3]; 2] {
+    let n = (b - a).cross(c - a);
+    if n.dot(a - centre) > 0.0 {
+        [[a, b, c], [a, c, d]]
+    } else {
+        [[a, c, b], [a, d, c]]
+    }
+}
+
+/// A square tube (0.7 wide, from y = 0.15 to 0.85) along the closed path
+/// of a bow tie over [-1, 1]^2 in x and z (two diagonals and two sides),
+/// mitred at its corners: one connected closed surface, consistently
+/// oriented, whose diagonals pass through each other at the origin.
+/// Returns the tube and the four segments' convex prisms (the tube's
+/// faces plus mitre caps), whose union it bounds.
+pub fn bow_tie_tube() -> (Vec<[Vec3; 3]>, Vec<Vec<[Vec3; 3]>>) {
+    let joints =
+        [(-1.0, -1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.0, z));
+    let (half_width, y0, y1) = (0.35, 0.15, 0.85);
+    let n = joints.len();
+    // Left normals of the segments in the ground plane, and the mitre
+    // offsets at the joints (half a width from both segments' sides).
+    let normals: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let d = (joints[(i + 1) % n] - joints[i]).normalize();
+            Vec3::new(-d.z, 0.0, d.x)
+        })
+        .collect();
+    let mitre: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let (a, b) = (normals[(i + n - 1) % n], normals[i]);
+            (a + b) * (half_width / (1.0 + a.dot(b)))
+        })
+        .collect();
+    let up = |v: Vec3, y: f32| Vec3::new(v.x, y, v.z);
+    let (mut tube, mut pieces) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let (l0, r0) = (joints[i] + mitre[i], joints[i] - mitre[i]);
+        let (l1, r1) = (joints[j] + mitre[j], joints[j] - mitre[j]);
+        let centre = up((joints[i] + joints[j]) * 0.5, 0.5 * (y0 + y1));
+        let q = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| quad_facing_out(a, b, c, d, centre);
+        let sides = [
+            q(up(l0, y0), up(l1, y0), up(l1, y1), up(l0, y1)),
+            q(up(r0, y0), up(r1, y0), up(r1, y1), up(r0, y1)),
+            q(up(l0, y0), up(l1, y0), up(r1, y0), up(r0, y0)),
+            q(up(l0, y1), up(l1, y1), up(r1, y1), up(r0, y1)),
+        ];
+        let ends = [
+            q(up(l0, y0), up(r0, y0), up(r0, y1), up(l0, y1)),
+            q(up(l1, y0), up(r1, y0), up(r1, y1), up(l1, y1)),
+        ];
+        tube.extend(sides.iter().flatten());
+        pieces.push(sides.iter().chain(&ends).flatten().copied().collect());
+    }
+    (tube, pieces)
+}
+
 /// A single-sided quad (an open object) with corners `a, b, c, d` in order.
 pub fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> Vec<[Vec3; 3]> {
     vec![[a, b, c], [a, c, d]]

@@ -4,7 +4,7 @@
 use geometry::Vec3;
 use lightmesh_core::LocalVisibility;
 use lightmesh_tests::robust::lmm;
-use lightmesh_tests::{box_mesh, quad, scene, Part};
+use lightmesh_tests::{bow_tie_tube, box_mesh, quad, scene, Part};
 use shading::output::linear_to_srgb8;
 use shading::pipeline::{
     make_visibility, prepare_scene, render_prepared, Method, NoProgress, RenderJob,
@@ -233,6 +233,61 @@ fn cross(overlapping: bool) -> Scene {
         },
         (64, 64),
     )
+}
+
+/// The ground and the bow-tie tube, as one object (one shell passing
+/// through itself) or as its four prisms, each an object of its own.
+fn bow_tie(one_shell: bool) -> Scene {
+    let (tube, prisms) = bow_tie_tube();
+    let mut parts = vec![Part::new(
+        "ground",
+        box_mesh(Vec3::new(-2.0, -0.3, -2.0), Vec3::new(2.0, 0.0, 2.0)),
+    )];
+    if one_shell {
+        parts.push(Part::new("tube", tube));
+    } else {
+        let names = ["prism 0", "prism 1", "prism 2", "prism 3"];
+        parts.extend(names.iter().zip(prisms).map(|(&n, p)| Part::new(n, p)));
+    }
+    scene(
+        parts,
+        &[(Vec3::new(0.4, 6.0, 0.7), Vec3::splat(30.0))],
+        CameraSpec {
+            eye: Vec3::new(0.5, 4.0, 3.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            vfov_deg: 50.0,
+        },
+        (64, 64),
+    )
+}
+
+/// A surface that passes through itself shades like the same solid made
+/// of overlapping pieces under `ct`: the crossings are signed, so the
+/// column the tube winds around twice is inside. With parity per shell it
+/// was outside, unlit, and the tube's top around the crossing came out
+/// darker.
+#[test]
+fn a_self_crossing_surface_shades_like_its_pieces_under_ct() {
+    // h = 4 / 20 = 0.2, r = 0.4: the tube's top (0.85) reaches the
+    // lattice layer inside the crossing column (y = 0.5 and 0.7).
+    let method = lmm(20, 2.0, LocalVisibility::Ct);
+    let (one, oc) = render(bow_tie(true), method);
+    let (pieces, pc) = render(bow_tie(false), method);
+    assert_eq!(
+        oc.visibility.open_fallbacks + pc.visibility.open_fallbacks,
+        0
+    );
+    let diff: Vec<f32> = one
+        .visibility
+        .iter()
+        .zip(&pieces.visibility)
+        .map(|(a, b)| (a - b).abs())
+        .collect();
+    let worst = diff.iter().copied().fold(0.0, f32::max);
+    let off = diff.iter().filter(|&&d| d > 1e-3).count();
+    eprintln!("worst {worst}, {off} pixels off by more than 1e-3");
+    assert!(worst < 0.02 && off <= 4, "worst {worst}, {off} pixels");
 }
 
 /// Overlapping solids shade like their union under `ct`: parity is taken

@@ -16,7 +16,7 @@ use lightmesh_core::{
 use lightmesh_tests::robust::{
     lmm, lmm_t, render, render_with, shadow_errors, ShadowScene, TempDir,
 };
-use lightmesh_tests::{box_mesh, quad, scene, Part};
+use lightmesh_tests::{bow_tie_tube, box_mesh, quad, scene, Part};
 use shading::pipeline::Method;
 use shading::{CameraSpec, Scene};
 
@@ -697,61 +697,12 @@ fn inside_bit_among_interpenetrating_solids_is_right() {
     }
 }
 
-/// Two triangles of the quad `a, b, c, d` (a planar ring of corners),
-/// wound so that they face away from `centre`.
-fn quad_facing_out(a: Vec3, b: Vec3, c: Vec3, d: Vec3, centre: Vec3) -> [[Vec3; 3]; 2] {
-    let n = (b - a).cross(c - a);
-    if n.dot(a - centre) > 0.0 {
-        [[a, b, c], [a, c, d]]
-    } else {
-        [[a, c, b], [a, d, c]]
-    }
-}
-
-/// The ground and a square tube along the closed path of a bow tie (two
-/// diagonals and two sides), mitred at its corners: one connected closed
-/// surface whose diagonals pass through each other, so the column where
-/// they cross is wound twice. Its pieces are the segments' convex prisms.
+/// The ground and the square tube of [`bow_tie_tube`]: one connected
+/// closed surface whose diagonals pass through each other, so the column
+/// where they cross is wound twice. Its pieces are the segments' convex
+/// prisms.
 fn self_crossing_tube(_: &Lattice) -> Vec<Solid> {
-    let joints =
-        [(-1.0, -1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.0, z));
-    let (half_width, y0, y1) = (0.35, 0.15, 0.85);
-    let n = joints.len();
-    // Left normals of the segments in the ground plane, and the mitre
-    // offsets at the joints (half a width from both segments' sides).
-    let normals: Vec<Vec3> = (0..n)
-        .map(|i| {
-            let d = (joints[(i + 1) % n] - joints[i]).normalize();
-            Vec3::new(-d.z, 0.0, d.x)
-        })
-        .collect();
-    let mitre: Vec<Vec3> = (0..n)
-        .map(|i| {
-            let (a, b) = (normals[(i + n - 1) % n], normals[i]);
-            (a + b) * (half_width / (1.0 + a.dot(b)))
-        })
-        .collect();
-    let up = |v: Vec3, y: f32| Vec3::new(v.x, y, v.z);
-    let (mut tube, mut pieces) = (Vec::new(), Vec::new());
-    for i in 0..n {
-        let j = (i + 1) % n;
-        let (l0, r0) = (joints[i] + mitre[i], joints[i] - mitre[i]);
-        let (l1, r1) = (joints[j] + mitre[j], joints[j] - mitre[j]);
-        let centre = up((joints[i] + joints[j]) * 0.5, 0.5 * (y0 + y1));
-        let q = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| quad_facing_out(a, b, c, d, centre);
-        let sides = [
-            q(up(l0, y0), up(l1, y0), up(l1, y1), up(l0, y1)),
-            q(up(r0, y0), up(r1, y0), up(r1, y1), up(r0, y1)),
-            q(up(l0, y0), up(l1, y0), up(r1, y0), up(r0, y0)),
-            q(up(l0, y1), up(l1, y1), up(r1, y1), up(r0, y1)),
-        ];
-        let ends = [
-            q(up(l0, y0), up(r0, y0), up(r0, y1), up(l0, y1)),
-            q(up(l1, y0), up(r1, y0), up(r1, y1), up(l1, y1)),
-        ];
-        tube.extend(sides.iter().flatten());
-        pieces.push(sides.iter().chain(&ends).flatten().copied().collect());
-    }
+    let (tube, pieces) = bow_tie_tube();
     vec![
         Solid::convex(
             "ground",
@@ -771,11 +722,8 @@ fn self_crossing_tube(_: &Lattice) -> Vec<Solid> {
 /// there is 2, where parity was even and called them outside.
 #[test]
 fn inside_bit_where_one_surface_passes_through_itself_is_right() {
-    let tube = self_crossing_tube(
-        &Lattice::new(Aabb::new(Vec3::ZERO, Vec3::ONE), 4, 2.0).expect("lattice"),
-    );
     assert_eq!(
-        geometry::shells(&tube[1].tris).iter().max(),
+        geometry::shells(&bow_tie_tube().0).iter().max(),
         Some(&0),
         "the tube is one shell"
     );
