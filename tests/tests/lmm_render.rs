@@ -272,22 +272,7 @@ fn a_self_crossing_surface_shades_like_its_pieces_under_ct() {
     // h = 4 / 20 = 0.2, r = 0.4: the tube's top (0.85) reaches the
     // lattice layer inside the crossing column (y = 0.5 and 0.7).
     let method = lmm(20, 2.0, LocalVisibility::Ct);
-    let (one, oc) = render(bow_tie(true), method);
-    let (pieces, pc) = render(bow_tie(false), method);
-    assert_eq!(
-        oc.visibility.open_fallbacks + pc.visibility.open_fallbacks,
-        0
-    );
-    let diff: Vec<f32> = one
-        .visibility
-        .iter()
-        .zip(&pieces.visibility)
-        .map(|(a, b)| (a - b).abs())
-        .collect();
-    let worst = diff.iter().copied().fold(0.0, f32::max);
-    let off = diff.iter().filter(|&&d| d > 1e-3).count();
-    eprintln!("worst {worst}, {off} pixels off by more than 1e-3");
-    assert!(worst < 0.02 && off <= 4, "worst {worst}, {off} pixels");
+    assert_same_visibility(bow_tie(true), bow_tie(false), method);
 }
 
 /// Overlapping solids shade like their union under `ct`: parity is taken
@@ -299,16 +284,24 @@ fn interpenetrating_solids_shade_like_their_union_under_ct() {
     // h = 6 / 30 = 0.2, r = 0.4: the inner corners' ground points reach
     // into the 0.6-wide column where the beams overlap.
     let method = lmm(30, 2.0, LocalVisibility::Ct);
-    let (parts, pc) = render(cross(true), method);
-    let (union, uc) = render(cross(false), method);
+    assert_same_visibility(cross(true), cross(false), method);
+}
+
+/// Two scenes of the same solid, made differently, render the same
+/// visibility AOV under `method`, all but a few pixels by more than 1e-3
+/// (surface-near light points of faces inside the solid), and take no
+/// open-geometry fallback.
+fn assert_same_visibility(a: Scene, b: Scene, method: Method) {
+    let (a, ac) = render(a, method);
+    let (b, bc) = render(b, method);
     assert_eq!(
-        pc.visibility.open_fallbacks + uc.visibility.open_fallbacks,
+        ac.visibility.open_fallbacks + bc.visibility.open_fallbacks,
         0
     );
-    let diff: Vec<f32> = parts
+    let diff: Vec<f32> = a
         .visibility
         .iter()
-        .zip(&union.visibility)
+        .zip(&b.visibility)
         .map(|(a, b)| (a - b).abs())
         .collect();
     let worst = diff.iter().copied().fold(0.0, f32::max);
