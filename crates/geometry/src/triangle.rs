@@ -312,8 +312,9 @@ impl WatertightRay {
         {
             return None;
         }
-        // The barycentrics are divided out here, inlined, so that a caller
-        // that only asks whether there is a hit does not pay for them.
+        // The caller divides out the barycentrics (`ExactHit::tri_hit`),
+        // inlined, so that one that only asks whether there is a hit, or
+        // for the side, does not pay for them.
         exact_hit(&Sheared { x: px, y: py, z }, t_min, t_max)
     }
 }

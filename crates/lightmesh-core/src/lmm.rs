@@ -1478,6 +1478,18 @@ mod tests {
         tie
     }
 
+    /// Every kind of accelerator over `tris`.
+    fn every_accelerator(tris: &[[Vec3; 3]]) -> Vec<Box<dyn Accelerator>> {
+        accel_grid::AccelKind::ALL
+            .iter()
+            .map(|&k| {
+                let tris = geometry::Triangles::new(tris.to_vec());
+                accel_grid::build_accelerator(k, tris, &accel_grid::AccelConfig::default())
+                    .expect("builds")
+            })
+            .collect()
+    }
+
     /// A closed tube of triangular section along a jittered figure of
     /// eight: one oriented shell that passes through itself where the path
     /// crosses, and wherever a sharp turn folds its inner side.
@@ -1555,8 +1567,9 @@ mod tests {
 
     /// On random self-crossing tubes, the keyed winding of a segment from a
     /// point outside everything to x is the shell's key times the winding
-    /// number the solid angles give at x (0, 1, 2 or -1 where the tube's
-    /// twist turns it inside out), through every accelerator; and the
+    /// number the solid angles give at x (0, or +-1 and +-2 where the tube
+    /// winds once or twice, the sign its orientation's), through every
+    /// accelerator; and the
     /// range grids' sum equals it on short segments between such points.
     #[test]
     fn windings_of_self_crossing_tubes_match_the_solid_angles() {
@@ -1571,14 +1584,7 @@ mod tests {
             let shells = ShellKeys::new(&tris, &objects);
             let unit = shells.crossing(0, Side::Front);
             let ct = ct_support(&tris, shells, &lattice, bounds, 0.0);
-            let accels: Vec<Box<dyn Accelerator>> = accel_grid::AccelKind::ALL
-                .iter()
-                .map(|&k| {
-                    let tris = geometry::Triangles::new(tris.clone());
-                    accel_grid::build_accelerator(k, tris, &accel_grid::AccelConfig::default())
-                        .expect("builds")
-                })
-                .collect();
+            let accels = every_accelerator(&tris);
             let far = bounds.max + Vec3::splat(3.0);
             let mut last: Option<(Vec3, i64)> = None;
             for _ in 0..400 {
@@ -1692,17 +1698,7 @@ mod tests {
         let shells = ShellKeys::new(&tris, &objects);
         let ct = ct_support(&tris, shells, &lattice, bounds, 0.0);
         let brute = accel_grid::BruteForce::new(geometry::Triangles::new(tris.clone()));
-        let accels: Vec<Box<dyn Accelerator>> = accel_grid::AccelKind::ALL
-            .iter()
-            .map(|&k| {
-                accel_grid::build_accelerator(
-                    k,
-                    geometry::Triangles::new(tris.clone()),
-                    &accel_grid::AccelConfig::default(),
-                )
-                .expect("builds")
-            })
-            .collect();
+        let accels = every_accelerator(&tris);
         let corners: Vec<Vec3> = tris
             .iter()
             .flat_map(|t| [t[0], t[1], 0.5 * (t[1] + t[2])])
