@@ -39,6 +39,7 @@
 //! or file formats.
 
 mod brute;
+mod bvh;
 mod cells;
 mod lattice;
 mod light_bins;
@@ -53,6 +54,7 @@ mod tile_bins;
 mod uniform;
 
 pub use brute::BruteForce;
+pub use bvh::Bvh;
 pub use cells::{CellRef, GridDefect};
 pub use light_bins::{Binning, LightBins, WithLightBins, WorkProgress};
 pub use nested::{NestedGrid, DEFAULT_MAX_PRIMS_PER_CELL, PAPER_MAX_PRIMS_PER_CELL};
@@ -108,6 +110,8 @@ pub struct AccelStats {
     pub cells: usize,
     /// Cells that were subdivided into a subgrid (nested grid only).
     pub subgrids: usize,
+    /// Nodes of a hierarchy (BVH only; each has up to four children).
+    pub nodes: usize,
     /// Primitive references stored in cells, over all levels.
     pub references: usize,
     /// Targets of `set_targets` with a table of the cells that see them

@@ -409,6 +409,7 @@ impl Accelerator for NestedGrid {
             resolution: self.top.res,
             cells: self.top.cell_count() + sub_cells,
             subgrids: self.subs.len(),
+            nodes: 0,
             references: self.top_cells.prims.len() + self.sub_cells.prims.len(),
             target_tables: self.reach.iter().flatten().count(),
             light_bin_references: 0,

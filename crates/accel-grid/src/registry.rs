@@ -4,7 +4,7 @@ use std::str::FromStr;
 use geometry::Triangles;
 
 use crate::cells::check_input;
-use crate::{Accelerator, BruteForce, NestedGrid, UniformGrid};
+use crate::{Accelerator, BruteForce, Bvh, NestedGrid, UniformGrid};
 
 /// The accelerators that can be chosen at run time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -12,16 +12,23 @@ pub enum AccelKind {
     Brute,
     Grid,
     Nested,
+    Bvh,
 }
 
 impl AccelKind {
-    pub const ALL: [AccelKind; 3] = [AccelKind::Brute, AccelKind::Grid, AccelKind::Nested];
+    pub const ALL: [AccelKind; 4] = [
+        AccelKind::Brute,
+        AccelKind::Grid,
+        AccelKind::Nested,
+        AccelKind::Bvh,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             AccelKind::Brute => "brute",
             AccelKind::Grid => "grid",
             AccelKind::Nested => "nested",
+            AccelKind::Bvh => "bvh",
         }
     }
 }
@@ -56,7 +63,7 @@ pub struct AccelConfig {
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum AccelError {
-    #[error("unknown accelerator '{0}' (known: brute, grid, nested)")]
+    #[error("unknown accelerator '{0}' (known: brute, grid, nested, bvh)")]
     UnknownKind(String),
     #[error("grid resolution {0:?} has a zero or too large axis (1 ..= 4096)")]
     BadResolution([u32; 3]),
@@ -86,13 +93,14 @@ pub fn build_accelerator(
         AccelKind::Brute => Box::new(BruteForce::new(tris)),
         AccelKind::Grid => Box::new(UniformGrid::new(tris, config)?),
         AccelKind::Nested => Box::new(NestedGrid::new(tris, config)?),
+        AccelKind::Bvh => Box::new(Bvh::new(tris)?),
     })
 }
 
 /// Parameters the chosen kind ignores are reported, not silently dropped.
 fn report_unused(kind: AccelKind, config: &AccelConfig) {
-    if kind == AccelKind::Brute && config.resolution.is_some() {
-        tracing::warn!("the brute-force accelerator ignores the grid resolution");
+    if matches!(kind, AccelKind::Brute | AccelKind::Bvh) && config.resolution.is_some() {
+        tracing::warn!("{kind} ignores the grid resolution");
     }
     if kind != AccelKind::Nested && config.max_prims_per_cell.is_some() {
         tracing::warn!("{kind} ignores max_prims_per_cell (nested grid only)");
@@ -125,8 +133,8 @@ mod tests {
     #[test]
     fn bad_names_and_parameters_are_errors() {
         assert_eq!(
-            "bvh".parse::<AccelKind>(),
-            Err(AccelError::UnknownKind("bvh".into()))
+            "kd-tree".parse::<AccelKind>(),
+            Err(AccelError::UnknownKind("kd-tree".into()))
         );
         let config = AccelConfig {
             resolution: Some([0, 4, 4]),

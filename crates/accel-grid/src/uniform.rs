@@ -161,6 +161,7 @@ impl Accelerator for UniformGrid {
             resolution: self.lattice.res,
             cells: self.lattice.cell_count(),
             subgrids: 0,
+            nodes: 0,
             references: self.cells.prims.len(),
             target_tables: 0,
             light_bin_references: 0,

@@ -189,8 +189,9 @@ pub struct RenderArgs {
     /// written there (and announced); a corrupt one is an error.
     #[arg(long, value_name = "DIR", default_value = DEFAULT_TEMPLATES_DIR)]
     pub templates_dir: PathBuf,
-    /// Ray-casting accelerator: brute (reference), grid (uniform) or nested
-    /// (the paper's two-level grid).
+    /// Ray-casting accelerator: brute (reference), grid (uniform), nested
+    /// (the paper's two-level grid) or bvh (a 4-wide bounding volume
+    /// hierarchy: faster on large scenes, docs/results.md).
     #[arg(long, default_value = "nested", value_parser = parse_accel)]
     pub accel: AccelKind,
     /// How camera rays find their first hit: tile-bins (the triangles

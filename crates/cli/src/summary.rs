@@ -39,13 +39,18 @@ pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
     for line in &r.plan {
         writeln!(out, "plan     {line}")?;
     }
+    let structure = if r.accel.nodes > 0 {
+        format!("{} nodes", r.accel.nodes)
+    } else {
+        format!(
+            "{:?}: {} cells, {} subgrids",
+            r.accel.resolution, r.accel.cells, r.accel.subgrids
+        )
+    };
     writeln!(
         out,
-        "accel    {} {:?}: {} cells, {} subgrids, {} refs, {} light tables, {} light-bin refs, {:.1} MiB",
+        "accel    {} {structure}, {} refs, {} light tables, {} light-bin refs, {:.1} MiB",
         r.accel.kind,
-        r.accel.resolution,
-        r.accel.cells,
-        r.accel.subgrids,
         r.accel.references,
         r.accel.target_tables,
         r.accel.light_bin_references,
@@ -150,6 +155,7 @@ pub fn json(r: &RenderReport) -> Value {
             "resolution": r.accel.resolution,
             "cells": r.accel.cells,
             "subgrids": r.accel.subgrids,
+            "nodes": r.accel.nodes,
             "references": r.accel.references,
             "light_tables": r.accel.target_tables,
             "light_bin_references": r.accel.light_bin_references,
