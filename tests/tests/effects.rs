@@ -61,6 +61,41 @@ fn a_diffuse_scene_casts_no_reflection_ray_and_a_mirror_turns_them_on() {
     );
 }
 
+/// The plan says why reflection is off: nothing reflects, the depth is 0,
+/// or `--effects reflections=off` turned it off (it said "no material
+/// reflects" for all three).
+#[test]
+fn the_plan_says_why_reflection_is_off() {
+    let reason = |mirror: bool, max_depth: Option<u32>, off: bool| {
+        let mut s = box_over_ground((16, 16));
+        if mirror {
+            s.materials[0].kr = Vec3::splat(0.5);
+        }
+        let mut job = RenderJob::new("effects-test");
+        job.max_depth = max_depth;
+        job.effects.reflections = off.then_some(false);
+        let prepared = prepare_scene(s.clone(), &job).expect("prepare");
+        let lines = prepared.plan.describe(&prepared.scene, None);
+        lines
+            .into_iter()
+            .find(|l| l.starts_with("reflection:"))
+            .expect("a reflection line")
+    };
+    assert_eq!(
+        reason(false, None, false),
+        "reflection: off (no material reflects)"
+    );
+    assert_eq!(
+        reason(true, Some(0), false),
+        "reflection: off (max depth 0)"
+    );
+    assert_eq!(
+        reason(true, None, true),
+        "reflection: off (reflections=off)"
+    );
+    assert!(reason(true, None, false).starts_with("reflection: depth "));
+}
+
 /// A lone closed box of half side `half` around the origin, one light,
 /// and a camera at `eye` looking at `target` (45 degrees).
 fn lone_box(half: f32, light: (Vec3, Vec3), eye: Vec3, target: Vec3, size: u32) -> Scene {

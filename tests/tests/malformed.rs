@@ -378,6 +378,34 @@ fn awkward_obj_faces_load_with_warnings() {
     );
 }
 
+/// A file that is not OBJ text is an error, not an empty scene: a binary
+/// file (a GLB renamed, random bytes) and a text of no OBJ statement.
+/// Statements of unknown kinds in a real OBJ are counted in a warning
+/// instead of dropped silently.
+#[test]
+fn files_that_are_not_obj_are_errors_and_unknown_statements_a_warning() {
+    let tmp = TempDir::new("not_obj");
+    let mut binary = b"glTF\x02\x00\x00\x00".to_vec();
+    binary.extend((0..4096u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8));
+    let p = tmp.write("renamed.obj", binary);
+    assert_fails(&p, &["not an OBJ text file", "byte 5 is NUL"]);
+    let p = tmp.write("words.obj", "vv 1 1 1\nface 1 2 3\n");
+    assert_fails(&p, &["no OBJ statement", "line 1", "`vv`"]);
+    let p = tmp.write(
+        "typos.obj",
+        format!("{TRIANGLE_OBJ}vv 1 1 1\nface 1 2 3\nF 1 2 3\nf 1 2 3\nvt 0 0\ns off\n"),
+    );
+    let s = assert_loads(
+        &p,
+        1,
+        &["3 statements of unknown or unsupported kinds skipped, the first on line 4 (`vv`, `face`, `F`)"],
+    );
+    assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
+    // Only comments, or nothing: a valid, empty OBJ, not an error.
+    let p = tmp.write("comments.obj", "# nothing here\n\n");
+    assert_loads(&p, 0, &[]);
+}
+
 /// A glTF with one triangle mesh whose positions and indices are given,
 /// buffers in a separate `.bin`; `extra` adds top-level JSON members.
 fn write_gltf(

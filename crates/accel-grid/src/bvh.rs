@@ -34,8 +34,10 @@ const SAH_DEPTH: usize = 32;
 /// a pathological tree has one) spills into a vector.
 const STACK: usize = 48;
 /// Cost of visiting a node's children, in triangle tests (the SAH's
-/// C_t / C_i): a 4-wide box test costs about a third of a watertight test.
-const TRAVERSAL_COST: f32 = 0.35;
+/// C_t / C_i). The render's instructions hardly depend on it: on the child
+/// park and the garden (RT, every ray through the BVH) 0.2 to 2.0 and
+/// leaves of 4 to 16 came within 2 % of each other; 1.0 was lowest.
+const TRAVERSAL_COST: f32 = 1.0;
 /// Relative widening of a slab interval: 2 gamma(3) of Ize's robust test.
 const SLAB_WIDEN: f32 = 6.0 * f32::EPSILON / 2.0 / (1.0 - 3.0 * f32::EPSILON / 2.0);
 

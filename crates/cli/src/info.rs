@@ -10,7 +10,7 @@ use crate::args::InfoArgs;
 
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let mut scene = shading::load_scene(&args.scene)?;
-    let mut notes = complete_scene(&mut scene);
+    let mut notes = complete_scene(&mut scene)?;
     let b = scene.bounds();
     let mesh =
         suggest(b, args.step).map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;

@@ -224,3 +224,35 @@ fn info_describes_renders_lattice_and_notes_a_scene_thin_in_x() {
         notes[1]
     );
 }
+
+/// A model whose bounds are so large that a default camera or light would
+/// sit at infinity is refused by `info` and `render` alike, with a message
+/// that says so (info printed a light at `[-inf, inf, NaN]`, and render
+/// blamed a camera the user never gave).
+#[test]
+fn bounds_too_large_for_default_camera_and_light_are_refused() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let path = tmp.path().join("huge.obj");
+    std::fs::write(&path, "v 1e38 0 0\nv 0 1e38 0\nv 0 0 1e38\nf 1 2 3\n").expect("write");
+    let scene = path.to_str().expect("utf8");
+    let out = tmp.path().join("huge.png");
+    for args in [
+        vec!["info", scene],
+        vec![
+            "render", scene, "--width", "8", "--height", "8", "-q", "--out",
+        ],
+    ] {
+        let mut args = args;
+        let out = out.to_str().expect("utf8");
+        if args[0] == "render" {
+            args.push(out);
+        }
+        let o = lmm(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o.stdout));
+        let err = text(&o.stderr);
+        assert!(
+            err.contains("huge.obj") && err.contains("too large for a default camera"),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -164,7 +164,14 @@ impl EffectsPlan {
             ));
         }
         lines.push(if self.reflection_depth == 0 {
-            "reflection: off (no material reflects)".to_string()
+            let why = if self.reflective_materials == 0 {
+                "no material reflects"
+            } else if scene.settings.max_depth == 0 {
+                "max depth 0"
+            } else {
+                "reflections=off"
+            };
+            format!("reflection: off ({why})")
         } else {
             format!(
                 "reflection: depth {} ({} reflective materials)",

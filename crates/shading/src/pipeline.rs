@@ -355,7 +355,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     let mut times = StageTimes::default();
     apply_overrides(&mut scene, job)?;
     check_region(job, &scene.settings)?;
-    let mut notes = complete_scene(&mut scene);
+    let mut notes = complete_scene(&mut scene)?;
     let camera = make_camera(&scene, &job.scene)?;
     let t = Instant::now();
     let mut accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config)
@@ -477,21 +477,44 @@ fn load_template(
 
 /// Fills in what the scene lacks (a camera framing its bounds, a key
 /// light) and returns the loader's warnings plus a note for each default.
-pub fn complete_scene(scene: &mut Scene) -> Vec<String> {
+/// Bounds so large that a default placed around them overflows f32 are an
+/// error, not a camera or light at infinity.
+pub fn complete_scene(scene: &mut Scene) -> Result<Vec<String>, SceneError> {
     let mut notes = std::mem::take(&mut scene.warnings);
     if scene.camera.is_none() {
-        scene.camera = Some(scene.default_camera());
+        let camera = scene.default_camera();
+        if !(camera.eye.is_finite() && camera.target.is_finite()) {
+            return Err(too_large_for_defaults(scene, "camera"));
+        }
+        scene.camera = Some(camera);
         notes.push("no camera in the scene: using a default camera framing its bounds".into());
     }
     if scene.lights.is_empty() {
         let light = scene.default_light();
+        if !(light.position.is_finite() && light.intensity.is_finite()) {
+            return Err(too_large_for_defaults(scene, "key light"));
+        }
         notes.push(format!(
-            "no lights in the scene: using a default key light at {:?}",
+            "no lights in the scene: using a default key light at {}",
             light.position
         ));
         scene.lights.push(light);
     }
-    notes
+    Ok(notes)
+}
+
+fn too_large_for_defaults(scene: &Scene, what: &str) -> SceneError {
+    let b = scene.bounds();
+    SceneError::Invalid {
+        path: scene.source.clone(),
+        message: format!(
+            "the scene's bounds {:?} .. {:?} are too large for a default {what} (its \
+             position overflows f32): give the scene a camera and lights in a scene file, \
+             or scale the model down",
+            b.min.to_array(),
+            b.max.to_array()
+        ),
+    }
 }
 
 fn apply_overrides(scene: &mut Scene, job: &RenderJob) -> Result<(), PipelineError> {

@@ -167,10 +167,13 @@ impl Scene {
         }
     }
 
-    /// A white key light above and in front of the scene, bright enough to
-    /// light the bounds' centre with unit irradiance.
+    /// A white key light above, in front of and to the right of the scene
+    /// as its camera (or the default camera) sees it, bright enough to light the bounds'
+    /// centre with unit irradiance. It lies on the camera's side of every
+    /// axis plane through the centre, so a flat model in any such plane is
+    /// lit on the side the camera sees.
     pub fn default_light(&self) -> PointLight {
-        let cam = self.default_camera();
+        let cam = self.camera.unwrap_or_else(|| self.default_camera());
         let b = self.bounds();
         let (center, radius) = if b.is_empty() {
             (Vec3::ZERO, 1.0)
@@ -178,7 +181,10 @@ impl Scene {
             (b.center(), (b.extent().length() * 0.5).max(1e-6))
         };
         let toward_eye = (cam.eye - center).normalize_or_zero();
-        let position = center + (toward_eye + Vec3::new(-0.5, 1.5, 0.0)).normalize() * radius * 2.5;
+        // Each component of the offset has the sign of the eye's (or is
+        // 0), so it never pulls the light across a plane the eye is off.
+        let lift = Vec3::new(0.5, 1.5, 0.0) * toward_eye.signum();
+        let position = center + (toward_eye + lift).normalize() * radius * 2.5;
         let d2 = (position - center).length_squared();
         PointLight {
             name: "default key light".to_string(),
@@ -229,6 +235,36 @@ mod tests {
                 ..RenderSettings::default()
             },
             warnings: Vec::new(),
+        }
+    }
+
+    /// A flat model in a plane x, y or z = const, either way up, is lit by
+    /// the default light on the side the default camera sees.
+    #[test]
+    fn the_default_light_is_on_the_cameras_side_of_a_flat_model() {
+        for axis in 0..3 {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            let corner = |a: f32, b: f32| {
+                let mut p = Vec3::splat(0.25);
+                p[u] = a;
+                p[v] = b;
+                p
+            };
+            let tri = [corner(0.0, 0.0), corner(1.0, 0.0), corner(0.0, 1.0)];
+            let mut s = box_scene(256, 256);
+            s.triangles = Triangles::new(vec![tri]);
+            let eye = s.default_camera().eye;
+            let light = s.default_light().position;
+            let side = |p: Vec3| (p[axis] - 0.25).signum();
+            assert_eq!(
+                side(eye),
+                side(light),
+                "plane {axis}: eye {eye}, light {light}"
+            );
+            assert!(
+                side(light) != 0.0,
+                "plane {axis}: light {light} in the plane"
+            );
         }
     }
 

@@ -29,6 +29,15 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         path: path.to_path_buf(),
         source,
     })?;
+    // A NUL never occurs in a text file: this is a binary file (a GLB or
+    // an image renamed, say), whose lossy text could parse as an empty
+    // scene.
+    if let Some(at) = bytes.iter().position(|&b| b == 0) {
+        return Err(SceneError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("not an OBJ text file: byte {at} is NUL (a binary file?)"),
+        });
+    }
     load_text(path, &String::from_utf8_lossy(&bytes))
 }
 
@@ -246,12 +255,16 @@ fn prescan(text: &str) -> Result<Prescan, String> {
     let mut scan = Prescan::default();
     let mut bad_normal: Option<String> = None;
     let (mut lines_skipped, mut points_skipped, mut empty_usemtl) = (0usize, 0usize, 0usize);
+    let mut unknown = Unknown::default();
+    let mut statements = 0usize;
     let mut out = Filtered::with_capacity(text.len());
     for (no, line) in records(text) {
         let line: &str = &line;
         let at = |msg: String| format!("line {no}: {msg}");
         let mut words = line.split_whitespace();
-        match words.next().unwrap_or("") {
+        let key = words.next().unwrap_or("");
+        statements += usize::from(!key.is_empty());
+        match key {
             "v" => {
                 let coloured = check_position(words).map_err(at)?;
                 seen.v += 1;
@@ -285,8 +298,19 @@ fn prescan(text: &str) -> Result<Prescan, String> {
                 push_named(&mut out.body, "usemtl", line);
             }
             "mtllib" => push_named(&mut out.libs, "mtllib", line),
-            _ => {}
+            "" => {}
+            k if IGNORED.contains(&k) => {}
+            k => unknown.add(k, no),
         }
+    }
+    if statements > 0 && unknown.count == statements {
+        return Err(format!(
+            "no OBJ statement in the file (line {}: `{}` is not one): is it an OBJ file?",
+            unknown.first_line, unknown.names[0]
+        ));
+    }
+    if let Some(w) = unknown.warning() {
+        scan.warnings.push(w);
     }
     scan.keep_normals = bad_normal.is_none();
     scan.filtered = out.finish(scan.keep_normals);
@@ -311,6 +335,64 @@ fn prescan(text: &str) -> Result<Prescan, String> {
         ));
     }
     Ok(scan)
+}
+
+/// Statements of the OBJ specification that carry nothing we draw
+/// (texture coordinates, smoothing and merging groups, display and
+/// rendering attributes) and are skipped without a word. Free-form
+/// geometry (`cstype`, `curv`, `surf`, ...) is not among them: a file of
+/// curves and surfaces renders without them, so it is reported.
+const IGNORED: &[&str] = &[
+    "vt",
+    "vp",
+    "s",
+    "mg",
+    "lod",
+    "usemap",
+    "maplib",
+    "shadow_obj",
+    "trace_obj",
+    "bevel",
+    "c_interp",
+    "d_interp",
+];
+
+/// Statements of unknown kinds: how many, the first few names, and the
+/// line of the first.
+#[derive(Debug, Default)]
+struct Unknown {
+    count: usize,
+    names: Vec<String>,
+    first_line: u32,
+}
+
+impl Unknown {
+    /// Names listed in the warning.
+    const LISTED: usize = 5;
+
+    fn add(&mut self, keyword: &str, line: u32) {
+        if self.count == 0 {
+            self.first_line = line;
+        }
+        self.count += 1;
+        if self.names.len() < Self::LISTED && !self.names.iter().any(|n| n == keyword) {
+            // A binary or foreign file's "keywords" can be long: cut them.
+            self.names.push(keyword.chars().take(16).collect());
+        }
+    }
+
+    fn warning(&self) -> Option<String> {
+        if self.count == 0 {
+            return None;
+        }
+        let names: Vec<String> = self.names.iter().map(|n| format!("`{n}`")).collect();
+        Some(format!(
+            "{} statements of unknown or unsupported kinds skipped, the first on line {} ({})",
+            self.count,
+            self.first_line,
+            names.join(", ")
+        ))
+    }
 }
 
 /// `v x y z`, `v x y z w` or `v x y z r g b` (the colour is ignored): the
