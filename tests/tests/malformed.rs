@@ -547,6 +547,24 @@ fn scene_file_errors_name_the_key() {
             "[[mesh]]\nfile = \"tri.obj\"\nrotate = { axis = [0, 0, 0], angle = 3 }\n",
             &["mesh[0].rotate.axis must not be zero"],
         ),
+        // Values f32 cannot hold are named as written, not as the 0 or inf
+        // they would round to.
+        (
+            "[[mesh]]\nfile = \"tri.obj\"\nscale = [1e-300, 1, 1]\n",
+            &["mesh[0].scale[0]: 1e-300 is outside the range of f32"],
+        ),
+        (
+            "[[mesh]]\nfile = \"tri.obj\"\nrotate = { axis = [1e-300, 0, 0], angle = 90 }\n",
+            &["mesh[0].rotate.axis[0]: 1e-300 is outside"],
+        ),
+        (
+            "[[light]]\nposition = [1e300, 0, 0]\nintensity = 1\n",
+            &["light[0].position[0]: 1e300 is outside"],
+        ),
+        (
+            "[camera]\neye = [0, 0, 0]\ntarget = [0, 0, 1]\nvfov = 1e-300\n",
+            &["camera.vfov: 1e-300 is outside"],
+        ),
         (
             "[[mesh]]\nfile = \"tri.obj\"\nmaterial = \"nope\"\n",
             &["mesh[0].material: `nope` names no [[material]]"],

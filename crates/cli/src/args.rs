@@ -56,10 +56,10 @@ pub struct CompareArgs {
     #[arg(long, requires = "reference_visibility")]
     pub per_light: bool,
     /// Lower penumbra bound on the reference visibility, in [0, 1].
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, requires = "reference_visibility")]
     pub penumbra_lo: f32,
     /// Upper penumbra bound on the reference visibility, in [0, 1].
-    #[arg(long, default_value_t = 0.98)]
+    #[arg(long, default_value_t = 0.98, requires = "reference_visibility")]
     pub penumbra_hi: f32,
     /// Write an error heat map PNG here.
     #[arg(long)]

@@ -21,7 +21,11 @@ struct Penumbra {
 pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
     let (lo, hi) = (args.penumbra_lo, args.penumbra_hi);
     anyhow::ensure!(
-        lo.is_finite() && hi.is_finite() && lo < hi,
+        (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi),
+        "--penumbra-lo {lo} and --penumbra-hi {hi} must lie in [0, 1] (visibility is a fraction)"
+    );
+    anyhow::ensure!(
+        lo < hi,
         "--penumbra-lo {lo} must be below --penumbra-hi {hi}"
     );
     let image = output::read_image(&args.image)?;

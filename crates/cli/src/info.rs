@@ -61,7 +61,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "objects": objects,
             "lights": lights,
             "camera": {"eye": camera.eye.to_array(), "target": camera.target.to_array(), "up": camera.up.to_array(), "vfov_deg": camera.vfov_deg},
-            "bounds": {"min": b.min.to_array(), "max": b.max.to_array()},
+            "bounds": (!b.is_empty()).then(|| json!({"min": b.min.to_array(), "max": b.max.to_array()})),
             "suggested_cc": mesh.cc,
             "step": mesh.lattice.as_ref().ok().map(Lattice::h),
             "lattice_dims": mesh.lattice.as_ref().ok().map(Lattice::dims),
@@ -100,22 +100,38 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     for l in &scene.lights {
         writeln!(
             out,
-            "light    {}: position {:?}, intensity {:?}",
+            "light    {}: position {}, intensity {}",
             l.name, l.position, l.intensity
         )?;
     }
     writeln!(
         out,
-        "camera   eye {:?} target {:?} up {:?} vfov {}",
+        "camera   eye {} target {} up {} vfov {}",
         camera.eye, camera.target, camera.up, camera.vfov_deg
     )?;
-    writeln!(
-        out,
-        "bounds   {:?} .. {:?} (extent {:?})",
-        b.min,
-        b.max,
-        b.extent()
-    )?;
+    // No triangles, no bounds: and no light mesh to describe.
+    if b.is_empty() {
+        writeln!(out, "bounds   none (no triangles)")?;
+    } else {
+        writeln!(
+            out,
+            "bounds   {} .. {} (extent {})",
+            b.min,
+            b.max,
+            b.extent()
+        )?;
+        describe_mesh(out, &mesh)?;
+    }
+    for line in plan {
+        writeln!(out, "plan     {line}")?;
+    }
+    for n in notes {
+        writeln!(out, "note     {n}")?;
+    }
+    Ok(())
+}
+
+fn describe_mesh(out: &mut impl Write, mesh: &MeshSuggestion) -> std::io::Result<()> {
     match &mesh.lattice {
         Ok(l) => {
             writeln!(out, "light mesh: CC = {} gives step h = {}", mesh.cc, l.h())?;
@@ -132,12 +148,6 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "light mesh: CC = {} is refused by render: {e}",
             mesh.cc
         )?,
-    }
-    for line in plan {
-        writeln!(out, "plan     {line}")?;
-    }
-    for n in notes {
-        writeln!(out, "note     {n}")?;
     }
     Ok(())
 }

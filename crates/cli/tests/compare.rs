@@ -188,6 +188,40 @@ fn size_mismatch_names_both_files_and_sizes() {
     assert!(err.contains("big.exr is 5x3"), "{err}");
 }
 
+/// Penumbra bounds outside [0, 1] are refused (2 counted 61 % of a
+/// render as penumbra), and bounds without a reference visibility, which
+/// nothing would read, are a usage error instead of silently ignored.
+#[test]
+fn penumbra_bounds_are_checked_and_need_a_reference_visibility() {
+    let tmp = temp_dir("bounds");
+    let dir = tmp.path();
+    let (a, v) = (dir.join("a.exr"), dir.join("v.exr"));
+    write_exr(&a, 4, 3, vec![Vec3::ZERO; 12]);
+    write_exr(&v, 4, 3, vec![Vec3::splat(0.5); 12]);
+    let run = |extra: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_lmm-cli"));
+        cmd.arg("compare").arg(&a).arg(&a).args(extra);
+        cmd.output().expect("run lmm-cli")
+    };
+    let vis = v.to_str().expect("utf8");
+    let out = run(&["--reference-visibility", vis, "--penumbra-hi", "2"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stdout(&out));
+    assert!(
+        stderr(&out).contains("must lie in [0, 1]"),
+        "{}",
+        stderr(&out)
+    );
+    let out = run(&["--penumbra-lo", "0.1"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stdout(&out));
+    assert!(
+        stderr(&out).contains("--reference-visibility"),
+        "{}",
+        stderr(&out)
+    );
+    let out = run(&["--reference-visibility", vis, "--penumbra-lo", "0.1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
 #[test]
 fn a_missing_file_is_named() {
     let tmp = temp_dir("missing");

@@ -11,6 +11,8 @@ use rayon::prelude::*;
 
 use crate::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
 
+/// The note of a scene without triangles.
+pub(crate) const NO_TRIANGLES: &str = "the scene has no triangles";
 /// Triangles a scene may hold, instances included: about 5 GiB for the
 /// triangles, normals and tables alone, before any accelerator.
 pub(crate) const MAX_TRIANGLES: usize = 1 << 26;
@@ -265,7 +267,7 @@ impl SceneBuilder {
             )));
         }
         if self.tris.is_empty() {
-            self.warn("the scene has no triangles");
+            self.warn(NO_TRIANGLES);
         }
         // Objects in parallel: on the garden (150 objects, 231,672
         // triangles) this is 300 M instructions, a sixth of the load.

@@ -15,7 +15,7 @@ use std::rc::Rc;
 use glam::{DVec3, Mat3, Mat4, Quat, Vec3};
 use serde::Deserialize;
 
-use super::builder::{SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES};
+use super::builder::{SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES, NO_TRIANGLES};
 use crate::effects::ShadowMode;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
 
@@ -180,8 +180,10 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         source,
     })?;
     let mut b = SceneBuilder::new(path);
-    let file: SceneFile =
-        toml::from_str(&text).map_err(|e| b.invalid(e.to_string().trim_end().to_string()))?;
+    let syntax = |e: toml::de::Error| b.invalid(e.to_string().trim_end().to_string());
+    let value: toml::Value = toml::from_str(&text).map_err(syntax)?;
+    check_f32_range("", &value).map_err(|m| b.invalid(m))?;
+    let file: SceneFile = toml::from_str(&text).map_err(syntax)?;
     validate(&file).map_err(|m| b.invalid(m))?;
 
     let dir = path.parent().unwrap_or(Path::new(""));
@@ -234,6 +236,13 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         let file_id = Rc::as_ptr(scene);
         if warned.insert(file_id) {
             for w in &scene.warnings {
+                // The scene's own note follows if nothing else adds a
+                // triangle; this one says which mesh is empty.
+                let w = if w == NO_TRIANGLES {
+                    "the mesh has no triangles"
+                } else {
+                    w
+                };
                 b.warn(format!("{}: {w}", entry.file.display()));
             }
         }
@@ -397,6 +406,39 @@ fn validate_render(r: &RenderTable) -> Result<(), String> {
         colour("render.background", bg)?;
     }
     Ok(())
+}
+
+/// Every number is read into an f32: one that rounds to 0 or to infinity
+/// there (a scale of 1e-300, a light at 1e300) is refused with the value
+/// the file gave, rather than reported later as the 0 or inf it became.
+fn check_f32_range(key: &str, v: &toml::Value) -> Result<(), String> {
+    let at = |k: &str| {
+        if key.is_empty() {
+            k.to_string()
+        } else {
+            format!("{key}.{k}")
+        }
+    };
+    match v {
+        toml::Value::Float(f) => {
+            let g = *f as f32;
+            if f.is_finite() && (!g.is_finite() || (g == 0.0 && *f != 0.0)) {
+                return Err(format!(
+                    "{key}: {f:e} is outside the range of f32, which lightmesh computes in \
+                     (magnitudes from about 1.4e-45 to 3.4e38)"
+                ));
+            }
+            Ok(())
+        }
+        toml::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, item)| check_f32_range(&format!("{key}[{i}]"), item)),
+        toml::Value::Table(t) => t
+            .iter()
+            .try_for_each(|(k, item)| check_f32_range(&at(k), item)),
+        _ => Ok(()),
+    }
 }
 
 fn finite(key: &str, v: f32) -> Result<(), String> {
