@@ -18,7 +18,7 @@ struct Penumbra {
     metrics: Option<Metrics>,
 }
 
-pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
+pub fn run(args: &CompareArgs, out: &mut impl Write) -> anyhow::Result<()> {
     let (lo, hi) = (args.penumbra_lo, args.penumbra_hi);
     anyhow::ensure!(
         (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi),
@@ -28,6 +28,10 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
         lo < hi,
         "--penumbra-lo {lo} must be below --penumbra-hi {hi}"
     );
+    // Before the work: a heat map that could not be written is found now.
+    if let Some(path) = &args.heatmap {
+        output::check_destination(path)?;
+    }
     let image = output::read_image(&args.image)?;
     let reference = output::read_image(&args.reference)?;
     same_size(&image, &args.image, &reference, &args.reference)?;
@@ -90,7 +94,6 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<()> {
         output::write_srgb8(&map, image.width, image.height, path)
             .with_context(|| format!("writing the heat map {}", path.display()))?;
     }
-    let out = &mut std::io::stdout().lock();
     if args.json {
         print_json(out, args, &image, &whole, penumbra.as_ref(), scale)
     } else {

@@ -8,7 +8,7 @@ use shading::pipeline::{complete_scene, Method};
 
 use crate::args::InfoArgs;
 
-pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
+pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
     let mut scene = shading::load_scene(&args.scene)?;
     let mut notes = complete_scene(&mut scene)?;
     let b = scene.bounds();
@@ -17,7 +17,6 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     if let Ok(lattice) = &mesh.lattice {
         notes.extend(elongation_note(b, lattice));
     }
-    let out = &mut std::io::stdout().lock();
     let requested = scene.shadow_modes();
     let camera = scene.camera.unwrap_or_else(|| scene.default_camera());
     // Planned as `render --method lmm --cc <the CC printed>` plans it: the

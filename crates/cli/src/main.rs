@@ -14,6 +14,7 @@ mod summary;
 use std::io::Write;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches};
 
 fn main() -> ExitCode {
@@ -128,6 +129,9 @@ fn cannot_write_trace(path: &std::path::Path, e: impl std::fmt::Display) -> anyh
 }
 
 fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
+    // Everything for stdout is gathered first, so that a failure to write
+    // it (a full disk, a closed pipe) is one error that says where.
+    let mut out = Vec::new();
     match args.command {
         args::Command::Render(r) => {
             if let Some(n) = r.threads {
@@ -138,7 +142,6 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
             let job = r.to_job();
             let bar = progress::Bar::new(args.quiet || r.json);
             let (report, _frame) = shading::pipeline::run(&job, &bar)?;
-            let out = &mut std::io::stdout().lock();
             if r.json {
                 writeln!(
                     out,
@@ -146,15 +149,14 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
                     serde_json::to_string_pretty(&summary::json(&report))?
                 )?;
             } else if !args.quiet {
-                summary::print(out, &report)?;
+                summary::print(&mut out, &report)?;
             }
         }
-        args::Command::Info(i) => info::run(&i)?,
-        args::Command::Compare(c) => compare::run(&c)?,
+        args::Command::Info(i) => info::run(&i, &mut out)?,
+        args::Command::Compare(c) => compare::run(&c, &mut out)?,
         args::Command::Assemble(a) => {
             shading::output::assemble(&a.parts, &a.out)?;
             if !args.quiet {
-                let out = &mut std::io::stdout().lock();
                 writeln!(
                     out,
                     "wrote {} from {} parts",
@@ -164,5 +166,10 @@ fn run(args: args::Cli) -> anyhow::Result<ExitCode> {
             }
         }
     }
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(&out)
+        .and_then(|()| stdout.flush())
+        .context("writing to standard output")?;
     Ok(ExitCode::SUCCESS)
 }

@@ -69,14 +69,19 @@ pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
     let render_s = secs(t.render).max(1e-9);
     writeln!(
         out,
-        "rays     primary {}  shadow {}  reflection {}  ({:.2} M queries/s of the render, with LMM's short rays and parity segments)",
+        "rays     primary {}  shadow {}  reflection {}  ({:.2} M queries/s of the render{})",
         c.primary_rays,
         v.shadow_rays,
         c.reflection_rays,
         (c.primary_rays + v.shadow_rays + c.reflection_rays + v.short_rays + v.parity_segments)
             as f64
             / render_s
-            / 1e6
+            / 1e6,
+        if v.short_rays + v.parity_segments > 0 {
+            ", with LMM's short rays and parity segments"
+        } else {
+            ""
+        }
     )?;
     if v.short_rays + v.parity_segments + v.lit_classes + v.sets > 0 {
         writeln!(

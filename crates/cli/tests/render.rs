@@ -764,3 +764,58 @@ fn options_the_method_does_not_read_are_warned_about() {
     );
     assert_eq!(warnings(&[]), none);
 }
+
+/// Output that cannot be written says where it was going: a full
+/// standard output (it said only "No space left on device"), a compare
+/// input of an extension lightmesh does not read, and a template
+/// directory that is a file (it said "File exists").
+#[test]
+fn unwritable_or_unreadable_places_are_named() {
+    if let Ok(full) = std::fs::File::create("/dev/full") {
+        let o = Command::new(env!("CARGO_BIN_EXE_lmm-cli"))
+            .current_dir(workspace())
+            .args(["info", "scenes/spot.toml"])
+            .stdout(full)
+            .output()
+            .expect("run lmm-cli");
+        assert_eq!(o.status.code(), Some(1));
+        assert!(
+            text(&o.stderr).contains("writing to standard output"),
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let o = lmm(&["compare", "scenes/spot.toml", "scenes/spot.toml"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("spot.toml: unknown image extension"),
+        "{}",
+        text(&o.stderr)
+    );
+    let tmp = temp("template-file");
+    let file = tmp.path().join("not-a-dir");
+    std::fs::write(&file, "x").expect("write");
+    let out = tmp.path().join("out.png");
+    let o = lmm(&[
+        "render",
+        "scenes/spot.toml",
+        "--method",
+        "lmm",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--templates-dir",
+        file.to_str().expect("utf8"),
+        "--ns",
+        "2",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("it exists and is not a directory"),
+        "{}",
+        text(&o.stdout)
+    );
+}

@@ -65,6 +65,9 @@ pub struct Image {
 /// colour over a transparent pixel is not what anyone sees, and
 /// compositing it onto a guessed background would make the numbers up.
 pub fn read_image(path: &Path) -> Result<Image, OutputError> {
+    // The image crate's own message quotes the extension oddly and lists
+    // formats lightmesh does not write.
+    ImageFormat::of(path)?;
     let err = |source| OutputError::Read {
         path: path.to_path_buf(),
         source,

@@ -154,7 +154,15 @@ pub fn load_or_generate(dir: &Path, params: Params) -> Result<(Template, Origin)
             let written = fs::create_dir_all(dir)
                 .map_err(|source| TemplateError::Dir {
                     path: dir.to_path_buf(),
-                    source,
+                    // "File exists" would say the opposite of the problem.
+                    source: if source.kind() == io::ErrorKind::AlreadyExists {
+                        io::Error::new(
+                            io::ErrorKind::NotADirectory,
+                            "it exists and is not a directory",
+                        )
+                    } else {
+                        source
+                    },
                 })
                 .and_then(|()| t.write_to(&path));
             let origin = match written {
