@@ -3,9 +3,9 @@
 //! Main types: the [`Accelerator`] trait (nearest hit, any-hit occlusion on a
 //! segment, and the surface crossings of a segment for LMM's parity test),
 //! [`BruteForce`] (the reference every other implementation is tested
-//! against), [`UniformGrid`] and the paper's two-level [`NestedGrid`], and
-//! [`build_accelerator`], the single place where an [`AccelKind`] chosen at
-//! run time becomes an implementation.
+//! against), [`UniformGrid`], the paper's two-level [`NestedGrid`] and a
+//! 4-wide [`Bvh`], and [`build_accelerator`], the single place where an
+//! [`AccelKind`] chosen at run time becomes an implementation.
 //!
 //! The grids cost roughly in proportion to the length of the segment they
 //! walk (3D-DDA with early exit), which is what the Light Meshes Method needs
