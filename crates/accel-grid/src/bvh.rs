@@ -1,5 +1,6 @@
 //! A bounding volume hierarchy: binary, built top-down by the surface area
-//! heuristic over binned centroids, traversed nearest child first.
+//! heuristic over binned centroids, then collapsed to nodes of four
+//! children; nearest hits are searched nearest child first.
 //!
 //! Written here rather than taken from the `bvh` crate: its traversal
 //! returns the candidate shapes in a `Vec` (an allocation per ray) or in no
@@ -162,11 +163,14 @@ impl Bvh {
     }
 
     /// Calls `leaf(first, count)` for the leaves whose boxes the ray meets
-    /// in `[t_min, bound()]`, nearer boxes first, until it breaks. `bound`
-    /// is read before each box test, so a nearest-hit query narrows it as
-    /// hits are found.
+    /// in `[t_min, bound()]`, until it breaks: nearer boxes first when
+    /// `ORDERED` (a nearest-hit query, which narrows `bound` as it finds
+    /// hits; `bound` is read before each box test), else in no particular
+    /// order. Unordered, an any-hit or crossings query spends nothing on
+    /// sorting: 9 % fewer of the garden's render instructions with every
+    /// shadow ray through the BVH, 5 % on the child park.
     #[inline(always)]
-    fn walk(
+    fn walk<const ORDERED: bool>(
         &self,
         ray: &Ray,
         t_min: f32,
@@ -204,6 +208,14 @@ impl Bvh {
                         next = nearest;
                         continue;
                     }
+                    if !ORDERED {
+                        while hits != 0 {
+                            stack.push(at(hits.trailing_zeros() as usize));
+                            hits &= hits - 1;
+                        }
+                        next = nearest;
+                        continue;
+                    }
                     let mut others = [ChildRef::default(); 3];
                     let mut n = 0;
                     while hits != 0 {
@@ -215,9 +227,18 @@ impl Bvh {
                         others[n] = c;
                         n += 1;
                     }
-                    let others = &mut others[..n];
-                    others.sort_unstable_by(|a, b| b.t.total_cmp(&a.t));
-                    for &c in others.iter() {
+                    // Farthest first, by hand: a library sort of at most
+                    // three entries cost more than the box test.
+                    if n == 3 && others[1].t < others[2].t {
+                        others.swap(1, 2);
+                    }
+                    if others[0].t < others[1].t {
+                        others.swap(0, 1);
+                    }
+                    if n == 3 && others[1].t < others[2].t {
+                        others.swap(1, 2);
+                    }
+                    for &c in &others[..n] {
                         stack.push(c);
                     }
                     next = nearest;
@@ -249,7 +270,7 @@ impl Accelerator for Bvh {
         // Inclusive of the best t: a tie with a smaller id must still be
         // found, as brute force (which tests in id order) finds it.
         let bound = || best.get().map_or(t_max, |b| b.t);
-        self.walk(ray, t_min, bound, |first, count| {
+        self.walk::<true>(ray, t_min, bound, |first, count| {
             let mut b = best.get();
             for i in first..first + count {
                 // The full range, as in the grids: the test rejects a
@@ -267,7 +288,7 @@ impl Accelerator for Bvh {
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         let w = WatertightRay::new(ray);
         let mut found = false;
-        self.walk(
+        self.walk::<false>(
             ray,
             t_min,
             || t_max,
@@ -287,7 +308,7 @@ impl Accelerator for Bvh {
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
         let w = WatertightRay::new(ray);
-        self.walk(
+        self.walk::<false>(
             ray,
             t_min,
             || t_max,
