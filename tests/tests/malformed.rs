@@ -404,6 +404,13 @@ fn files_that_are_not_obj_are_errors_and_unknown_statements_a_warning() {
     // Only comments, or nothing: a valid, empty OBJ, not an error.
     let p = tmp.write("comments.obj", "# nothing here\n\n");
     assert_loads(&p, 0, &[]);
+    // NUL padding after the text and a UTF-8 byte order mark are not
+    // part of the OBJ: the triangle loads, without a warning.
+    let mut padded = format!("\u{feff}{TRIANGLE_OBJ}f 1 2 3\n").into_bytes();
+    padded.extend([0u8; 16]);
+    let p = tmp.write("padded.obj", padded);
+    let s = assert_loads(&p, 1, &[]);
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
 }
 
 /// A glTF with one triangle mesh whose positions and indices are given,

@@ -376,20 +376,52 @@ impl BoxRay {
             (Vec4::from_array(node.bounds[row]) - self.origin[k]) * self.inv_dir[k]
         };
         let [(nx, fx), (ny, fy), (nz, fz)] = self.rows;
-        // _mm_max_ps(a, b) is b when either is NaN: the last operand is
-        // never NaN, so a NaN term is dropped, not propagated.
-        let near = plane(nx, 0)
-            .max(plane(ny, 1))
-            .max(plane(nz, 2))
-            .max(Vec4::splat(t_min));
-        let far = plane(fx, 0).min(plane(fy, 1)).min(plane(fz, 2));
+        // The last operand of each chain is never NaN, so a NaN term is
+        // dropped, not propagated (see `max_or_second`).
+        let near = max_or_second(plane(nx, 0), plane(ny, 1));
+        let near = max_or_second(max_or_second(near, plane(nz, 2)), Vec4::splat(t_min));
+        let far = min_or_second(min_or_second(plane(fx, 0), plane(fy, 1)), plane(fz, 2));
         // Widened away from zero on either side; an empty lane's -inf
         // stays -inf (far + |far| w would make it NaN, then t_max).
-        let far = (far * (1.0 + SLAB_WIDEN))
-            .max(far * (1.0 - SLAB_WIDEN))
-            .min(Vec4::splat(t_max));
+        let far = max_or_second(far * (1.0 + SLAB_WIDEN), far * (1.0 - SLAB_WIDEN));
+        let far = min_or_second(far, Vec4::splat(t_max));
         (near.cmple(far).bitmask(), near.to_array())
     }
+}
+
+/// Lanewise `a` where `a > b`, else `b`: so `b` whenever either is NaN, on
+/// every target; the slab test relies on a NaN term being dropped. With
+/// SSE that is exactly `maxps`, which glam's `max` is. Elsewhere glam's
+/// `max` may return the NaN (`vmaxq_f32` on ARM), so the comparison is
+/// spelt out; written that way with SSE too, LLVM does not fold it back
+/// into `maxps` and the garden's render took 23 % more instructions.
+#[inline(always)]
+fn max_or_second(a: Vec4, b: Vec4) -> Vec4 {
+    if cfg!(target_feature = "sse2") {
+        a.max(b)
+    } else {
+        spelt_max(a, b)
+    }
+}
+
+/// Lanewise `a` where `a < b`, else `b` (see [`max_or_second`]).
+#[inline(always)]
+fn min_or_second(a: Vec4, b: Vec4) -> Vec4 {
+    if cfg!(target_feature = "sse2") {
+        a.min(b)
+    } else {
+        spelt_min(a, b)
+    }
+}
+
+#[inline(always)]
+fn spelt_max(a: Vec4, b: Vec4) -> Vec4 {
+    Vec4::select(a.cmpgt(b), a, b)
+}
+
+#[inline(always)]
+fn spelt_min(a: Vec4, b: Vec4) -> Vec4 {
+    Vec4::select(a.cmplt(b), a, b)
 }
 
 /// A box in SIMD registers, for the build (empty: `lo > hi`).
@@ -872,6 +904,36 @@ mod tests {
                 assert_agrees(&bvh, &brute, &Ray::new(o, d), 0.0, f32::INFINITY);
                 let o = Vec3::splat(c) + 0.5 * d;
                 assert_agrees(&bvh, &brute, &Ray::new(o, d), 0.0, f32::INFINITY);
+            }
+        }
+    }
+
+    /// The slab test's max and min take the second operand when either is
+    /// NaN, whichever way they are computed on this target: the spelt-out
+    /// form (other targets) and the one used here agree bit for bit.
+    #[test]
+    fn slab_max_and_min_take_the_second_operand_on_nan() {
+        let vals = [
+            f32::NAN,
+            -1.0,
+            0.0,
+            -0.0,
+            2.5,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        for &x in &vals {
+            for &y in &vals {
+                let (a, b) = (Vec4::splat(x), Vec4::splat(y));
+                for (got, spelt) in [
+                    (max_or_second(a, b), spelt_max(a, b)),
+                    (min_or_second(a, b), spelt_min(a, b)),
+                ] {
+                    if x.is_nan() || y.is_nan() {
+                        assert_eq!(got.x.to_bits(), y.to_bits(), "{x} {y}");
+                    }
+                    assert_eq!(got.x.to_bits(), spelt.x.to_bits(), "{x} {y}");
+                }
             }
         }
     }

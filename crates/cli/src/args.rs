@@ -55,10 +55,12 @@ pub struct CompareArgs {
     /// where the grey mean reads "lit by one light of two" as 0.5.
     #[arg(long, requires = "reference_visibility")]
     pub per_light: bool,
-    /// Lower penumbra bound on the reference visibility, in [0, 1].
+    /// Lower penumbra bound on the reference visibility (exclusive; below
+    /// 0 takes in the umbra).
     #[arg(long, default_value_t = 0.02, requires = "reference_visibility")]
     pub penumbra_lo: f32,
-    /// Upper penumbra bound on the reference visibility, in [0, 1].
+    /// Upper penumbra bound on the reference visibility (exclusive; above
+    /// 1 takes in the lit pixels).
     #[arg(long, default_value_t = 0.98, requires = "reference_visibility")]
     pub penumbra_hi: f32,
     /// Write an error heat map PNG here.

@@ -20,13 +20,11 @@ struct Penumbra {
 
 pub fn run(args: &CompareArgs, out: &mut impl Write) -> anyhow::Result<()> {
     let (lo, hi) = (args.penumbra_lo, args.penumbra_hi);
+    // Bounds outside [0, 1] are allowed: the region is open, so a bound
+    // below 0 or above 1 is how the umbra or the lit pixels are taken in.
     anyhow::ensure!(
-        (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi),
-        "--penumbra-lo {lo} and --penumbra-hi {hi} must lie in [0, 1] (visibility is a fraction)"
-    );
-    anyhow::ensure!(
-        lo < hi,
-        "--penumbra-lo {lo} must be below --penumbra-hi {hi}"
+        lo.is_finite() && hi.is_finite() && lo < hi,
+        "--penumbra-lo {lo} must be below --penumbra-hi {hi}, both finite"
     );
     // Before the work: a heat map that could not be written is found now.
     if let Some(path) = &args.heatmap {

@@ -35,6 +35,8 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
     )
     .describe(&scene, Method::Lmm(lmm).soft_name());
     if args.json {
+        // No triangles, no bounds and no light mesh, as in the text.
+        let lattice = mesh.lattice.as_ref().ok().filter(|_| !b.is_empty());
         let objects: Vec<_> = scene
             .objects
             .iter()
@@ -62,9 +64,9 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
             "camera": {"eye": camera.eye.to_array(), "target": camera.target.to_array(), "up": camera.up.to_array(), "vfov_deg": camera.vfov_deg},
             "bounds": (!b.is_empty()).then(|| json!({"min": b.min.to_array(), "max": b.max.to_array()})),
             "suggested_cc": mesh.cc,
-            "step": mesh.lattice.as_ref().ok().map(Lattice::h),
-            "lattice_dims": mesh.lattice.as_ref().ok().map(Lattice::dims),
-            "lattice_points": mesh.lattice.as_ref().ok().map(Lattice::points_total),
+            "step": lattice.map(Lattice::h),
+            "lattice_dims": lattice.map(Lattice::dims),
+            "lattice_points": lattice.map(Lattice::points_total),
             "light_mesh_refused": mesh.lattice.as_ref().err().map(ToString::to_string),
             "plan": plan,
             "notes": notes,

@@ -39,7 +39,7 @@ pub fn print(out: &mut dyn Write, r: &RenderReport) -> std::io::Result<()> {
     for line in &r.plan {
         writeln!(out, "plan     {line}")?;
     }
-    let structure = if r.accel.nodes > 0 {
+    let structure = if r.accel.kind == "bvh" {
         format!("{} nodes", r.accel.nodes)
     } else {
         format!(

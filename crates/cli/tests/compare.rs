@@ -188,9 +188,10 @@ fn size_mismatch_names_both_files_and_sizes() {
     assert!(err.contains("big.exr is 5x3"), "{err}");
 }
 
-/// Penumbra bounds outside [0, 1] are refused (2 counted 61 % of a
-/// render as penumbra), and bounds without a reference visibility, which
-/// nothing would read, are a usage error instead of silently ignored.
+/// Penumbra bounds must be finite and ordered; outside [0, 1] they take in
+/// the umbra or the lit pixels (the region is open). Bounds without a
+/// reference visibility, which nothing would read, are a usage error
+/// instead of silently ignored.
 #[test]
 fn penumbra_bounds_are_checked_and_need_a_reference_visibility() {
     let tmp = temp_dir("bounds");
@@ -204,13 +205,20 @@ fn penumbra_bounds_are_checked_and_need_a_reference_visibility() {
         cmd.output().expect("run lmm-cli")
     };
     let vis = v.to_str().expect("utf8");
-    let out = run(&["--reference-visibility", vis, "--penumbra-hi", "2"]);
+    let out = run(&["--reference-visibility", vis, "--penumbra-hi", "inf"]);
     assert_eq!(out.status.code(), Some(1), "{}", stdout(&out));
-    assert!(
-        stderr(&out).contains("must lie in [0, 1]"),
-        "{}",
-        stderr(&out)
-    );
+    assert!(stderr(&out).contains("both finite"), "{}", stderr(&out));
+    let out = run(&[
+        "--reference-visibility",
+        vis,
+        "--penumbra-lo=-0.01",
+        "--penumbra-hi",
+        "1.01",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(penumbra_pixels(&v), 12, "{v}");
     let out = run(&["--penumbra-lo", "0.1"]);
     assert_eq!(out.status.code(), Some(2), "{}", stdout(&out));
     assert!(

@@ -219,7 +219,15 @@ impl WatertightRay {
             org_k: [org[kx], org[ky], org[kz]].map(Vec4::splat),
             sx: Vec4::splat(d[kx] / dz),
             sy: Vec4::splat(d[ky] / dz),
-            sz: Vec4::splat(1.0 / dz),
+            // A non-finite ray hits nothing (`exact` tests sz): with an
+            // infinite direction 1 / dz is 0 and every hit would be at
+            // t = 0, which the accelerators, refusing such rays before
+            // any test, would not find.
+            sz: Vec4::splat(if d.is_finite() && org.is_finite() {
+                1.0 / dz
+            } else {
+                f32::NAN
+            }),
         }
     }
 
@@ -442,6 +450,36 @@ fn owns_edge(p: DVec2, q: DVec2, det: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A ray with an infinite or NaN direction or origin hits nothing, as
+    /// every accelerator answers it (an infinite direction gave brute force
+    /// a hit at t = 0).
+    #[test]
+    fn non_finite_rays_hit_nothing() {
+        let tri = [
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 1.0),
+        ];
+        let o = Vec3::new(0.25, 0.0, 0.25);
+        for (o, d) in [
+            (o, Vec3::new(0.0, f32::INFINITY, 0.0)),
+            (o, Vec3::new(0.0, f32::NAN, 0.0)),
+            (Vec3::new(0.25, f32::NEG_INFINITY, 0.25), Vec3::Y),
+            (Vec3::new(f32::NAN, 0.0, 0.25), Vec3::Y),
+        ] {
+            let w = WatertightRay::new(&Ray::new(o, d));
+            assert_eq!(w.intersect(&tri, -1.0, 1.0), None, "{o} {d}");
+            assert_eq!(
+                w.crossing(&tri, f32::NEG_INFINITY, f32::INFINITY),
+                None,
+                "{o} {d}"
+            );
+        }
+        // The finite ray along the same line does hit.
+        let w = WatertightRay::new(&Ray::new(o, Vec3::Y));
+        assert!(w.intersect(&tri, 0.0, 2.0).is_some());
+    }
 
     #[test]
     fn unit_direction_survives_tiny_vectors_and_refuses_no_direction() {

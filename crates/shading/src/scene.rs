@@ -167,11 +167,11 @@ impl Scene {
         }
     }
 
-    /// A white key light above, in front of and to the right of the scene
-    /// as its camera (or the default camera) sees it, bright enough to light the bounds'
-    /// centre with unit irradiance. It lies on the camera's side of every
-    /// axis plane through the centre, so a flat model in any such plane is
-    /// lit on the side the camera sees.
+    /// A white key light beside the eye of the scene's camera (or the
+    /// default camera), raised along +y, bright enough to light the bounds'
+    /// centre with unit irradiance. It lies on the eye's side of every
+    /// axis plane through the centre that the eye is off, so a flat model
+    /// in such a plane is lit on the side the camera sees.
     pub fn default_light(&self) -> PointLight {
         let cam = self.camera.unwrap_or_else(|| self.default_camera());
         let b = self.bounds();
@@ -181,8 +181,9 @@ impl Scene {
             (b.center(), (b.extent().length() * 0.5).max(1e-6))
         };
         let toward_eye = (cam.eye - center).normalize_or_zero();
-        // Each component of the offset has the sign of the eye's (or is
-        // 0), so it never pulls the light across a plane the eye is off.
+        // Each component of the offset has the sign of the eye's offset
+        // from the centre (signum: +1 for +0), so it never pulls the light
+        // across a plane the eye is off.
         let lift = Vec3::new(0.5, 1.5, 0.0) * toward_eye.signum();
         let position = center + (toward_eye + lift).normalize() * radius * 2.5;
         let d2 = (position - center).length_squared();

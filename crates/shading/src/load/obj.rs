@@ -29,16 +29,24 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         path: path.to_path_buf(),
         source,
     })?;
-    // A NUL never occurs in a text file: this is a binary file (a GLB or
-    // an image renamed, say), whose lossy text could parse as an empty
-    // scene.
+    // NUL padding after the text (a preallocated or truncated file) is
+    // dropped; a NUL inside it never occurs in text: a binary file (a GLB
+    // or an image renamed) or UTF-16, whose lossy text could parse as an
+    // empty scene.
+    let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
+    let bytes = &bytes[..end];
     if let Some(at) = bytes.iter().position(|&b| b == 0) {
         return Err(SceneError::Invalid {
             path: path.to_path_buf(),
-            message: format!("not an OBJ text file: byte {at} is NUL (a binary file?)"),
+            message: format!(
+                "not an OBJ text file: byte {at} is NUL (a binary file, or text in UTF-16?)"
+            ),
         });
     }
-    load_text(path, &String::from_utf8_lossy(&bytes))
+    let text = String::from_utf8_lossy(bytes);
+    // A UTF-8 byte order mark (some Windows tools write one) is not part
+    // of the first statement.
+    load_text(path, text.strip_prefix('\u{feff}').unwrap_or(&text))
 }
 
 /// The scene of the OBJ `text` of the file `path`, which messages name and
@@ -386,8 +394,9 @@ impl Unknown {
             return None;
         }
         let names: Vec<String> = self.names.iter().map(|n| format!("`{n}`")).collect();
+        let s = if self.count == 1 { "" } else { "s" };
         Some(format!(
-            "{} statements of unknown or unsupported kinds skipped, the first on line {} ({})",
+            "{} statement{s} of unknown or unsupported kinds skipped, the first on line {} ({})",
             self.count,
             self.first_line,
             names.join(", ")
