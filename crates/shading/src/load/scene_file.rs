@@ -181,9 +181,11 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     })?;
     let mut b = SceneBuilder::new(path);
     let syntax = |e: toml::de::Error| b.invalid(e.to_string().trim_end().to_string());
+    // Typed first, so that an unknown key or a wrong type is named as
+    // such; the typed numbers have already been rounded to f32 by then.
+    let file: SceneFile = toml::from_str(&text).map_err(syntax)?;
     let value: toml::Value = toml::from_str(&text).map_err(syntax)?;
     check_f32_range("", &value).map_err(|m| b.invalid(m))?;
-    let file: SceneFile = toml::from_str(&text).map_err(syntax)?;
     validate(&file).map_err(|m| b.invalid(m))?;
 
     let dir = path.parent().unwrap_or(Path::new(""));
