@@ -242,7 +242,8 @@ impl WatertightRay {
     /// the accelerators call, with each triangle packed once.
     #[inline(always)]
     pub fn intersect_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> Option<TriHit> {
-        self.test::<false>(tri, t_min, t_max)
+        self.exact::<false>(tri, t_min, t_max)
+            .map(ExactHit::tri_hit)
     }
 
     /// Whether [`Self::intersect_packed`] finds a hit (shadow rays). It
@@ -275,17 +276,6 @@ impl WatertightRay {
     #[inline]
     pub fn crossing(&self, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<Crossing> {
         self.crossing_packed(&PackedTriangle::new(tri), t_min, t_max)
-    }
-
-    #[inline(always)]
-    fn test<const QUICK_T: bool>(
-        &self,
-        tri: &PackedTriangle,
-        t_min: f32,
-        t_max: f32,
-    ) -> Option<TriHit> {
-        self.exact::<QUICK_T>(tri, t_min, t_max)
-            .map(ExactHit::tri_hit)
     }
 
     #[inline(always)]
