@@ -510,7 +510,7 @@ impl Extent {
 /// first triangle in the final order.
 #[derive(Clone, Copy, Debug)]
 struct Binary {
-    bounds: Aabb,
+    bounds: Bounds,
     first: u32,
     /// A leaf's triangle count; 0 for an inner node.
     count: u32,
@@ -523,7 +523,7 @@ fn build(items: &mut [Item], offset: usize, depth: usize, extent: Extent, out: &
     let at = out.len();
     let n = items.len();
     out.push(Binary {
-        bounds: extent.bounds.aabb(),
+        bounds: extent.bounds,
         first: offset as u32,
         count: n as u32,
     });
@@ -696,14 +696,6 @@ fn bin_of(c: f32, lo: f32, scale: f32, top: f32) -> usize {
     ((c - lo) * scale).min(top) as usize
 }
 
-fn half_area(b: &Aabb) -> f32 {
-    if b.is_empty() {
-        return 0.0;
-    }
-    let e = b.extent();
-    e.x * e.y + e.y * e.z + e.z * e.x
-}
-
 /// Moves the items for which `left` holds to the front; returns how many.
 fn partition(items: &mut [Item], left: impl Fn(&Item) -> bool) -> usize {
     let mut i = 0;
@@ -750,7 +742,12 @@ fn collapse_inner(tree: &[Binary], i: usize, eps: f32, nodes: &mut Vec<Node>) ->
             .iter()
             .enumerate()
             .filter(|(_, &k)| tree[k].count == 0)
-            .max_by(|a, b| half_area(&tree[*a.1].bounds).total_cmp(&half_area(&tree[*b.1].bounds)));
+            .max_by(|a, b| {
+                tree[*a.1]
+                    .bounds
+                    .half_area()
+                    .total_cmp(&tree[*b.1].bounds.half_area())
+            });
         let Some((at, &k)) = widest else {
             break;
         };
@@ -768,7 +765,7 @@ fn collapse_children(tree: &[Binary], kids: &[usize], eps: f32, nodes: &mut Vec<
     let mut node = Node::EMPTY;
     for (lane, &k) in kids.iter().enumerate() {
         let kid = &tree[k];
-        let b = kid.bounds.padded(eps);
+        let b = kid.bounds.aabb().padded(eps);
         for axis in 0..3 {
             node.bounds[2 * axis][lane] = b.min[axis];
             node.bounds[2 * axis + 1][lane] = b.max[axis];
