@@ -143,6 +143,7 @@ pub fn scene(
         source: "test-scene".into(),
         triangles: Triangles::new(tris),
         normals: None,
+        uvs: None,
         material_of,
         object_of,
         materials,

@@ -224,7 +224,8 @@ pub struct RenderArgs {
     /// Force effects on or off for experiments, e.g.
     /// `shadows=hard,reflections=off,occluder-proof=off`. shadows takes
     /// auto|soft|hard|none; reflections on|off; occluder-proof off makes
-    /// every light test every surface.
+    /// every light test every surface; textures off renders every material
+    /// with its plain diffuse colour.
     #[arg(long, value_name = "LIST", value_parser = parse_effects)]
     pub effects: Option<EffectsOverride>,
     /// Write every tracing span to FILE: folded stacks for a flamegraph
@@ -440,9 +441,10 @@ fn parse_effects(s: &str) -> Result<EffectsOverride, String> {
             "shadows" => e.shadows = Some(value.parse::<ShadowMode>()?),
             "reflections" => e.reflections = Some(on_off(value)?),
             "occluder-proof" => e.no_occluder_proof = !on_off(value)?,
+            "textures" => e.textures = Some(on_off(value)?),
             _ => {
                 return Err(format!(
-                    "unknown effect '{key}' (known: shadows, reflections, occluder-proof)"
+                    "unknown effect '{key}' (known: shadows, reflections, occluder-proof, textures)"
                 ))
             }
         }

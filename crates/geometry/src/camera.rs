@@ -96,6 +96,13 @@ impl Camera {
         (self.right, self.up, self.forward)
     }
 
+    /// The angle between the rays through neighbouring pixel centres at
+    /// the image's centre, in radians: how fast a pixel's cone widens
+    /// with distance (texture filtering reads it).
+    pub fn pixel_angle(&self) -> f32 {
+        2.0 * self.tan_half_fov / self.height as f32
+    }
+
     /// The slopes `(sx, sy)` of the ray through image position `(x, y)`:
     /// its direction is `forward + sx * right + sy * up`, normalised. `sx`
     /// grows with `x` and `sy` falls with `y`, both linearly.

@@ -69,6 +69,9 @@ pub struct EffectsOverride {
     pub reflections: Option<bool>,
     /// Disable the proof that lets a light skip shadow tests on an object.
     pub no_occluder_proof: bool,
+    /// Textures read (`Some(true)` changes nothing where none is used) or
+    /// not (every material its plain k_d).
+    pub textures: Option<bool>,
 }
 
 /// How far from a shaded point a soft light's visibility reads the scene:
@@ -106,8 +109,12 @@ pub struct EffectsPlan {
     pub soft_visibility: bool,
     /// Objects that are not closed: near them `ct` falls back to `ot`.
     pub open_objects: Vec<String>,
-    /// Textures are never sampled by this renderer; loaders warn about them.
+    /// Whether any triangle reads a texture: a material of its has one
+    /// and the triangle has texture coordinates.
     pub textures_sampled: bool,
+    /// Distinct textures that triangles read, and the bytes they take.
+    pub textures: usize,
+    pub texture_bytes: usize,
 }
 
 impl EffectsPlan {
@@ -191,8 +198,26 @@ impl EffectsPlan {
             }
             Some(method) => lines.push(format!("soft visibility ({method}): {needed}")),
         }
-        lines.push("textures: none sampled".to_string());
+        lines.push(self.describe_textures(scene));
         lines
+    }
+
+    fn describe_textures(&self, scene: &Scene) -> String {
+        if self.textures_sampled {
+            return format!(
+                "textures: {} sampled ({:.1} MiB with their mip levels)",
+                self.textures,
+                self.texture_bytes as f64 / f64::from(1 << 20)
+            );
+        }
+        let why = if self.textures > 0 {
+            "textures=off"
+        } else if scene.materials.iter().any(|m| m.kd_map.is_some()) {
+            "no textured triangle has texture coordinates"
+        } else {
+            "no material has one"
+        };
+        format!("textures: none sampled ({why})")
     }
 }
 
@@ -245,6 +270,7 @@ pub fn plan_effects(
         .filter(|m| m.kr.max_element() > 0.0)
         .count();
     let reflects = forced.reflections.unwrap_or(reflective_materials > 0);
+    let (textures, texture_bytes) = textures_read(scene);
     let soft_visibility = (0..scene.lights.len())
         .any(|i| shadows[i] == ShadowMode::Soft && may_be_shadowed.iter().any(|o| o[i]));
     let tested = if shadows.len() <= 64 {
@@ -276,8 +302,33 @@ pub fn plan_effects(
             .filter(|o| !o.closed.is_closed())
             .map(|o| o.name.clone())
             .collect(),
-        textures_sampled: false,
+        textures_sampled: textures > 0 && forced.textures != Some(false),
+        textures,
+        texture_bytes,
     }
+}
+
+/// The distinct textures of the materials some triangle uses, in a scene
+/// with texture coordinates, and their bytes.
+fn textures_read(scene: &Scene) -> (usize, usize) {
+    if scene.uvs.is_none() {
+        return (0, 0);
+    }
+    let mut used = vec![false; scene.materials.len()];
+    for &m in &scene.material_of {
+        used[m as usize] = true;
+    }
+    let mut seen: Vec<*const crate::texture::Texture> = Vec::new();
+    let mut bytes = 0;
+    for (m, _) in scene.materials.iter().zip(&used).filter(|(_, &u)| u) {
+        let Some(map) = &m.kd_map else { continue };
+        let ptr = std::sync::Arc::as_ptr(&map.texture);
+        if !seen.contains(&ptr) {
+            seen.push(ptr);
+            bytes += map.texture.bytes();
+        }
+    }
+    (seen.len(), bytes)
 }
 
 fn resolve(mode: ShadowMode, method_soft: bool) -> ShadowMode {

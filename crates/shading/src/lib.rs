@@ -2,7 +2,8 @@
 //! written image and its report.
 //!
 //! Main types:
-//! - [`Scene`] (triangles with materials, objects with their closedness,
+//! - [`Scene`] (triangles with materials (their diffuse
+//!   [`texture::TextureMap`]s included), objects with their closedness,
 //!   point lights, camera, ambient term and [`RenderSettings`]) and its
 //!   loaders ([`load_scene`] for OBJ, glTF/GLB and the TOML scene file);
 //! - [`effects::EffectsPlan`], what the scene calls for (shadow mode per
@@ -30,6 +31,7 @@ pub mod output;
 pub mod pipeline;
 pub mod render;
 pub mod scene;
+pub mod texture;
 
 pub use load::load_scene;
 pub use scene::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};

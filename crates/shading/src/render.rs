@@ -4,11 +4,12 @@
 
 use accel_grid::{Accelerator, Hit, TileBins, TileGrid};
 use geometry::{offset_ray_origin, Camera, Ray, Vec3};
+use glam::Vec2;
 use lightmesh_core::{Counters, ShadePoint, Visibility};
 use rayon::prelude::*;
 
 use crate::effects::EffectsPlan;
-use crate::Scene;
+use crate::{Material, Scene};
 
 /// Side of the square tiles the image is cut into for parallel rendering.
 pub const TILE: u32 = 16;
@@ -20,6 +21,21 @@ pub const BIN_TILE: u32 = 8;
 
 /// Lights whose visibility fits in a stack buffer per shaded point.
 const STACK_LIGHTS: usize = 32;
+
+/// The ray cone of a sample (Akenine-Möller et al., Ray Tracing Gems
+/// ch. 20): its width where the ray starts and how fast it grows per unit
+/// of distance. Only textures read it, to pick their mip level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cone {
+    width: f32,
+    spread: f32,
+}
+
+impl Cone {
+    fn at(self, distance: f32) -> f32 {
+        self.width + self.spread * distance
+    }
+}
 
 /// What the integrator needs beyond the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -288,6 +304,11 @@ impl Integrator<'_> {
     ) -> (Vec3, f32) {
         let spp = self.options.spp.max(1);
         let (cols, rows) = strata(spp);
+        // A sample covers 1/spp of the pixel: its cone is that much narrower.
+        let cone = Cone {
+            width: 0.0,
+            spread: self.camera.pixel_angle() / (spp as f32).sqrt(),
+        };
         let mut sum = Vec3::ZERO;
         let mut vis_sum = 0.0;
         for s in 0..spp {
@@ -307,7 +328,7 @@ impl Integrator<'_> {
             let hit = bins
                 .and_then(|b| b.nearest(px, py, &ray))
                 .unwrap_or_else(|| self.accel.intersect(&ray, 0.0, f32::INFINITY));
-            let (l, v) = self.shade_first(&ray, hit, 0, c, per_light);
+            let (l, v) = self.shade_first(&ray, hit, 0, cone, c, per_light);
             sum += l;
             vis_sum += v;
         }
@@ -318,9 +339,9 @@ impl Integrator<'_> {
     }
 
     /// Radiance along `ray`, and the light visibility averaged over lights at its hit.
-    fn trace(&self, ray: &Ray, depth: u32, c: &mut RenderCounters) -> (Vec3, f32) {
+    fn trace(&self, ray: &Ray, depth: u32, cone: Cone, c: &mut RenderCounters) -> (Vec3, f32) {
         let hit = self.accel.intersect(ray, 0.0, f32::INFINITY);
-        self.shade_first(ray, hit, depth, c, &mut [])
+        self.shade_first(ray, hit, depth, cone, c, &mut [])
     }
 
     /// Radiance along `ray` whose first hit is `hit`; each light's
@@ -330,11 +351,12 @@ impl Integrator<'_> {
         ray: &Ray,
         hit: Option<Hit>,
         depth: u32,
+        cone: Cone,
         c: &mut RenderCounters,
         per_light: &mut [f32],
     ) -> (Vec3, f32) {
         match hit {
-            Some(hit) => self.shade(ray, &hit, depth, c, per_light),
+            Some(hit) => self.shade(ray, &hit, depth, cone, c, per_light),
             None => (self.options.background, 0.0),
         }
     }
@@ -344,6 +366,7 @@ impl Integrator<'_> {
         ray: &Ray,
         hit: &Hit,
         depth: u32,
+        cone: Cone,
         c: &mut RenderCounters,
         per_light: &mut [f32],
     ) -> (Vec3, f32) {
@@ -368,13 +391,15 @@ impl Integrator<'_> {
         let ns = shading_normal(scene, hit, ng);
         let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
         let view = -ray.dir.normalize();
+        let width = cone.at(hit.t * ray.dir.length());
+        let kd = self.diffuse(mat, hit, &[v0, v1, v2], width, ng.dot(view));
         let sp = ShadePoint {
             p,
             n: ng,
             prim: hit.prim,
         };
 
-        let mut l = scene.ambient * mat.kd;
+        let mut l = scene.ambient * kd;
         let n_lights = scene.lights.len();
         let mut stack = [0.0f32; STACK_LIGHTS];
         let mut heap = Vec::new();
@@ -432,7 +457,7 @@ impl Integrator<'_> {
             } else {
                 ns.dot(half).max(0.0).powf(mat.shininess)
             };
-            l += v * irradiance * (mat.kd * cos + mat.ks * spec);
+            l += v * irradiance * (kd * cos + mat.ks * spec);
         }
         if depth < self.options.max_depth && mat.kr != Vec3::ZERO {
             let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
@@ -443,10 +468,30 @@ impl Integrator<'_> {
             };
             let r = Ray::new(offset_ray_origin(p, ng, &[v0, v1, v2]), dir);
             c.reflection_rays += 1;
-            l += mat.kr * self.trace(&r, depth + 1, c).0;
+            // A mirror keeps the cone's spread (it is flat at this scale).
+            let cone = Cone { width, ..cone };
+            l += mat.kr * self.trace(&r, depth + 1, cone, c).0;
         }
         debug_assert!(l.is_finite(), "non-finite radiance at {p:?}");
         (l, vis_total / n_lights.max(1) as f32)
+    }
+}
+
+impl Integrator<'_> {
+    /// k_d at the hit: the material's, times its texture read for a
+    /// footprint of the cone's `width` there, at cosine `cos` between the
+    /// ray and the normal. No texture work for a material without one, a
+    /// scene without coordinates, or a plan that turned textures off.
+    fn diffuse(&self, mat: &Material, hit: &Hit, tri: &[Vec3; 3], width: f32, cos: f32) -> Vec3 {
+        let (Some(map), Some(uvs), true) =
+            (&mat.kd_map, &self.scene.uvs, self.plan.textures_sampled)
+        else {
+            return mat.kd;
+        };
+        let corners = uvs[hit.prim as usize];
+        let uv: Vec2 = (1.0 - hit.u - hit.v) * corners[0] + hit.u * corners[1] + hit.v * corners[2];
+        let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
+        mat.kd * map.sample(uv, map.footprint(corners, area, width, cos))
     }
 }
 

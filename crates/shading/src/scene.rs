@@ -3,8 +3,10 @@
 use std::path::PathBuf;
 
 use geometry::{Aabb, ClosedReport, Triangles, Vec3};
+use glam::Vec2;
 
 use crate::effects::ShadowMode;
+use crate::texture::TextureMap;
 
 /// A surface material in the terms of the paper's formula (1).
 #[derive(Clone, Debug, PartialEq)]
@@ -12,6 +14,10 @@ pub struct Material {
     pub name: String,
     /// Diffuse reflectance k_d, linear RGB.
     pub kd: Vec3,
+    /// A texture k_d is multiplied by, read at the triangle's texture
+    /// coordinates (glTF's base colour texture, MTL's `map_Kd`). Triangles
+    /// without coordinates read none of it.
+    pub kd_map: Option<TextureMap>,
     /// Specular highlight coefficient k_s (Blinn-Phong lobe), linear RGB.
     pub ks: Vec3,
     /// Blinn-Phong exponent of the highlight.
@@ -26,6 +32,7 @@ impl Default for Material {
         Material {
             name: "default".to_string(),
             kd: Vec3::splat(0.7),
+            kd_map: None,
             ks: Vec3::ZERO,
             shininess: 32.0,
             kr: Vec3::ZERO,
@@ -111,6 +118,11 @@ pub struct Scene {
     /// Shading normals at the three corners of each triangle, normalised.
     /// `None`: use the geometric normal.
     pub normals: Option<Vec<[Vec3; 3]>>,
+    /// Texture coordinates at the three corners of each triangle (top-left
+    /// origin, v down, as glTF has them). `None` when no triangle has any;
+    /// a triangle without them has all three zero, so a textured material
+    /// reads it one colour, the texture's at (0, 0), as glTF viewers do.
+    pub uvs: Option<Vec<[Vec2; 3]>>,
     /// Material index per triangle.
     pub material_of: Vec<u32>,
     /// Object index per triangle.
@@ -223,6 +235,7 @@ mod tests {
             source: "box".into(),
             triangles: Triangles::new(vec![[lo, Vec3::new(hi.x, lo.y, lo.z), hi]]),
             normals: None,
+            uvs: None,
             material_of: vec![0],
             object_of: vec![0],
             materials: vec![Material::default()],

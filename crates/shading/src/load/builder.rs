@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use geometry::{check_closed, ClosedReport, Triangles, Vec3};
+use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene, SceneError};
@@ -92,6 +93,9 @@ pub(crate) struct SceneBuilder {
     tris: Vec<[Vec3; 3]>,
     normals: Vec<[Vec3; 3]>,
     any_normals: bool,
+    uvs: Vec<[Vec2; 3]>,
+    any_uvs: bool,
+    bad_uvs: usize,
     material_of: Vec<u32>,
     object_of: Vec<u32>,
     materials: Vec<Material>,
@@ -114,6 +118,9 @@ impl SceneBuilder {
             tris: Vec::new(),
             normals: Vec::new(),
             any_normals: false,
+            uvs: Vec::new(),
+            any_uvs: false,
+            bad_uvs: 0,
             material_of: Vec::new(),
             object_of: Vec::new(),
             materials: Vec::new(),
@@ -146,6 +153,7 @@ impl SceneBuilder {
     pub(crate) fn reserve(&mut self, triangles: usize) {
         self.tris.reserve(triangles);
         self.normals.reserve(triangles);
+        self.uvs.reserve(triangles);
         self.material_of.reserve(triangles);
         self.object_of.reserve(triangles);
     }
@@ -195,9 +203,16 @@ impl SceneBuilder {
     /// Adds a triangle to the open object (starting an unnamed one if none
     /// is open). A triangle with no area is dropped and counted; shading
     /// normals that are zero or not finite are replaced by the geometric
-    /// normal. Positions must be finite (the loaders check them with a
+    /// normal; texture coordinates that are not finite are dropped (and
+    /// counted). Positions must be finite (the loaders check them with a
     /// better message; [`finish`](Self::finish) re-checks).
-    pub(crate) fn push(&mut self, tri: [Vec3; 3], normals: Option<[Vec3; 3]>, material: u32) {
+    pub(crate) fn push(
+        &mut self,
+        tri: [Vec3; 3],
+        normals: Option<[Vec3; 3]>,
+        uv: Option<[Vec2; 3]>,
+        material: u32,
+    ) {
         let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         if cross == Vec3::ZERO {
             self.degenerate += 1;
@@ -218,9 +233,21 @@ impl SceneBuilder {
             }
             None => [geometric; 3],
         };
+        let uv = match uv {
+            Some(uv) if uv.iter().all(|c| c.is_finite()) => {
+                self.any_uvs = true;
+                uv
+            }
+            Some(_) => {
+                self.bad_uvs += 1;
+                [Vec2::ZERO; 3]
+            }
+            None => [Vec2::ZERO; 3],
+        };
         debug_assert!((material as usize) < self.materials.len());
         self.tris.push(tri);
         self.normals.push(normals);
+        self.uvs.push(uv);
         self.material_of.push(material);
         self.object_of.push(self.objects.len() as u32);
     }
@@ -257,6 +284,12 @@ impl SceneBuilder {
                 "{n} triangles had zero or non-finite shading normals: geometric normals used"
             ));
         }
+        if self.bad_uvs > 0 {
+            let n = self.bad_uvs;
+            self.warn(format!(
+                "{n} triangles had non-finite texture coordinates: their textures are not read"
+            ));
+        }
         if let Some(i) = self
             .tris
             .iter()
@@ -291,6 +324,7 @@ impl SceneBuilder {
             source: self.source,
             triangles: Triangles::new(self.tris),
             normals: self.any_normals.then_some(self.normals),
+            uvs: self.any_uvs.then_some(self.uvs),
             material_of: self.material_of,
             object_of: self.object_of,
             materials,
@@ -319,7 +353,7 @@ mod tests {
     fn triangles_past_the_limit_are_refused_naming_the_file() {
         let mut b = SceneBuilder::new(Path::new("many.gltf"));
         let m = b.default_material();
-        b.push([Vec3::ZERO, Vec3::X, Vec3::Y], None, m);
+        b.push([Vec3::ZERO, Vec3::X, Vec3::Y], None, None, m);
         assert!(b.ensure_room(MAX_TRIANGLES - 1).is_ok());
         let e = b.ensure_room(MAX_TRIANGLES).expect_err("one too many");
         let text = e.to_string();

@@ -697,7 +697,7 @@ impl Walk<'_, '_> {
                     n.swap(1, 2);
                 }
             }
-            self.b.push(p, n, material);
+            self.b.push(p, n, None, material);
         }
         Ok(())
     }
@@ -920,6 +920,7 @@ fn pbr_to_material(m: &gltf::Material, index: usize) -> Material {
             .name()
             .map_or_else(|| format!("material {index}"), str::to_string),
         kd: base * (1.0 - metal),
+        kd_map: None,
         ks: Vec3::splat(0.04).lerp(base, metal),
         shininess: shininess.clamp(1.0, 10_000.0),
         kr: base * metal * (1.0 - rough) * (1.0 - rough),

@@ -9,6 +9,7 @@ use crate::{Scene, SceneError};
 mod accessor;
 mod builder;
 mod gltf_scene;
+mod images;
 mod mtl;
 mod obj;
 mod scene_file;

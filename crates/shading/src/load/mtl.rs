@@ -134,6 +134,7 @@ impl MtlMaterial {
         Material {
             name: self.name.clone(),
             kd: self.kd.map_or(d.kd, |k| k.max(Vec3::ZERO)),
+            kd_map: None,
             ks: if illum >= 2 { ks } else { Vec3::ZERO },
             shininess: self.ns.map_or(d.shininess, |n| n.clamp(1.0, 10_000.0)),
             kr: if illum_reflects(illum) {

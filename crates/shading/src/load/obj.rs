@@ -790,7 +790,12 @@ impl FaceEmitter {
         let with_normals = !corners.is_empty() && self.normals.len() == corners.len();
         for t in &self.out.tris {
             if let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) {
-                b.push([p0, p1, p2], with_normals.then(|| t.map(normal)), material);
+                b.push(
+                    [p0, p1, p2],
+                    with_normals.then(|| t.map(normal)),
+                    None,
+                    material,
+                );
             }
         }
         Ok(())

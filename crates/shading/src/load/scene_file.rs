@@ -701,13 +701,17 @@ fn add_mesh(b: &mut SceneBuilder, entry: &MeshEntry, scene: &Scene, xf: &Xform, 
                 .normals
                 .as_ref()
                 .map(|ns| ns[t].map(|v| xf.normal * v));
+            let mut uv = scene.uvs.as_ref().map(|uvs| uvs[t]);
             if xf.flip {
                 p.swap(1, 2);
                 if let Some(n) = n.as_mut() {
                     n.swap(1, 2);
                 }
+                if let Some(uv) = uv.as_mut() {
+                    uv.swap(1, 2);
+                }
             }
-            b.push(p, n, ids[scene.material_of[t] as usize]);
+            b.push(p, n, uv, ids[scene.material_of[t] as usize]);
         }
     }
 }

@@ -1,0 +1,529 @@
+//! Colour textures for the diffuse term k_d: decoded images with their mip
+//! chains ([`Texture`]) and how a material samples one ([`TextureMap`]:
+//! wrap modes, filters, a uv transform).
+//!
+//! A texture scales k_d and nothing else: visibility (shadow rays, the
+//! light mesh) never reads it, and alpha is kept but not used (a masked
+//! leaf casts the shadow of its whole triangle; the loaders say so).
+//!
+//! Texels are stored as 8-bit sRGB with linear alpha, 4 bytes each, as
+//! images come: a 4096x4096 texture with its mip chain takes 85 MiB, where
+//! linear f32 RGB would take three times that. They are decoded through a
+//! 256-entry table and filtered in linear light.
+//!
+//! Level of detail follows ray cones (Akenine-Möller et al., "Texture
+//! Level of Detail Strategies for Real-Time Ray Tracing", Ray Tracing Gems
+//! ch. 20): the cone of a pixel meets the triangle in a footprint whose
+//! width, in level-0 texels, picks two mip levels to blend. The caller
+//! (the integrator) knows the cone; [`TextureMap::footprint`] turns it into
+//! texels with the triangle's uv and world areas.
+
+use std::fmt;
+use std::sync::{Arc, LazyLock};
+
+use glam::{Affine2, Vec2, Vec3, Vec4};
+
+/// Largest side of a texture, in texels: a larger image is refused by the
+/// loaders with its file named (its texels alone would take 1 GiB).
+pub const MAX_TEXTURE_SIDE: u32 = 16_384;
+
+/// A decoded image and its mip chain, level 0 first, each level half the
+/// size of the one before (rounded down, at least 1), down to 1x1.
+#[derive(Clone, PartialEq)]
+pub struct Texture {
+    /// Where it came from (a file, or a glTF image's index), for messages.
+    pub source: String,
+    levels: Vec<Level>,
+}
+
+#[derive(Clone, PartialEq)]
+struct Level {
+    width: u32,
+    height: u32,
+    /// Row-major from the top row: sRGB red, green, blue, linear alpha.
+    texels: Vec<[u8; 4]>,
+}
+
+impl fmt::Debug for Texture {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (w, h) = self.size();
+        write!(
+            f,
+            "Texture({}, {w}x{h}, {} levels)",
+            self.source,
+            self.levels.len()
+        )
+    }
+}
+
+impl Texture {
+    /// A texture from the RGBA texels of a `width` x `height` image, top
+    /// row first, colour in sRGB. Errors (a message without the source)
+    /// for an empty image, one larger than [`MAX_TEXTURE_SIDE`], or texels
+    /// that do not fill it.
+    pub fn from_rgba8(
+        source: impl Into<String>,
+        width: u32,
+        height: u32,
+        texels: Vec<[u8; 4]>,
+    ) -> Result<Texture, String> {
+        if width == 0 || height == 0 {
+            return Err(format!("the image is empty ({width}x{height})"));
+        }
+        if width > MAX_TEXTURE_SIDE || height > MAX_TEXTURE_SIDE {
+            return Err(format!(
+                "the image is {width}x{height}, larger than the {MAX_TEXTURE_SIDE} texels a side a texture may have"
+            ));
+        }
+        if texels.len() != width as usize * height as usize {
+            return Err(format!(
+                "{} texels for a {width}x{height} image",
+                texels.len()
+            ));
+        }
+        let mut levels = vec![Level {
+            width,
+            height,
+            texels,
+        }];
+        while let Some(next) = levels.last().and_then(Level::halved) {
+            levels.push(next);
+        }
+        Ok(Texture {
+            source: source.into(),
+            levels,
+        })
+    }
+
+    /// Decodes an image file's bytes (PNG or JPEG, by their content, not a
+    /// name). The message says what the decoder found wrong.
+    pub fn decode(source: impl Into<String>, bytes: &[u8]) -> Result<Texture, String> {
+        let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())?;
+        if reader.format().is_none() {
+            return Err("not a PNG or JPEG image".to_string());
+        }
+        let (w, h) = reader.into_dimensions().map_err(|e| e.to_string())?;
+        if w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
+            return Err(format!(
+                "the image is {w}x{h}, larger than the {MAX_TEXTURE_SIDE} texels a side a texture may have"
+            ));
+        }
+        let img = image::load_from_memory(bytes).map_err(|e| e.to_string())?;
+        let rgba = img.to_rgba8();
+        let (w, h) = rgba.dimensions();
+        let texels = rgba.pixels().map(|p| p.0).collect();
+        Texture::from_rgba8(source, w, h, texels)
+    }
+
+    /// Width and height of level 0.
+    pub fn size(&self) -> (u32, u32) {
+        (self.levels[0].width, self.levels[0].height)
+    }
+
+    /// Number of mip levels (1 for a 1x1 texture).
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Bytes the texels take, every level included.
+    pub fn bytes(&self) -> usize {
+        self.levels.iter().map(|l| l.texels.len() * 4).sum()
+    }
+}
+
+/// The sRGB transfer function's inverse for every 8-bit value: a table,
+/// because `powf` per texel would cost more than the rest of a lookup.
+static SRGB_TO_LINEAR: LazyLock<[f32; 256]> = LazyLock::new(|| {
+    std::array::from_fn(|i| {
+        let c = i as f32 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    })
+});
+
+/// Linear RGB and alpha of a texel.
+fn decode(t: [u8; 4]) -> Vec4 {
+    let lut = &*SRGB_TO_LINEAR;
+    Vec4::new(
+        lut[t[0] as usize],
+        lut[t[1] as usize],
+        lut[t[2] as usize],
+        t[3] as f32 / 255.0,
+    )
+}
+
+/// The 8-bit sRGB value nearest to linear `x` (clamped to [0, 1]).
+fn encode_srgb(x: f32) -> u8 {
+    let x = x.clamp(0.0, 1.0);
+    let c = if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    };
+    (c * 255.0).round() as u8
+}
+
+impl Level {
+    /// The next mip level: each texel the mean, in linear light, of the
+    /// 2x2 texels above it (a side of 1 stays 1; an odd side's last row or
+    /// column joins the block before it, so no texel is left out). `None`
+    /// past 1x1.
+    fn halved(&self) -> Option<Level> {
+        if self.width == 1 && self.height == 1 {
+            return None;
+        }
+        let (w, h) = ((self.width / 2).max(1), (self.height / 2).max(1));
+        let span = |i: u32, half: u32, full: u32| {
+            let lo = (i * full) / half;
+            let hi = ((i + 1) * full) / half;
+            lo..hi.max(lo + 1)
+        };
+        let mut texels = Vec::with_capacity(w as usize * h as usize);
+        for y in 0..h {
+            let rows = span(y, h, self.height);
+            for x in 0..w {
+                let cols = span(x, w, self.width);
+                let mut sum = Vec4::ZERO;
+                let mut n = 0.0;
+                for sy in rows.clone() {
+                    for sx in cols.clone() {
+                        sum += decode(self.texels[(sy * self.width + sx) as usize]);
+                        n += 1.0;
+                    }
+                }
+                let m = sum / n;
+                texels.push([
+                    encode_srgb(m.x),
+                    encode_srgb(m.y),
+                    encode_srgb(m.z),
+                    (m.w.clamp(0.0, 1.0) * 255.0).round() as u8,
+                ]);
+            }
+        }
+        Some(Level {
+            width: w,
+            height: h,
+            texels,
+        })
+    }
+
+    fn texel(&self, x: i64, y: i64, wrap: [Wrap; 2]) -> Vec4 {
+        let x = wrap[0].index(x, self.width);
+        let y = wrap[1].index(y, self.height);
+        decode(self.texels[(y * self.width + x) as usize])
+    }
+
+    /// The texel whose square holds `uv`.
+    fn nearest(&self, uv: Vec2, wrap: [Wrap; 2]) -> Vec4 {
+        let x = (uv.x * self.width as f32).floor() as i64;
+        let y = (uv.y * self.height as f32).floor() as i64;
+        self.texel(x, y, wrap)
+    }
+
+    /// The bilinear blend of the four texel centres around `uv`.
+    fn bilinear(&self, uv: Vec2, wrap: [Wrap; 2]) -> Vec4 {
+        let s = uv.x * self.width as f32 - 0.5;
+        let t = uv.y * self.height as f32 - 0.5;
+        let (s0, t0) = (s.floor(), t.floor());
+        let (fs, ft) = (s - s0, t - t0);
+        let (x, y) = (s0 as i64, t0 as i64);
+        let top = self.texel(x, y, wrap).lerp(self.texel(x + 1, y, wrap), fs);
+        let bottom = self
+            .texel(x, y + 1, wrap)
+            .lerp(self.texel(x + 1, y + 1, wrap), fs);
+        top.lerp(bottom, ft)
+    }
+
+    fn filtered(&self, uv: Vec2, filter: Filter, wrap: [Wrap; 2]) -> Vec4 {
+        match filter {
+            Filter::Nearest => self.nearest(uv, wrap),
+            Filter::Linear => self.bilinear(uv, wrap),
+        }
+    }
+}
+
+/// What a texture coordinate outside [0, 1] reads (glTF's sampler wrap
+/// modes; an MTL map repeats unless `-clamp on`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Wrap {
+    #[default]
+    Repeat,
+    ClampToEdge,
+    MirroredRepeat,
+}
+
+impl Wrap {
+    /// The texel index in [0, n) that index `i` reads.
+    fn index(self, i: i64, n: u32) -> u32 {
+        let n = i64::from(n);
+        let i = match self {
+            Wrap::Repeat => i.rem_euclid(n),
+            Wrap::ClampToEdge => i.clamp(0, n - 1),
+            Wrap::MirroredRepeat => {
+                let m = i.rem_euclid(2 * n);
+                if m < n {
+                    m
+                } else {
+                    2 * n - 1 - m
+                }
+            }
+        };
+        i as u32
+    }
+}
+
+/// How texels are blended within one mip level.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Filter {
+    Nearest,
+    #[default]
+    Linear,
+}
+
+/// A material's diffuse texture: the image and how it is read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TextureMap {
+    pub texture: Arc<Texture>,
+    /// From the triangle's texture coordinates (top-left origin, v down,
+    /// as glTF has them) to the coordinates the image is read at.
+    pub transform: Affine2,
+    /// Wrap modes along u and v.
+    pub wrap: [Wrap; 2],
+    /// Filter where the footprint is at most one texel (magnification).
+    pub magnify: Filter,
+    /// Filter within a level where it is larger (minification).
+    pub minify: Filter,
+    /// Whether minification blends mip levels; without, level 0 is read
+    /// with `minify` (glTF's `LINEAR`/`NEAREST` minification filters).
+    pub mipmaps: bool,
+}
+
+impl TextureMap {
+    /// A map reading `texture` as it is: repeated, bilinear, mip-mapped.
+    pub fn new(texture: Arc<Texture>) -> TextureMap {
+        TextureMap {
+            texture,
+            transform: Affine2::IDENTITY,
+            wrap: [Wrap::Repeat; 2],
+            magnify: Filter::Linear,
+            minify: Filter::Linear,
+            mipmaps: true,
+        }
+    }
+
+    /// The footprint's width in level-0 texels, for a ray cone of width
+    /// `width` meeting the triangle with corners' coordinates `uv` and area
+    /// `world_area` at cosine `cos` between the ray and the normal: the
+    /// cone's width stretched by 1/cos along the surface, times the texels
+    /// per unit length the triangle maps to (the root of its areas'
+    /// ratio). 0 for a triangle whose coordinates have no area.
+    pub fn footprint(&self, uv: [Vec2; 3], world_area: f32, width: f32, cos: f32) -> f32 {
+        let (w, h) = self.texture.size();
+        let uv_area = 0.5 * (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]).abs();
+        let texel_area = uv_area * self.transform.matrix2.determinant().abs() * w as f32 * h as f32;
+        let stretch = width / cos.abs().max(1e-3);
+        let texels = stretch * (texel_area / world_area).sqrt();
+        if texels.is_finite() {
+            texels
+        } else {
+            0.0
+        }
+    }
+
+    /// Linear RGB at coordinates `uv` (before the transform) for a
+    /// footprint `texels` wide: one level read with `magnify` at or below
+    /// a texel, else the two levels around log2 of it blended (or level 0
+    /// with `minify`, without mipmaps).
+    pub fn sample(&self, uv: Vec2, texels: f32) -> Vec3 {
+        let uv = self.transform.transform_point2(uv);
+        if !uv.is_finite() {
+            return self.texture.levels[0]
+                .texels
+                .first()
+                .map_or(Vec3::ONE, |&t| decode(t).truncate());
+        }
+        let levels = &self.texture.levels;
+        if texels <= 1.0 {
+            return levels[0].filtered(uv, self.magnify, self.wrap).truncate();
+        }
+        if !self.mipmaps {
+            return levels[0].filtered(uv, self.minify, self.wrap).truncate();
+        }
+        let lod = texels.log2().min((levels.len() - 1) as f32);
+        let lo = lod.floor() as usize;
+        let near = levels[lo].filtered(uv, self.minify, self.wrap);
+        let Some(next) = levels.get(lo + 1) else {
+            return near.truncate();
+        };
+        let far = next.filtered(uv, self.minify, self.wrap);
+        near.lerp(far, lod - lo as f32).truncate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn texture(w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 4]) -> Arc<Texture> {
+        let texels = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| f(x, y))
+            .collect();
+        Arc::new(Texture::from_rgba8("test", w, h, texels).expect("a texture"))
+    }
+
+    fn grey(v: u8) -> [u8; 4] {
+        [v, v, v, 255]
+    }
+
+    fn close(a: Vec3, b: Vec3, tol: f32) -> bool {
+        (a - b).abs().max_element() <= tol
+    }
+
+    /// The table against the sRGB formula at its two pieces' ends.
+    #[test]
+    fn srgb_values_decode_to_linear_light_and_back() {
+        assert_eq!(decode(grey(0)).x, 0.0);
+        assert_eq!(decode(grey(255)).x, 1.0);
+        // 10/255 lies on the linear piece, 128/255 on the power piece.
+        assert!((decode(grey(10)).x - 10.0 / 255.0 / 12.92).abs() < 1e-7);
+        assert!((decode(grey(128)).x - 0.215_861).abs() < 1e-5);
+        for v in 0..=255u8 {
+            assert_eq!(encode_srgb(decode(grey(v)).x), v, "round trip of {v}");
+        }
+    }
+
+    #[test]
+    fn wrap_modes_fold_indices_into_the_image() {
+        let idx = |w: Wrap| [-3i64, -1, 0, 3, 4, 7, 8].map(|i| w.index(i, 4));
+        assert_eq!(idx(Wrap::Repeat), [1, 3, 0, 3, 0, 3, 0]);
+        assert_eq!(idx(Wrap::ClampToEdge), [0, 0, 0, 3, 3, 3, 3]);
+        assert_eq!(idx(Wrap::MirroredRepeat), [2, 0, 0, 3, 3, 0, 0]);
+        // Huge indices (a far-out coordinate) stay in range.
+        assert!(Wrap::Repeat.index(i64::MAX, 5) < 5);
+        assert!(Wrap::MirroredRepeat.index(i64::MIN, 5) < 5);
+    }
+
+    /// A 2x1 image of black and white: at texel centres bilinear gives the
+    /// texels; half way between them the mean in linear light (not the
+    /// mean of the sRGB values); repeat wraps the blend across the edge.
+    #[test]
+    fn bilinear_blends_texel_centres_in_linear_light() {
+        let map = TextureMap::new(texture(2, 1, |x, _| grey(if x == 0 { 0 } else { 255 })));
+        assert_eq!(map.sample(Vec2::new(0.25, 0.5), 0.5), Vec3::ZERO);
+        assert_eq!(map.sample(Vec2::new(0.75, 0.5), 0.5), Vec3::ONE);
+        assert!(close(
+            map.sample(Vec2::new(0.5, 0.5), 0.5),
+            Vec3::splat(0.5),
+            1e-6
+        ));
+        assert!(close(
+            map.sample(Vec2::new(0.0, 0.5), 0.5),
+            Vec3::splat(0.5),
+            1e-6
+        ));
+        let clamped = TextureMap {
+            wrap: [Wrap::ClampToEdge; 2],
+            ..map.clone()
+        };
+        assert_eq!(clamped.sample(Vec2::new(0.0, 0.5), 0.5), Vec3::ZERO);
+        let nearest = TextureMap {
+            magnify: Filter::Nearest,
+            ..map
+        };
+        assert_eq!(nearest.sample(Vec2::new(0.49, 0.5), 0.5), Vec3::ZERO);
+        assert_eq!(nearest.sample(Vec2::new(0.51, 0.5), 0.5), Vec3::ONE);
+    }
+
+    /// A checkerboard seen from afar reads its mean: the mip chain ends in
+    /// one texel holding the mean of all, and a footprint of the whole
+    /// image reads it wherever it lands.
+    #[test]
+    fn a_large_footprint_reads_the_mean_of_the_texels_it_covers() {
+        let tex = texture(8, 4, |x, y| grey(if (x + y) % 2 == 0 { 0 } else { 255 }));
+        assert_eq!(tex.levels(), 4, "8x4, 4x2, 2x1, 1x1");
+        assert_eq!(tex.bytes(), (32 + 8 + 2 + 1) * 4);
+        let map = TextureMap::new(tex);
+        let mean = decode(grey(encode_srgb(0.5))).truncate();
+        for uv in [
+            Vec2::new(0.1, 0.2),
+            Vec2::new(0.7, 0.9),
+            Vec2::new(-3.3, 12.5),
+        ] {
+            assert!(close(map.sample(uv, 64.0), mean, 1e-6), "{uv}");
+            // Two texels wide: level 1, where every texel is already the mean.
+            assert!(close(map.sample(uv, 2.0), mean, 1e-6), "{uv}");
+        }
+        // Without mipmaps the same footprint reads level 0: black or white.
+        let flat = TextureMap {
+            mipmaps: false,
+            minify: Filter::Nearest,
+            ..map
+        };
+        let v = flat.sample(Vec2::new(0.01, 0.01), 64.0);
+        assert!(v == Vec3::ZERO || v == Vec3::ONE, "{v}");
+    }
+
+    /// Odd sides: a 3x3 image halves to 1x1 holding the mean of all nine
+    /// texels (the last row and column are not dropped).
+    #[test]
+    fn odd_sides_keep_every_texel_in_the_next_level() {
+        let tex = texture(3, 3, |x, y| grey(if (x, y) == (2, 2) { 255 } else { 0 }));
+        let top = &tex.levels[1];
+        assert_eq!((top.width, top.height), (1, 1));
+        let mean = decode(top.texels[0]).x;
+        assert!((mean - 1.0 / 9.0).abs() < 2e-3, "{mean}");
+    }
+
+    /// The footprint scales with the cone and the texture's density on the
+    /// triangle, and grows at grazing angles.
+    #[test]
+    fn footprints_count_texels_under_the_cone() {
+        let map = TextureMap::new(texture(64, 64, |_, _| grey(128)));
+        // A unit right triangle mapped to half of the image: 64 texels a unit.
+        let uv = [Vec2::ZERO, Vec2::X, Vec2::Y];
+        let f = map.footprint(uv, 0.5, 0.01, 1.0);
+        assert!((f - 0.64).abs() < 1e-5, "{f}");
+        assert!((map.footprint(uv, 0.5, 0.01, 0.5) - 1.28).abs() < 1e-5);
+        let scaled = TextureMap {
+            transform: Affine2::from_scale(Vec2::splat(4.0)),
+            ..map.clone()
+        };
+        assert!((scaled.footprint(uv, 0.5, 0.01, 1.0) - 2.56).abs() < 1e-5);
+        assert_eq!(map.footprint([Vec2::ZERO; 3], 0.5, 0.01, 1.0), 0.0);
+    }
+
+    #[test]
+    fn the_transform_moves_the_lookup() {
+        let map = TextureMap {
+            transform: Affine2::from_translation(Vec2::new(0.5, 0.0)),
+            magnify: Filter::Nearest,
+            ..TextureMap::new(texture(2, 1, |x, _| grey(if x == 0 { 0 } else { 255 })))
+        };
+        assert_eq!(map.sample(Vec2::new(0.25, 0.5), 0.5), Vec3::ONE);
+        assert_eq!(map.sample(Vec2::new(f32::NAN, 0.5), 0.5), Vec3::ZERO);
+    }
+
+    #[test]
+    fn bad_images_are_refused_with_a_reason() {
+        assert!(Texture::from_rgba8("t", 0, 4, vec![]).is_err());
+        assert!(Texture::from_rgba8("t", 2, 2, vec![grey(0); 3]).is_err());
+        let e = Texture::decode("t", b"not an image at all").expect_err("garbage");
+        assert!(e.contains("PNG or JPEG"), "{e}");
+        let mut png = Vec::new();
+        image::RgbaImage::from_pixel(3, 2, image::Rgba([255, 0, 0, 255]))
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .expect("encode");
+        let t = Texture::decode("t", &png).expect("decodes");
+        assert_eq!(t.size(), (3, 2));
+        assert!(
+            Texture::decode("t", &png[..png.len() / 2]).is_err(),
+            "truncated"
+        );
+    }
+}
