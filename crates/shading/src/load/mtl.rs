@@ -5,7 +5,9 @@
 //! broken statement should cost a warning, not the file. The mapping to
 //! [`Material`] is documented in docs/scene-format.md.
 
-use glam::Vec3;
+use std::path::PathBuf;
+
+use glam::{Vec2, Vec3};
 
 use super::obj::records;
 use crate::Material;
@@ -21,11 +23,28 @@ pub(crate) struct MtlMaterial {
     /// Lines of the `Ks` and `illum` statements in use, for messages.
     pub ks_line: u32,
     pub illum_line: u32,
-    pub textured: bool,
+    /// The `map_Kd` statement: the diffuse texture.
+    pub kd_map: Option<MapStatement>,
+    /// Texture maps other than `map_Kd` (bump, specular, ...): not used.
+    pub other_maps: bool,
     /// `d` below 1 or `Tr` above 0: rendered opaque all the same.
     pub transparent: bool,
     /// A nonzero `Ke`: emission is not rendered.
     pub emissive: bool,
+}
+
+/// A `map_Kd [options] file` statement, with the options that change what
+/// is read: `-o` and `-s` (offset and scale of the coordinates) and
+/// `-clamp`. The others (`-bm`, `-mm`, `-blendu`, ...) are skipped with
+/// their arguments.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct MapStatement {
+    /// As written; the loader resolves it against the library's folder.
+    pub file: PathBuf,
+    pub offset: Vec2,
+    pub scale: Vec2,
+    pub clamp: bool,
+    pub line: u32,
 }
 
 /// The materials of an MTL file and a message for every statement that
@@ -57,6 +76,21 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
             }
             continue;
         };
+        if key == "map_Kd" {
+            match parse_map(&rest) {
+                Ok((file, offset, scale, clamp)) => {
+                    m.kd_map = Some(MapStatement {
+                        file,
+                        offset,
+                        scale,
+                        clamp,
+                        line: no,
+                    })
+                }
+                Err(e) => problems.push(format!("line {no}: map_Kd: {e}")),
+            }
+            continue;
+        }
         match apply_statement(m, key, &rest) {
             Ok(()) if key == "Ks" => m.ks_line = no,
             Ok(()) if key == "illum" => m.illum_line = no,
@@ -80,7 +114,7 @@ fn apply_statement(m: &mut MtlMaterial, key: &str, args: &[&str]) -> Result<(), 
             );
         }
         k if k.starts_with("map_") || matches!(k, "bump" | "disp" | "decal" | "refl") => {
-            m.textured = true
+            m.other_maps = true
         }
         // Neither has a place in formula (1); the loader says so.
         "d" => m.transparent |= parse_number(key, args.first().copied())? < 1.0,
@@ -91,6 +125,71 @@ fn apply_statement(m: &mut MtlMaterial, key: &str, args: &[&str]) -> Result<(), 
         _ => {}
     }
     Ok(())
+}
+
+/// Arguments that each option of a texture map statement takes (the MTL
+/// specification's list); `-o`, `-s` and `-t` take one to three numbers.
+fn option_arity(option: &str) -> Option<std::ops::RangeInclusive<usize>> {
+    match option {
+        "-blendu" | "-blendv" | "-cc" | "-clamp" | "-imfchan" | "-bm" | "-boost" | "-texres" => {
+            Some(1..=1)
+        }
+        "-mm" => Some(2..=2),
+        "-o" | "-s" | "-t" => Some(1..=3),
+        _ => None,
+    }
+}
+
+/// The file, offset, scale and clamp of `map_Kd`'s arguments. Options come
+/// first; the rest of the statement is the file name, spaces included.
+fn parse_map(args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), String> {
+    let (mut offset, mut scale, mut clamp) = (Vec2::ZERO, Vec2::ONE, false);
+    let mut i = 0;
+    while let Some(arity) = args.get(i).and_then(|a| option_arity(a)) {
+        let option = args[i];
+        let mut values = Vec::new();
+        while values.len() < *arity.end() {
+            let Some(&w) = args.get(i + 1 + values.len()) else {
+                break;
+            };
+            // Numbers for the numeric options, one word for the others;
+            // the file name follows.
+            if *arity.end() == 3 && w.parse::<f32>().is_err() {
+                break;
+            }
+            values.push(w);
+        }
+        if values.len() < *arity.start() {
+            return Err(format!("option {option} without its value"));
+        }
+        match option {
+            "-o" | "-s" => {
+                let n: Vec<f32> = values
+                    .iter()
+                    .map(|w| parse_number(option, Some(w)))
+                    .collect::<Result<_, _>>()?;
+                let uv = Vec2::new(
+                    n[0],
+                    n.get(1)
+                        .copied()
+                        .unwrap_or(if option == "-s" { 1.0 } else { 0.0 }),
+                );
+                if option == "-o" {
+                    offset = uv;
+                } else {
+                    scale = uv;
+                }
+            }
+            "-clamp" => clamp = values[0] == "on",
+            _ => {}
+        }
+        i += 1 + values.len();
+    }
+    let file = args[i..].join(" ");
+    if file.is_empty() {
+        return Err("no file name".to_string());
+    }
+    Ok((PathBuf::from(file), offset, scale, clamp))
 }
 
 /// `K r [g b]`: one number means grey. `spectral` and `xyz` forms are not
@@ -176,7 +275,9 @@ mod tests {
         assert_eq!(a.ks, Vec3::new(0.1, 0.2, 0.3));
         assert_eq!(a.kr, a.ks);
         assert_eq!(a.shininess, 1.0);
-        assert!(mats[0].textured);
+        let map = mats[0].kd_map.as_ref().expect("map_Kd");
+        assert_eq!((map.file.to_str(), map.line), (Some("t.png"), 6));
+        assert!(!mats[0].other_maps);
         let b = mats[1].to_material();
         assert_eq!(b.kd, Vec3::X);
         assert_eq!(b.ks, Vec3::ZERO);
@@ -238,6 +339,36 @@ mod tests {
         assert_eq!(mats[1].mirror_clamp_note(), None);
         assert_eq!(mats[2].to_material().kr, Vec3::splat(0.5));
         assert_eq!(mats[2].mirror_clamp_note(), None);
+    }
+
+    #[test]
+    fn map_kd_takes_options_and_a_file_name_with_spaces() {
+        let (mats, problems) = parse_mtl(
+            "newmtl a\nmap_Kd -o 0.5 0.25 -s 2 -clamp on -bm 0.3 my wood.png\n\
+             newmtl b\nmap_Kd -s 3 tex.jpg\nmap_Ks spec.png\n\
+             newmtl c\nmap_Kd -o\nnewmtl d\nmap_Kd -clamp on\n",
+        );
+        let a = mats[0].kd_map.as_ref().expect("a's map");
+        assert_eq!(a.file, PathBuf::from("my wood.png"));
+        assert_eq!(
+            (a.offset, a.scale, a.clamp),
+            (Vec2::new(0.5, 0.25), Vec2::new(2.0, 1.0), true)
+        );
+        let b = mats[1].kd_map.as_ref().expect("b's map");
+        assert_eq!(
+            (b.file.to_str(), b.scale, b.clamp),
+            (Some("tex.jpg"), Vec2::new(3.0, 1.0), false)
+        );
+        assert!(mats[1].other_maps);
+        assert_eq!(mats[2].kd_map, None);
+        assert_eq!(mats[3].kd_map, None);
+        assert_eq!(
+            problems,
+            [
+                "line 7: map_Kd: option -o without its value",
+                "line 9: map_Kd: no file name"
+            ]
+        );
     }
 
     #[test]

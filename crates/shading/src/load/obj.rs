@@ -16,11 +16,13 @@ use std::borrow::Cow;
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
-use glam::Vec3;
+use glam::{Affine2, Vec2, Vec3};
 
 use super::builder::SceneBuilder;
-use super::mtl::{parse_mtl, MtlMaterial};
+use super::images::ImageFiles;
+use super::mtl::{parse_mtl, MapStatement, MtlMaterial};
 use super::triangulate::{Outcome, Triangles, Triangulator};
+use crate::texture::{TextureMap, Wrap};
 use crate::{Scene, SceneError};
 
 pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
@@ -77,11 +79,13 @@ fn load_text(path: &Path, text: &str) -> Result<Scene, SceneError> {
     b.finish()
 }
 
-/// One `f` record: where it is and whether every corner names a normal.
+/// One `f` record: where it is and whether every corner names a normal
+/// and a texture coordinate.
 #[derive(Clone, Copy, Debug)]
 struct FaceInfo {
     line: u32,
     has_normals: bool,
+    has_uvs: bool,
 }
 
 #[derive(Debug, Default)]
@@ -89,6 +93,8 @@ struct Prescan {
     faces: Vec<FaceInfo>,
     /// Normals are used unless a face refers to one that does not exist.
     keep_normals: bool,
+    /// Likewise texture coordinates.
+    keep_uvs: bool,
     /// Distinct `usemtl` names with the line of first use.
     usemtl: Vec<(String, u32)>,
     warnings: Vec<String>,
@@ -97,10 +103,12 @@ struct Prescan {
 }
 
 /// The records tobj is given, built in the same pass as the checks:
-/// texture coordinates, lines, points, smoothing groups and comments are
-/// dropped (we use none of them, and tobj turns `l` records into faces);
-/// normals are dropped when they cannot be trusted; vertex colours are cut
-/// off (tobj rejects a file where only some vertices have one);
+/// lines, points, smoothing groups and comments are dropped (we use none
+/// of them, and tobj turns `l` records into faces); normals and texture
+/// coordinates are dropped when they cannot be trusted; texture
+/// coordinates are written as `vt u v` (tobj needs two numbers, the
+/// format allows one to three); vertex colours are cut off (tobj rejects a
+/// file where only some vertices have one);
 /// `usemtl`/`mtllib` get a single space after the keyword, which tobj's
 /// name split needs.
 struct Filtered {
@@ -138,15 +146,28 @@ impl Filtered {
         self.body.push('\n');
     }
 
-    /// The text for tobj; `vn` records dropped unless `keep_normals`
-    /// (known only at the end of the file, so they are cut out then).
-    fn finish(self, keep_normals: bool) -> String {
+    /// `vt u v` of a texture coordinate record of one to three numbers.
+    fn texcoord(&mut self, uv: [f32; 2]) {
+        use std::fmt::Write;
+        // Shortest round-trip form: tobj reads back the same f32.
+        let _ = writeln!(self.body, "vt {} {}", uv[0], uv[1]);
+    }
+
+    /// The text for tobj; `vn` records dropped unless `keep_normals`, `vt`
+    /// unless `keep_uvs` (known only at the end of the file, so they are
+    /// cut out then).
+    fn finish(self, keep_normals: bool, keep_uvs: bool) -> String {
         let mut out = self.libs;
-        if keep_normals {
+        if keep_normals && keep_uvs {
             out.push_str(&self.body);
             return out;
         }
-        for line in self.body.lines().filter(|l| keyword(l) != "vn") {
+        let dropped = |l: &&str| match keyword(l) {
+            "vn" => !keep_normals,
+            "vt" => !keep_uvs,
+            _ => false,
+        };
+        for line in self.body.lines().filter(|l| !dropped(l)) {
             out.push_str(line);
             out.push('\n');
         }
@@ -159,6 +180,7 @@ impl Filtered {
 #[derive(Clone, Copy, Debug, Default)]
 struct Counts {
     v: usize,
+    vt: usize,
     vn: usize,
 }
 
@@ -262,6 +284,7 @@ fn prescan(text: &str) -> Result<Prescan, String> {
     let mut seen = Counts::default();
     let mut scan = Prescan::default();
     let mut bad_normal: Option<String> = None;
+    let mut bad_uv: Option<String> = None;
     let (mut lines_skipped, mut points_skipped, mut empty_usemtl) = (0usize, 0usize, 0usize);
     let mut unknown = Unknown::default();
     let mut statements = 0usize;
@@ -285,11 +308,26 @@ fn prescan(text: &str) -> Result<Prescan, String> {
                 seen.vn += 1;
                 out.line(line);
             }
+            "vt" => {
+                match parse_texcoord(words) {
+                    Ok(uv) => out.texcoord(uv),
+                    Err(e) => {
+                        bad_uv.get_or_insert(at(e));
+                        out.texcoord([0.0; 2]);
+                    }
+                }
+                seen.vt += 1;
+            }
             "f" => {
-                let has_normals = check_face(words, seen, &mut bad_normal, no).map_err(at)?;
+                let mut bad = BadRefs {
+                    normal: &mut bad_normal,
+                    uv: &mut bad_uv,
+                };
+                let (has_uvs, has_normals) = check_face(words, seen, &mut bad, no).map_err(at)?;
                 scan.faces.push(FaceInfo {
                     line: no,
                     has_normals,
+                    has_uvs,
                 });
                 out.line(line);
             }
@@ -321,10 +359,16 @@ fn prescan(text: &str) -> Result<Prescan, String> {
         scan.warnings.push(w);
     }
     scan.keep_normals = bad_normal.is_none();
-    scan.filtered = out.finish(scan.keep_normals);
+    scan.keep_uvs = bad_uv.is_none();
+    scan.filtered = out.finish(scan.keep_normals, scan.keep_uvs);
     if let Some(why) = bad_normal {
         scan.warnings.push(format!(
             "vertex normals ignored ({why}): geometric normals used"
+        ));
+    }
+    if let Some(why) = bad_uv {
+        scan.warnings.push(format!(
+            "texture coordinates ignored ({why}): no texture is read"
         ));
     }
     if lines_skipped > 0 {
@@ -346,12 +390,11 @@ fn prescan(text: &str) -> Result<Prescan, String> {
 }
 
 /// Statements of the OBJ specification that carry nothing we draw
-/// (texture coordinates, smoothing and merging groups, display and
+/// (parameter-space vertices, smoothing and merging groups, display and
 /// rendering attributes) and are skipped without a word. Free-form
 /// geometry (`cstype`, `curv`, `surf`, ...) is not among them: a file of
 /// curves and surfaces renders without them, so it is reported.
 const IGNORED: &[&str] = &[
-    "vt",
     "vp",
     "s",
     "mg",
@@ -477,17 +520,46 @@ fn parse_numbers<const N: usize>(words: &[&str], what: &str) -> Result<[f32; N],
     Ok(out)
 }
 
+/// `vt u [v [w]]`: u and v (v is 0 when left out, w is not used), each
+/// finite.
+fn parse_texcoord<'a>(words: impl Iterator<Item = &'a str>) -> Result<[f32; 2], String> {
+    let words: Vec<&str> = words.collect();
+    if words.is_empty() || words.len() > 3 {
+        return Err(format!(
+            "texture coordinate record needs 1 to 3 numbers, got {}",
+            words.len()
+        ));
+    }
+    let mut uv = [0.0; 2];
+    for (x, w) in uv.iter_mut().zip(&words) {
+        *x = parse_numbers::<1>(&[w], "texture coordinate")?[0];
+    }
+    if let Some(w) = words.get(2) {
+        parse_numbers::<1>(&[w], "texture coordinate")?;
+    }
+    Ok(uv)
+}
+
+/// Where [`check_face`] records the first reference to a normal or a
+/// texture coordinate that does not exist, which turns that kind off for
+/// the file.
+struct BadRefs<'a> {
+    normal: &'a mut Option<String>,
+    uv: &'a mut Option<String>,
+}
+
 /// Checks the corners `v`, `v/vt`, `v//vn`, `v/vt/vn` of a face. Vertex
-/// index errors are fatal; a normal index that names no normal turns the
-/// file's normals off (recorded in `bad_normal`). Returns whether every
-/// corner names a normal.
+/// index errors are fatal; a normal or texture index that names nothing
+/// turns the file's normals or texture coordinates off (recorded in `bad`).
+/// Returns whether every corner names a texture coordinate, and whether
+/// every corner names a normal.
 fn check_face<'a>(
     corners: impl Iterator<Item = &'a str>,
     seen: Counts,
-    bad_normal: &mut Option<String>,
+    bad: &mut BadRefs,
     line: u32,
-) -> Result<bool, String> {
-    let mut all_normals = true;
+) -> Result<(bool, bool), String> {
+    let (mut all_uvs, mut all_normals) = (true, true);
     for corner in corners {
         let mut split = corner.split('/');
         let parts = [split.next(), split.next(), split.next()].map(Option::unwrap_or_default);
@@ -503,20 +575,27 @@ fn check_face<'a>(
         };
         let v = index(parts[0])?;
         resolve(v, seen.v).map_err(|e| format!("vertex {e} in face corner `{corner}`"))?;
-        if let Some(vt) = parts.get(1).filter(|s| !s.is_empty()) {
-            index(vt)?;
+        match parts.get(1).filter(|s| !s.is_empty()) {
+            Some(vt) => {
+                let vt = index(vt)?;
+                if let Err(e) = resolve(vt, seen.vt) {
+                    bad.uv
+                        .get_or_insert(format!("line {line}: texture coordinate {e}"));
+                }
+            }
+            None => all_uvs = false,
         }
         match parts.get(2).filter(|s| !s.is_empty()) {
             Some(vn) => {
                 let vn = index(vn)?;
                 if let Err(e) = resolve(vn, seen.vn) {
-                    bad_normal.get_or_insert(format!("line {line}: normal {e}"));
+                    bad.normal.get_or_insert(format!("line {line}: normal {e}"));
                 }
             }
             None => all_normals = false,
         }
     }
-    Ok(all_normals)
+    Ok((all_uvs, all_normals))
 }
 
 /// Checks a 1-based OBJ index against the `seen` records before the face:
@@ -596,7 +675,11 @@ impl MaterialLibs {
                 return Ok((Vec::new(), Default::default()));
             }
         };
-        let (mats, problems) = parse_mtl(&text);
+        let (mut mats, problems) = parse_mtl(&text);
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for map in mats.iter_mut().filter_map(|m| m.kd_map.as_mut()) {
+            map.file = texture_path(dir, &map.file);
+        }
         let mut warnings = self.warnings.borrow_mut();
         for p in problems {
             warnings.push(format!("{}: {p} (statement ignored)", path.display()));
@@ -623,6 +706,26 @@ impl MaterialLibs {
     }
 }
 
+/// A texture file named in a library in `dir`: relative to it unless
+/// absolute. A name with backslashes that names no file is tried with
+/// slashes, as written by Windows tools (`textures\\wood.png`).
+fn texture_path(dir: &Path, name: &Path) -> PathBuf {
+    let path = dir.join(name);
+    if path.exists() {
+        return path;
+    }
+    let text = name.to_string_lossy();
+    if !text.contains('\\') {
+        return path;
+    }
+    let slashed = dir.join(text.replace('\\', "/"));
+    if slashed.exists() {
+        slashed
+    } else {
+        path
+    }
+}
+
 /// Adds every library material to the scene in tobj's order and warns
 /// about `usemtl` names no library defines. Returns the scene index of
 /// tobj's material 0.
@@ -633,17 +736,22 @@ fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u
     let mats = libs.materials.borrow();
     let first = b.material_count();
     let count = |f: fn(&MtlMaterial) -> bool| mats.iter().filter(|m| f(m)).count();
-    let (textured, transparent, emissive) = (
-        count(|m| m.textured),
+    let (other_maps, transparent, emissive) = (
+        count(|m| m.other_maps),
         count(|m| m.transparent),
         count(|m| m.emissive),
     );
+    let mut images = ImageFiles::default();
     for m in mats.iter() {
-        b.add_material(m.to_material());
+        let mut material = m.to_material();
+        if let Some(map) = &m.kd_map {
+            material.kd_map = diffuse_map(b, &mut images, map, &m.name);
+        }
+        b.add_material(material);
     }
-    if textured > 0 {
+    if other_maps > 0 {
         b.warn(format!(
-            "{textured} materials have texture maps: textures are ignored"
+            "{other_maps} materials have texture maps other than map_Kd (bump, specular, ...): those are ignored"
         ));
     }
     b.warn_unrendered(transparent, emissive);
@@ -659,6 +767,38 @@ fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u
         ));
     }
     first
+}
+
+/// The texture of a `map_Kd` statement (its file already resolved against
+/// its library's folder), or `None` with a warning when the image cannot
+/// be used. The coordinates' `-o` and `-s` apply in the OBJ's own frame
+/// (v up), which the loader has flipped: u' = s u + o, and v' = 1 - (s (1 - v) + o).
+fn diffuse_map(
+    b: &mut SceneBuilder,
+    images: &mut ImageFiles,
+    map: &MapStatement,
+    material: &str,
+) -> Option<TextureMap> {
+    let texture = match images.get(&map.file) {
+        Ok(t) => t?,
+        Err(e) => {
+            b.warn(format!(
+                "{e}: material `{material}` (line {}) keeps its plain Kd",
+                map.line
+            ));
+            return None;
+        }
+    };
+    let (o, s) = (map.offset, map.scale);
+    Some(TextureMap {
+        transform: Affine2::from_scale_angle_translation(s, 0.0, Vec2::new(o.x, 1.0 - s.y - o.y)),
+        wrap: [if map.clamp {
+            Wrap::ClampToEdge
+        } else {
+            Wrap::Repeat
+        }; 2],
+        ..TextureMap::new(texture)
+    })
 }
 
 /// How often a kind of polygon problem occurred, and its first line.
@@ -739,6 +879,7 @@ struct FaceEmitter {
     out: Triangles,
     corners: Vec<Vec3>,
     normals: Vec<Vec3>,
+    uvs: Vec<Vec2>,
     degenerate: Tally,
     crossing: Tally,
     fan: Tally,
@@ -759,6 +900,19 @@ impl FaceEmitter {
             let p = vec3_at(&mesh.positions, i)
                 .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?;
             self.corners.push(p);
+        }
+        self.uvs.clear();
+        if info.is_some_and(|f| f.has_uvs) && !mesh.texcoords.is_empty() {
+            for &i in mesh.texcoord_indices.get(range.clone()).unwrap_or(&[]) {
+                let (u, v) = (
+                    mesh.texcoords.get(2 * i as usize),
+                    mesh.texcoords.get(2 * i as usize + 1),
+                );
+                if let (Some(&u), Some(&v)) = (u, v) {
+                    // OBJ's v points up the image, ours down from its top.
+                    self.uvs.push(Vec2::new(u, 1.0 - v));
+                }
+            }
         }
         self.normals.clear();
         if info.is_some_and(|f| f.has_normals) && !mesh.normals.is_empty() {
@@ -788,14 +942,14 @@ impl FaceEmitter {
         };
         let normal = |i: u32| self.normals.get(i as usize).copied().unwrap_or(face_normal);
         let with_normals = !corners.is_empty() && self.normals.len() == corners.len();
+        // Points added where a face crosses itself have no coordinates:
+        // such a face reads no texture.
+        let with_uvs = extra.is_empty() && !corners.is_empty() && self.uvs.len() == corners.len();
+        let uv = |i: u32| self.uvs[i as usize];
         for t in &self.out.tris {
             if let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) {
-                b.push(
-                    [p0, p1, p2],
-                    with_normals.then(|| t.map(normal)),
-                    None,
-                    material,
-                );
+                let n = with_normals.then(|| t.map(normal));
+                b.push([p0, p1, p2], n, with_uvs.then(|| t.map(uv)), material);
             }
         }
         Ok(())
@@ -848,6 +1002,10 @@ pub(super) mod tests {
                 .tempdir()
                 .expect("create the test directory");
             TestDir(dir)
+        }
+
+        pub(in crate::load) fn path(&self, name: &str) -> PathBuf {
+            self.0.path().join(name)
         }
 
         pub(in crate::load) fn write(&self, name: &str, text: &str) -> PathBuf {
@@ -956,5 +1114,87 @@ pub(super) mod tests {
         ] {
             assert!(w.contains(needle), "no {needle}: {w}");
         }
+    }
+
+    fn write_png(dir: &TestDir, name: &str, w: u32, h: u32) -> PathBuf {
+        let path = dir.path(name);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).expect("texture folder");
+        }
+        image::RgbaImage::from_fn(w, h, |x, y| {
+            image::Rgba([x as u8 * 40, y as u8 * 40, 0, 255])
+        })
+        .save(&path)
+        .expect("write a png");
+        path
+    }
+
+    /// `vt` records reach the triangles with v flipped (OBJ's v points up
+    /// the image), `vt u` alone means v = 0, and `map_Kd` with `-s`/`-o`
+    /// finds its file beside the library, in a folder named with a
+    /// backslash as Windows tools write it.
+    #[test]
+    fn texture_coordinates_and_map_kd_reach_the_scene() {
+        let dir = TestDir::new("textured");
+        write_png(&dir, "tex/wood.png", 4, 2);
+        dir.write(
+            "t.mtl",
+            "newmtl wood\nKd 1 1 1\nmap_Kd -s 2 1 -o 0.5 0 tex\\wood.png\n",
+        );
+        let obj = dir.write(
+            "t.obj",
+            "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0.25 0\nvt 1\nvt 0 1\n\
+             usemtl wood\nf 1/1 2/2 3/3\nf 1 3 4\n",
+        );
+        let s = load(&obj).expect("loads");
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        let uvs = s.uvs.as_ref().expect("texture coordinates");
+        assert_eq!(
+            uvs[0],
+            [
+                Vec2::new(0.0, 1.0),
+                Vec2::new(1.0, 0.75),
+                Vec2::new(1.0, 1.0)
+            ]
+        );
+        assert_eq!(uvs[1], [Vec2::ZERO; 3], "a face without vt has none");
+        let m = &s.materials[s.material_of[0] as usize];
+        let map = m.kd_map.as_ref().expect("map_Kd read");
+        assert_eq!(map.texture.size(), (4, 2));
+        // (u, v) in the OBJ's frame maps to (2u + 0.5, 1 - (v + 0)) in ours.
+        let at = map.transform.transform_point2(Vec2::new(0.25, 1.0 - 0.3));
+        assert!((at - Vec2::new(1.0, 0.7)).length() < 1e-6, "{at}");
+    }
+
+    #[test]
+    fn bad_texture_references_cost_warnings_not_the_file() {
+        let dir = TestDir::new("bad-textures");
+        std::fs::write(dir.path("broken.png"), b"\x89PNG\r\n\x1a\nnot really").expect("write");
+        dir.write(
+            "b.mtl",
+            "newmtl gone\nmap_Kd missing.png\nnewmtl broken\nmap_Kd broken.png\n",
+        );
+        let obj = dir.write(
+            "b.obj",
+            "mtllib b.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nusemtl gone\nf 1/1 2/1 3/1\n\
+             usemtl broken\nf 1/1 2/1 3/9\n",
+        );
+        let s = load(&obj).expect("loads");
+        let w = s.warnings.join("\n");
+        for needle in [
+            "missing.png: cannot read texture",
+            "material `gone` (line 2) keeps its plain Kd",
+            "broken.png: cannot decode texture",
+            "texture coordinates ignored (line 9: texture coordinate index 9 is out of range",
+        ] {
+            assert!(w.contains(needle), "no {needle}: {w}");
+        }
+        assert!(s.uvs.is_none());
+        assert!(s.materials.iter().all(|m| m.kd_map.is_none()));
+        let e = load_str("v 0 0 0\nvt 0 nan\nf 1/1 1/1 1/1\n")
+            .expect("loads")
+            .warnings
+            .join("\n");
+        assert!(e.contains("texture coordinates ignored (line 2"), "{e}");
     }
 }

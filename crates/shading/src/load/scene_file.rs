@@ -16,7 +16,9 @@ use glam::{DVec3, Mat3, Mat4, Quat, Vec3};
 use serde::Deserialize;
 
 use super::builder::{SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES, NO_TRIANGLES};
+use super::images::ImageFiles;
 use crate::effects::ShadowMode;
+use crate::texture::TextureMap;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
 
 const MAX_IMAGE_SIDE: u32 = RenderSettings::MAX_SIDE;
@@ -158,6 +160,11 @@ struct LightEntry {
 struct MaterialEntry {
     name: String,
     kd: Option<Colour>,
+    /// An image file k_d is multiplied by, relative to the scene file.
+    kd_texture: Option<PathBuf>,
+    /// `kd_texture`, read (by [`load_textures`]).
+    #[serde(skip)]
+    kd_map: Option<TextureMap>,
     ks: Option<Colour>,
     shininess: Option<f32>,
     kr: Option<Colour>,
@@ -183,12 +190,13 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     let syntax = |e: toml::de::Error| b.invalid(e.to_string().trim_end().to_string());
     // Typed first, so that an unknown key or a wrong type is named as
     // such; the typed numbers have already been rounded to f32 by then.
-    let file: SceneFile = toml::from_str(&text).map_err(syntax)?;
+    let mut file: SceneFile = toml::from_str(&text).map_err(syntax)?;
     let value: toml::Value = toml::from_str(&text).map_err(syntax)?;
     check_f32_range("", &value).map_err(|m| b.invalid(m))?;
     validate(&file).map_err(|m| b.invalid(m))?;
 
     let dir = path.parent().unwrap_or(Path::new(""));
+    load_textures(dir, &mut file.material).map_err(|m| b.invalid(m))?;
     // A file listed under many entries (a forest of one tree) is read once.
     let mut files: HashMap<PathBuf, Rc<Scene>> = HashMap::new();
     let mut meshes = Vec::with_capacity(file.mesh.len());
@@ -370,6 +378,12 @@ fn validate_camera(c: &CameraTable) -> Result<(), String> {
 fn validate_material(i: usize, m: &MaterialEntry) -> Result<(), String> {
     if m.name.is_empty() {
         return Err(format!("material[{i}].name must not be empty"));
+    }
+    if m.kd_texture
+        .as_ref()
+        .is_some_and(|f| f.as_os_str().is_empty())
+    {
+        return Err(format!("material[{i}].kd_texture must not be empty"));
     }
     for (key, value) in [("kd", m.kd), ("ks", m.ks), ("kr", m.kr)] {
         if let Some(v) = value {
@@ -619,9 +633,30 @@ fn check_placement(i: usize, e: &MeshEntry, scene: &Scene, xf: &Xform) -> Result
     ))
 }
 
+/// Reads the `kd_texture` of every `[[material]]`, each file once. The
+/// scene file names them itself, so one that cannot be read is an error
+/// (as a missing mesh file is), where a mesh's own texture costs a warning.
+fn load_textures(dir: &Path, defs: &mut [MaterialEntry]) -> Result<(), String> {
+    let mut images = ImageFiles::default();
+    for (i, def) in defs.iter_mut().enumerate() {
+        let Some(file) = &def.kd_texture else {
+            continue;
+        };
+        let texture = images
+            .get(&dir.join(file))
+            .map_err(|e| format!("material[{i}].kd_texture: {e}"))?;
+        // A file that failed once has already returned its error above.
+        def.kd_map = texture.map(TextureMap::new);
+    }
+    Ok(())
+}
+
 fn apply_def(m: &mut Material, def: &MaterialEntry) {
     if let Some(kd) = def.kd {
         m.kd = kd.vec();
+    }
+    if let Some(map) = &def.kd_map {
+        m.kd_map = Some(map.clone());
     }
     if let Some(ks) = def.ks {
         m.ks = ks.vec();
@@ -866,6 +901,44 @@ mod tests {
         assert_eq!(
             (blue.kd, blue.ks, blue.shininess, blue.kr),
             (Vec3::Z, d.ks, d.shininess, d.kr)
+        );
+    }
+
+    /// `kd_texture` is read relative to the scene file and shared by the
+    /// materials that name it; one that cannot be read is an error naming
+    /// the key and the file (the user wrote it, unlike a mesh's own maps).
+    #[test]
+    fn kd_texture_is_read_beside_the_scene_file_and_a_missing_one_is_an_error() {
+        let dir = TestDir::new("kd-texture");
+        image::RgbaImage::from_pixel(5, 3, image::Rgba([10, 20, 30, 255]))
+            .save(dir.path("red.png"))
+            .expect("png");
+        let s = load_quad(
+            &dir,
+            "[[material]]\nname = \"red\"\nkd_texture = \"red.png\"\n",
+        )
+        .expect("loads");
+        let map = s.materials[s.material_of[0] as usize]
+            .kd_map
+            .as_ref()
+            .expect("the texture");
+        assert_eq!(map.texture.size(), (5, 3));
+        let e = load_quad(
+            &dir,
+            "[[material]]\nname = \"red\"\nkd_texture = \"nope.png\"\n",
+        )
+        .expect_err("missing");
+        assert!(
+            e.contains("material[0].kd_texture")
+                && e.contains("nope.png")
+                && e.contains("scene.toml"),
+            "{e}"
+        );
+        let e = load_quad(&dir, "[[material]]\nname = \"red\"\nkd_texture = \"\"\n")
+            .expect_err("empty");
+        assert!(
+            e.contains("material[0].kd_texture must not be empty"),
+            "{e}"
         );
     }
 }
