@@ -1,0 +1,261 @@
+//! Textured images against values computed independently: the texel a
+//! pixel's hit point lands in, by ray-plane intersection, and the mean of
+//! a texture seen from far away.
+
+use std::sync::Arc;
+
+use accel_grid::BruteForce;
+use geometry::{Camera, Triangles, Vec3};
+use glam::Vec2;
+use lightmesh_core::HardShadows;
+use shading::effects::{plan_effects, EffectsOverride, EffectsPlan, SoftReach};
+use shading::output::linear_to_srgb8;
+use shading::render::{Frame, Integrator, PrimaryRays, Region, RenderOptions};
+use shading::texture::{Filter, Texture, TextureMap};
+use shading::{Material, Object, PointLight, RenderSettings, Scene};
+
+/// The sRGB decoding of an 8-bit value, written out (not the renderer's
+/// table).
+fn srgb_to_linear(v: u8) -> f32 {
+    let c = f32::from(v) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// A square of side 2 `half` in the plane z = 0 facing +z, with texture
+/// coordinates (0, 0) at its top-left corner (-half, half) and (`reps`,
+/// `reps`) at its bottom right, lit by one light.
+fn quad(half: f32, reps: f32, kd: Vec3, map: TextureMap, light: Vec3) -> Scene {
+    let p = [
+        Vec3::new(-half, half, 0.0),
+        Vec3::new(half, half, 0.0),
+        Vec3::new(half, -half, 0.0),
+        Vec3::new(-half, -half, 0.0),
+    ];
+    let uv = [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(reps, 0.0),
+        Vec2::new(reps, reps),
+        Vec2::new(0.0, reps),
+    ];
+    let tris = vec![[p[0], p[3], p[2]], [p[0], p[2], p[1]]];
+    Scene {
+        source: "textured-quad".into(),
+        triangles: Triangles::new(tris.clone()),
+        normals: None,
+        uvs: Some(vec![[uv[0], uv[3], uv[2]], [uv[0], uv[2], uv[1]]]),
+        material_of: vec![0, 0],
+        object_of: vec![0, 0],
+        materials: vec![Material {
+            kd,
+            kd_map: Some(map),
+            ..Material::default()
+        }],
+        objects: vec![Object {
+            name: "quad".into(),
+            triangles: 0..2,
+            closed: geometry::check_closed(&tris),
+        }],
+        lights: vec![PointLight {
+            name: "key".into(),
+            position: light,
+            intensity: Vec3::splat(40.0),
+            shadow: shading::effects::ShadowMode::Auto,
+        }],
+        camera: None,
+        ambient: Vec3::splat(0.05),
+        settings: RenderSettings::default(),
+        warnings: vec![],
+    }
+}
+
+fn render(scene: &Scene, camera: Camera, forced: &EffectsOverride) -> (Frame, EffectsPlan) {
+    let accel = BruteForce::new(scene.triangles.clone());
+    let vis = HardShadows::new(
+        &accel,
+        scene.lights.iter().map(|l| l.position).collect::<Vec<_>>(),
+    );
+    let plan = plan_effects(
+        scene,
+        camera.eye,
+        &[],
+        false,
+        SoftReach::Within(0.0),
+        forced,
+    );
+    let integrator = Integrator {
+        scene,
+        accel: &accel,
+        vis: &vis,
+        plan: &plan,
+        camera,
+        options: RenderOptions {
+            spp: 1,
+            max_depth: 0,
+            background: Vec3::ZERO,
+            region: Region::full(camera.width(), camera.height()),
+            primary: PrimaryRays::default(),
+            light_visibility: false,
+        },
+    };
+    (integrator.render(&|_| {}).0, plan)
+}
+
+/// Formula (1) at `p` on the quad for diffuse reflectance `kd`.
+fn expected(scene: &Scene, p: Vec3, kd: Vec3) -> Vec3 {
+    let light = &scene.lights[0];
+    let to_l = light.position - p;
+    let d2 = to_l.length_squared();
+    let cos = (to_l.z / d2.sqrt()).max(0.0);
+    scene.ambient * kd + light.intensity / d2 * kd * cos
+}
+
+/// Where the camera ray of pixel (x, y) meets the plane z = 0.
+fn hit(camera: &Camera, x: u32, y: u32) -> Vec3 {
+    let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+    let t = -ray.origin.z / ray.dir.z;
+    ray.origin + t * ray.dir
+}
+
+fn assert_close_srgb(got: Vec3, want: Vec3, what: &str) {
+    for k in 0..3 {
+        let (a, b) = (linear_to_srgb8(got[k]), linear_to_srgb8(want[k]));
+        assert!(
+            a.abs_diff(b) <= 1,
+            "{what} channel {k}: got {a}, expected {b}"
+        );
+    }
+}
+
+/// Four texels of different colours, magnified with `nearest`: each pixel
+/// is formula (1) with k_d times the texel its hit point lies in, found
+/// from the hit point alone. With `--effects textures=off` the same scene
+/// renders its plain k_d.
+#[test]
+fn a_magnified_texture_gives_each_pixel_the_texel_it_lands_in() {
+    let texels = [
+        [255, 0, 0, 255],
+        [0, 255, 0, 255],
+        [0, 0, 255, 255],
+        [200, 200, 40, 255],
+    ];
+    let texture = Texture::from_rgba8("quad", 2, 2, texels.to_vec()).expect("texture");
+    let map = TextureMap {
+        magnify: Filter::Nearest,
+        ..TextureMap::new(Arc::new(texture))
+    };
+    let kd = Vec3::new(0.9, 0.8, 0.7);
+    let scene = quad(1.0, 1.0, kd, map, Vec3::new(0.5, 0.3, 3.0));
+    let (w, h) = (48, 40);
+    let camera = Camera::look_at(Vec3::new(0.2, -0.1, 3.0), Vec3::ZERO, Vec3::Y, 50.0, w, h)
+        .expect("camera");
+    let (frame, plan) = render(&scene, camera, &EffectsOverride::default());
+    assert!(plan.textures_sampled);
+    assert_eq!(plan.textures, 1);
+    let (plain, off) = render(
+        &scene,
+        camera,
+        &EffectsOverride {
+            textures: Some(false),
+            ..EffectsOverride::default()
+        },
+    );
+    assert!(!off.textures_sampled);
+    let mut checked = [0; 4];
+    for y in 0..h {
+        for x in 0..w {
+            let p = hit(&camera, x, y);
+            let k = (y * w + x) as usize;
+            if p.x.abs() >= 1.0 || p.y.abs() >= 1.0 {
+                assert_eq!(frame.pixels[k], Vec3::ZERO, "({x},{y}) misses the quad");
+                continue;
+            }
+            // u along +x, v down from the top edge; skip pixels at a
+            // texel edge, where rounding decides.
+            let (u, v) = ((p.x + 1.0) / 2.0, (1.0 - p.y) / 2.0);
+            if (u - 0.5).abs() < 0.01 || (v - 0.5).abs() < 0.01 {
+                continue;
+            }
+            let i = usize::from(u >= 0.5) + 2 * usize::from(v >= 0.5);
+            let texel = Vec3::from_array(
+                texels[i][..3]
+                    .try_into()
+                    .map(|c: [u8; 3]| c.map(srgb_to_linear))
+                    .expect("rgb"),
+            );
+            assert_close_srgb(
+                frame.pixels[k],
+                expected(&scene, p, kd * texel),
+                &format!("({x},{y})"),
+            );
+            assert_close_srgb(
+                plain.pixels[k],
+                expected(&scene, p, kd),
+                &format!("plain ({x},{y})"),
+            );
+            checked[i] += 1;
+        }
+    }
+    assert!(
+        checked.iter().all(|&n| n > 50),
+        "every texel seen: {checked:?}"
+    );
+}
+
+/// A checkerboard of single black and white texels, repeated 8 times over
+/// a quad seen from so far that a pixel covers dozens of texels: each
+/// pixel is the board's mean (half of white in linear light), within a
+/// few percent. Without mip levels the same pixels alias to black or
+/// white, so the cone's footprint is what makes the difference.
+#[test]
+fn a_distant_checkerboard_renders_as_its_mean() {
+    let n = 64;
+    let texels = (0..n * n)
+        .map(|i| {
+            let v = if (i % n + i / n) % 2 == 0 { 0 } else { 255 };
+            [v, v, v, 255]
+        })
+        .collect();
+    let texture = Arc::new(Texture::from_rgba8("checker", n, n, texels).expect("texture"));
+    let kd = Vec3::ONE;
+    let eye = Vec3::new(0.0, 0.0, 12.0);
+    let camera = Camera::look_at(eye, Vec3::ZERO, Vec3::Y, 30.0, 32, 32).expect("camera");
+    let mut aliased = 0;
+    let mut inside = 0;
+    for mipmaps in [true, false] {
+        let map = TextureMap {
+            mipmaps,
+            minify: Filter::Nearest,
+            ..TextureMap::new(texture.clone())
+        };
+        let scene = quad(2.0, 8.0, kd, map, eye);
+        let (frame, _) = render(&scene, camera, &EffectsOverride::default());
+        for y in 0..32 {
+            for x in 0..32 {
+                let p = hit(&camera, x, y);
+                if p.x.abs() >= 1.9 || p.y.abs() >= 1.9 {
+                    continue;
+                }
+                let got = frame.pixels[(y * 32 + x) as usize].x;
+                let mean = expected(&scene, p, Vec3::splat(0.5)).x;
+                if mipmaps {
+                    inside += 1;
+                    assert!(
+                        (got / mean - 1.0).abs() < 0.05,
+                        "({x},{y}): {got} against mean {mean}"
+                    );
+                } else if (got / mean - 1.0).abs() > 0.5 {
+                    aliased += 1;
+                }
+            }
+        }
+    }
+    assert!(inside > 200, "{inside} pixels on the board");
+    assert!(
+        aliased > inside / 2,
+        "only {aliased} of {inside} aliased without mip levels"
+    );
+}
