@@ -391,8 +391,7 @@ impl Integrator<'_> {
         let ns = shading_normal(scene, hit, ng);
         let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
         let view = -ray.dir.normalize();
-        let width = cone.at(hit.t * ray.dir.length());
-        let kd = self.diffuse(mat, hit, &[v0, v1, v2], width, ng.dot(view));
+        let kd = self.diffuse(mat, hit, &[v0, v1, v2], cone, ray);
         let sp = ShadePoint {
             p,
             n: ng,
@@ -469,7 +468,10 @@ impl Integrator<'_> {
             let r = Ray::new(offset_ray_origin(p, ng, &[v0, v1, v2]), dir);
             c.reflection_rays += 1;
             // A mirror keeps the cone's spread (it is flat at this scale).
-            let cone = Cone { width, ..cone };
+            let cone = Cone {
+                width: cone.at(hit.t * ray.dir.length()),
+                ..cone
+            };
             l += mat.kr * self.trace(&r, depth + 1, cone, c).0;
         }
         debug_assert!(l.is_finite(), "non-finite radiance at {p:?}");
@@ -478,11 +480,11 @@ impl Integrator<'_> {
 }
 
 impl Integrator<'_> {
-    /// k_d at the hit: the material's, times its texture read for a
-    /// footprint of the cone's `width` there, at cosine `cos` between the
-    /// ray and the normal. No texture work for a material without one, a
-    /// scene without coordinates, or a plan that turned textures off.
-    fn diffuse(&self, mat: &Material, hit: &Hit, tri: &[Vec3; 3], width: f32, cos: f32) -> Vec3 {
+    /// k_d at the hit of `ray` on `tri`: the material's, times its texture
+    /// read for the footprint of `cone` there. No texture work for a
+    /// material without one, a scene without coordinates, or a plan that
+    /// turned textures off.
+    fn diffuse(&self, mat: &Material, hit: &Hit, tri: &[Vec3; 3], cone: Cone, ray: &Ray) -> Vec3 {
         let (Some(map), Some(uvs), true) =
             (&mat.kd_map, &self.scene.uvs, self.plan.textures_sampled)
         else {
@@ -490,8 +492,12 @@ impl Integrator<'_> {
         };
         let corners = uvs[hit.prim as usize];
         let uv: Vec2 = (1.0 - hit.u - hit.v) * corners[0] + hit.u * corners[1] + hit.v * corners[2];
-        let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
-        mat.kd * map.sample(uv, map.footprint(corners, area, width, cos))
+        let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let len = ray.dir.length();
+        let cos = cross.dot(ray.dir) / (cross.length() * len);
+        let width = cone.at(hit.t * len);
+        let texels = map.footprint(corners, 0.5 * cross.length(), width, cos);
+        mat.kd * map.sample(uv, texels)
     }
 }
 

@@ -708,7 +708,7 @@ impl MaterialLibs {
 
 /// A texture file named in a library in `dir`: relative to it unless
 /// absolute. A name with backslashes that names no file is tried with
-/// slashes, as written by Windows tools (`textures\\wood.png`).
+/// slashes, as written by Windows tools (`textures\wood.png`).
 fn texture_path(dir: &Path, name: &Path) -> PathBuf {
     let path = dir.join(name);
     if path.exists() {
