@@ -6,7 +6,7 @@
 //! the accessor's elements against its view, and sparse indices against
 //! the accessor's count, and apply sparse substitution themselves.
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec2, Vec3};
 use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
 
 /// What is wrong with an accessor; the message names it.
@@ -33,6 +33,37 @@ pub(crate) fn read_vec3(
 ) -> Result<Vec<Vec3>, AccessorError> {
     expect_floats(acc, Dimensions::Vec3, "VEC3")?;
     read(acc, buffers, 12, |b| Vec3::from_array(f32s(b)))
+}
+
+/// A VEC2 of floats, or of normalized unsigned bytes or shorts mapped to
+/// [0, 1] (`TEXCOORD_n`, glTF 2.0 3.7.2.1). Integers that are not
+/// normalized are refused: only KHR_mesh_quantization allows them, and a
+/// file requiring that extension is refused before this.
+pub(crate) fn read_vec2(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+) -> Result<Vec<Vec2>, AccessorError> {
+    if acc.dimensions() != Dimensions::Vec2 {
+        return fail(acc, format!("expected VEC2, found {:?}", acc.dimensions()));
+    }
+    let normalized = acc.normalized();
+    match acc.data_type() {
+        DataType::F32 => read(acc, buffers, 8, |b| Vec2::from_array(f32s(b))),
+        DataType::U8 if normalized => read(acc, buffers, 2, |b| {
+            Vec2::new(f32::from(b[0]), f32::from(b[1])) / 255.0
+        }),
+        DataType::U16 if normalized => read(acc, buffers, 4, |b| {
+            let c = |k: usize| f32::from(u16::from_le_bytes([b[2 * k], b[2 * k + 1]]));
+            Vec2::new(c(0), c(1)) / 65535.0
+        }),
+        other => fail(
+            acc,
+            format!(
+                "expected floats or normalized unsigned bytes or shorts, found {other:?}{}",
+                if normalized { "" } else { " (not normalized)" }
+            ),
+        ),
+    }
 }
 
 /// A float MAT4 accessor (a skin's inverse bind matrices), column-major.

@@ -1,11 +1,15 @@
 //! glTF 2.0 (`.gltf` with external or embedded buffers, and `.glb`).
 //!
-//! The gltf crate parses and validates the JSON and loads the buffers
-//! (images are never decoded: textures are ignored). Everything the crate
-//! trusts is checked here before use, because a panic would abort the
-//! renderer: the GLB container layout, required extensions, buffer files,
-//! every accessor's byte range (read by [`super::accessor`]), every vertex
-//! and joint index, finite positions, and that the nodes form strict trees.
+//! The gltf crate parses and validates the JSON and loads the buffers;
+//! images are decoded here, and only those a material's base colour
+//! texture uses (the renderer reads no other texture). Everything the
+//! crate trusts is checked here before use, because a panic would abort
+//! the renderer: the GLB container layout, required extensions, buffer
+//! files, every accessor's byte range (read by [`super::accessor`]), every
+//! vertex and joint index, finite positions, and that the nodes form
+//! strict trees. A texture that cannot be used (a missing or corrupt
+//! image, an index out of range) is a warning, not an error: the material
+//! keeps its base colour factor.
 //!
 //! The scene is the default one (`scene`), else scene 0. Each node that
 //! references a mesh adds that mesh's triangles transformed to world space
@@ -13,21 +17,25 @@
 //! drawn as its default pose shows it: morph targets at their default
 //! weights, and a skinned mesh placed by its joints.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::Arc;
 
-use glam::{Mat3, Mat4, Vec3, Vec4};
+use glam::{Affine2, Mat2, Mat3, Mat4, Vec2, Vec3, Vec4};
 use gltf::khr_lights_punctual::Kind;
 use gltf::mesh::{Mode, Semantic};
 
 use super::accessor::{
-    read_indices, read_joints, read_mat4, read_vec3, read_weights, AccessorError,
+    read_indices, read_joints, read_mat4, read_vec2, read_vec3, read_weights, AccessorError,
 };
 use super::builder::SceneBuilder;
+use super::images::ImageFiles;
+use crate::texture::{Filter, Texture, TextureMap, Wrap};
 use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
 
-/// Extensions a file may require: we implement the first; the second only
-/// changes texture coordinates, and textures are ignored anyway.
+/// Extensions a file may require, both implemented (KHR_texture_transform
+/// for base colour textures, the only ones read).
 const SUPPORTED_REQUIRED: &[&str] = &["KHR_lights_punctual", "KHR_texture_transform"];
 
 pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
@@ -48,6 +56,14 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     check_required_extensions(&document).map_err(|m| b.invalid(m))?;
     let mut json = document.into_json();
     check_unvalidated(&json).map_err(|m| b.invalid(m))?;
+    let file = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let (texture_warnings, broken_images) = tidy_textures(&mut json, &file);
+    for w in texture_warnings {
+        b.warn(w);
+    }
     for w in tidy_transforms(&mut json).map_err(|m| b.invalid(m))? {
         b.warn(w);
     }
@@ -72,6 +88,15 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
         buffers: &buffers,
         world: &world,
         materials: HashMap::new(),
+        images: Images {
+            json: document.as_json(),
+            buffers: &buffers,
+            dir,
+            file,
+            broken: broken_images,
+            decoded: HashMap::new(),
+            files: ImageFiles::default(),
+        },
         notes: Notes {
             no_positions: positionless,
             ..Notes::default()
@@ -221,6 +246,117 @@ fn drop_positionless(root: &mut gltf::json::Root) -> usize {
         dropped += before - mesh.primitives.len();
     }
     dropped
+}
+
+/// Makes harmless the texture references that the gltf crate's validation
+/// would refuse the whole file for, so that a broken texture costs only
+/// the texture: a material's texture index out of range is dropped, and a
+/// texture's sampler out of range falls back to the default sampler (each
+/// with a returned warning); a texture whose image is out of range (or
+/// missing, as when only an extension such as EXT_texture_webp gives one)
+/// is pointed at an empty image appended for it, and an image whose
+/// bufferView is out of range is emptied. The second value says why each
+/// such image cannot be read, for the warning [`Images::get`] gives if a
+/// material uses it. `file` names the glTF in those messages.
+fn tidy_textures(root: &mut gltf::json::Root, file: &str) -> (Vec<String>, HashMap<usize, String>) {
+    let mut warnings = Vec::new();
+    let mut broken = HashMap::new();
+    let n_textures = root.textures.len();
+    for (m, mat) in root.materials.iter_mut().enumerate() {
+        let pbr = &mut mat.pbr_metallic_roughness;
+        let bad = [
+            (
+                "baseColorTexture",
+                take_if(&mut pbr.base_color_texture, |t| t.index.value(), n_textures),
+            ),
+            (
+                "metallicRoughnessTexture",
+                take_if(
+                    &mut pbr.metallic_roughness_texture,
+                    |t| t.index.value(),
+                    n_textures,
+                ),
+            ),
+            (
+                "normalTexture",
+                take_if(&mut mat.normal_texture, |t| t.index.value(), n_textures),
+            ),
+            (
+                "occlusionTexture",
+                take_if(&mut mat.occlusion_texture, |t| t.index.value(), n_textures),
+            ),
+            (
+                "emissiveTexture",
+                take_if(&mut mat.emissive_texture, |t| t.index.value(), n_textures),
+            ),
+        ];
+        for (slot, t) in bad {
+            if let Some(t) = t {
+                warnings.push(format!(
+                    "material {m} {slot}: texture {t} is out of range (the file has {n_textures}): ignored"
+                ));
+            }
+        }
+    }
+    let n_samplers = root.samplers.len();
+    let n_images = root.images.len();
+    for (t, texture) in root.textures.iter_mut().enumerate() {
+        if let Some(s) = texture.sampler.filter(|s| s.value() >= n_samplers) {
+            texture.sampler = None;
+            warnings.push(format!(
+                "texture {t}: sampler {} is out of range (the file has {n_samplers}): the default sampler is used",
+                s.value()
+            ));
+        }
+        let source = texture.source.value();
+        if source < n_images {
+            continue;
+        }
+        // The gltf crate marks a missing `source` with u32::MAX.
+        let why = if source == u32::MAX as usize {
+            format!("{file} texture {t} has no image (extensions that give one, such as EXT_texture_webp, are not read)")
+        } else {
+            format!("{file} texture {t}: image {source} is out of range (the file has {n_images})")
+        };
+        broken.insert(root.images.len(), why);
+        texture.source = gltf::json::Index::push(&mut root.images, empty_image());
+    }
+    let n_views = root.buffer_views.len();
+    for (i, image) in root.images.iter_mut().enumerate().take(n_images) {
+        let Some(v) = image.buffer_view.filter(|v| v.value() >= n_views) else {
+            continue;
+        };
+        broken.insert(
+            i,
+            format!(
+                "{file} image {i}: bufferView {} is out of range (the file has {n_views})",
+                v.value()
+            ),
+        );
+        *image = empty_image();
+    }
+    (warnings, broken)
+}
+
+/// Takes the value out of `slot` when its `index` is `n` or more; returns
+/// that index.
+fn take_if<T>(slot: &mut Option<T>, index: impl Fn(&T) -> usize, n: usize) -> Option<usize> {
+    let i = slot.as_ref().map(index).filter(|&i| i >= n)?;
+    *slot = None;
+    Some(i)
+}
+
+/// An image with no data, which validation accepts and [`Images::get`]
+/// never reads (its index is among the broken ones).
+fn empty_image() -> gltf::json::Image {
+    gltf::json::Image {
+        buffer_view: None,
+        mime_type: None,
+        name: None,
+        uri: None,
+        extensions: None,
+        extras: Default::default(),
+    }
 }
 
 /// Checks that each external buffer file exists, so the error names it
@@ -387,6 +523,10 @@ struct Notes {
     orthographic: usize,
     bad_normals: Vec<String>,
     no_positions: usize,
+    /// Primitives of a textured material without the TEXCOORD set its
+    /// texture reads.
+    no_texcoords: usize,
+    bad_texcoords: Vec<String>,
 }
 
 impl Notes {
@@ -436,6 +576,15 @@ impl Notes {
                 self.no_positions
             ));
         }
+        if self.no_texcoords > 0 {
+            b.warn(format!(
+                "{} primitives have a material with a base colour texture but not the TEXCOORD set it reads: they have no texture coordinates",
+                self.no_texcoords
+            ));
+        }
+        for w in self.bad_texcoords {
+            b.warn(w);
+        }
     }
 }
 
@@ -444,8 +593,10 @@ struct Walk<'s, 'b> {
     buffers: &'s [&'b [u8]],
     /// Every node's world transform.
     world: &'s [Mat4],
-    /// glTF material index -> scene material index.
-    materials: HashMap<usize, u32>,
+    /// glTF material index -> scene material index, and the TEXCOORD set
+    /// its base colour texture reads (`None`: it has no usable texture).
+    materials: HashMap<usize, (u32, Option<u32>)>,
+    images: Images<'s>,
     notes: Notes,
 }
 
@@ -681,7 +832,9 @@ impl Walk<'_, '_> {
             None => None,
         };
         let xf_of = |i: u32| skinned.as_ref().map_or(&pose.rigid, |v| &v[i as usize]);
-        let material = self.material(prim);
+        let (material, uv_set) = self.material(prim);
+        // Read only for a texture that will use them.
+        let uvs = uv_set.and_then(|set| self.texcoords(prim, set, positions.len(), &what));
         let triangles = assemble(mode, &indices);
         self.b.ensure_room(triangles.len())?;
         for t in triangles {
@@ -689,6 +842,7 @@ impl Walk<'_, '_> {
             let mut n = normals
                 .as_ref()
                 .map(|ns| t.map(|i| xf_of(i).normal_matrix * ns[i as usize]));
+            let mut uv = uvs.as_ref().map(|uv| t.map(|i| uv[i as usize]));
             // A skin may mirror some vertices and not others: the majority
             // decides, so the triangles around one vertex keep one winding.
             if t.iter().filter(|&&i| xf_of(i).flip).count() >= 2 {
@@ -696,8 +850,11 @@ impl Walk<'_, '_> {
                 if let Some(n) = n.as_mut() {
                     n.swap(1, 2);
                 }
+                if let Some(uv) = uv.as_mut() {
+                    uv.swap(1, 2);
+                }
             }
-            self.b.push(p, n, None, material);
+            self.b.push(p, n, uv, material);
         }
         Ok(())
     }
@@ -833,18 +990,252 @@ impl Walk<'_, '_> {
         None
     }
 
-    fn material(&mut self, prim: &gltf::Primitive) -> u32 {
+    /// The primitive's texture coordinates in set `set`, or `None` when
+    /// absent or unusable (counted or warned of): the texture is then not
+    /// read on this primitive, which otherwise loads.
+    fn texcoords(
+        &mut self,
+        prim: &gltf::Primitive,
+        set: u32,
+        n_vertices: usize,
+        what: &dyn Fn(&str) -> String,
+    ) -> Option<Vec<Vec2>> {
+        let Some(acc) = prim.get(&Semantic::TexCoords(set)) else {
+            self.notes.no_texcoords += 1;
+            return None;
+        };
+        let problem = match read_vec2(&acc, self.buffers) {
+            Err(e) => e.to_string(),
+            Ok(uv) if uv.len() != n_vertices => {
+                format!("{} texture coordinates for {n_vertices} vertices", uv.len())
+            }
+            Ok(uv) => return Some(uv),
+        };
+        self.notes.bad_texcoords.push(format!(
+            "{}: {problem}: the texture is not read there",
+            what(&format!("TEXCOORD_{set}"))
+        ));
+        None
+    }
+
+    /// The scene material of the primitive's, made the first time one is
+    /// met, and the TEXCOORD set its base colour texture reads.
+    fn material(&mut self, prim: &gltf::Primitive) -> (u32, Option<u32>) {
         let m = prim.material();
         let Some(i) = m.index() else {
-            return self.b.default_material();
+            return (self.b.default_material(), None);
         };
-        if let Some(&id) = self.materials.get(&i) {
-            return id;
+        if let Some(&known) = self.materials.get(&i) {
+            return known;
         }
-        let id = self.b.add_material(pbr_to_material(&m, i));
-        self.materials.insert(i, id);
-        id
+        let (kd_map, set) = match self.base_colour_map(&m) {
+            Some((map, set)) => (Some(map), Some(set)),
+            None => (None, None),
+        };
+        let id = self.b.add_material(pbr_to_material(&m, i, kd_map));
+        self.materials.insert(i, (id, set));
+        (id, set)
     }
+
+    /// The material's base colour texture as the renderer reads it, with
+    /// the TEXCOORD set it reads (KHR_texture_transform's `texCoord`
+    /// overrides the texture info's); `None`, after a warning, when its
+    /// image cannot be used.
+    fn base_colour_map(&mut self, m: &gltf::Material) -> Option<(TextureMap, u32)> {
+        let info = m.pbr_metallic_roughness().base_color_texture()?;
+        let texture = info.texture();
+        // In range: `tidy_textures` made it so, and validation checked.
+        let image = match self.images.get(texture.source().index()) {
+            Ok(image) => image?,
+            Err(why) => {
+                self.b.warn(format!(
+                    "{why}: its materials keep their base colour factor"
+                ));
+                return None;
+            }
+        };
+        let mut map = sampled(image, &texture.sampler());
+        let mut set = info.tex_coord();
+        if let Some(xf) = info.texture_transform() {
+            set = xf.tex_coord().unwrap_or(set);
+            let affine = uv_transform(&xf);
+            if affine.is_finite() {
+                map.transform = affine;
+            } else {
+                self.b.warn(format!(
+                    "material {}: KHR_texture_transform is not finite: ignored",
+                    m.index().unwrap_or_default()
+                ));
+            }
+        }
+        Some((map, set))
+    }
+}
+
+/// The glTF's images, each decoded the first time a material uses it and
+/// shared after, by image index (image files also by path, through
+/// [`ImageFiles`]). One that cannot be used is a warning, once.
+struct Images<'a> {
+    json: &'a gltf::json::Root,
+    buffers: &'a [&'a [u8]],
+    /// The glTF's directory, which image file URIs are relative to.
+    dir: &'a Path,
+    /// The glTF's file name, which names its images in messages.
+    file: String,
+    /// Why an image cannot be read, found before validation (by
+    /// [`tidy_textures`]).
+    broken: HashMap<usize, String>,
+    decoded: HashMap<usize, Option<Arc<Texture>>>,
+    files: ImageFiles,
+}
+
+/// The image types glTF 2.0 allows (3.8.2), the ones [`Texture::decode`]
+/// reads.
+const IMAGE_TYPES: &[&str] = &["image/png", "image/jpeg"];
+
+impl Images<'_> {
+    /// Image `i`'s texture, or the message (naming the glTF and the
+    /// image, or the image file) of why it cannot be used: `Err` only the
+    /// first time, `Ok(None)` after, so each failure is warned of once.
+    fn get(&mut self, i: usize) -> Result<Option<Arc<Texture>>, String> {
+        if let Some(known) = self.decoded.get(&i) {
+            return Ok(known.clone());
+        }
+        let result = self.read(i);
+        self.decoded
+            .insert(i, result.as_ref().ok().cloned().flatten());
+        result
+    }
+
+    fn read(&mut self, i: usize) -> Result<Option<Arc<Texture>>, String> {
+        if let Some(why) = self.broken.get(&i) {
+            return Err(why.clone());
+        }
+        let name = format!("{} image {i}", self.file);
+        // Validation bounds the textures' image indices; checked anyway,
+        // as everything indexed here is.
+        let Some(image) = self.json.images.get(i) else {
+            return Err(format!("{name} is out of range"));
+        };
+        if let Some(t) = image
+            .mime_type
+            .as_ref()
+            .filter(|t| !IMAGE_TYPES.contains(&t.0.as_str()))
+        {
+            return Err(format!(
+                "{name}: unsupported image type `{}` (PNG and JPEG are read)",
+                t.0
+            ));
+        }
+        // The gltf crate's `Image::source` unwraps what is missing here;
+        // the JSON is read instead.
+        let bytes = match (image.buffer_view, image.uri.as_deref()) {
+            (Some(v), _) => Cow::Borrowed(
+                self.view_bytes(v.value())
+                    .map_err(|e| format!("{name}: {e}"))?,
+            ),
+            // The crate's own decoder for data URIs, as for buffers; with
+            // no base directory it reads no file. It pads the bytes with
+            // zeros to a multiple of 4, which PNG and JPEG decoders never
+            // read: both formats end with an end marker.
+            (None, Some(uri)) if uri.starts_with("data:") => Cow::Owned(
+                gltf::buffer::Data::from_source(gltf::buffer::Source::Uri(uri), None)
+                    .map_err(|e| format!("{name}: cannot decode its data URI ({e})"))?
+                    .0,
+            ),
+            (None, Some(uri)) if uri.contains(':') => {
+                return Err(format!(
+                    "{name}: URI `{uri}` is neither a data URI nor a relative path"
+                ))
+            }
+            (None, Some(uri)) => {
+                let rel = percent_decode(uri).ok_or_else(|| {
+                    format!("{name}: URI `{uri}` is not valid UTF-8 once decoded")
+                })?;
+                return self
+                    .files
+                    .get(&self.dir.join(rel))
+                    .map_err(|e| format!("{name}: {e}"));
+            }
+            (None, None) => return Err(format!("{name} has neither a uri nor a bufferView")),
+        };
+        Texture::decode(name.clone(), &bytes)
+            .map(|t| Some(Arc::new(t)))
+            .map_err(|e| format!("{name}: cannot decode texture ({e})"))
+    }
+
+    /// The bytes of bufferView `v`, checked against its buffer (the gltf
+    /// crate slices without checking).
+    fn view_bytes(&self, v: usize) -> Result<&[u8], String> {
+        let Some(view) = self.json.buffer_views.get(v) else {
+            return Err(format!("bufferView {v} is out of range"));
+        };
+        let b = view.buffer.value();
+        let Some(data) = self.buffers.get(b) else {
+            return Err(format!("bufferView {v}: buffer {b} is missing"));
+        };
+        let start = view.byte_offset.map_or(0, |o| o.0);
+        let end = start.checked_add(view.byte_length.0);
+        let range = usize::try_from(start)
+            .ok()
+            .zip(end.and_then(|e| usize::try_from(e).ok()));
+        match range.and_then(|(s, e)| data.get(s..e)) {
+            Some(bytes) => Ok(bytes),
+            None => Err(format!(
+                "bufferView {v} (bytes {start}..{}) lies outside buffer {b} ({} bytes)",
+                end.unwrap_or(u64::MAX),
+                data.len()
+            )),
+        }
+    }
+}
+
+/// A texture read as `sampler` says (glTF 2.0, 3.8.4): wrap modes (the
+/// default repeats), the magnification filter (default linear), and the
+/// minification filter within a level and whether it uses the mip chain
+/// (default: linear, mip-mapped). The two `*_MIPMAP_*` variants of one
+/// filter both blend two levels: the texture has no nearest-level mode.
+fn sampled(texture: Arc<Texture>, sampler: &gltf::texture::Sampler) -> TextureMap {
+    use gltf::texture::{MagFilter, MinFilter, WrappingMode};
+    let wrap = |w: WrappingMode| match w {
+        WrappingMode::Repeat => Wrap::Repeat,
+        WrappingMode::ClampToEdge => Wrap::ClampToEdge,
+        WrappingMode::MirroredRepeat => Wrap::MirroredRepeat,
+    };
+    let (minify, mipmaps) = match sampler.min_filter() {
+        None => (Filter::Linear, true),
+        Some(MinFilter::Nearest) => (Filter::Nearest, false),
+        Some(MinFilter::Linear) => (Filter::Linear, false),
+        Some(MinFilter::NearestMipmapNearest | MinFilter::NearestMipmapLinear) => {
+            (Filter::Nearest, true)
+        }
+        Some(MinFilter::LinearMipmapNearest | MinFilter::LinearMipmapLinear) => {
+            (Filter::Linear, true)
+        }
+    };
+    TextureMap {
+        wrap: [wrap(sampler.wrap_s()), wrap(sampler.wrap_t())],
+        magnify: match sampler.mag_filter() {
+            Some(MagFilter::Nearest) => Filter::Nearest,
+            Some(MagFilter::Linear) | None => Filter::Linear,
+        },
+        minify,
+        mipmaps,
+        ..TextureMap::new(texture)
+    }
+}
+
+/// KHR_texture_transform's matrix T * R * S: scale, then rotate, then
+/// offset. R is [[cos, sin], [-sin, cos]] (row-major), as the extension's
+/// example (rotation pi/2, scale 0.5, offset (0, 1) reads the lower left
+/// quadrant) and the implementations it lists have it; the GLSL listing
+/// in its README, read column-major as GLSL is, has the opposite sign
+/// (KhronosGroup/glTF issue 1563).
+fn uv_transform(xf: &gltf::texture::TextureTransform) -> Affine2 {
+    let [sx, sy] = xf.scale();
+    let (sin, cos) = xf.rotation().sin_cos();
+    let r_s = Mat2::from_cols(Vec2::new(cos, -sin) * sx, Vec2::new(sin, cos) * sy);
+    Affine2::from_mat2_translation(r_s, Vec2::from_array(xf.offset()))
 }
 
 /// How a mesh instance is posed: its morph weights, and either one rigid
@@ -903,7 +1294,7 @@ fn assemble(mode: Mode, idx: &[u32]) -> Vec<[u32; 3]> {
 /// highlight; the highlight's exponent is the Blinn-Phong equivalent of the
 /// GGX roughness (2/alpha^2 - 2 with alpha = roughness^2); only smooth
 /// metals get a mirror term.
-fn pbr_to_material(m: &gltf::Material, index: usize) -> Material {
+fn pbr_to_material(m: &gltf::Material, index: usize, kd_map: Option<TextureMap>) -> Material {
     let pbr = m.pbr_metallic_roughness();
     let [r, g, b, _] = pbr.base_color_factor();
     let base = Vec3::new(r, g, b).clamp(Vec3::ZERO, Vec3::ONE);
@@ -920,30 +1311,66 @@ fn pbr_to_material(m: &gltf::Material, index: usize) -> Material {
             .name()
             .map_or_else(|| format!("material {index}"), str::to_string),
         kd: base * (1.0 - metal),
-        kd_map: None,
+        kd_map,
         ks: Vec3::splat(0.04).lerp(base, metal),
         shininess: shininess.clamp(1.0, 10_000.0),
         kr: base * metal * (1.0 - rough) * (1.0 - rough),
     }
 }
 
+/// The kinds of texture a glTF material may have that the renderer does
+/// not read.
+const UNREAD_TEXTURES: [&str; 4] = ["metallic-roughness", "normal", "occlusion", "emissive"];
+
+/// Which of [`UNREAD_TEXTURES`] `m` has.
+fn unread_textures(m: &gltf::Material) -> [bool; 4] {
+    [
+        m.pbr_metallic_roughness()
+            .metallic_roughness_texture()
+            .is_some(),
+        m.normal_texture().is_some(),
+        m.occlusion_texture().is_some(),
+        m.emissive_texture().is_some(),
+    ]
+}
+
 /// Warns of what the materials ask for that formula (1) has no term for:
-/// textures (their factors are used), transparency and emission.
+/// textures other than base colour (their factors are used), alpha,
+/// transparency and emission.
 fn warn_ignored_material_features(b: &mut SceneBuilder, doc: &gltf::Document) {
-    let textured = doc
+    let mut seen = [false; 4];
+    let mut unused = 0;
+    for m in doc.materials() {
+        let has = unread_textures(&m);
+        unused += usize::from(has.contains(&true));
+        for (s, h) in seen.iter_mut().zip(has) {
+            *s |= h;
+        }
+    }
+    if unused > 0 {
+        let named: Vec<&str> = UNREAD_TEXTURES
+            .iter()
+            .zip(seen)
+            .filter(|(_, s)| *s)
+            .map(|(kind, _)| *kind)
+            .collect();
+        b.warn(format!(
+            "{unused} materials have {} textures: ignored, their factors used (only base colour textures are read)",
+            named.join(", ")
+        ));
+    }
+    // Texture alpha is kept but never read; the transparency warning
+    // below does not say that a cut-out leaf still casts a full shadow.
+    let alpha_textured = doc
         .materials()
         .filter(|m| {
-            let pbr = m.pbr_metallic_roughness();
-            pbr.base_color_texture().is_some()
-                || pbr.metallic_roughness_texture().is_some()
-                || m.normal_texture().is_some()
-                || m.occlusion_texture().is_some()
-                || m.emissive_texture().is_some()
+            m.alpha_mode() != gltf::material::AlphaMode::Opaque
+                && m.pbr_metallic_roughness().base_color_texture().is_some()
         })
         .count();
-    if textured > 0 {
+    if alpha_textured > 0 {
         b.warn(format!(
-            "{textured} materials have textures: textures are ignored, factors used"
+            "{alpha_textured} materials with alphaMode MASK or BLEND have base colour textures: their alpha is not used (a masked texture casts the shadow of its whole triangle)"
         ));
     }
     let transparent = doc
