@@ -22,21 +22,6 @@ pub const BIN_TILE: u32 = 8;
 /// Lights whose visibility fits in a stack buffer per shaded point.
 const STACK_LIGHTS: usize = 32;
 
-/// The ray cone of a sample (Akenine-Möller et al., Ray Tracing Gems
-/// ch. 20): its width where the ray starts and how fast it grows per unit
-/// of distance. Only textures read it, to pick their mip level.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Cone {
-    width: f32,
-    spread: f32,
-}
-
-impl Cone {
-    fn at(self, distance: f32) -> f32 {
-        self.width + self.spread * distance
-    }
-}
-
 /// What the integrator needs beyond the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
@@ -304,11 +289,6 @@ impl Integrator<'_> {
     ) -> (Vec3, f32) {
         let spp = self.options.spp.max(1);
         let (cols, rows) = strata(spp);
-        // A sample covers 1/spp of the pixel: its cone is that much narrower.
-        let cone = Cone {
-            width: 0.0,
-            spread: self.camera.pixel_angle() / (spp as f32).sqrt(),
-        };
         let mut sum = Vec3::ZERO;
         let mut vis_sum = 0.0;
         for s in 0..spp {
@@ -328,7 +308,7 @@ impl Integrator<'_> {
             let hit = bins
                 .and_then(|b| b.nearest(px, py, &ray))
                 .unwrap_or_else(|| self.accel.intersect(&ray, 0.0, f32::INFINITY));
-            let (l, v) = self.shade_first(&ray, hit, 0, cone, c, per_light);
+            let (l, v) = self.shade_first(&ray, hit, 0, 0.0, c, per_light);
             sum += l;
             vis_sum += v;
         }
@@ -339,24 +319,26 @@ impl Integrator<'_> {
     }
 
     /// Radiance along `ray`, and the light visibility averaged over lights at its hit.
-    fn trace(&self, ray: &Ray, depth: u32, cone: Cone, c: &mut RenderCounters) -> (Vec3, f32) {
+    fn trace(&self, ray: &Ray, depth: u32, cone_width: f32, c: &mut RenderCounters) -> (Vec3, f32) {
         let hit = self.accel.intersect(ray, 0.0, f32::INFINITY);
-        self.shade_first(ray, hit, depth, cone, c, &mut [])
+        self.shade_first(ray, hit, depth, cone_width, c, &mut [])
     }
 
     /// Radiance along `ray` whose first hit is `hit`; each light's
     /// visibility there is added to `per_light` (when not empty).
+    /// `cone_width` is the width of the sample's ray cone where `ray`
+    /// starts (0 at the eye), which only textures read.
     fn shade_first(
         &self,
         ray: &Ray,
         hit: Option<Hit>,
         depth: u32,
-        cone: Cone,
+        cone_width: f32,
         c: &mut RenderCounters,
         per_light: &mut [f32],
     ) -> (Vec3, f32) {
         match hit {
-            Some(hit) => self.shade(ray, &hit, depth, cone, c, per_light),
+            Some(hit) => self.shade(ray, &hit, depth, cone_width, c, per_light),
             None => (self.options.background, 0.0),
         }
     }
@@ -366,7 +348,7 @@ impl Integrator<'_> {
         ray: &Ray,
         hit: &Hit,
         depth: u32,
-        cone: Cone,
+        cone_width: f32,
         c: &mut RenderCounters,
         per_light: &mut [f32],
     ) -> (Vec3, f32) {
@@ -391,7 +373,11 @@ impl Integrator<'_> {
         let ns = shading_normal(scene, hit, ng);
         let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
         let view = -ray.dir.normalize();
-        let kd = self.diffuse(mat, hit, &[v0, v1, v2], cone, ray);
+        let kd = if self.plan.textures_sampled {
+            self.diffuse(mat, hit, &[v0, v1, v2], cone_width, ray)
+        } else {
+            mat.kd
+        };
         let sp = ShadePoint {
             p,
             n: ng,
@@ -467,12 +453,14 @@ impl Integrator<'_> {
             };
             let r = Ray::new(offset_ray_origin(p, ng, &[v0, v1, v2]), dir);
             c.reflection_rays += 1;
-            // A mirror keeps the cone's spread (it is flat at this scale).
-            let cone = Cone {
-                width: cone.at(hit.t * ray.dir.length()),
-                ..cone
+            // A mirror keeps the cone's spread (it is flat at this scale);
+            // only textures read its width.
+            let width = if self.plan.textures_sampled {
+                self.cone_width_at(cone_width, hit.t * ray.dir.length())
+            } else {
+                0.0
             };
-            l += mat.kr * self.trace(&r, depth + 1, cone, c).0;
+            l += mat.kr * self.trace(&r, depth + 1, width, c).0;
         }
         debug_assert!(l.is_finite(), "non-finite radiance at {p:?}");
         (l, vis_total / n_lights.max(1) as f32)
@@ -480,14 +468,31 @@ impl Integrator<'_> {
 }
 
 impl Integrator<'_> {
+    /// The width of a sample's ray cone (Akenine-Möller et al., Ray
+    /// Tracing Gems ch. 20) `distance` along a ray where it was `width`:
+    /// it widens by the angle between neighbouring pixels' rays, narrowed
+    /// by the root of the samples per pixel (a sample covers 1/spp of the
+    /// pixel).
+    fn cone_width_at(&self, width: f32, distance: f32) -> f32 {
+        let spread = self.camera.pixel_angle() / (self.options.spp.max(1) as f32).sqrt();
+        width + spread * distance
+    }
+
     /// k_d at the hit of `ray` on `tri`: the material's, times its texture
-    /// read for the footprint of `cone` there. No texture work for a
-    /// material without one, a scene without coordinates, or a plan that
-    /// turned textures off.
-    fn diffuse(&self, mat: &Material, hit: &Hit, tri: &[Vec3; 3], cone: Cone, ray: &Ray) -> Vec3 {
-        let (Some(map), Some(uvs), true) =
-            (&mat.kd_map, &self.scene.uvs, self.plan.textures_sampled)
-        else {
+    /// read for the footprint of the ray's cone (`cone_width` where the
+    /// ray starts) there. Called only when the plan samples textures; out
+    /// of line, so that `shade` keeps its registers for untextured scenes
+    /// (inlined, the untextured render took 0.2 % more instructions).
+    #[inline(never)]
+    fn diffuse(
+        &self,
+        mat: &Material,
+        hit: &Hit,
+        tri: &[Vec3; 3],
+        cone_width: f32,
+        ray: &Ray,
+    ) -> Vec3 {
+        let (Some(map), Some(uvs)) = (&mat.kd_map, &self.scene.uvs) else {
             return mat.kd;
         };
         let corners = uvs[hit.prim as usize];
@@ -495,7 +500,7 @@ impl Integrator<'_> {
         let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let len = ray.dir.length();
         let cos = cross.dot(ray.dir) / (cross.length() * len);
-        let width = cone.at(hit.t * len);
+        let width = self.cone_width_at(cone_width, hit.t * len);
         let texels = map.footprint(corners, 0.5 * cross.length(), width, cos);
         mat.kd * map.sample(uv, texels)
     }
