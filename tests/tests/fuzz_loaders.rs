@@ -792,6 +792,12 @@ fn fuzz_scene_file() {
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
     );
     mirror(&tmp, &scenes, "spot", 1024);
+    // And the cow's 78 kB texture, a 2x2 one.
+    let mut png = Vec::new();
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([200, 180, 160, 255]))
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .expect("encode a png");
+    tmp.write("spot/spot_texture.png", &png);
     tmp.write("inline.gltf", inline_gltf());
     seeds.push((
         "inline.toml".into(),

@@ -608,11 +608,12 @@ fn info_plans_each_light_by_its_shadow_mode_as_render_does() {
     let tmp = temp("info-modes");
     let root = workspace().canonicalize().expect("workspace");
     let spot = std::fs::read_to_string(root.join("scenes/spot.toml")).expect("spot.toml");
-    let meshes = format!("file = \"{}/", root.join("scenes/spot").display());
+    // Mesh and texture files, relative to the scene, made absolute.
+    let beside = format!("= \"{}/", root.join("scenes/spot").display());
     let spot = spot
         .replacen("name = \"key\"", "name = \"key\"\nshadow = \"none\"", 1)
         .replacen("name = \"fill\"", "name = \"fill\"\nshadow = \"hard\"", 1)
-        .replace("file = \"spot/", &meshes);
+        .replace("= \"spot/", &beside);
     let scene = tmp.path().join("spot.toml");
     std::fs::write(&scene, spot).expect("write scene");
     let scene = scene.to_str().expect("utf8");
