@@ -259,3 +259,45 @@ fn a_distant_checkerboard_renders_as_its_mean() {
         "only {aliased} of {inside} aliased without mip levels"
     );
 }
+
+/// The plan's "textures" line: how many are read and their memory, or why
+/// none is.
+#[test]
+fn the_plan_says_which_textures_are_read_or_why_none_is() {
+    let texture = Texture::from_rgba8("t", 4, 4, vec![[9, 9, 9, 255]; 16]).expect("texture");
+    let map = TextureMap::new(Arc::new(texture));
+    let scene = quad(1.0, 1.0, Vec3::ONE, map, Vec3::Z);
+    let line = |scene: &Scene, forced: &EffectsOverride| {
+        let plan = plan_effects(scene, Vec3::Z, &[], false, SoftReach::Within(0.0), forced);
+        let lines = plan.describe(scene, None);
+        lines
+            .into_iter()
+            .find(|l| l.starts_with("textures:"))
+            .expect("a textures line")
+    };
+    let none = EffectsOverride::default();
+    // 4x4, 2x2 and 1x1 levels of 4 bytes.
+    assert_eq!(
+        line(&scene, &none),
+        "textures: 1 sampled (0.1 KiB with their mip levels)"
+    );
+    let off = EffectsOverride {
+        textures: Some(false),
+        ..none
+    };
+    assert_eq!(line(&scene, &off), "textures: none sampled (textures=off)");
+    let bare = Scene {
+        uvs: None,
+        ..scene.clone()
+    };
+    assert_eq!(
+        line(&bare, &none),
+        "textures: none sampled (no textured triangle has texture coordinates)"
+    );
+    let mut plain = scene.clone();
+    plain.materials[0].kd_map = None;
+    assert_eq!(
+        line(&plain, &none),
+        "textures: none sampled (no material has one)"
+    );
+}

@@ -204,10 +204,16 @@ impl EffectsPlan {
 
     fn describe_textures(&self, scene: &Scene) -> String {
         if self.textures_sampled {
+            // A palette texture takes a few KiB, a photograph MiBs.
+            let kib = self.texture_bytes as f64 / 1024.0;
+            let size = if kib < 1024.0 {
+                format!("{kib:.1} KiB")
+            } else {
+                format!("{:.1} MiB", kib / 1024.0)
+            };
             return format!(
-                "textures: {} sampled ({:.1} MiB with their mip levels)",
-                self.textures,
-                self.texture_bytes as f64 / f64::from(1 << 20)
+                "textures: {} sampled ({size} with their mip levels)",
+                self.textures
             );
         }
         let why = if self.textures > 0 {
