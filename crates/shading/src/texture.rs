@@ -146,9 +146,10 @@ static SRGB_TO_LINEAR: LazyLock<[f32; 256]> = LazyLock::new(|| {
     })
 });
 
-/// Linear RGB and alpha of a texel.
-fn decode(t: [u8; 4]) -> Vec4 {
-    let lut = &*SRGB_TO_LINEAR;
+/// Linear RGB and alpha of a texel, through `lut` (the caller derefs the
+/// table once for all the texels it reads).
+#[inline]
+fn decode_with(lut: &[f32; 256], t: [u8; 4]) -> Vec4 {
     Vec4::new(
         lut[t[0] as usize],
         lut[t[1] as usize],
@@ -157,15 +158,22 @@ fn decode(t: [u8; 4]) -> Vec4 {
     )
 }
 
-/// The 8-bit sRGB value nearest to linear `x` (clamped to [0, 1]).
+fn decode(t: [u8; 4]) -> Vec4 {
+    decode_with(&SRGB_TO_LINEAR, t)
+}
+
+/// The 8-bit sRGB value whose linear value is nearest to `x` (clamped to
+/// [0, 1]): a binary search of the decoding table, which the mip chain's
+/// million texels take instead of a `powf` each.
 fn encode_srgb(x: f32) -> u8 {
+    let lut = &*SRGB_TO_LINEAR;
     let x = x.clamp(0.0, 1.0);
-    let c = if x <= 0.003_130_8 {
-        12.92 * x
+    let above = lut.partition_point(|&l| l < x).min(255);
+    if above > 0 && x - lut[above - 1] <= lut[above] - x {
+        (above - 1) as u8
     } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
-    };
-    (c * 255.0).round() as u8
+        above as u8
+    }
 }
 
 impl Level {
@@ -212,17 +220,17 @@ impl Level {
         })
     }
 
-    fn texel(&self, x: i64, y: i64, wrap: [Wrap; 2]) -> Vec4 {
-        let x = wrap[0].index(x, self.width);
-        let y = wrap[1].index(y, self.height);
-        decode(self.texels[(y * self.width + x) as usize])
+    /// The texel at column `x`, row `y`, both already wrapped.
+    #[inline]
+    fn at(&self, x: u32, y: u32) -> [u8; 4] {
+        self.texels[(y * self.width + x) as usize]
     }
 
     /// The texel whose square holds `uv`.
     fn nearest(&self, uv: Vec2, wrap: [Wrap; 2]) -> Vec4 {
-        let x = (uv.x * self.width as f32).floor() as i64;
-        let y = (uv.y * self.height as f32).floor() as i64;
-        self.texel(x, y, wrap)
+        let x = wrap[0].index((uv.x * self.width as f32).floor() as i64, self.width);
+        let y = wrap[1].index((uv.y * self.height as f32).floor() as i64, self.height);
+        decode(self.at(x, y))
     }
 
     /// The bilinear blend of the four texel centres around `uv`.
@@ -232,10 +240,18 @@ impl Level {
         let (s0, t0) = (s.floor(), t.floor());
         let (fs, ft) = (s - s0, t - t0);
         let (x, y) = (s0 as i64, t0 as i64);
-        let top = self.texel(x, y, wrap).lerp(self.texel(x + 1, y, wrap), fs);
-        let bottom = self
-            .texel(x, y + 1, wrap)
-            .lerp(self.texel(x + 1, y + 1, wrap), fs);
+        let (x0, x1) = (
+            wrap[0].index(x, self.width),
+            wrap[0].index(x + 1, self.width),
+        );
+        let (y0, y1) = (
+            wrap[1].index(y, self.height),
+            wrap[1].index(y + 1, self.height),
+        );
+        let lut = &*SRGB_TO_LINEAR;
+        let texel = |x, y| decode_with(lut, self.at(x, y));
+        let top = texel(x0, y0).lerp(texel(x1, y0), fs);
+        let bottom = texel(x0, y1).lerp(texel(x1, y1), fs);
         top.lerp(bottom, ft)
     }
 
@@ -259,8 +275,13 @@ pub enum Wrap {
 
 impl Wrap {
     /// The texel index in [0, n) that index `i` reads.
+    #[inline]
     fn index(self, i: i64, n: u32) -> u32 {
         let n = i64::from(n);
+        // Most reads land inside the image: no division for them.
+        if (0..n).contains(&i) {
+            return i as u32;
+        }
         let i = match self {
             Wrap::Repeat => i.rem_euclid(n),
             Wrap::ClampToEdge => i.clamp(0, n - 1),
