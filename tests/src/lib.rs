@@ -144,6 +144,7 @@ pub fn scene(
         triangles: Triangles::new(tris),
         normals: None,
         uvs: None,
+        colors: None,
         material_of,
         object_of,
         materials,

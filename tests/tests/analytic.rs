@@ -21,6 +21,7 @@ fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3)
         triangles: Triangles::new(tris.clone()),
         normals: None,
         uvs: None,
+        colors: None,
         material_of: vec![0, 0],
         object_of: vec![0, 0],
         materials: vec![Material {

@@ -755,3 +755,70 @@ fn the_shared_box_textured_loads_its_texture() {
         }
     }
 }
+
+/// `COLOR_0` multiplies the base colour (glTF 2.0, 3.7.2.1): float VEC4
+/// (alpha dropped) and normalized unsigned byte VEC3 give the same linear
+/// colours at the corners, which the scene holds per triangle; a COLOR_0
+/// of the wrong type is a warning naming the primitive, and white.
+#[test]
+fn vertex_colours_are_read_as_linear_rgb() {
+    let tmp = TempDir::new("gltf-colours");
+    let colours: [[f32; 3]; 4] = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+    ];
+    let rest = r#"  "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "COLOR_0": 3}, "indices": 1}]}]"#;
+    let expected: Vec<[Vec3; 3]> = QUAD_INDICES
+        .chunks(3)
+        .map(|t| std::array::from_fn(|k| Vec3::from_array(colours[usize::from(t[k])])))
+        .collect();
+    for (stem, bytes, ty) in [
+        (
+            "float4",
+            f32_bytes(
+                &colours
+                    .iter()
+                    .flat_map(|c| [c[0], c[1], c[2], 0.5])
+                    .collect::<Vec<_>>(),
+            ),
+            r#""componentType": 5126, "type": "VEC4""#,
+        ),
+        (
+            "byte3",
+            colours
+                .iter()
+                .flat_map(|c| c.map(|v| (v * 255.0) as u8))
+                .collect(),
+            r#""componentType": 5121, "normalized": true, "type": "VEC3""#,
+        ),
+    ] {
+        let (mut bin, mut accessors) = quad();
+        let view = bin.view(&bytes, "");
+        accessors.push(format!(r#"{{"bufferView": {view}, {ty}, "count": 4}}"#));
+        let s = load(&write_gltf(&tmp, stem, &bin, &accessors, rest));
+        assert!(s.warnings.is_empty(), "{stem}: {}", warnings(&s));
+        let got = s
+            .colors
+            .as_ref()
+            .unwrap_or_else(|| panic!("{stem}: colours"));
+        for (t, (g, e)) in got.iter().zip(&expected).enumerate() {
+            for k in 0..3 {
+                assert_close(g[k], e[k], &format!("{stem} triangle {t} corner {k}"));
+            }
+        }
+    }
+    let (mut bin, mut accessors) = quad();
+    let view = bin.view(&[0u8; 16], "");
+    accessors.push(format!(
+        r#"{{"bufferView": {view}, "componentType": 5121, "type": "VEC4", "count": 4}}"#
+    ));
+    let s = load(&write_gltf(&tmp, "unnormalized", &bin, &accessors, rest));
+    let w = warnings(&s);
+    assert!(
+        w.contains("mesh 0 primitive 0 COLOR_0") && w.contains("white used"),
+        "{w}"
+    );
+    assert!(s.colors.is_none());
+}

@@ -47,6 +47,7 @@ fn quad(half: f32, reps: f32, kd: Vec3, map: TextureMap, light: Vec3) -> Scene {
         triangles: Triangles::new(tris.clone()),
         normals: None,
         uvs: Some(vec![[uv[0], uv[3], uv[2]], [uv[0], uv[2], uv[1]]]),
+        colors: None,
         material_of: vec![0, 0],
         object_of: vec![0, 0],
         materials: vec![Material {
@@ -300,4 +301,46 @@ fn the_plan_says_which_textures_are_read_or_why_none_is() {
         line(&plain, &none),
         "textures: none sampled (no material has one)"
     );
+}
+
+/// Vertex colours multiply k_d, interpolated over each triangle: with
+/// colours that are an affine function of position, every pixel is
+/// formula (1) with k_d times that function at its hit point, whichever
+/// triangle it lands in. They combine with a texture by multiplying too.
+#[test]
+fn vertex_colours_interpolate_over_the_surface() {
+    let colour = |p: Vec3| Vec3::new(0.5 + 0.4 * p.x, 0.5 + 0.4 * p.y, 0.3);
+    let white = Texture::from_rgba8("white", 1, 1, vec![[255, 255, 255, 255]]).expect("texture");
+    let grey = Texture::from_rgba8("grey", 1, 1, vec![[128, 128, 128, 255]]).expect("texture");
+    let (w, h) = (40, 40);
+    let camera =
+        Camera::look_at(Vec3::new(0.1, 0.2, 3.0), Vec3::ZERO, Vec3::Y, 50.0, w, h).expect("camera");
+    for (texture, scale) in [(white, 1.0), (grey, srgb_to_linear(128))] {
+        let kd = Vec3::new(0.9, 0.8, 0.7);
+        let mut scene = quad(
+            1.0,
+            1.0,
+            kd,
+            TextureMap::new(Arc::new(texture)),
+            Vec3::new(0.5, 0.3, 3.0),
+        );
+        let tris = scene.triangles.as_slice().to_vec();
+        scene.colors = Some(tris.iter().map(|t| t.map(colour)).collect());
+        let (frame, plan) = render(&scene, camera, &EffectsOverride::default());
+        assert_eq!(plan.coloured_triangles, 2);
+        let mut checked = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let p = hit(&camera, x, y);
+                if p.x.abs() >= 0.99 || p.y.abs() >= 0.99 {
+                    continue;
+                }
+                let got = frame.pixels[(y * w + x) as usize];
+                let want = expected(&scene, p, kd * colour(p) * scale);
+                assert_close_srgb(got, want, &format!("({x},{y}) scale {scale}"));
+                checked += 1;
+            }
+        }
+        assert!(checked > 400, "{checked} pixels on the quad");
+    }
 }

@@ -115,9 +115,18 @@ pub struct EffectsPlan {
     /// Distinct textures that triangles read, and the bytes they take.
     pub textures: usize,
     pub texture_bytes: usize,
+    /// Triangles with vertex colours (which multiply k_d).
+    pub coloured_triangles: usize,
 }
 
 impl EffectsPlan {
+    /// Whether k_d varies over a triangle (a texture or vertex colours), so
+    /// the integrator forms it per hit instead of taking the material's.
+    #[inline]
+    pub fn kd_varies(&self) -> bool {
+        self.textures_sampled || self.coloured_triangles > 0
+    }
+
     /// Indices of the lights whose shadows are soft.
     pub fn soft_lights(&self) -> Vec<usize> {
         self.lights_with(ShadowMode::Soft)
@@ -199,6 +208,13 @@ impl EffectsPlan {
             Some(method) => lines.push(format!("soft visibility ({method}): {needed}")),
         }
         lines.push(self.describe_textures(scene));
+        if self.coloured_triangles > 0 {
+            lines.push(format!(
+                "vertex colours: on {} of {} triangles",
+                self.coloured_triangles,
+                scene.triangles.len()
+            ));
+        }
         lines
     }
 
@@ -311,7 +327,19 @@ pub fn plan_effects(
         textures_sampled: textures > 0 && forced.textures != Some(false),
         textures,
         texture_bytes,
+        coloured_triangles: coloured_triangles(scene),
     }
+}
+
+/// Triangles whose vertex colours are not all white (white changes
+/// nothing: it is what the loaders give a triangle without colours).
+fn coloured_triangles(scene: &Scene) -> usize {
+    scene.colors.as_ref().map_or(0, |colours| {
+        colours
+            .iter()
+            .filter(|c| c.iter().any(|&v| v != Vec3::ONE))
+            .count()
+    })
 }
 
 /// The distinct textures of the materials some triangle uses, in a scene

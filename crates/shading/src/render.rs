@@ -373,7 +373,7 @@ impl Integrator<'_> {
         let ns = shading_normal(scene, hit, ng);
         let mat = &scene.materials[scene.material_of[hit.prim as usize] as usize];
         let view = -ray.dir.normalize();
-        let kd = if self.plan.textures_sampled {
+        let kd = if self.plan.kd_varies() {
             self.diffuse(mat, hit, &[v0, v1, v2], cone_width, ray)
         } else {
             mat.kd
@@ -480,7 +480,8 @@ impl Integrator<'_> {
 
     /// k_d at the hit of `ray` on `tri`: the material's, times its texture
     /// read for the footprint of the ray's cone (`cone_width` where the
-    /// ray starts) there. Called only when the plan samples textures; out
+    /// ray starts) there, times the interpolated vertex colour. Called
+    /// only when the plan says k_d varies; out
     /// of line, so that `shade` keeps its registers for untextured scenes
     /// (inlined, the untextured render took 0.2 % more instructions).
     #[inline(never)]
@@ -492,17 +493,25 @@ impl Integrator<'_> {
         cone_width: f32,
         ray: &Ray,
     ) -> Vec3 {
-        let (Some(map), Some(uvs)) = (&mat.kd_map, &self.scene.uvs) else {
-            return mat.kd;
+        let b = [1.0 - hit.u - hit.v, hit.u, hit.v];
+        let mut kd = mat.kd;
+        if let Some(colours) = &self.scene.colors {
+            let c = colours[hit.prim as usize];
+            kd *= b[0] * c[0] + b[1] * c[1] + b[2] * c[2];
+        }
+        let (Some(map), Some(uvs), true) =
+            (&mat.kd_map, &self.scene.uvs, self.plan.textures_sampled)
+        else {
+            return kd;
         };
         let corners = uvs[hit.prim as usize];
-        let uv: Vec2 = (1.0 - hit.u - hit.v) * corners[0] + hit.u * corners[1] + hit.v * corners[2];
+        let uv: Vec2 = b[0] * corners[0] + b[1] * corners[1] + b[2] * corners[2];
         let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let len = ray.dir.length();
         let cos = cross.dot(ray.dir) / (cross.length() * len);
         let width = self.cone_width_at(cone_width, hit.t * len);
         let texels = map.footprint(corners, 0.5 * cross.length(), width, cos);
-        mat.kd * map.sample(uv, texels)
+        kd * map.sample(uv, texels)
     }
 }
 

@@ -123,6 +123,10 @@ pub struct Scene {
     /// a triangle without them has all three zero, so a textured material
     /// reads it one colour, the texture's at (0, 0), as glTF viewers do.
     pub uvs: Option<Vec<[Vec2; 3]>>,
+    /// Vertex colours at the three corners of each triangle, linear RGB,
+    /// multiplying k_d (glTF's `COLOR_0`, OBJ's `v x y z r g b`). `None`
+    /// when no triangle has any; a triangle without them has white.
+    pub colors: Option<Vec<[Vec3; 3]>>,
     /// Material index per triangle.
     pub material_of: Vec<u32>,
     /// Object index per triangle.
@@ -236,6 +240,7 @@ mod tests {
             triangles: Triangles::new(vec![[lo, Vec3::new(hi.x, lo.y, lo.z), hi]]),
             normals: None,
             uvs: None,
+            colors: None,
             material_of: vec![0],
             object_of: vec![0],
             materials: vec![Material::default()],

@@ -66,6 +66,37 @@ pub(crate) fn read_vec2(
     }
 }
 
+/// A `COLOR_n` accessor: VEC3 or VEC4 (alpha dropped: it is not rendered)
+/// of floats or normalized unsigned bytes or shorts, linear RGB.
+pub(crate) fn read_colors(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+) -> Result<Vec<Vec3>, AccessorError> {
+    let n = match acc.dimensions() {
+        Dimensions::Vec3 => 3,
+        Dimensions::Vec4 => 4,
+        other => return fail(acc, format!("expected VEC3 or VEC4, found {other:?}")),
+    };
+    let normalized = acc.normalized();
+    match acc.data_type() {
+        DataType::F32 => read(acc, buffers, 4 * n, |b| Vec3::from_array(f32s(b))),
+        DataType::U8 if normalized => read(acc, buffers, n, |b| {
+            Vec3::new(f32::from(b[0]), f32::from(b[1]), f32::from(b[2])) / 255.0
+        }),
+        DataType::U16 if normalized => read(acc, buffers, 2 * n, |b| {
+            let c = |k: usize| f32::from(u16::from_le_bytes([b[2 * k], b[2 * k + 1]]));
+            Vec3::new(c(0), c(1), c(2)) / 65535.0
+        }),
+        other => fail(
+            acc,
+            format!(
+                "expected floats or normalized unsigned bytes or shorts, found {other:?}{}",
+                if normalized { "" } else { " (not normalized)" }
+            ),
+        ),
+    }
+}
+
 /// A float MAT4 accessor (a skin's inverse bind matrices), column-major.
 pub(crate) fn read_mat4(
     acc: &gltf::Accessor,

@@ -87,6 +87,31 @@ fn check_radiometry(
     Ok(())
 }
 
+/// What a triangle carries at its corners besides positions (each `None`
+/// where the file gives none).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Corners {
+    pub normals: Option<[Vec3; 3]>,
+    pub uv: Option<[Vec2; 3]>,
+    pub color: Option<[Vec3; 3]>,
+}
+
+impl Corners {
+    /// The same with corners 1 and 2 swapped, for a triangle whose winding
+    /// a mirroring transform reversed.
+    pub(crate) fn swapped(self) -> Corners {
+        fn swap<T>(mut a: [T; 3]) -> [T; 3] {
+            a.swap(1, 2);
+            a
+        }
+        Corners {
+            normals: self.normals.map(swap),
+            uv: self.uv.map(swap),
+            color: self.color.map(swap),
+        }
+    }
+}
+
 #[derive(Debug)]
 pub(crate) struct SceneBuilder {
     source: PathBuf,
@@ -96,6 +121,9 @@ pub(crate) struct SceneBuilder {
     uvs: Vec<[Vec2; 3]>,
     any_uvs: bool,
     bad_uvs: usize,
+    colors: Vec<[Vec3; 3]>,
+    any_colors: bool,
+    bad_colors: usize,
     material_of: Vec<u32>,
     object_of: Vec<u32>,
     materials: Vec<Material>,
@@ -121,6 +149,9 @@ impl SceneBuilder {
             uvs: Vec::new(),
             any_uvs: false,
             bad_uvs: 0,
+            colors: Vec::new(),
+            any_colors: false,
+            bad_colors: 0,
             material_of: Vec::new(),
             object_of: Vec::new(),
             materials: Vec::new(),
@@ -154,6 +185,7 @@ impl SceneBuilder {
         self.tris.reserve(triangles);
         self.normals.reserve(triangles);
         self.uvs.reserve(triangles);
+        self.colors.reserve(triangles);
         self.material_of.reserve(triangles);
         self.object_of.reserve(triangles);
     }
@@ -203,16 +235,12 @@ impl SceneBuilder {
     /// Adds a triangle to the open object (starting an unnamed one if none
     /// is open). A triangle with no area is dropped and counted; shading
     /// normals that are zero or not finite are replaced by the geometric
-    /// normal; texture coordinates that are not finite are dropped (and
-    /// counted). Positions must be finite (the loaders check them with a
-    /// better message; [`finish`](Self::finish) re-checks).
-    pub(crate) fn push(
-        &mut self,
-        tri: [Vec3; 3],
-        normals: Option<[Vec3; 3]>,
-        uv: Option<[Vec2; 3]>,
-        material: u32,
-    ) {
+    /// normal; texture coordinates and colours that are not finite are
+    /// dropped (and counted), negative colour components clamped to 0.
+    /// Positions must be finite (the loaders check them with a better
+    /// message; [`finish`](Self::finish) re-checks).
+    pub(crate) fn push(&mut self, tri: [Vec3; 3], corners: Corners, material: u32) {
+        let Corners { normals, uv, color } = corners;
         let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         if cross == Vec3::ZERO {
             self.degenerate += 1;
@@ -244,8 +272,20 @@ impl SceneBuilder {
             }
             None => [Vec2::ZERO; 3],
         };
+        let color = match color {
+            Some(c) if c.iter().all(|c| c.is_finite()) => {
+                self.any_colors = true;
+                c.map(|c| c.max(Vec3::ZERO))
+            }
+            Some(_) => {
+                self.bad_colors += 1;
+                [Vec3::ONE; 3]
+            }
+            None => [Vec3::ONE; 3],
+        };
         debug_assert!((material as usize) < self.materials.len());
         self.tris.push(tri);
+        self.colors.push(color);
         self.normals.push(normals);
         self.uvs.push(uv);
         self.material_of.push(material);
@@ -290,6 +330,12 @@ impl SceneBuilder {
                 "{n} triangles had non-finite texture coordinates: their textures are not read"
             ));
         }
+        if self.bad_colors > 0 {
+            let n = self.bad_colors;
+            self.warn(format!(
+                "{n} triangles had non-finite vertex colours: white used"
+            ));
+        }
         if let Some(i) = self
             .tris
             .iter()
@@ -325,6 +371,7 @@ impl SceneBuilder {
             triangles: Triangles::new(self.tris),
             normals: self.any_normals.then_some(self.normals),
             uvs: self.any_uvs.then_some(self.uvs),
+            colors: self.any_colors.then_some(self.colors),
             material_of: self.material_of,
             object_of: self.object_of,
             materials,
@@ -353,7 +400,7 @@ mod tests {
     fn triangles_past_the_limit_are_refused_naming_the_file() {
         let mut b = SceneBuilder::new(Path::new("many.gltf"));
         let m = b.default_material();
-        b.push([Vec3::ZERO, Vec3::X, Vec3::Y], None, None, m);
+        b.push([Vec3::ZERO, Vec3::X, Vec3::Y], Corners::default(), m);
         assert!(b.ensure_room(MAX_TRIANGLES - 1).is_ok());
         let e = b.ensure_room(MAX_TRIANGLES).expect_err("one too many");
         let text = e.to_string();

@@ -27,9 +27,10 @@ use gltf::khr_lights_punctual::Kind;
 use gltf::mesh::{Mode, Semantic};
 
 use super::accessor::{
-    read_indices, read_joints, read_mat4, read_vec2, read_vec3, read_weights, AccessorError,
+    read_colors, read_indices, read_joints, read_mat4, read_vec2, read_vec3, read_weights,
+    AccessorError,
 };
-use super::builder::SceneBuilder;
+use super::builder::{Corners, SceneBuilder};
 use super::images::ImageFiles;
 use crate::texture::{Filter, Texture, TextureMap, Wrap};
 use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
@@ -526,7 +527,7 @@ struct Notes {
     /// Primitives of a textured material without the TEXCOORD set its
     /// texture reads.
     no_texcoords: usize,
-    bad_texcoords: Vec<String>,
+    bad_attributes: Vec<String>,
 }
 
 impl Notes {
@@ -582,7 +583,7 @@ impl Notes {
                 self.no_texcoords
             ));
         }
-        for w in self.bad_texcoords {
+        for w in self.bad_attributes {
             b.warn(w);
         }
     }
@@ -835,26 +836,25 @@ impl Walk<'_, '_> {
         let (material, uv_set) = self.material(prim);
         // Read only for a texture that will use them.
         let uvs = uv_set.and_then(|set| self.texcoords(prim, set, positions.len(), &what));
+        let colors = self.colors(prim, positions.len(), &what);
         let triangles = assemble(mode, &indices);
         self.b.ensure_room(triangles.len())?;
         for t in triangles {
             let mut p = t.map(|i| xf_of(i).world.transform_point3(positions[i as usize]));
-            let mut n = normals
-                .as_ref()
-                .map(|ns| t.map(|i| xf_of(i).normal_matrix * ns[i as usize]));
-            let mut uv = uvs.as_ref().map(|uv| t.map(|i| uv[i as usize]));
+            let mut corners = Corners {
+                normals: normals
+                    .as_ref()
+                    .map(|ns| t.map(|i| xf_of(i).normal_matrix * ns[i as usize])),
+                uv: uvs.as_ref().map(|uv| t.map(|i| uv[i as usize])),
+                color: colors.as_ref().map(|c| t.map(|i| c[i as usize])),
+            };
             // A skin may mirror some vertices and not others: the majority
             // decides, so the triangles around one vertex keep one winding.
             if t.iter().filter(|&&i| xf_of(i).flip).count() >= 2 {
                 p.swap(1, 2);
-                if let Some(n) = n.as_mut() {
-                    n.swap(1, 2);
-                }
-                if let Some(uv) = uv.as_mut() {
-                    uv.swap(1, 2);
-                }
+                corners = corners.swapped();
             }
-            self.b.push(p, n, uv, material);
+            self.b.push(p, corners, material);
         }
         Ok(())
     }
@@ -990,6 +990,28 @@ impl Walk<'_, '_> {
         None
     }
 
+    /// The primitive's `COLOR_0` (glTF multiplies the base colour by it),
+    /// or `None` when absent or unusable (warned of: white is used).
+    fn colors(
+        &mut self,
+        prim: &gltf::Primitive,
+        n_vertices: usize,
+        what: &dyn Fn(&str) -> String,
+    ) -> Option<Vec<Vec3>> {
+        let acc = prim.get(&Semantic::Colors(0))?;
+        let problem = match read_colors(&acc, self.buffers) {
+            Err(e) => e.to_string(),
+            Ok(c) if c.len() != n_vertices => {
+                format!("{} colours for {n_vertices} vertices", c.len())
+            }
+            Ok(c) => return Some(c),
+        };
+        self.notes
+            .bad_attributes
+            .push(format!("{}: {problem}: white used", what("COLOR_0")));
+        None
+    }
+
     /// The primitive's texture coordinates in set `set`, or `None` when
     /// absent or unusable (counted or warned of): the texture is then not
     /// read on this primitive, which otherwise loads.
@@ -1011,7 +1033,7 @@ impl Walk<'_, '_> {
             }
             Ok(uv) => return Some(uv),
         };
-        self.notes.bad_texcoords.push(format!(
+        self.notes.bad_attributes.push(format!(
             "{}: {problem}: the texture is not read there",
             what(&format!("TEXCOORD_{set}"))
         ));

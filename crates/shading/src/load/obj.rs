@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Affine2, Vec2, Vec3};
 
-use super::builder::SceneBuilder;
+use super::builder::{Corners, SceneBuilder};
 use super::images::ImageFiles;
 use super::mtl::{parse_mtl, MapStatement, MtlMaterial};
 use super::triangulate::{Outcome, Triangles, Triangulator};
@@ -95,6 +95,8 @@ struct Prescan {
     keep_normals: bool,
     /// Likewise texture coordinates.
     keep_uvs: bool,
+    /// Vertex colours are used when every vertex has one.
+    keep_colours: bool,
     /// Distinct `usemtl` names with the line of first use.
     usemtl: Vec<(String, u32)>,
     warnings: Vec<String>,
@@ -107,8 +109,8 @@ struct Prescan {
 /// of them, and tobj turns `l` records into faces); normals and texture
 /// coordinates are dropped when they cannot be trusted; texture
 /// coordinates are written as `vt u v` (tobj needs two numbers, the
-/// format allows one to three); vertex colours are cut off (tobj rejects a
-/// file where only some vertices have one);
+/// format allows one to three); vertex colours are kept only when every
+/// vertex has one (tobj rejects a file where only some do);
 /// `usemtl`/`mtllib` get a single space after the keyword, which tobj's
 /// name split needs.
 struct Filtered {
@@ -118,6 +120,17 @@ struct Filtered {
     /// material silently.
     libs: String,
     body: String,
+    /// `v` records, and how many of them carry a colour.
+    vertices: usize,
+    coloured: usize,
+}
+
+/// Which optional records [`Filtered::finish`] keeps.
+#[derive(Clone, Copy, Debug)]
+struct Keep {
+    normals: bool,
+    uvs: bool,
+    colours: bool,
 }
 
 impl Filtered {
@@ -125,7 +138,14 @@ impl Filtered {
         Filtered {
             libs: String::new(),
             body: String::with_capacity(n),
+            vertices: 0,
+            coloured: 0,
         }
+    }
+
+    /// Whether every vertex has a colour (and there are vertices).
+    fn all_coloured(&self) -> bool {
+        self.coloured > 0 && self.coloured == self.vertices
     }
 
     fn line(&mut self, line: &str) {
@@ -133,17 +153,11 @@ impl Filtered {
         self.body.push('\n');
     }
 
-    /// `v x y z` of a vertex record, without its colour if it has one.
+    /// A vertex record, its colour included if it has one.
     fn vertex(&mut self, line: &str, coloured: bool) {
-        if !coloured {
-            return self.line(line);
-        }
-        self.body.push('v');
-        for w in line.split_whitespace().skip(1).take(3) {
-            self.body.push(' ');
-            self.body.push_str(w);
-        }
-        self.body.push('\n');
+        self.vertices += 1;
+        self.coloured += usize::from(coloured);
+        self.line(line);
     }
 
     /// `vt u v` of a texture coordinate record of one to three numbers.
@@ -153,22 +167,30 @@ impl Filtered {
         let _ = writeln!(self.body, "vt {} {}", uv[0], uv[1]);
     }
 
-    /// The text for tobj; `vn` records dropped unless `keep_normals`, `vt`
-    /// unless `keep_uvs` (known only at the end of the file, so they are
-    /// cut out then).
-    fn finish(self, keep_normals: bool, keep_uvs: bool) -> String {
+    /// The text for tobj; `vn` records dropped unless `keep.normals`, `vt`
+    /// unless `keep.uvs`, vertex colours cut off unless `keep.colours`
+    /// (known only at the end of the file, so they are cut out then).
+    fn finish(self, keep: Keep) -> String {
         let mut out = self.libs;
-        if keep_normals && keep_uvs {
+        let colours_to_cut = self.coloured > 0 && !keep.colours;
+        if keep.normals && keep.uvs && !colours_to_cut {
             out.push_str(&self.body);
             return out;
         }
-        let dropped = |l: &&str| match keyword(l) {
-            "vn" => !keep_normals,
-            "vt" => !keep_uvs,
-            _ => false,
-        };
-        for line in self.body.lines().filter(|l| !dropped(l)) {
-            out.push_str(line);
+        for line in self.body.lines() {
+            match keyword(line) {
+                "vn" if !keep.normals => continue,
+                "vt" if !keep.uvs => continue,
+                // `v x y z r g b`: the only form with six numbers.
+                "v" if colours_to_cut && line.split_whitespace().count() == 7 => {
+                    out.push('v');
+                    for w in line.split_whitespace().skip(1).take(3) {
+                        out.push(' ');
+                        out.push_str(w);
+                    }
+                }
+                _ => out.push_str(line),
+            }
             out.push('\n');
         }
         out
@@ -360,7 +382,18 @@ fn prescan(text: &str) -> Result<Prescan, String> {
     }
     scan.keep_normals = bad_normal.is_none();
     scan.keep_uvs = bad_uv.is_none();
-    scan.filtered = out.finish(scan.keep_normals, scan.keep_uvs);
+    scan.keep_colours = out.all_coloured();
+    if out.coloured > 0 && !scan.keep_colours {
+        scan.warnings.push(format!(
+            "vertex colours ignored: only {} of {} vertices have one",
+            out.coloured, out.vertices
+        ));
+    }
+    scan.filtered = out.finish(Keep {
+        normals: scan.keep_normals,
+        uvs: scan.keep_uvs,
+        colours: scan.keep_colours,
+    });
     if let Some(why) = bad_normal {
         scan.warnings.push(format!(
             "vertex normals ignored ({why}): geometric normals used"
@@ -880,6 +913,7 @@ struct FaceEmitter {
     corners: Vec<Vec3>,
     normals: Vec<Vec3>,
     uvs: Vec<Vec2>,
+    colours: Vec<Vec3>,
     degenerate: Tally,
     crossing: Tally,
     fan: Tally,
@@ -896,10 +930,13 @@ impl FaceEmitter {
         material: u32,
     ) -> Result<(), SceneError> {
         self.corners.clear();
+        self.colours.clear();
         for &i in mesh.indices.get(range.clone()).unwrap_or(&[]) {
             let p = vec3_at(&mesh.positions, i)
                 .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?;
             self.corners.push(p);
+            self.colours
+                .extend(vec3_at(&mesh.vertex_color, i).map(|c| c.map(srgb_to_linear)));
         }
         self.uvs.clear();
         if info.is_some_and(|f| f.has_uvs) && !mesh.texcoords.is_empty() {
@@ -946,10 +983,18 @@ impl FaceEmitter {
         // such a face reads no texture.
         let with_uvs = extra.is_empty() && !corners.is_empty() && self.uvs.len() == corners.len();
         let uv = |i: u32| self.uvs[i as usize];
+        // Nor colours: such a face is white.
+        let with_colours =
+            extra.is_empty() && !corners.is_empty() && self.colours.len() == corners.len();
+        let colour = |i: u32| self.colours[i as usize];
         for t in &self.out.tris {
             if let (Some(p0), Some(p1), Some(p2)) = (point(t[0]), point(t[1]), point(t[2])) {
-                let n = with_normals.then(|| t.map(normal));
-                b.push([p0, p1, p2], n, with_uvs.then(|| t.map(uv)), material);
+                let corners = Corners {
+                    normals: with_normals.then(|| t.map(normal)),
+                    uv: with_uvs.then(|| t.map(uv)),
+                    color: with_colours.then(|| t.map(colour)),
+                };
+                b.push([p0, p1, p2], corners, material);
             }
         }
         Ok(())
@@ -968,6 +1013,16 @@ impl FaceEmitter {
             b,
             "faces the triangulator could not handle were fan-triangulated",
         );
+    }
+}
+
+/// OBJ vertex colours are display values, as MeshLab and Blender write and
+/// read them: sRGB, decoded here to the linear light k_d is in.
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
     }
 }
 
@@ -1196,5 +1251,27 @@ pub(super) mod tests {
             .warnings
             .join("\n");
         assert!(e.contains("texture coordinates ignored (line 2"), "{e}");
+    }
+
+    /// `v x y z r g b` colours reach the triangles decoded from sRGB when
+    /// every vertex has one; when only some do, none is used and a warning
+    /// counts them.
+    #[test]
+    fn vertex_colours_are_kept_when_every_vertex_has_one() {
+        let s =
+            load_str("v 0 0 0 1 0 0\nv 1 0 0 0 0.5 0\nv 1 1 0 0 0 1\nf 1 2 3\n").expect("loads");
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        let c = s.colors.as_ref().expect("colours")[0];
+        assert_eq!(c[0], Vec3::X);
+        assert!((c[1].y - 0.214_041).abs() < 1e-5, "{}", c[1]);
+        assert_eq!(c[2], Vec3::Z);
+        let s = load_str("v 0 0 0 1 0 0\nv 1 0 0\nv 1 1 0 0 0 1\nf 1 2 3\n").expect("loads");
+        assert!(s.colors.is_none());
+        let w = s.warnings.join("\n");
+        assert!(
+            w.contains("vertex colours ignored: only 2 of 3 vertices have one"),
+            "{w}"
+        );
+        assert_eq!(s.triangles.len(), 1);
     }
 }

@@ -15,7 +15,7 @@ use std::rc::Rc;
 use glam::{DVec3, Mat3, Mat4, Quat, Vec3};
 use serde::Deserialize;
 
-use super::builder::{SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES, NO_TRIANGLES};
+use super::builder::{Corners, SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES, NO_TRIANGLES};
 use super::images::ImageFiles;
 use crate::effects::ShadowMode;
 use crate::texture::TextureMap;
@@ -732,21 +732,19 @@ fn add_mesh(b: &mut SceneBuilder, entry: &MeshEntry, scene: &Scene, xf: &Xform, 
         b.begin_object(&name);
         for t in o.triangles.start as usize..o.triangles.end as usize {
             let mut p = tris[t].map(|v| xf.point(v));
-            let mut n = scene
-                .normals
-                .as_ref()
-                .map(|ns| ns[t].map(|v| xf.normal * v));
-            let mut uv = scene.uvs.as_ref().map(|uvs| uvs[t]);
+            let mut corners = Corners {
+                normals: scene
+                    .normals
+                    .as_ref()
+                    .map(|ns| ns[t].map(|v| xf.normal * v)),
+                uv: scene.uvs.as_ref().map(|uvs| uvs[t]),
+                color: scene.colors.as_ref().map(|cs| cs[t]),
+            };
             if xf.flip {
                 p.swap(1, 2);
-                if let Some(n) = n.as_mut() {
-                    n.swap(1, 2);
-                }
-                if let Some(uv) = uv.as_mut() {
-                    uv.swap(1, 2);
-                }
+                corners = corners.swapped();
             }
-            b.push(p, n, uv, ids[scene.material_of[t] as usize]);
+            b.push(p, corners, ids[scene.material_of[t] as usize]);
         }
     }
 }
