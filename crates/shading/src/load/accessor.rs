@@ -46,24 +46,10 @@ pub(crate) fn read_vec2(
     if acc.dimensions() != Dimensions::Vec2 {
         return fail(acc, format!("expected VEC2, found {:?}", acc.dimensions()));
     }
-    let normalized = acc.normalized();
-    match acc.data_type() {
-        DataType::F32 => read(acc, buffers, 8, |b| Vec2::from_array(f32s(b))),
-        DataType::U8 if normalized => read(acc, buffers, 2, |b| {
-            Vec2::new(f32::from(b[0]), f32::from(b[1])) / 255.0
-        }),
-        DataType::U16 if normalized => read(acc, buffers, 4, |b| {
-            let c = |k: usize| f32::from(u16::from_le_bytes([b[2 * k], b[2 * k + 1]]));
-            Vec2::new(c(0), c(1)) / 65535.0
-        }),
-        other => fail(
-            acc,
-            format!(
-                "expected floats or normalized unsigned bytes or shorts, found {other:?}{}",
-                if normalized { "" } else { " (not normalized)" }
-            ),
-        ),
-    }
+    Ok(read_unorm::<2>(acc, buffers, 2)?
+        .into_iter()
+        .map(Vec2::from_array)
+        .collect())
 }
 
 /// A `COLOR_n` accessor: VEC3 or VEC4 (alpha dropped: it is not rendered)
@@ -77,15 +63,29 @@ pub(crate) fn read_colors(
         Dimensions::Vec4 => 4,
         other => return fail(acc, format!("expected VEC3 or VEC4, found {other:?}")),
     };
+    Ok(read_unorm::<3>(acc, buffers, n)?
+        .into_iter()
+        .map(Vec3::from_array)
+        .collect())
+}
+
+/// The first `N` of the `components` of each element: floats, or
+/// normalized unsigned bytes or shorts mapped to [0, 1].
+fn read_unorm<const N: usize>(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+    components: usize,
+) -> Result<Vec<[f32; N]>, AccessorError> {
     let normalized = acc.normalized();
     match acc.data_type() {
-        DataType::F32 => read(acc, buffers, 4 * n, |b| Vec3::from_array(f32s(b))),
-        DataType::U8 if normalized => read(acc, buffers, n, |b| {
-            Vec3::new(f32::from(b[0]), f32::from(b[1]), f32::from(b[2])) / 255.0
+        DataType::F32 => read(acc, buffers, 4 * components, f32s::<N>),
+        DataType::U8 if normalized => read(acc, buffers, components, |b| {
+            std::array::from_fn(|k| f32::from(b[k]) / 255.0)
         }),
-        DataType::U16 if normalized => read(acc, buffers, 2 * n, |b| {
-            let c = |k: usize| f32::from(u16::from_le_bytes([b[2 * k], b[2 * k + 1]]));
-            Vec3::new(c(0), c(1), c(2)) / 65535.0
+        DataType::U16 if normalized => read(acc, buffers, 2 * components, |b| {
+            std::array::from_fn(|k| {
+                f32::from(u16::from_le_bytes([b[2 * k], b[2 * k + 1]])) / 65535.0
+            })
         }),
         other => fail(
             acc,
