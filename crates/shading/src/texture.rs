@@ -27,6 +27,29 @@ use glam::{Affine2, Vec2, Vec3, Vec4};
 /// loaders with its file named (its texels alone would take 1 GiB).
 pub const MAX_TEXTURE_SIDE: u32 = 16_384;
 
+/// Most memory the image decoder may take for one image: a
+/// [`MAX_TEXTURE_SIDE`] square of 8-bit RGBA (a 16-bit image of that size
+/// is refused, saying why).
+const MAX_DECODE_BYTES: u64 = 4 * (MAX_TEXTURE_SIDE as u64).pow(2);
+
+fn check_size(width: u32, height: u32) -> Result<(), String> {
+    if width > MAX_TEXTURE_SIDE || height > MAX_TEXTURE_SIDE {
+        return Err(format!(
+            "the image is {width}x{height}, larger than the {MAX_TEXTURE_SIDE} texels a side a texture may have"
+        ));
+    }
+    Ok(())
+}
+
+/// A decoder's message on one line (some span several, which would split
+/// a warning in the summary).
+fn one_line(e: impl fmt::Display) -> String {
+    e.to_string()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// A decoded image and its mip chain, level 0 first, each level half the
 /// size of the one before (rounded down, at least 1), down to 1x1.
 #[derive(Clone, PartialEq)]
@@ -40,8 +63,10 @@ pub struct Texture {
 struct Level {
     width: u32,
     height: u32,
-    /// Row-major from the top row: sRGB red, green, blue, linear alpha.
-    texels: Vec<[u8; 4]>,
+    /// Row-major from the top row, 4 bytes a texel: sRGB red, green,
+    /// blue, linear alpha (flat, as the image decoder hands them over, so
+    /// a decoded image is not copied).
+    texels: Vec<u8>,
 }
 
 impl fmt::Debug for Texture {
@@ -67,18 +92,24 @@ impl Texture {
         height: u32,
         texels: Vec<[u8; 4]>,
     ) -> Result<Texture, String> {
+        Texture::from_raw(source.into(), width, height, texels.into_flattened())
+    }
+
+    /// As [`Self::from_rgba8`], from 4 bytes a texel.
+    fn from_raw(
+        source: String,
+        width: u32,
+        height: u32,
+        texels: Vec<u8>,
+    ) -> Result<Texture, String> {
         if width == 0 || height == 0 {
             return Err(format!("the image is empty ({width}x{height})"));
         }
-        if width > MAX_TEXTURE_SIDE || height > MAX_TEXTURE_SIDE {
-            return Err(format!(
-                "the image is {width}x{height}, larger than the {MAX_TEXTURE_SIDE} texels a side a texture may have"
-            ));
-        }
-        if texels.len() != width as usize * height as usize {
+        check_size(width, height)?;
+        if texels.len() != 4 * width as usize * height as usize {
             return Err(format!(
                 "{} texels for a {width}x{height} image",
-                texels.len()
+                texels.len() / 4
             ));
         }
         let mut levels = vec![Level {
@@ -89,32 +120,59 @@ impl Texture {
         while let Some(next) = levels.last().and_then(Level::halved) {
             levels.push(next);
         }
-        Ok(Texture {
-            source: source.into(),
-            levels,
-        })
+        Ok(Texture { source, levels })
     }
 
-    /// Decodes an image file's bytes (PNG or JPEG, by their content, not a
-    /// name). The message says what the decoder found wrong.
-    pub fn decode(source: impl Into<String>, bytes: &[u8]) -> Result<Texture, String> {
-        let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|e| e.to_string())?;
-        if reader.format().is_none() {
-            return Err("not a PNG or JPEG image".to_string());
+    /// Decodes an image file's bytes: PNG, JPEG or BMP by their content,
+    /// TGA (which has no signature) when `extension` says so; 8-bit sRGB
+    /// formats all (an EXR's linear values would be misread as sRGB). The
+    /// message says what is wrong, on one line.
+    pub fn decode(
+        source: impl Into<String>,
+        bytes: &[u8],
+        extension: Option<&str>,
+    ) -> Result<Texture, String> {
+        use image::ImageFormat;
+        let reader = |bytes| {
+            let mut r = image::ImageReader::new(std::io::Cursor::new(bytes))
+                .with_guessed_format()
+                .map_err(one_line)?;
+            if r.format().is_none() && extension.is_some_and(|e| e.eq_ignore_ascii_case("tga")) {
+                r.set_format(ImageFormat::Tga);
+            }
+            let mut limits = image::Limits::default();
+            limits.max_alloc = Some(MAX_DECODE_BYTES);
+            r.limits(limits);
+            Ok::<_, String>(r)
+        };
+        let format = reader(bytes)?.format();
+        match format {
+            Some(ImageFormat::Png | ImageFormat::Jpeg | ImageFormat::Bmp | ImageFormat::Tga) => {}
+            Some(other) => {
+                return Err(format!(
+                    "a {other:?} image: textures are PNG, JPEG, BMP or TGA (8-bit sRGB)"
+                ))
+            }
+            None => return Err("not a PNG, JPEG, BMP or TGA image".to_string()),
         }
-        let (w, h) = reader.into_dimensions().map_err(|e| e.to_string())?;
-        if w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
-            return Err(format!(
-                "the image is {w}x{h}, larger than the {MAX_TEXTURE_SIDE} texels a side a texture may have"
-            ));
+        // A JPEG cut short decodes without complaint, grey below the cut:
+        // its end-of-image marker (which entropy-coded data never holds)
+        // must be there.
+        if format == Some(ImageFormat::Jpeg) && !bytes.windows(2).rev().any(|w| w == [0xFF, 0xD9]) {
+            return Err("the JPEG ends before its end-of-image marker (truncated?)".to_string());
         }
-        let img = image::load_from_memory(bytes).map_err(|e| e.to_string())?;
-        let rgba = img.to_rgba8();
+        let (w, h) = reader(bytes)?.into_dimensions().map_err(one_line)?;
+        check_size(w, h)?;
+        let img = reader(bytes)?.decode().map_err(|e| match e {
+            image::ImageError::Limits(_) => format!(
+                "decoding the {w}x{h} image needs more than {} MiB",
+                MAX_DECODE_BYTES >> 20
+            ),
+            e => one_line(e),
+        })?;
+        let rgba = img.into_rgba8();
         let (w, h) = rgba.dimensions();
-        let texels = rgba.pixels().map(|p| p.0).collect();
-        Texture::from_rgba8(source, w, h, texels)
+        Texture::from_raw(source.into(), w, h, rgba.into_raw())
     }
 
     /// Width and height of level 0.
@@ -129,7 +187,7 @@ impl Texture {
 
     /// Bytes the texels take, every level included.
     pub fn bytes(&self) -> usize {
-        self.levels.iter().map(|l| l.texels.len() * 4).sum()
+        self.levels.iter().map(|l| l.texels.len()).sum()
     }
 }
 
@@ -191,7 +249,7 @@ impl Level {
             let hi = ((i + 1) * full) / half;
             lo..hi.max(lo + 1)
         };
-        let mut texels = Vec::with_capacity(w as usize * h as usize);
+        let mut texels = Vec::with_capacity(4 * w as usize * h as usize);
         for y in 0..h {
             let rows = span(y, h, self.height);
             for x in 0..w {
@@ -200,12 +258,12 @@ impl Level {
                 let mut n = 0.0;
                 for sy in rows.clone() {
                     for sx in cols.clone() {
-                        sum += decode(self.texels[(sy * self.width + sx) as usize]);
+                        sum += decode(self.at(sx, sy));
                         n += 1.0;
                     }
                 }
                 let m = sum / n;
-                texels.push([
+                texels.extend([
                     encode_srgb(m.x),
                     encode_srgb(m.y),
                     encode_srgb(m.z),
@@ -223,7 +281,9 @@ impl Level {
     /// The texel at column `x`, row `y`, both already wrapped.
     #[inline]
     fn at(&self, x: u32, y: u32) -> [u8; 4] {
-        self.texels[(y * self.width + x) as usize]
+        let i = 4 * (y * self.width + x) as usize;
+        let t = &self.texels[i..i + 4];
+        [t[0], t[1], t[2], t[3]]
     }
 
     /// The texel whose square holds `uv`.
@@ -274,6 +334,24 @@ pub enum Wrap {
 }
 
 impl Wrap {
+    /// The coordinate in [0, 1] that `u` reads: its fraction (repeat), its
+    /// fraction of a period of 2 mirrored (mirrored repeat), or `u` clamped.
+    #[inline]
+    fn fold(self, u: f32) -> f32 {
+        match self {
+            Wrap::Repeat => u - u.floor(),
+            Wrap::ClampToEdge => u.clamp(0.0, 1.0),
+            Wrap::MirroredRepeat => {
+                let m = u - 2.0 * (0.5 * u).floor();
+                if m > 1.0 {
+                    2.0 - m
+                } else {
+                    m
+                }
+            }
+        }
+    }
+
     /// The texel index in [0, n) that index `i` reads.
     #[inline]
     fn index(self, i: i64, n: u32) -> u32 {
@@ -349,10 +427,12 @@ impl TextureMap {
         let texel_area = uv_area * self.transform.matrix2.determinant().abs() * w as f32 * h as f32;
         let stretch = width / cos.abs().max(1e-3);
         let texels = stretch * (texel_area / world_area).sqrt();
-        if texels.is_finite() {
-            texels
+        // A footprint that cannot be measured (a degenerate triangle, a
+        // huge transform) reads the coarsest level: never an aliased one.
+        if texels.is_nan() {
+            f32::INFINITY
         } else {
-            0.0
+            texels
         }
     }
 
@@ -362,13 +442,13 @@ impl TextureMap {
     /// with `minify`, without mipmaps).
     pub fn sample(&self, uv: Vec2, texels: f32) -> Vec3 {
         let uv = self.transform.transform_point2(uv);
-        if !uv.is_finite() {
-            return self.texture.levels[0]
-                .texels
-                .first()
-                .map_or(Vec3::ONE, |&t| decode(t).truncate());
-        }
         let levels = &self.texture.levels;
+        if !uv.is_finite() {
+            return decode(levels[0].at(0, 0)).truncate();
+        }
+        // Into [0, 1] first, so that texel indices stay small however far
+        // out the coordinates are (1e30 would overflow them).
+        let uv = Vec2::new(self.wrap[0].fold(uv.x), self.wrap[1].fold(uv.y));
         if texels <= 1.0 {
             return levels[0].filtered(uv, self.magnify, self.wrap).truncate();
         }
@@ -497,7 +577,7 @@ mod tests {
         let tex = texture(3, 3, |x, y| grey(if (x, y) == (2, 2) { 255 } else { 0 }));
         let top = &tex.levels[1];
         assert_eq!((top.width, top.height), (1, 1));
-        let mean = decode(top.texels[0]).x;
+        let mean = decode(top.at(0, 0)).x;
         assert!((mean - 1.0 / 9.0).abs() < 2e-3, "{mean}");
     }
 
@@ -534,17 +614,93 @@ mod tests {
     fn bad_images_are_refused_with_a_reason() {
         assert!(Texture::from_rgba8("t", 0, 4, vec![]).is_err());
         assert!(Texture::from_rgba8("t", 2, 2, vec![grey(0); 3]).is_err());
-        let e = Texture::decode("t", b"not an image at all").expect_err("garbage");
-        assert!(e.contains("PNG or JPEG"), "{e}");
-        let mut png = Vec::new();
-        image::RgbaImage::from_pixel(3, 2, image::Rgba([255, 0, 0, 255]))
-            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        let e = Texture::decode("t", b"not an image at all", None).expect_err("garbage");
+        assert!(e.contains("not a PNG, JPEG, BMP or TGA image"), "{e}");
+        let encode = |format| {
+            let mut out = Vec::new();
+            image::DynamicImage::ImageRgb8(image::RgbImage::from_fn(24, 16, |x, y| {
+                image::Rgb([x as u8 * 10, y as u8 * 15, 200])
+            }))
+            .write_to(&mut std::io::Cursor::new(&mut out), format)
             .expect("encode");
-        let t = Texture::decode("t", &png).expect("decodes");
-        assert_eq!(t.size(), (3, 2));
+            out
+        };
+        let png = encode(image::ImageFormat::Png);
+        let t = Texture::decode("t", &png, None).expect("decodes");
+        assert_eq!(t.size(), (24, 16));
+        let e = Texture::decode("t", &png[..png.len() / 2], None).expect_err("truncated");
+        assert!(!e.contains('\n'), "one line: {e}");
+        // A JPEG cut short would decode, grey below the cut.
+        let jpeg = encode(image::ImageFormat::Jpeg);
+        assert!(Texture::decode("t", &jpeg, None).is_ok());
+        let e = Texture::decode("t", &jpeg[..jpeg.len() * 2 / 3], None).expect_err("cut");
+        assert!(e.contains("end-of-image marker"), "{e}");
+        // BMP by its signature; TGA, which has none, by its extension.
+        assert!(Texture::decode("t", &encode(image::ImageFormat::Bmp), None).is_ok());
+        let tga = encode(image::ImageFormat::Tga);
+        assert!(Texture::decode("t", &tga, None).is_err());
+        assert_eq!(
+            Texture::decode("t", &tga, Some("TGA")).map(|t| t.size()),
+            Ok((24, 16))
+        );
+        // An EXR holds linear values, which sRGB decoding would darken.
+        let exr = {
+            let mut out = Vec::new();
+            image::DynamicImage::ImageRgb32F(image::Rgb32FImage::from_pixel(
+                2,
+                2,
+                image::Rgb([0.5; 3]),
+            ))
+            .write_to(
+                &mut std::io::Cursor::new(&mut out),
+                image::ImageFormat::OpenExr,
+            )
+            .expect("encode exr");
+            out
+        };
+        let e = Texture::decode("t", &exr, None).expect_err("exr");
         assert!(
-            Texture::decode("t", &png[..png.len() / 2]).is_err(),
-            "truncated"
+            e.contains("OpenExr image: textures are PNG, JPEG, BMP or TGA"),
+            "{e}"
+        );
+    }
+
+    /// Coordinates far outside [0, 1], up to f32's largest, fold back into
+    /// the image before texel indices are formed (1e30 overflowed them),
+    /// and read what the wrap mode says.
+    #[test]
+    fn far_out_coordinates_fold_into_the_image() {
+        let tex = texture(4, 1, |x, _| grey(x as u8 * 80));
+        for wrap in [Wrap::Repeat, Wrap::ClampToEdge, Wrap::MirroredRepeat] {
+            let map = TextureMap {
+                wrap: [wrap; 2],
+                ..TextureMap::new(tex.clone())
+            };
+            for u in [1e30, -1e30, f32::MAX, f32::MIN, 3e38, 1e7 + 0.3] {
+                for texels in [0.5, 3.0] {
+                    let v = map.sample(Vec2::new(u, 0.5), texels);
+                    assert!(
+                        v.is_finite() && v.cmpge(Vec3::ZERO).all(),
+                        "{wrap:?} {u}: {v}"
+                    );
+                }
+            }
+        }
+        let fold = |w: Wrap, u: f32| w.fold(u);
+        assert_eq!(fold(Wrap::Repeat, 2.25), 0.25);
+        assert_eq!(fold(Wrap::Repeat, -0.25), 0.75);
+        assert_eq!(fold(Wrap::MirroredRepeat, 1.25), 0.75);
+        assert_eq!(fold(Wrap::MirroredRepeat, -0.25), 0.25);
+        assert_eq!(fold(Wrap::MirroredRepeat, 2.25), 0.25);
+        assert_eq!(fold(Wrap::ClampToEdge, -3.0), 0.0);
+        // The same texel as the unfolded coordinate would have read.
+        let map = TextureMap {
+            magnify: Filter::Nearest,
+            ..TextureMap::new(tex)
+        };
+        assert_eq!(
+            map.sample(Vec2::new(5.6, 0.5), 0.5),
+            map.sample(Vec2::new(0.6, 0.5), 0.5)
         );
     }
 }

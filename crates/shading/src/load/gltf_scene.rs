@@ -39,7 +39,7 @@ use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
 /// for base colour textures, the only ones read).
 const SUPPORTED_REQUIRED: &[&str] = &["KHR_lights_punctual", "KHR_texture_transform"];
 
-pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
+pub(crate) fn load(path: &Path, files: &mut ImageFiles) -> Result<Scene, SceneError> {
     let _span = tracing::info_span!("load_gltf", path = %path.display()).entered();
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
@@ -96,7 +96,7 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
             file,
             broken: broken_images,
             decoded: HashMap::new(),
-            files: ImageFiles::default(),
+            files,
         },
         notes: Notes {
             no_positions: positionless,
@@ -1108,7 +1108,7 @@ struct Images<'a> {
     /// [`tidy_textures`]).
     broken: HashMap<usize, String>,
     decoded: HashMap<usize, Option<Arc<Texture>>>,
-    files: ImageFiles,
+    files: &'a mut ImageFiles,
 }
 
 /// The image types glTF 2.0 allows (3.8.2), the ones [`Texture::decode`]
@@ -1181,7 +1181,7 @@ impl Images<'_> {
             }
             (None, None) => return Err(format!("{name} has neither a uri nor a bufferView")),
         };
-        Texture::decode(name.clone(), &bytes)
+        Texture::decode(name.clone(), &bytes, None)
             .map(|t| Some(Arc::new(t)))
             .map_err(|e| format!("{name}: cannot decode texture ({e})"))
     }
@@ -1441,7 +1441,7 @@ mod tests {
                     "extensionsRequired": ["{ext}"], "scenes": [{{"nodes": []}}]}}"#
             );
             let path = dir.write(&format!("{ext}.gltf"), &json);
-            if let Err(e) = load(&path) {
+            if let Err(e) = load(&path, &mut ImageFiles::default()) {
                 panic!("{ext}: {e}");
             }
         }

@@ -22,11 +22,13 @@ impl ImageFiles {
     /// file) of why it cannot be used; `Err` only the first time a path
     /// fails, `Ok(None)` after, so each failure is warned of once.
     pub(crate) fn get(&mut self, path: &Path) -> Result<Option<Arc<Texture>>, String> {
-        if let Some(known) = self.read.get(path) {
+        // `a/../t.png` and `t.png` are one file.
+        let key = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+        if let Some(known) = self.read.get(&key) {
             return Ok(known.as_ref().ok().cloned());
         }
         let result = read(path);
-        self.read.insert(path.to_path_buf(), result.clone());
+        self.read.insert(key, result.clone());
         result.map(Some)
     }
 }
@@ -35,7 +37,8 @@ impl ImageFiles {
 fn read(path: &Path) -> Result<Arc<Texture>, String> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| format!("{name}: cannot read texture ({e})"))?;
-    Texture::decode(name.clone(), &bytes)
+    let extension = path.extension().and_then(|e| e.to_str());
+    Texture::decode(name.clone(), &bytes, extension)
         .map(Arc::new)
         .map_err(|e| format!("{name}: cannot decode texture ({e})"))
 }
@@ -47,7 +50,7 @@ mod tests {
     #[test]
     fn a_file_is_read_once_and_a_failure_reported_once() {
         let dir = std::env::temp_dir().join(format!("lightmesh-images-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("temp dir");
+        std::fs::create_dir_all(dir.join("sub")).expect("temp dir");
         let png = dir.join("red.png");
         image::RgbaImage::from_pixel(2, 2, image::Rgba([255, 0, 0, 255]))
             .save(&png)
@@ -56,7 +59,10 @@ mod tests {
         std::fs::write(&bad, b"\x89PNG\r\n\x1a\n garbage").expect("write");
         let mut files = ImageFiles::default();
         let a = files.get(&png).expect("readable").expect("a texture");
-        let b = files.get(&png).expect("readable").expect("a texture");
+        let b = files
+            .get(&dir.join("sub/../red.png"))
+            .expect("readable")
+            .expect("a texture");
         assert!(Arc::ptr_eq(&a, &b), "one texture for both");
         let e = files.get(&bad).expect_err("corrupt");
         assert!(e.contains("bad.png") && e.contains("cannot decode"), "{e}");

@@ -25,7 +25,7 @@ use super::triangulate::{Outcome, Triangles, Triangulator};
 use crate::texture::{TextureMap, Wrap};
 use crate::{Scene, SceneError};
 
-pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
+pub(crate) fn load(path: &Path, images: &mut ImageFiles) -> Result<Scene, SceneError> {
     let _span = tracing::info_span!("load_obj", path = %path.display()).entered();
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
@@ -48,12 +48,12 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     let text = String::from_utf8_lossy(bytes);
     // A UTF-8 byte order mark (some Windows tools write one) is not part
     // of the first statement.
-    load_text(path, text.strip_prefix('\u{feff}').unwrap_or(&text))
+    load_text(path, text.strip_prefix('\u{feff}').unwrap_or(&text), images)
 }
 
 /// The scene of the OBJ `text` of the file `path`, which messages name and
 /// material libraries are found beside.
-fn load_text(path: &Path, text: &str) -> Result<Scene, SceneError> {
+fn load_text(path: &Path, text: &str, images: &mut ImageFiles) -> Result<Scene, SceneError> {
     let mut b = SceneBuilder::new(path);
     let scan = prescan(text).map_err(|message| b.invalid(message))?;
     let filtered = &scan.filtered;
@@ -74,7 +74,7 @@ fn load_text(path: &Path, text: &str) -> Result<Scene, SceneError> {
     for w in scan.warnings {
         b.warn(w);
     }
-    let first_material = add_materials(&mut b, &libs, &scan.usemtl);
+    let first_material = add_materials(&mut b, &libs, &scan.usemtl, images);
     build_triangles(&mut b, &models, &scan.faces, first_material)?;
     b.finish()
 }
@@ -762,7 +762,12 @@ fn texture_path(dir: &Path, name: &Path) -> PathBuf {
 /// Adds every library material to the scene in tobj's order and warns
 /// about `usemtl` names no library defines. Returns the scene index of
 /// tobj's material 0.
-fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u32)]) -> u32 {
+fn add_materials(
+    b: &mut SceneBuilder,
+    libs: &MaterialLibs,
+    usemtl: &[(String, u32)],
+    images: &mut ImageFiles,
+) -> u32 {
     for w in libs.warnings.borrow_mut().drain(..) {
         b.warn(w);
     }
@@ -774,11 +779,10 @@ fn add_materials(b: &mut SceneBuilder, libs: &MaterialLibs, usemtl: &[(String, u
         count(|m| m.transparent),
         count(|m| m.emissive),
     );
-    let mut images = ImageFiles::default();
     for m in mats.iter() {
         let mut material = m.to_material();
         if let Some(map) = &m.kd_map {
-            material.kd_map = diffuse_map(b, &mut images, map, &m.name);
+            material.kd_map = diffuse_map(b, images, map, &m.name);
         }
         b.add_material(material);
     }
@@ -1071,7 +1075,11 @@ pub(super) mod tests {
     }
 
     fn load_str(text: &str) -> Result<Scene, SceneError> {
-        load_text(Path::new("test.obj"), text)
+        load_text(Path::new("test.obj"), text, &mut ImageFiles::default())
+    }
+
+    fn load(path: &Path) -> Result<Scene, SceneError> {
+        super::load(path, &mut ImageFiles::default())
     }
 
     fn error_of(text: &str) -> String {

@@ -180,7 +180,7 @@ struct RenderTable {
     background: Option<Colour>,
 }
 
-pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
+pub(crate) fn load(path: &Path, images: &mut ImageFiles) -> Result<Scene, SceneError> {
     let _span = tracing::info_span!("load_scene_file", path = %path.display()).entered();
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
@@ -196,13 +196,13 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     validate(&file).map_err(|m| b.invalid(m))?;
 
     let dir = path.parent().unwrap_or(Path::new(""));
-    load_textures(dir, &mut file.material).map_err(|m| b.invalid(m))?;
+    load_textures(dir, &mut file.material, images).map_err(|m| b.invalid(m))?;
     // A file listed under many entries (a forest of one tree) is read once.
     let mut files: HashMap<PathBuf, Rc<Scene>> = HashMap::new();
     let mut meshes = Vec::with_capacity(file.mesh.len());
     let mut placed = 0usize;
     for (i, entry) in file.mesh.iter().enumerate() {
-        let scene = read_mesh(dir, i, entry, &mut files).map_err(|msg| b.invalid(msg))?;
+        let scene = read_mesh(dir, i, entry, &mut files, images).map_err(|msg| b.invalid(msg))?;
         // Before any instance is placed or copied: a few lines listing a
         // large mesh many times would otherwise run out of memory, which
         // aborts without naming the file.
@@ -558,6 +558,7 @@ fn read_mesh(
     i: usize,
     e: &MeshEntry,
     files: &mut HashMap<PathBuf, Rc<Scene>>,
+    images: &mut ImageFiles,
 ) -> Result<Rc<Scene>, String> {
     let file = dir.join(&e.file);
     if let Some(scene) = files.get(&file) {
@@ -580,7 +581,7 @@ fn read_mesh(
             file.display()
         ));
     }
-    let scene = super::load_scene(&file)
+    let scene = super::load_with(&file, images)
         .map_err(|err| format!("mesh[{i}].file `{}`: {err}", e.file.display()))?;
     let scene = Rc::new(scene);
     files.insert(file, Rc::clone(&scene));
@@ -636,8 +637,11 @@ fn check_placement(i: usize, e: &MeshEntry, scene: &Scene, xf: &Xform) -> Result
 /// Reads the `kd_texture` of every `[[material]]`, each file once. The
 /// scene file names them itself, so one that cannot be read is an error
 /// (as a missing mesh file is), where a mesh's own texture costs a warning.
-fn load_textures(dir: &Path, defs: &mut [MaterialEntry]) -> Result<(), String> {
-    let mut images = ImageFiles::default();
+fn load_textures(
+    dir: &Path,
+    defs: &mut [MaterialEntry],
+    images: &mut ImageFiles,
+) -> Result<(), String> {
     for (i, def) in defs.iter_mut().enumerate() {
         let Some(file) = &def.kd_texture else {
             continue;
@@ -807,7 +811,7 @@ mod tests {
             "scene.toml",
             &format!("[[mesh]]\nfile = \"quad.obj\"\n{text}\n"),
         );
-        load(&scene).map_err(|e| e.to_string())
+        load(&scene, &mut ImageFiles::default()).map_err(|e| e.to_string())
     }
 
     #[test]
@@ -938,5 +942,35 @@ mod tests {
             e.contains("material[0].kd_texture must not be empty"),
             "{e}"
         );
+    }
+
+    /// Two mesh files naming one image share one decoded texture (a forest
+    /// of tree files with one bark texture would otherwise hold it once a
+    /// file).
+    #[test]
+    fn mesh_files_naming_one_image_share_its_texture() {
+        let dir = TestDir::new("shared-texture");
+        image::RgbaImage::from_pixel(4, 4, image::Rgba([10, 200, 30, 255]))
+            .save(dir.path("bark.png"))
+            .expect("png");
+        dir.write("a.mtl", "newmtl bark\nmap_Kd bark.png\n");
+        for name in ["a", "b"] {
+            dir.write(
+                &format!("{name}.obj"),
+                "mtllib a.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl bark\nf 1/1 2/1 3/1\n",
+            );
+        }
+        let scene = dir.write(
+            "forest.toml",
+            "[[mesh]]\nfile = \"a.obj\"\n[[mesh]]\nfile = \"b.obj\"\ntranslate = [3, 0, 0]\n",
+        );
+        let s = load(&scene, &mut ImageFiles::default()).expect("loads");
+        let maps: Vec<_> = s
+            .material_of
+            .iter()
+            .map(|&m| s.materials[m as usize].kd_map.as_ref().expect("textured"))
+            .collect();
+        assert_eq!(maps.len(), 2);
+        assert!(std::sync::Arc::ptr_eq(&maps[0].texture, &maps[1].texture));
     }
 }
