@@ -45,6 +45,8 @@ pub(crate) struct MapStatement {
     pub scale: Vec2,
     pub clamp: bool,
     pub line: u32,
+    /// The library it is in (set by the loader), for messages.
+    pub library: PathBuf,
 }
 
 /// The materials of an MTL file and a message for every statement that
@@ -77,7 +79,7 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
             continue;
         };
         if key == "map_Kd" {
-            match parse_map(&rest) {
+            match parse_map(line, &rest) {
                 Ok((file, offset, scale, clamp)) => {
                     m.kd_map = Some(MapStatement {
                         file,
@@ -85,6 +87,7 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
                         scale,
                         clamp,
                         line: no,
+                        library: PathBuf::new(),
                     })
                 }
                 Err(e) => problems.push(format!("line {no}: map_Kd: {e}")),
@@ -142,7 +145,7 @@ fn option_arity(option: &str) -> Option<std::ops::RangeInclusive<usize>> {
 
 /// The file, offset, scale and clamp of `map_Kd`'s arguments. Options come
 /// first; the rest of the statement is the file name, spaces included.
-fn parse_map(args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), String> {
+fn parse_map(line: &str, args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), String> {
     let (mut offset, mut scale, mut clamp) = (Vec2::ZERO, Vec2::ONE, false);
     let mut i = 0;
     while let Some(arity) = args.get(i).and_then(|a| option_arity(a)) {
@@ -185,10 +188,13 @@ fn parse_map(args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), String> {
         }
         i += 1 + values.len();
     }
-    let file = args[i..].join(" ");
-    if file.is_empty() {
+    let Some(first) = args.get(i) else {
         return Err("no file name".to_string());
-    }
+    };
+    // The rest of the statement as written, so that runs of spaces or
+    // tabs inside the name survive: `first` is a slice of `line`.
+    let start = first.as_ptr() as usize - line.as_ptr() as usize;
+    let file = line[start..].trim_end();
     Ok((PathBuf::from(file), offset, scale, clamp))
 }
 
@@ -344,12 +350,12 @@ mod tests {
     #[test]
     fn map_kd_takes_options_and_a_file_name_with_spaces() {
         let (mats, problems) = parse_mtl(
-            "newmtl a\nmap_Kd -o 0.5 0.25 -s 2 -clamp on -bm 0.3 my wood.png\n\
+            "newmtl a\nmap_Kd -o 0.5 0.25 -s 2 -clamp on -bm 0.3 my  wood\t1.png\n\
              newmtl b\nmap_Kd -s 3 tex.jpg\nmap_Ks spec.png\n\
              newmtl c\nmap_Kd -o\nnewmtl d\nmap_Kd -clamp on\n",
         );
         let a = mats[0].kd_map.as_ref().expect("a's map");
-        assert_eq!(a.file, PathBuf::from("my wood.png"));
+        assert_eq!(a.file, PathBuf::from("my  wood\t1.png"));
         assert_eq!(
             (a.offset, a.scale, a.clamp),
             (Vec2::new(0.5, 0.25), Vec2::new(2.0, 1.0), true)

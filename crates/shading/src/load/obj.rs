@@ -712,6 +712,7 @@ impl MaterialLibs {
         let dir = path.parent().unwrap_or(Path::new(""));
         for map in mats.iter_mut().filter_map(|m| m.kd_map.as_mut()) {
             map.file = texture_path(dir, &map.file);
+            map.library = path.clone();
         }
         let mut warnings = self.warnings.borrow_mut();
         for p in problems {
@@ -739,24 +740,48 @@ impl MaterialLibs {
     }
 }
 
-/// A texture file named in a library in `dir`: relative to it unless
-/// absolute. A name with backslashes that names no file is tried with
-/// slashes, as written by Windows tools (`textures\wood.png`).
+/// A texture file named in a library in `dir`. Tried in turn, the first
+/// that exists wins: the name relative to `dir` (or absolute); with
+/// backslashes as slashes (Windows tools write `textures\wood.png`); its
+/// last component beside the library and in `textures/` there (a model
+/// moved off the machine that wrote `C:\Users\me\wood.png`); and each of
+/// those spelt with other letter case (`Wood.PNG` for `wood.png`, as
+/// Windows' file systems do not tell apart). None exists: the name as
+/// given, whose error names it.
 fn texture_path(dir: &Path, name: &Path) -> PathBuf {
-    let path = dir.join(name);
-    if path.exists() {
-        return path;
+    let given = dir.join(name);
+    let text = name.to_string_lossy().replace('\\', "/");
+    let slashed = dir.join(&text);
+    let base = text.rsplit('/').next().unwrap_or_default();
+    let candidates = [
+        given.clone(),
+        slashed,
+        dir.join(base),
+        dir.join("textures").join(base),
+    ];
+    if let Some(found) = candidates.iter().find(|p| p.is_file()) {
+        return found.clone();
     }
-    let text = name.to_string_lossy();
-    if !text.contains('\\') {
-        return path;
-    }
-    let slashed = dir.join(text.replace('\\', "/"));
-    if slashed.exists() {
-        slashed
-    } else {
-        path
-    }
+    candidates
+        .iter()
+        .find_map(|p| with_other_case(p))
+        .unwrap_or(given)
+}
+
+/// A file in `path`'s folder whose name equals `path`'s but for letter
+/// case.
+fn with_other_case(path: &Path) -> Option<PathBuf> {
+    let name = path.file_name()?.to_str()?;
+    std::fs::read_dir(path.parent()?)
+        .ok()?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| {
+            p.is_file()
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.eq_ignore_ascii_case(name))
+        })
 }
 
 /// Adds every library material to the scene in tobj's order and warns
@@ -820,8 +845,9 @@ fn diffuse_map(
         Ok(t) => t?,
         Err(e) => {
             b.warn(format!(
-                "{e}: material `{material}` (line {}) keeps its plain Kd",
-                map.line
+                "{e}: material `{material}` (line {} of {}) keeps its plain Kd",
+                map.line,
+                map.library.display()
             ));
             return None;
         }
@@ -1246,7 +1272,8 @@ pub(super) mod tests {
         let w = s.warnings.join("\n");
         for needle in [
             "missing.png: cannot read texture",
-            "material `gone` (line 2) keeps its plain Kd",
+            "material `gone` (line 2 of ",
+            "b.mtl) keeps its plain Kd",
             "broken.png: cannot decode texture",
             "texture coordinates ignored (line 9: texture coordinate index 9 is out of range",
         ] {
@@ -1281,5 +1308,42 @@ pub(super) mod tests {
             "{w}"
         );
         assert_eq!(s.triangles.len(), 1);
+    }
+
+    /// Texture names as exporters leave them: a Windows absolute path of
+    /// the machine that wrote the file, a name in other letter case than
+    /// the file, a bare name for a file in `textures/`.
+    #[test]
+    fn texture_names_from_other_machines_are_found() {
+        let dir = TestDir::new("texture-paths");
+        write_png(&dir, "Wood.PNG", 2, 2);
+        write_png(&dir, "textures/bark.png", 3, 3);
+        write_png(&dir, "stone.png", 5, 5);
+        dir.write(
+            "m.mtl",
+            "newmtl a\nmap_Kd C:\\Users\\me\\Desktop\\stone.png\nnewmtl b\nmap_Kd wood.png\n\
+             newmtl c\nmap_Kd bark.png\nnewmtl d\nmap_Kd gone.png\n",
+        );
+        let obj = dir.write(
+            "m.obj",
+            "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n\
+             usemtl a\nf 1/1 2/1 3/1\nusemtl b\nf 1/1 2/1 3/1\nusemtl c\nf 1/1 2/1 3/1\n\
+             usemtl d\nf 1/1 2/1 3/1\n",
+        );
+        let s = load(&obj).expect("loads");
+        let size = |name: &str| {
+            let m = s
+                .materials
+                .iter()
+                .find(|m| m.name == name)
+                .expect("material");
+            m.kd_map.as_ref().map(|map| map.texture.size())
+        };
+        assert_eq!(size("a"), Some((5, 5)));
+        assert_eq!(size("b"), Some((2, 2)));
+        assert_eq!(size("c"), Some((3, 3)));
+        assert_eq!(size("d"), None);
+        let w = s.warnings.join("\n");
+        assert!(w.contains("gone.png: cannot read texture"), "{w}");
     }
 }
