@@ -822,3 +822,38 @@ fn vertex_colours_are_read_as_linear_rgb() {
     );
     assert!(s.colors.is_none());
 }
+
+/// KHR_materials_pbrSpecularGlossiness (archived, but in many older
+/// exports, and allowed as required): its diffuse factor and texture give
+/// k_d and its texture map, its specular factor k_s; glossiness 1 is the
+/// sharpest highlight. A JPEG declared as `image/jpg` (a common slip) is
+/// read by its content.
+#[test]
+fn specular_glossiness_materials_keep_their_diffuse_texture() {
+    let tmp = TempDir::new("gltf-specgloss");
+    let (bin, accessors) = quad();
+    let mut jpeg = std::io::Cursor::new(Vec::new());
+    image::RgbImage::from_pixel(4, 2, image::Rgb([200, 100, 50]))
+        .write_to(&mut jpeg, image::ImageFormat::Jpeg)
+        .expect("encode jpeg");
+    let rest = format!(
+        r#"  "extensionsUsed": ["KHR_materials_pbrSpecularGlossiness"],
+  "extensionsRequired": ["KHR_materials_pbrSpecularGlossiness"],
+  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0, "TEXCOORD_0": 2}}, "indices": 1, "material": 0}}]}}],
+  "materials": [{{"extensions": {{"KHR_materials_pbrSpecularGlossiness": {{
+    "diffuseFactor": [0.5, 0.25, 1, 1], "diffuseTexture": {{"index": 0}},
+    "specularFactor": [0.1, 0.2, 0.3], "glossinessFactor": 1}}}}}}],
+  "textures": [{{"source": 0}}],
+  "images": [{{"uri": "data:image/jpg;base64,{jpeg}"}}]"#,
+        jpeg = base64(&jpeg.into_inner())
+    );
+    let s = load(&write_gltf(&tmp, "sg", &bin, &accessors, &rest));
+    assert!(s.warnings.is_empty(), "{}", warnings(&s));
+    let m = &s.materials[s.material_of[0] as usize];
+    assert_close(m.kd, Vec3::new(0.5, 0.25, 1.0), "kd");
+    assert_close(m.ks, Vec3::new(0.1, 0.2, 0.3), "ks");
+    assert_eq!((m.shininess, m.kr), (10_000.0, Vec3::ZERO));
+    let map = m.kd_map.as_ref().expect("the diffuse texture");
+    assert_eq!(map.texture.size(), (4, 2));
+    assert!(s.uvs.is_some());
+}

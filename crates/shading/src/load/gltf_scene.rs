@@ -35,9 +35,14 @@ use super::images::ImageFiles;
 use crate::texture::{Filter, Texture, TextureMap, Wrap};
 use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
 
-/// Extensions a file may require, both implemented (KHR_texture_transform
-/// for base colour textures, the only ones read).
-const SUPPORTED_REQUIRED: &[&str] = &["KHR_lights_punctual", "KHR_texture_transform"];
+/// Extensions a file may require, all implemented (KHR_texture_transform
+/// for base colour textures, the only ones read; specular-glossiness
+/// through [`specular_glossiness_to_material`]).
+const SUPPORTED_REQUIRED: &[&str] = &[
+    "KHR_lights_punctual",
+    "KHR_materials_pbrSpecularGlossiness",
+    "KHR_texture_transform",
+];
 
 pub(crate) fn load(path: &Path, files: &mut ImageFiles) -> Result<Scene, SceneError> {
     let _span = tracing::info_span!("load_gltf", path = %path.display()).entered();
@@ -1064,7 +1069,12 @@ impl Walk<'_, '_> {
     /// overrides the texture info's); `None`, after a warning, when its
     /// image cannot be used.
     fn base_colour_map(&mut self, m: &gltf::Material) -> Option<(TextureMap, u32)> {
-        let info = m.pbr_metallic_roughness().base_color_texture()?;
+        // A specular-glossiness material (the archived extension many
+        // older Sketchfab exports use) has its colour in `diffuseTexture`.
+        let info = match m.pbr_specular_glossiness() {
+            Some(sg) => sg.diffuse_texture(),
+            None => m.pbr_metallic_roughness().base_color_texture(),
+        }?;
         let texture = info.texture();
         // In range: `tidy_textures` made it so, and validation checked.
         let image = match self.images.get(texture.source().index()) {
@@ -1111,10 +1121,6 @@ struct Images<'a> {
     files: &'a mut ImageFiles,
 }
 
-/// The image types glTF 2.0 allows (3.8.2), the ones [`Texture::decode`]
-/// reads.
-const IMAGE_TYPES: &[&str] = &["image/png", "image/jpeg"];
-
 impl Images<'_> {
     /// Image `i`'s texture, or the message (naming the glTF and the
     /// image, or the image file) of why it cannot be used: `Err` only the
@@ -1139,16 +1145,13 @@ impl Images<'_> {
         let Some(image) = self.json.images.get(i) else {
             return Err(format!("{name} is out of range"));
         };
-        if let Some(t) = image
+        // Decoded by content whatever type it declares: `image/jpg` for a
+        // JPEG is a common slip, and the content is what counts. A type
+        // is named only when the content cannot be read.
+        let declared = image
             .mime_type
             .as_ref()
-            .filter(|t| !IMAGE_TYPES.contains(&t.0.as_str()))
-        {
-            return Err(format!(
-                "{name}: unsupported image type `{}` (PNG and JPEG are read)",
-                t.0
-            ));
-        }
+            .map_or(String::new(), |t| format!("; declared `{}`", t.0));
         // The gltf crate's `Image::source` unwraps what is missing here;
         // the JSON is read instead.
         let bytes = match (image.buffer_view, image.uri.as_deref()) {
@@ -1183,7 +1186,7 @@ impl Images<'_> {
         };
         Texture::decode(name.clone(), &bytes, None)
             .map(|t| Some(Arc::new(t)))
-            .map_err(|e| format!("{name}: cannot decode texture ({e})"))
+            .map_err(|e| format!("{name}: cannot decode texture ({e}{declared})"))
     }
 
     /// The bytes of bufferView `v`, checked against its buffer (the gltf
@@ -1317,26 +1320,56 @@ fn assemble(mode: Mode, idx: &[u32]) -> Vec<[u32; 3]> {
 /// GGX roughness (2/alpha^2 - 2 with alpha = roughness^2); only smooth
 /// metals get a mirror term.
 fn pbr_to_material(m: &gltf::Material, index: usize, kd_map: Option<TextureMap>) -> Material {
+    let name = m
+        .name()
+        .map_or_else(|| format!("material {index}"), str::to_string);
+    if let Some(sg) = m.pbr_specular_glossiness() {
+        return specular_glossiness_to_material(&sg, name, kd_map);
+    }
     let pbr = m.pbr_metallic_roughness();
     let [r, g, b, _] = pbr.base_color_factor();
     let base = Vec3::new(r, g, b).clamp(Vec3::ZERO, Vec3::ONE);
     let metal = pbr.metallic_factor().clamp(0.0, 1.0);
     let rough = pbr.roughness_factor().clamp(0.0, 1.0);
-    let alpha2 = rough.powi(4);
+    Material {
+        name,
+        kd: base * (1.0 - metal),
+        kd_map,
+        ks: Vec3::splat(0.04).lerp(base, metal),
+        shininess: blinn_phong_exponent(rough),
+        kr: base * metal * (1.0 - rough) * (1.0 - rough),
+    }
+}
+
+/// The Blinn-Phong exponent equivalent to a GGX lobe of roughness `rough`
+/// (alpha = rough^2): 2 / alpha^2 - 2, clamped to [1, 10000].
+fn blinn_phong_exponent(rough: f32) -> f32 {
+    let alpha2 = rough.clamp(0.0, 1.0).powi(4);
     let shininess = if alpha2 > 0.0 {
         2.0 / alpha2 - 2.0
     } else {
         f32::MAX
     };
+    shininess.clamp(1.0, 10_000.0)
+}
+
+/// KHR_materials_pbrSpecularGlossiness to formula (1): the diffuse factor
+/// (and texture) is k_d, the specular factor k_s, the roughness
+/// 1 - glossiness; no mirror term (the model has no metalness to tell a
+/// mirror from a glossy dielectric).
+fn specular_glossiness_to_material(
+    sg: &gltf::material::PbrSpecularGlossiness,
+    name: String,
+    kd_map: Option<TextureMap>,
+) -> Material {
+    let [r, g, b, _] = sg.diffuse_factor();
     Material {
-        name: m
-            .name()
-            .map_or_else(|| format!("material {index}"), str::to_string),
-        kd: base * (1.0 - metal),
+        name,
+        kd: Vec3::new(r, g, b).clamp(Vec3::ZERO, Vec3::ONE),
         kd_map,
-        ks: Vec3::splat(0.04).lerp(base, metal),
-        shininess: shininess.clamp(1.0, 10_000.0),
-        kr: base * metal * (1.0 - rough) * (1.0 - rough),
+        ks: Vec3::from_array(sg.specular_factor()).clamp(Vec3::ZERO, Vec3::ONE),
+        shininess: blinn_phong_exponent(1.0 - sg.glossiness_factor()),
+        kr: Vec3::ZERO,
     }
 }
 
