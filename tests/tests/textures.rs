@@ -280,7 +280,7 @@ fn the_plan_says_which_textures_are_read_or_why_none_is() {
     // 4x4, 2x2 and 1x1 levels of 4 bytes.
     assert_eq!(
         line(&scene, &none),
-        "textures: 1 sampled (0.1 KiB with their mip levels)"
+        "textures: 1 sampled (84 bytes with their mip levels)"
     );
     let off = EffectsOverride {
         textures: Some(false),

@@ -220,12 +220,12 @@ impl EffectsPlan {
 
     fn describe_textures(&self, scene: &Scene) -> String {
         if self.textures_sampled {
-            // A palette texture takes a few KiB, a photograph MiBs.
-            let kib = self.texture_bytes as f64 / 1024.0;
-            let size = if kib < 1024.0 {
-                format!("{kib:.1} KiB")
-            } else {
-                format!("{:.1} MiB", kib / 1024.0)
+            // A palette texture takes bytes or KiB, a photograph MiBs.
+            let bytes = self.texture_bytes;
+            let size = match bytes {
+                0..1024 => format!("{bytes} bytes"),
+                1024..1_048_576 => format!("{:.1} KiB", bytes as f64 / 1024.0),
+                _ => format!("{:.1} MiB", bytes as f64 / 1_048_576.0),
             };
             return format!(
                 "textures: {} sampled ({size} with their mip levels)",
