@@ -338,6 +338,11 @@ impl Wrap {
     /// fraction of a period of 2 mirrored (mirrored repeat), or `u` clamped.
     #[inline]
     fn fold(self, u: f32) -> f32 {
+        // Most coordinates are inside already: no `floor` (a call on
+        // x86-64's baseline) for them.
+        if (0.0..=1.0).contains(&u) {
+            return u;
+        }
         match self {
             Wrap::Repeat => u - u.floor(),
             Wrap::ClampToEdge => u.clamp(0.0, 1.0),
