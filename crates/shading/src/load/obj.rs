@@ -332,7 +332,9 @@ fn prescan(text: &str) -> Result<Prescan, String> {
             }
             "vt" => {
                 match parse_texcoord(words) {
-                    Ok(uv) => out.texcoord(uv),
+                    // `vt u v` as tobj reads it: copied, not reformatted.
+                    Ok((_, 2)) => out.line(line),
+                    Ok((uv, _)) => out.texcoord(uv),
                     Err(e) => {
                         bad_uv.get_or_insert(at(e));
                         out.texcoord([0.0; 2]);
@@ -555,22 +557,24 @@ fn parse_numbers<const N: usize>(words: &[&str], what: &str) -> Result<[f32; N],
 
 /// `vt u [v [w]]`: u and v (v is 0 when left out, w is not used), each
 /// finite.
-fn parse_texcoord<'a>(words: impl Iterator<Item = &'a str>) -> Result<[f32; 2], String> {
-    let words: Vec<&str> = words.collect();
-    if words.is_empty() || words.len() > 3 {
+/// Also returns how many numbers the record has. No allocation: a file
+/// has as many of these records as vertices.
+fn parse_texcoord<'a>(words: impl Iterator<Item = &'a str>) -> Result<([f32; 2], usize), String> {
+    let mut uv = [0.0; 2];
+    let mut n = 0;
+    for w in words {
+        let x = parse_numbers::<1>(&[w], "texture coordinate")?[0];
+        if let Some(slot) = uv.get_mut(n) {
+            *slot = x;
+        }
+        n += 1;
+    }
+    if !(1..=3).contains(&n) {
         return Err(format!(
-            "texture coordinate record needs 1 to 3 numbers, got {}",
-            words.len()
+            "texture coordinate record needs 1 to 3 numbers, got {n}"
         ));
     }
-    let mut uv = [0.0; 2];
-    for (x, w) in uv.iter_mut().zip(&words) {
-        *x = parse_numbers::<1>(&[w], "texture coordinate")?[0];
-    }
-    if let Some(w) = words.get(2) {
-        parse_numbers::<1>(&[w], "texture coordinate")?;
-    }
-    Ok(uv)
+    Ok((uv, n))
 }
 
 /// Where [`check_face`] records the first reference to a normal or a
