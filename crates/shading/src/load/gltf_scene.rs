@@ -19,12 +19,13 @@
 
 use std::borrow::Cow;
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::{Affine2, Mat2, Mat3, Mat4, Vec2, Vec3, Vec4};
 use gltf::khr_lights_punctual::Kind;
 use gltf::mesh::{Mode, Semantic};
+use rayon::prelude::*;
 
 use super::accessor::{
     read_colors, read_indices, read_joints, read_mat4, read_vec2, read_vec3, read_weights,
@@ -101,6 +102,7 @@ pub(crate) fn load(path: &Path, files: &mut ImageFiles) -> Result<Scene, SceneEr
             file,
             broken: broken_images,
             decoded: HashMap::new(),
+            prefetched: HashMap::new(),
             files,
         },
         notes: Notes {
@@ -108,6 +110,7 @@ pub(crate) fn load(path: &Path, files: &mut ImageFiles) -> Result<Scene, SceneEr
             ..Notes::default()
         },
     };
+    walk.images.prefetch(diffuse_images(&document));
     walk.scene(&scene)?;
     let notes = std::mem::take(&mut walk.notes);
     notes.report(&mut b);
@@ -1104,6 +1107,34 @@ impl Walk<'_, '_> {
     }
 }
 
+/// One glTF image before decoding: its name for messages, the type it
+/// declares (as a message suffix) and where its bytes are.
+struct Image<'b> {
+    name: String,
+    declared: String,
+    source: ImageSource<'b>,
+}
+
+enum ImageSource<'b> {
+    /// In a bufferView or a data URI.
+    Bytes(Cow<'b, [u8]>),
+    /// A file, read through [`ImageFiles`].
+    File(PathBuf),
+}
+
+impl Image<'_> {
+    fn decode(&self, bytes: &[u8]) -> Result<Arc<Texture>, String> {
+        Texture::decode(self.name.clone(), bytes, None)
+            .map(Arc::new)
+            .map_err(|e| {
+                format!(
+                    "{}: cannot decode texture ({e}{})",
+                    self.name, self.declared
+                )
+            })
+    }
+}
+
 /// The glTF's images, each decoded the first time a material uses it and
 /// shared after, by image index (image files also by path, through
 /// [`ImageFiles`]). One that cannot be used is a warning, once.
@@ -1118,10 +1149,12 @@ struct Images<'a> {
     /// [`tidy_textures`]).
     broken: HashMap<usize, String>,
     decoded: HashMap<usize, Option<Arc<Texture>>>,
+    /// Decoded ahead by [`Self::prefetch`], not yet asked for.
+    prefetched: HashMap<usize, Result<Arc<Texture>, String>>,
     files: &'a mut ImageFiles,
 }
 
-impl Images<'_> {
+impl<'a> Images<'a> {
     /// Image `i`'s texture, or the message (naming the glTF and the
     /// image, or the image file) of why it cannot be used: `Err` only the
     /// first time, `Ok(None)` after, so each failure is warned of once.
@@ -1136,6 +1169,52 @@ impl Images<'_> {
     }
 
     fn read(&mut self, i: usize) -> Result<Option<Arc<Texture>>, String> {
+        if let Some(done) = self.prefetched.remove(&i) {
+            return done.map(Some);
+        }
+        let image = self.source(i)?;
+        match &image.source {
+            ImageSource::File(path) => self
+                .files
+                .get(path)
+                .map_err(|e| format!("{}: {e}", image.name)),
+            ImageSource::Bytes(bytes) => image.decode(bytes).map(Some),
+        }
+    }
+
+    /// Decodes the images `indices` name that are not decoded yet, in
+    /// parallel: a model's textures are often a dozen 4k images. Failures
+    /// are kept for [`Self::get`] to report, as it would have.
+    fn prefetch(&mut self, indices: impl IntoIterator<Item = usize>) {
+        let mut files = Vec::new();
+        let mut embedded = Vec::new();
+        for i in indices {
+            if self.decoded.contains_key(&i)
+                || self.prefetched.contains_key(&i)
+                || embedded.iter().any(|(k, _)| *k == i)
+            {
+                continue;
+            }
+            // A source that cannot be found is reported when `get` asks.
+            let Ok(image) = self.source(i) else { continue };
+            match &image.source {
+                ImageSource::File(path) => files.push(path.clone()),
+                ImageSource::Bytes(_) => embedded.push((i, image)),
+            }
+        }
+        self.files.prefetch(files.iter().map(PathBuf::as_path));
+        let decoded: Vec<_> = embedded
+            .into_par_iter()
+            .filter_map(|(i, image)| match &image.source {
+                ImageSource::Bytes(bytes) => Some((i, image.decode(bytes))),
+                ImageSource::File(_) => None,
+            })
+            .collect();
+        self.prefetched.extend(decoded);
+    }
+
+    /// Where image `i`'s bytes are, or why they cannot be had.
+    fn source(&self, i: usize) -> Result<Image<'a>, String> {
         if let Some(why) = self.broken.get(&i) {
             return Err(why.clone());
         }
@@ -1154,20 +1233,20 @@ impl Images<'_> {
             .map_or(String::new(), |t| format!("; declared `{}`", t.0));
         // The gltf crate's `Image::source` unwraps what is missing here;
         // the JSON is read instead.
-        let bytes = match (image.buffer_view, image.uri.as_deref()) {
-            (Some(v), _) => Cow::Borrowed(
+        let source = match (image.buffer_view, image.uri.as_deref()) {
+            (Some(v), _) => ImageSource::Bytes(Cow::Borrowed(
                 self.view_bytes(v.value())
                     .map_err(|e| format!("{name}: {e}"))?,
-            ),
+            )),
             // The crate's own decoder for data URIs, as for buffers; with
             // no base directory it reads no file. It pads the bytes with
             // zeros to a multiple of 4, which PNG and JPEG decoders never
             // read: both formats end with an end marker.
-            (None, Some(uri)) if uri.starts_with("data:") => Cow::Owned(
+            (None, Some(uri)) if uri.starts_with("data:") => ImageSource::Bytes(Cow::Owned(
                 gltf::buffer::Data::from_source(gltf::buffer::Source::Uri(uri), None)
                     .map_err(|e| format!("{name}: cannot decode its data URI ({e})"))?
                     .0,
-            ),
+            )),
             (None, Some(uri)) if uri.contains(':') => {
                 return Err(format!(
                     "{name}: URI `{uri}` is neither a data URI nor a relative path"
@@ -1177,21 +1256,20 @@ impl Images<'_> {
                 let rel = percent_decode(uri).ok_or_else(|| {
                     format!("{name}: URI `{uri}` is not valid UTF-8 once decoded")
                 })?;
-                return self
-                    .files
-                    .get(&self.dir.join(rel))
-                    .map_err(|e| format!("{name}: {e}"));
+                ImageSource::File(self.dir.join(rel))
             }
             (None, None) => return Err(format!("{name} has neither a uri nor a bufferView")),
         };
-        Texture::decode(name.clone(), &bytes, None)
-            .map(|t| Some(Arc::new(t)))
-            .map_err(|e| format!("{name}: cannot decode texture ({e}{declared})"))
+        Ok(Image {
+            name,
+            declared,
+            source,
+        })
     }
 
     /// The bytes of bufferView `v`, checked against its buffer (the gltf
     /// crate slices without checking).
-    fn view_bytes(&self, v: usize) -> Result<&[u8], String> {
+    fn view_bytes(&self, v: usize) -> Result<&'a [u8], String> {
         let Some(view) = self.json.buffer_views.get(v) else {
             return Err(format!("bufferView {v} is out of range"));
         };
@@ -1371,6 +1449,27 @@ fn specular_glossiness_to_material(
         shininess: blinn_phong_exponent(1.0 - sg.glossiness_factor()),
         kr: Vec3::ZERO,
     }
+}
+
+/// The images of the diffuse (base colour) textures of the materials some
+/// primitive uses: the ones the renderer reads.
+fn diffuse_images(doc: &gltf::Document) -> Vec<usize> {
+    let mut images: Vec<usize> = doc
+        .meshes()
+        .flat_map(|m| m.primitives())
+        .filter_map(|p| {
+            let m = p.material();
+            m.index()?;
+            let info = match m.pbr_specular_glossiness() {
+                Some(sg) => sg.diffuse_texture(),
+                None => m.pbr_metallic_roughness().base_color_texture(),
+            }?;
+            Some(info.texture().source().index())
+        })
+        .collect();
+    images.sort_unstable();
+    images.dedup();
+    images
 }
 
 /// The kinds of texture a glTF material may have that the renderer does

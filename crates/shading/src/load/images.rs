@@ -8,13 +8,32 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
 use crate::texture::Texture;
 
 /// Textures by the path they were read from; failures are remembered too,
 /// so a missing file is reported once.
 #[derive(Debug, Default)]
 pub(crate) struct ImageFiles {
-    read: HashMap<PathBuf, Result<Arc<Texture>, String>>,
+    read: HashMap<PathBuf, Entry>,
+}
+
+/// A file read: its texture, or why it cannot be one and whether that was
+/// said yet.
+#[derive(Debug)]
+enum Entry {
+    Read(Arc<Texture>),
+    Failed { why: String, said: bool },
+}
+
+impl Entry {
+    fn new(result: Result<Arc<Texture>, String>) -> Entry {
+        match result {
+            Ok(t) => Entry::Read(t),
+            Err(why) => Entry::Failed { why, said: false },
+        }
+    }
 }
 
 impl ImageFiles {
@@ -22,15 +41,43 @@ impl ImageFiles {
     /// file) of why it cannot be used; `Err` only the first time a path
     /// fails, `Ok(None)` after, so each failure is warned of once.
     pub(crate) fn get(&mut self, path: &Path) -> Result<Option<Arc<Texture>>, String> {
-        // `a/../t.png` and `t.png` are one file.
-        let key = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-        if let Some(known) = self.read.get(&key) {
-            return Ok(known.as_ref().ok().cloned());
+        let entry = self
+            .read
+            .entry(key(path))
+            .or_insert_with(|| Entry::new(read(path)));
+        match entry {
+            Entry::Read(t) => Ok(Some(Arc::clone(t))),
+            Entry::Failed { said: true, .. } => Ok(None),
+            Entry::Failed { why, said } => {
+                *said = true;
+                Err(why.clone())
+            }
         }
-        let result = read(path);
-        self.read.insert(key, result.clone());
-        result.map(Some)
     }
+
+    /// Reads the files of `paths` not read yet, in parallel: a model's
+    /// textures are often a dozen 4k images, each a fraction of a second
+    /// to decode. [`Self::get`] then finds them, and reports a failure
+    /// as it would have.
+    pub(crate) fn prefetch<'p>(&mut self, paths: impl IntoIterator<Item = &'p Path>) {
+        let mut todo: Vec<(PathBuf, &Path)> = Vec::new();
+        for path in paths {
+            let key = key(path);
+            if !self.read.contains_key(&key) && !todo.iter().any(|(k, _)| *k == key) {
+                todo.push((key, path));
+            }
+        }
+        let read: Vec<_> = todo
+            .into_par_iter()
+            .map(|(key, path)| (key, Entry::new(read(path))))
+            .collect();
+        self.read.extend(read);
+    }
+}
+
+/// `a/../t.png` and `t.png` are one file.
+fn key(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
 /// Decodes an image file into a texture; the message names the file.
@@ -64,6 +111,8 @@ mod tests {
             .expect("readable")
             .expect("a texture");
         assert!(Arc::ptr_eq(&a, &b), "one texture for both");
+        // Prefetched or not, a failure is reported once, by `get`.
+        files.prefetch([bad.as_path(), png.as_path()]);
         let e = files.get(&bad).expect_err("corrupt");
         assert!(e.contains("bad.png") && e.contains("cannot decode"), "{e}");
         assert_eq!(files.get(&bad), Ok(None), "said once");

@@ -808,9 +808,18 @@ fn add_materials(
         count(|m| m.transparent),
         count(|m| m.emissive),
     );
+    // Only the materials the OBJ uses read their textures: a library
+    // shared by many models can name hundreds.
+    let used = |m: &MtlMaterial| usemtl.iter().any(|(name, _)| *name == m.name);
+    images.prefetch(
+        mats.iter()
+            .filter(|m| used(m))
+            .filter_map(|m| m.kd_map.as_ref())
+            .map(|map| map.file.as_path()),
+    );
     for m in mats.iter() {
         let mut material = m.to_material();
-        if let Some(map) = &m.kd_map {
+        if let Some(map) = m.kd_map.as_ref().filter(|_| used(m)) {
             material.kd_map = diffuse_map(b, images, map, &m.name);
         }
         b.add_material(material);
