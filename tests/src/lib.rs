@@ -6,7 +6,11 @@
 
 pub mod robust;
 
-use geometry::{check_closed, Triangles, Vec3};
+use accel_grid::BruteForce;
+use geometry::{check_closed, Camera, Triangles, Vec3};
+use lightmesh_core::HardShadows;
+use shading::effects::{plan_effects, EffectsOverride, EffectsPlan, SoftReach};
+use shading::render::{Frame, Integrator, PrimaryRays, Region, RenderOptions};
 use shading::{CameraSpec, Material, Object, PointLight, RenderSettings, Scene};
 
 /// The 12 outward-facing triangles of the box `[min, max]` (a closed solid).
@@ -267,4 +271,44 @@ impl TempDir {
         std::fs::write(&p, contents).expect("write");
         p
     }
+}
+
+/// `scene` through `camera` by RT with hard shadows, over brute force (the
+/// reference accelerator), `spp` samples a pixel, reflection to the depth
+/// the plan sets, `background` where rays miss; the frame and the plan.
+pub fn render_rt(
+    scene: &Scene,
+    camera: Camera,
+    spp: u32,
+    background: Vec3,
+    forced: &EffectsOverride,
+) -> (Frame, EffectsPlan) {
+    let accel = BruteForce::new(scene.triangles.clone());
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    let vis = HardShadows::new(&accel, lights);
+    let plan = plan_effects(
+        scene,
+        camera.eye,
+        &[],
+        false,
+        SoftReach::Within(0.0),
+        forced,
+    );
+    let integrator = Integrator {
+        scene,
+        accel: &accel,
+        vis: &vis,
+        plan: &plan,
+        camera,
+        options: RenderOptions {
+            spp,
+            max_depth: plan.reflection_depth,
+            background,
+            region: Region::full(camera.width(), camera.height()),
+            primary: PrimaryRays::default(),
+            light_visibility: false,
+        },
+    };
+    let frame = integrator.render(&|_| {}).0;
+    (frame, plan)
 }

@@ -28,12 +28,11 @@
 
 use std::sync::Arc;
 
-use accel_grid::BruteForce;
 use geometry::{Camera, Triangles, Vec3};
 use glam::Vec2;
-use lightmesh_core::HardShadows;
-use shading::effects::{plan_effects, EffectsOverride, SoftReach};
-use shading::render::{Frame, Integrator, PrimaryRays, Region, RenderOptions};
+use lightmesh_tests::render_rt;
+use shading::effects::EffectsOverride;
+use shading::render::Frame;
 use shading::texture::{Texture, TextureMap};
 use shading::{Material, Object, RenderSettings, Scene};
 
@@ -161,36 +160,15 @@ fn camera(eye: Vec3) -> Camera {
 /// `scene` by RT with hard shadows, `spp` samples a pixel, reflection to
 /// the depth the plan sets.
 fn render(scene: &Scene, camera: Camera, spp: u32) -> Frame {
-    let accel = BruteForce::new(scene.triangles.clone());
-    let vis = HardShadows::new(
-        &accel,
-        scene.lights.iter().map(|l| l.position).collect::<Vec<_>>(),
-    );
-    let plan = plan_effects(
+    let (frame, plan) = render_rt(
         scene,
-        camera.eye,
-        &[],
-        false,
-        SoftReach::Within(0.0),
+        camera,
+        spp,
+        Vec3::splat(-1.0),
         &EffectsOverride::default(),
     );
     assert!(plan.textures_sampled);
-    let integrator = Integrator {
-        scene,
-        accel: &accel,
-        vis: &vis,
-        plan: &plan,
-        camera,
-        options: RenderOptions {
-            spp,
-            max_depth: plan.reflection_depth,
-            background: Vec3::splat(-1.0),
-            region: Region::full(SIDE, SIDE),
-            primary: PrimaryRays::default(),
-            light_visibility: false,
-        },
-    };
-    integrator.render(&|_| {}).0
+    frame
 }
 
 /// What the texture read in each pixel (k_d, with A = 1 and no light),

@@ -4,13 +4,12 @@
 
 use std::sync::Arc;
 
-use accel_grid::BruteForce;
 use geometry::{Camera, Triangles, Vec3};
 use glam::Vec2;
-use lightmesh_core::HardShadows;
+use lightmesh_tests::render_rt;
 use shading::effects::{plan_effects, EffectsOverride, EffectsPlan, SoftReach};
 use shading::output::linear_to_srgb8;
-use shading::render::{Frame, Integrator, PrimaryRays, Region, RenderOptions};
+use shading::render::Frame;
 use shading::texture::{Filter, Texture, TextureMap};
 use shading::{Material, Object, PointLight, RenderSettings, Scene};
 
@@ -74,35 +73,7 @@ fn quad(half: f32, reps: f32, kd: Vec3, map: TextureMap, light: Vec3) -> Scene {
 }
 
 fn render(scene: &Scene, camera: Camera, forced: &EffectsOverride) -> (Frame, EffectsPlan) {
-    let accel = BruteForce::new(scene.triangles.clone());
-    let vis = HardShadows::new(
-        &accel,
-        scene.lights.iter().map(|l| l.position).collect::<Vec<_>>(),
-    );
-    let plan = plan_effects(
-        scene,
-        camera.eye,
-        &[],
-        false,
-        SoftReach::Within(0.0),
-        forced,
-    );
-    let integrator = Integrator {
-        scene,
-        accel: &accel,
-        vis: &vis,
-        plan: &plan,
-        camera,
-        options: RenderOptions {
-            spp: 1,
-            max_depth: 0,
-            background: Vec3::ZERO,
-            region: Region::full(camera.width(), camera.height()),
-            primary: PrimaryRays::default(),
-            light_visibility: false,
-        },
-    };
-    (integrator.render(&|_| {}).0, plan)
+    render_rt(scene, camera, 1, Vec3::ZERO, forced)
 }
 
 /// Formula (1) at `p` on the quad for diffuse reflectance `kd`.
