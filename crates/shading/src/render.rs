@@ -2,9 +2,10 @@
 //! local illumination per light scaled by a pluggable visibility factor,
 //! mirror reflection to a bounded depth; tiles rendered in parallel.
 
+use std::ops::{Add, Mul};
+
 use accel_grid::{Accelerator, Hit, TileBins, TileGrid};
 use geometry::{offset_ray_origin, Camera, Ray, Vec3};
-use glam::Vec2;
 use lightmesh_core::{Counters, ShadePoint, Visibility};
 use rayon::prelude::*;
 
@@ -362,7 +363,7 @@ impl Integrator<'_> {
         // no call through the accelerator per hit.
         let tris = &scene.triangles;
         let [v0, v1, v2] = *tris.get(hit.prim);
-        let p = (1.0 - hit.u - hit.v) * v0 + hit.u * v1 + hit.v * v2;
+        let p = at_hit(hit, [v0, v1, v2]);
         let Some(mut ng) = tris.unit_normal(hit.prim) else {
             return (self.options.background, 0.0);
         };
@@ -493,11 +494,9 @@ impl Integrator<'_> {
         cone_width: f32,
         ray: &Ray,
     ) -> Vec3 {
-        let b = [1.0 - hit.u - hit.v, hit.u, hit.v];
         let mut kd = mat.kd;
         if let Some(colours) = &self.scene.colors {
-            let c = colours[hit.prim as usize];
-            kd *= b[0] * c[0] + b[1] * c[1] + b[2] * c[2];
+            kd *= at_hit(hit, colours[hit.prim as usize]);
         }
         let (Some(map), Some(uvs), true) =
             (&mat.kd_map, &self.scene.uvs, self.plan.textures_sampled)
@@ -505,7 +504,7 @@ impl Integrator<'_> {
             return kd;
         };
         let corners = uvs[hit.prim as usize];
-        let uv: Vec2 = b[0] * corners[0] + b[1] * corners[1] + b[2] * corners[2];
+        let uv = at_hit(hit, corners);
         let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let len = ray.dir.length();
         let cos = cross.dot(ray.dir) / (cross.length() * len);
@@ -515,6 +514,17 @@ impl Integrator<'_> {
     }
 }
 
+/// The value at `hit` of what the triangle's corners hold (position,
+/// normal, texture coordinates, colour): barycentric interpolation.
+#[inline]
+fn at_hit<T>(hit: &Hit, corners: [T; 3]) -> T
+where
+    T: Copy + Add<Output = T>,
+    f32: Mul<T, Output = T>,
+{
+    (1.0 - hit.u - hit.v) * corners[0] + hit.u * corners[1] + hit.v * corners[2]
+}
+
 /// The interpolated vertex normal turned to the side of `ng`, or `ng` when
 /// the scene has none or the interpolation degenerates.
 fn shading_normal(scene: &Scene, hit: &Hit, ng: Vec3) -> Vec3 {
@@ -522,7 +532,7 @@ fn shading_normal(scene: &Scene, hit: &Hit, ng: Vec3) -> Vec3 {
         return ng;
     };
     let [n0, n1, n2] = normals[hit.prim as usize];
-    let n = ((1.0 - hit.u - hit.v) * n0 + hit.u * n1 + hit.v * n2).normalize_or_zero();
+    let n = at_hit(hit, [n0, n1, n2]).normalize_or_zero();
     if n == Vec3::ZERO {
         return ng;
     }
