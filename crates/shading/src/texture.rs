@@ -23,6 +23,8 @@ use std::sync::{Arc, LazyLock};
 
 use glam::{Affine2, Vec2, Vec3, Vec4};
 
+use crate::output::srgb8_to_linear;
+
 /// Largest side of a texture, in texels: a larger image is refused by the
 /// loaders with its file named (its texels alone would take 1 GiB).
 pub const MAX_TEXTURE_SIDE: u32 = 16_384;
@@ -193,16 +195,8 @@ impl Texture {
 
 /// The sRGB transfer function's inverse for every 8-bit value: a table,
 /// because `powf` per texel would cost more than the rest of a lookup.
-static SRGB_TO_LINEAR: LazyLock<[f32; 256]> = LazyLock::new(|| {
-    std::array::from_fn(|i| {
-        let c = i as f32 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    })
-});
+static SRGB_TO_LINEAR: LazyLock<[f32; 256]> =
+    LazyLock::new(|| std::array::from_fn(|i| srgb8_to_linear(i as u8)));
 
 /// Linear RGB and alpha of a texel, through `lut` (the caller derefs the
 /// table once for all the texels it reads).

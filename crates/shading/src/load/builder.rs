@@ -112,6 +112,28 @@ impl Corners {
     }
 }
 
+/// `corners` when given and all `valid` (noted in `any`), else `none` at
+/// all three (counted in `bad` when they were given).
+fn valid_or<T: Copy>(
+    corners: Option<[T; 3]>,
+    valid: impl Fn(&T) -> bool,
+    none: T,
+    any: &mut bool,
+    bad: &mut usize,
+) -> [T; 3] {
+    match corners {
+        Some(c) if c.iter().all(valid) => {
+            *any = true;
+            c
+        }
+        Some(_) => {
+            *bad += 1;
+            [none; 3]
+        }
+        None => [none; 3],
+    }
+}
+
 #[derive(Debug)]
 pub(crate) struct SceneBuilder {
     source: PathBuf,
@@ -261,28 +283,21 @@ impl SceneBuilder {
             }
             None => [geometric; 3],
         };
-        let uv = match uv {
-            Some(uv) if uv.iter().all(|c| c.is_finite()) => {
-                self.any_uvs = true;
-                uv
-            }
-            Some(_) => {
-                self.bad_uvs += 1;
-                [Vec2::ZERO; 3]
-            }
-            None => [Vec2::ZERO; 3],
-        };
-        let color = match color {
-            Some(c) if c.iter().all(|c| c.is_finite()) => {
-                self.any_colors = true;
-                c.map(|c| c.max(Vec3::ZERO))
-            }
-            Some(_) => {
-                self.bad_colors += 1;
-                [Vec3::ONE; 3]
-            }
-            None => [Vec3::ONE; 3],
-        };
+        let uv = valid_or(
+            uv,
+            |c| c.is_finite(),
+            Vec2::ZERO,
+            &mut self.any_uvs,
+            &mut self.bad_uvs,
+        );
+        let color = valid_or(
+            color,
+            |c| c.is_finite(),
+            Vec3::ONE,
+            &mut self.any_colors,
+            &mut self.bad_colors,
+        )
+        .map(|c| c.max(Vec3::ZERO));
         debug_assert!((material as usize) < self.materials.len());
         self.tris.push(tri);
         self.colors.push(color);

@@ -1072,12 +1072,7 @@ impl Walk<'_, '_> {
     /// overrides the texture info's); `None`, after a warning, when its
     /// image cannot be used.
     fn base_colour_map(&mut self, m: &gltf::Material) -> Option<(TextureMap, u32)> {
-        // A specular-glossiness material (the archived extension many
-        // older Sketchfab exports use) has its colour in `diffuseTexture`.
-        let info = match m.pbr_specular_glossiness() {
-            Some(sg) => sg.diffuse_texture(),
-            None => m.pbr_metallic_roughness().base_color_texture(),
-        }?;
+        let info = diffuse_texture(m)?;
         let texture = info.texture();
         // In range: `tidy_textures` made it so, and validation checked.
         let image = match self.images.get(texture.source().index()) {
@@ -1451,6 +1446,16 @@ fn specular_glossiness_to_material(
     }
 }
 
+/// The texture k_d is read from: the base colour texture, or for a
+/// specular-glossiness material (the archived extension many older
+/// Sketchfab exports use) its `diffuseTexture`.
+fn diffuse_texture<'a>(m: &gltf::Material<'a>) -> Option<gltf::texture::Info<'a>> {
+    match m.pbr_specular_glossiness() {
+        Some(sg) => sg.diffuse_texture(),
+        None => m.pbr_metallic_roughness().base_color_texture(),
+    }
+}
+
 /// The images of the diffuse (base colour) textures of the materials some
 /// primitive uses: the ones the renderer reads.
 fn diffuse_images(doc: &gltf::Document) -> Vec<usize> {
@@ -1460,11 +1465,7 @@ fn diffuse_images(doc: &gltf::Document) -> Vec<usize> {
         .filter_map(|p| {
             let m = p.material();
             m.index()?;
-            let info = match m.pbr_specular_glossiness() {
-                Some(sg) => sg.diffuse_texture(),
-                None => m.pbr_metallic_roughness().base_color_texture(),
-            }?;
-            Some(info.texture().source().index())
+            Some(diffuse_texture(&m)?.texture().source().index())
         })
         .collect();
     images.sort_unstable();

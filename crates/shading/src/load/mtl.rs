@@ -39,13 +39,15 @@ pub(crate) struct MtlMaterial {
 /// their arguments.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct MapStatement {
-    /// As written; the loader resolves it against the library's folder.
+    /// As written; the loader resolves it against the library's folder
+    /// (`obj::texture_path`).
     pub file: PathBuf,
     pub offset: Vec2,
     pub scale: Vec2,
     pub clamp: bool,
     pub line: u32,
-    /// The library it is in (set by the loader), for messages.
+    /// The library it is in (set by the loader): `file` is found from its
+    /// folder, and messages name it.
     pub library: PathBuf,
 }
 

@@ -22,6 +22,7 @@ use super::builder::{Corners, SceneBuilder};
 use super::images::ImageFiles;
 use super::mtl::{parse_mtl, MapStatement, MtlMaterial};
 use super::triangulate::{Outcome, Triangles, Triangulator};
+use crate::output::srgb_to_linear;
 use crate::texture::{TextureMap, Wrap};
 use crate::{Scene, SceneError};
 
@@ -91,12 +92,6 @@ struct FaceInfo {
 #[derive(Debug, Default)]
 struct Prescan {
     faces: Vec<FaceInfo>,
-    /// Normals are used unless a face refers to one that does not exist.
-    keep_normals: bool,
-    /// Likewise texture coordinates.
-    keep_uvs: bool,
-    /// Vertex colours are used when every vertex has one.
-    keep_colours: bool,
     /// Distinct `usemtl` names with the line of first use.
     usemtl: Vec<(String, u32)>,
     warnings: Vec<String>,
@@ -128,8 +123,11 @@ struct Filtered {
 /// Which optional records [`Filtered::finish`] keeps.
 #[derive(Clone, Copy, Debug)]
 struct Keep {
+    /// Normals are used unless a face refers to one that does not exist.
     normals: bool,
+    /// Likewise texture coordinates.
     uvs: bool,
+    /// Vertex colours are used when every vertex has one.
     colours: bool,
 }
 
@@ -382,20 +380,18 @@ fn prescan(text: &str) -> Result<Prescan, String> {
     if let Some(w) = unknown.warning() {
         scan.warnings.push(w);
     }
-    scan.keep_normals = bad_normal.is_none();
-    scan.keep_uvs = bad_uv.is_none();
-    scan.keep_colours = out.all_coloured();
-    if out.coloured > 0 && !scan.keep_colours {
+    let keep = Keep {
+        normals: bad_normal.is_none(),
+        uvs: bad_uv.is_none(),
+        colours: out.all_coloured(),
+    };
+    if out.coloured > 0 && !keep.colours {
         scan.warnings.push(format!(
             "vertex colours ignored: only {} of {} vertices have one",
             out.coloured, out.vertices
         ));
     }
-    scan.filtered = out.finish(Keep {
-        normals: scan.keep_normals,
-        uvs: scan.keep_uvs,
-        colours: scan.keep_colours,
-    });
+    scan.filtered = out.finish(keep);
     if let Some(why) = bad_normal {
         scan.warnings.push(format!(
             "vertex normals ignored ({why}): geometric normals used"
@@ -556,9 +552,8 @@ fn parse_numbers<const N: usize>(words: &[&str], what: &str) -> Result<[f32; N],
 }
 
 /// `vt u [v [w]]`: u and v (v is 0 when left out, w is not used), each
-/// finite.
-/// Also returns how many numbers the record has. No allocation: a file
-/// has as many of these records as vertices.
+/// finite, and how many numbers the record has. No allocation: a file has
+/// as many of these records as vertices.
 fn parse_texcoord<'a>(words: impl Iterator<Item = &'a str>) -> Result<([f32; 2], usize), String> {
     let mut uv = [0.0; 2];
     let mut n = 0;
@@ -713,9 +708,7 @@ impl MaterialLibs {
             }
         };
         let (mut mats, problems) = parse_mtl(&text);
-        let dir = path.parent().unwrap_or(Path::new(""));
         for map in mats.iter_mut().filter_map(|m| m.kd_map.as_mut()) {
-            map.file = texture_path(dir, &map.file);
             map.library = path.clone();
         }
         let mut warnings = self.warnings.borrow_mut();
@@ -808,19 +801,23 @@ fn add_materials(
         count(|m| m.transparent),
         count(|m| m.emissive),
     );
-    // Only the materials the OBJ uses read their textures: a library
-    // shared by many models can name hundreds.
+    // Only the materials the OBJ uses find and read their textures: a
+    // library shared by many models can name hundreds, and looking for a
+    // missing file lists folders.
     let used = |m: &MtlMaterial| usemtl.iter().any(|(name, _)| *name == m.name);
-    images.prefetch(
-        mats.iter()
-            .filter(|m| used(m))
-            .filter_map(|m| m.kd_map.as_ref())
-            .map(|map| map.file.as_path()),
-    );
-    for m in mats.iter() {
+    let files: Vec<Option<PathBuf>> = mats
+        .iter()
+        .map(|m| {
+            let map = m.kd_map.as_ref().filter(|_| used(m))?;
+            let dir = map.library.parent().unwrap_or(Path::new(""));
+            Some(texture_path(dir, &map.file))
+        })
+        .collect();
+    images.prefetch(files.iter().flatten().map(PathBuf::as_path));
+    for (m, file) in mats.iter().zip(&files) {
         let mut material = m.to_material();
-        if let Some(map) = m.kd_map.as_ref().filter(|_| used(m)) {
-            material.kd_map = diffuse_map(b, images, map, &m.name);
+        if let (Some(map), Some(file)) = (&m.kd_map, file) {
+            material.kd_map = diffuse_map(b, images, map, file, &m.name);
         }
         b.add_material(material);
     }
@@ -844,17 +841,18 @@ fn add_materials(
     first
 }
 
-/// The texture of a `map_Kd` statement (its file already resolved against
-/// its library's folder), or `None` with a warning when the image cannot
+/// The texture of a `map_Kd` statement, read from `file` (its name
+/// resolved by [`texture_path`]), or `None` with a warning when the image cannot
 /// be used. The coordinates' `-o` and `-s` apply in the OBJ's own frame
 /// (v up), which the loader has flipped: u' = s u + o, and v' = 1 - (s (1 - v) + o).
 fn diffuse_map(
     b: &mut SceneBuilder,
     images: &mut ImageFiles,
     map: &MapStatement,
+    file: &Path,
     material: &str,
 ) -> Option<TextureMap> {
-    let texture = match images.get(&map.file) {
+    let texture = match images.get(file) {
         Ok(t) => t?,
         Err(e) => {
             b.warn(format!(
@@ -978,6 +976,9 @@ impl FaceEmitter {
             let p = vec3_at(&mesh.positions, i)
                 .ok_or_else(|| b.invalid("tobj returned a corner without a position"))?;
             self.corners.push(p);
+            // OBJ vertex colours are display values, as MeshLab and
+            // Blender write and read them: sRGB, decoded to the linear
+            // light k_d is in.
             self.colours
                 .extend(vec3_at(&mesh.vertex_color, i).map(|c| c.map(srgb_to_linear)));
         }
@@ -1056,16 +1057,6 @@ impl FaceEmitter {
             b,
             "faces the triangulator could not handle were fan-triangulated",
         );
-    }
-}
-
-/// OBJ vertex colours are display values, as MeshLab and Blender write and
-/// read them: sRGB, decoded here to the linear light k_d is in.
-fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
     }
 }
 
