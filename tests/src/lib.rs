@@ -283,9 +283,6 @@ pub fn render_rt(
     background: Vec3,
     forced: &EffectsOverride,
 ) -> (Frame, EffectsPlan) {
-    let accel = BruteForce::new(scene.triangles.clone());
-    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
-    let vis = HardShadows::new(&accel, lights);
     let plan = plan_effects(
         scene,
         camera.eye,
@@ -294,6 +291,9 @@ pub fn render_rt(
         SoftReach::Within(0.0),
         forced,
     );
+    let accel = BruteForce::new(shading::cutout::ray_triangles(scene, &plan));
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    let vis = HardShadows::new(&accel, lights);
     let integrator = Integrator {
         scene,
         accel: &accel,

@@ -10,7 +10,11 @@ use accel_grid::{
     build_accelerator, AccelConfig, AccelKind, Accelerator, Binning, BruteForce, NestedGrid,
     UniformGrid, WithLightBins,
 };
-use geometry::{Crossing, Ray, Triangles, Vec3};
+use std::sync::Arc;
+
+use accel_grid::{TileBins, TileGrid};
+use geometry::{AlphaImage, Crossing, CutoutMap, Cutouts, Ray, Triangles, Vec3, Wrap};
+use glam::Vec2;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -246,6 +250,64 @@ fn flat(seed: u64, n: usize) -> Vec<[Vec3; 3]> {
         .collect()
 }
 
+/// How the test cuts a triangle: which of [`cutout_maps`] it reads, at
+/// which corner coordinates; `None` keeps it solid.
+type Cut = Option<(usize, [Vec2; 3])>;
+
+/// The masks of the cut-out scenes: a 4x4 checker read by nearest texel
+/// (repeat), 8x8 noise read bilinearly (mirrored along u, clamped along v),
+/// and a constant that cuts everything.
+fn cutout_maps(r: &mut Pcg64) -> Vec<CutoutMap> {
+    let checker: Vec<u8> = (0..16)
+        .map(|i| if (i % 4 + i / 4) % 2 == 0 { 255 } else { 0 })
+        .collect();
+    let noise: Vec<u8> = (0..64).map(|_| r.gen()).collect();
+    let image = |w, h, v| Arc::new(AlphaImage::new(w, h, v).expect("filled"));
+    vec![
+        CutoutMap {
+            image: image(4, 4, checker),
+            wrap: [Wrap::Repeat; 2],
+            nearest: true,
+            threshold: 128.0,
+        },
+        CutoutMap {
+            image: image(8, 8, noise),
+            wrap: [Wrap::MirroredRepeat, Wrap::ClampToEdge],
+            nearest: false,
+            threshold: 100.0,
+        },
+        CutoutMap {
+            image: Arc::new(AlphaImage::constant(0)),
+            wrap: [Wrap::Repeat; 2],
+            nearest: true,
+            threshold: 1.0,
+        },
+    ]
+}
+
+/// `tris` with about three in four triangles cut by one of the masks,
+/// with coordinates that wrap a few times over each; the cuts as made.
+fn cut_out(tris: Vec<[Vec3; 3]>, seed: u64) -> (Triangles, Vec<Cut>) {
+    let mut r = rng(seed);
+    let maps = cutout_maps(&mut r);
+    let mut c = Cutouts::new(tris.len());
+    let ids: Vec<u32> = maps.into_iter().map(|m| c.add_map(m)).collect();
+    let cuts: Vec<Cut> = (0..tris.len())
+        .map(|t| {
+            let map = match r.gen_range(0..8) {
+                0 | 1 => return None,
+                2..=4 => 0,
+                5 | 6 => 1,
+                _ => 2,
+            };
+            let uv = [(); 3].map(|_| Vec2::new(r.gen_range(-1.5..2.5), r.gen_range(-1.5..2.5)));
+            c.cut(t as u32, uv, ids[map]);
+            Some((map, uv))
+        })
+        .collect();
+    (Triangles::new(tris).with_cutouts(c), cuts)
+}
+
 fn procedural_scenes() -> Vec<(String, Triangles)> {
     let mut closed = icosphere(Vec3::splat(5.0), 3.0, 2).triangles();
     closed.extend(
@@ -260,6 +322,8 @@ fn procedural_scenes() -> Vec<(String, Triangles)> {
         ("long slivers".into(), Triangles::new(slivers(2, 600))),
         ("dense clusters".into(), Triangles::new(clusters(3, 4, 150))),
         ("flat".into(), Triangles::new(flat(4, 600))),
+        ("cut-out soup".into(), cut_out(soup(5, 600, 0.8), 6).0),
+        ("cut-out flat".into(), cut_out(flat(7, 600), 8).0),
     ]
 }
 
@@ -474,6 +538,99 @@ fn every_accelerator_matches_brute_force_on_procedural_scenes() {
         "{} crossings",
         tally.crossings
     );
+}
+
+/// Brute force with cut-outs against hits found without them: the nearest
+/// hit whose point a mask keeps, by this test's own reading of the masks
+/// (texel lookup for the checker, all or nothing for the constant; the
+/// bilinear noise is left out of this comparison and out of the scene).
+#[test]
+fn brute_force_skips_exactly_the_hits_in_holes() {
+    let tris = soup(11, 400, 0.8);
+    let (masked, cuts) = cut_out(tris.clone(), 12);
+    let cuts: Vec<Cut> = cuts
+        .into_iter()
+        .map(|c| c.filter(|(map, _)| *map != 1))
+        .collect();
+    // The same cuts without the noise mask.
+    let mut c = Cutouts::new(tris.len());
+    let ids: Vec<u32> = cutout_maps(&mut rng(0))
+        .into_iter()
+        .map(|m| c.add_map(m))
+        .collect();
+    for (t, cut) in cuts.iter().enumerate() {
+        if let Some((map, uv)) = cut {
+            c.cut(t as u32, *uv, ids[*map]);
+        }
+    }
+    drop(masked);
+    let brute = BruteForce::new(Triangles::new(tris.clone()).with_cutouts(c));
+    let kept = |t: usize, u: f32, v: f32| match cuts[t] {
+        None => true,
+        Some((2, _)) => false,
+        Some((_, uv)) => {
+            let at = uv[0] * (1.0 - u - v) + uv[1] * u + uv[2] * v;
+            let (x, y) = ((at.x * 4.0).floor() as i64, (at.y * 4.0).floor() as i64);
+            (x.rem_euclid(4) + y.rem_euclid(4)) % 2 == 0
+        }
+    };
+    let (mut hits, mut holes) = (0, 0);
+    for (ray, t0, t1) in random_queries(brute.triangles(), 13, 6000) {
+        let w = geometry::WatertightRay::new(&ray);
+        let mut want: Option<(f32, u32)> = None;
+        for (t, tri) in tris.iter().enumerate() {
+            let Some(h) = w.intersect(tri, t0, t1) else {
+                continue;
+            };
+            if !kept(t, h.u, h.v) {
+                holes += 1;
+                continue;
+            }
+            if want.is_none_or(|(bt, _)| h.t < bt) {
+                want = Some((h.t, t as u32));
+            }
+        }
+        let got = brute.intersect(&ray, t0, t1).map(|h| (h.t, h.prim));
+        assert_eq!(got, want, "ray {ray:?} ({t0}, {t1})");
+        assert_eq!(brute.occluded(&ray, t0, t1), want.is_some());
+        hits += usize::from(want.is_some());
+    }
+    // Not vacuous: rays meet holes, and hits remain.
+    assert!(holes > 500 && hits > 500, "{holes} holes, {hits} hits");
+}
+
+/// Camera rays through the tile bins see the holes as `intersect` does.
+#[test]
+fn camera_bins_see_cutouts_as_brute_force() {
+    let (tris, _) = cut_out(soup(21, 500, 0.8), 22);
+    let brute = BruteForce::new(tris.clone());
+    let camera = geometry::Camera::look_at(
+        Vec3::new(5.0, 6.0, -9.0),
+        Vec3::splat(5.0),
+        Vec3::Y,
+        45.0,
+        96,
+        72,
+    )
+    .expect("camera");
+    let grid = TileGrid {
+        x0: 0,
+        y0: 0,
+        x1: 96,
+        y1: 72,
+        tile: 8,
+    };
+    let bins = TileBins::build(&tris, &camera, grid).expect("bins");
+    let mut hits = 0;
+    for (x, y) in grid.pixels() {
+        let (x, y) = (x as f32 + 0.5, y as f32 + 0.5);
+        let ray = camera.ray(x, y);
+        let want = brute.intersect(&ray, 0.0, f32::INFINITY);
+        let got = bins.nearest(x, y, &ray).expect("inside the grid");
+        assert_eq!(got, want, "pixel ({x}, {y})");
+        hits += usize::from(want.is_some());
+    }
+    assert!(hits > 1000, "{hits} hits");
 }
 
 #[test]

@@ -680,10 +680,10 @@ fn primitives_without_the_texcoord_set_are_counted_in_one_warning() {
     assert!(s.uvs.is_none(), "no triangle has coordinates");
 }
 
-/// Textures the renderer does not read are still warned about, and alpha
-/// with a base colour texture is said to be unused.
+/// Textures the renderer does not read are still warned about; a MASK
+/// material's base colour texture becomes its cut-out, without a warning.
 #[test]
-fn other_textures_and_texture_alpha_are_warned_about() {
+fn other_textures_are_warned_about_and_masked_alpha_cuts() {
     let tmp = TempDir::new("gltf-unused-textures");
     let (bin, accessors) = quad();
     let rest = format!(
@@ -700,7 +700,10 @@ fn other_textures_and_texture_alpha_are_warned_about() {
         w.contains("1 materials have normal, occlusion textures: ignored"),
         "{w}"
     );
-    assert!(w.contains("alpha is not used"), "{w}");
+    assert!(!w.contains("alpha"), "{w}");
+    let cut = s.materials[0].cutout.as_ref().expect("a cut-out");
+    assert_eq!((cut.cutoff, cut.factor), (0.5, 1.0));
+    assert_eq!(cut.map.as_ref(), map_of(&s, 0));
     assert!(!w.contains("base colour textures are ignored"), "{w}");
     assert!(map_of(&s, 0).is_some());
 }

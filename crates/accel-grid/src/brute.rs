@@ -1,6 +1,6 @@
 use geometry::{Ray, Triangles, WatertightRay};
 
-use crate::{AccelStats, Accelerator, Crossing, Hit};
+use crate::{kept, AccelStats, Accelerator, Crossing, Hit};
 
 /// Tests every triangle: the slow, obviously right reference.
 #[derive(Debug)]
@@ -23,8 +23,10 @@ impl Accelerator for BruteForce {
         let w = WatertightRay::new(ray);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
+        let cut = self.tris.cutouts();
         for (i, tri) in self.tris.as_slice().iter().enumerate() {
-            if let Some(h) = w.intersect(tri, t_min, t_best) {
+            let hit = w.intersect(tri, t_min, t_best);
+            if let Some(h) = hit.filter(|h| kept(cut, i as u32, h)) {
                 t_best = h.t;
                 best = Some(Hit {
                     t: h.t,
@@ -39,10 +41,11 @@ impl Accelerator for BruteForce {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         let w = WatertightRay::new(ray);
-        self.tris
-            .as_slice()
-            .iter()
-            .any(|tri| w.intersect(tri, t_min, t_max).is_some())
+        let cut = self.tris.cutouts();
+        self.tris.as_slice().iter().enumerate().any(|(i, tri)| {
+            w.intersect(tri, t_min, t_max)
+                .is_some_and(|h| kept(cut, i as u32, &h))
+        })
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {

@@ -19,7 +19,7 @@ use geometry::{Aabb, PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use glam::{Vec3A, Vec4};
 
 use crate::cells::{check_input, grid_bounds};
-use crate::{AccelError, AccelStats, Accelerator, Crossing, Hit};
+use crate::{kept, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Centroid bins per axis of the SAH split search.
 const BINS: usize = 16;
@@ -266,6 +266,7 @@ impl Accelerator for Bvh {
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         let w = WatertightRay::new(ray);
+        let cut = self.tris.cutouts();
         let best = std::cell::Cell::new(None::<Hit>);
         // Inclusive of the best t: a tie with a smaller id must still be
         // found, as brute force (which tests in id order) finds it.
@@ -275,7 +276,8 @@ impl Accelerator for Bvh {
             for i in first..first + count {
                 // The full range, as in the grids: the test rejects a
                 // farther t only after its edge functions anyway.
-                if let Some(h) = w.intersect_packed(&self.packed[i], t_min, t_max) {
+                let hit = w.intersect_packed(&self.packed[i], t_min, t_max);
+                if let Some(h) = hit.filter(|h| kept(cut, self.ids[i], h)) {
                     Hit::keep_nearest(&mut b, h, self.ids[i]);
                 }
             }
@@ -287,15 +289,15 @@ impl Accelerator for Bvh {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         let w = WatertightRay::new(ray);
+        let cut = self.tris.cutouts();
         let mut found = false;
         self.walk::<false>(
             ray,
             t_min,
             || t_max,
             |first, count| {
-                found = self.packed[first..first + count]
-                    .iter()
-                    .any(|tri| w.hits_packed(tri, t_min, t_max));
+                found = (first..first + count)
+                    .any(|i| w.blocks(&self.packed[i], self.ids[i], cut, t_min, t_max));
                 if found {
                     std::ops::ControlFlow::Break(())
                 } else {

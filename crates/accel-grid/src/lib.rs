@@ -64,7 +64,7 @@ pub use uniform::UniformGrid;
 
 pub use geometry::{Crossing, Side};
 
-use geometry::{Ray, Triangles, Vec3};
+use geometry::{Cutouts, Ray, TriHit, Triangles, Vec3};
 
 /// The nearest hit found on a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -99,6 +99,13 @@ impl Hit {
     }
 }
 
+/// Whether hit `h` on triangle `prim` counts: it is not in a cut-out's
+/// hole. One branch when no triangle has a mask.
+#[inline(always)]
+pub(crate) fn kept(cut: Option<&Cutouts>, prim: u32, h: &TriHit) -> bool {
+    cut.is_none_or(|c| c.keeps(prim, h.u, h.v))
+}
+
 /// Build-time figures reported in the render summary.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AccelStats {
@@ -129,6 +136,10 @@ pub struct AccelStats {
 /// direction; a segment a -> b is `Ray::segment(a, b)` with `(0, 1)`.
 /// Implementations must agree with [`BruteForce`]: same hit or miss, same
 /// primitive (ties between equal t broken towards the smaller id), same t.
+/// A hit in a hole of the triangles' [`Cutouts`] is no hit, for
+/// `intersect` and `occluded` alike; `crossings` reports every crossing of
+/// the surface as modelled, holes or not (it serves inside tests, which
+/// treat masked objects as open).
 pub trait Accelerator: Send + Sync + std::fmt::Debug {
     fn triangles(&self) -> &Triangles;
 

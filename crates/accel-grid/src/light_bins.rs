@@ -32,7 +32,7 @@
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 
-use geometry::{PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
+use geometry::{Cutouts, PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -130,6 +130,7 @@ impl WorkProgress {
 pub struct LightBins {
     lights: Vec<LightSlot>,
     tris: Vec<PackedTriangle>,
+    cutouts: Option<Arc<Cutouts>>,
     face_tiles: u32,
     /// When each target is binned (by index; missing ones are not).
     plan: Vec<Binning>,
@@ -284,6 +285,7 @@ impl LightBins {
         LightBins {
             lights,
             tris: tris.packed(),
+            cutouts: tris.shared_cutouts(),
             face_tiles,
             plan: plan.to_vec(),
             bytes: AtomicUsize::new(total),
@@ -374,7 +376,8 @@ impl LightBins {
         let last = l.size - 1;
         let bin = bins.bin((x as u32).min(last), (y as u32).min(last))?;
         let w = WatertightRay::new(ray);
-        let hits = |p: u32| w.hits_packed(&self.tris[p as usize], t_min, t_max);
+        let cut = self.cutouts.as_deref();
+        let hits = |p: u32| w.blocks(&self.tris[p as usize], p, cut, t_min, t_max);
         let mut close = l.near.iter().take_while(|&&(lb, _)| lb < near);
         if close.any(|&(_, p)| hits(p)) {
             return Some(true);

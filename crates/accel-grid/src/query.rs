@@ -3,10 +3,10 @@
 
 use std::ops::ControlFlow;
 
-use geometry::{PackedTriangle, WatertightRay};
+use geometry::{Cutouts, PackedTriangle, WatertightRay};
 
 use crate::lattice::Span;
-use crate::{Crossing, Hit};
+use crate::{kept, Crossing, Hit};
 
 /// What a query does with the primitives of each cell the ray visits, in
 /// order along the ray.
@@ -80,6 +80,7 @@ impl HitMailbox {
 pub(crate) struct Nearest<'a> {
     w: WatertightRay,
     tris: &'a [PackedTriangle],
+    cut: Option<&'a Cutouts>,
     t_min: f32,
     t_max: f32,
     pub best: Option<Hit>,
@@ -87,10 +88,17 @@ pub(crate) struct Nearest<'a> {
 }
 
 impl<'a> Nearest<'a> {
-    pub fn new(w: WatertightRay, tris: &'a [PackedTriangle], t_min: f32, t_max: f32) -> Self {
+    pub fn new(
+        w: WatertightRay,
+        tris: &'a [PackedTriangle],
+        cut: Option<&'a Cutouts>,
+        t_min: f32,
+        t_max: f32,
+    ) -> Self {
         Nearest {
             w,
             tris,
+            cut,
             t_min,
             t_max,
             best: None,
@@ -108,10 +116,10 @@ impl CellVisitor for Nearest<'_> {
             }
             // The full range, not the best t so far: an equal t with a
             // smaller id must still win, as it does in brute force.
-            if let Some(h) = self
+            let hit = self
                 .w
-                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max)
-            {
+                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max);
+            if let Some(h) = hit.filter(|h| kept(self.cut, p, h)) {
                 Hit::keep_nearest(&mut self.best, h, p);
             }
         }
@@ -129,6 +137,7 @@ impl CellVisitor for Nearest<'_> {
 pub(crate) struct AnyHit<'a> {
     w: WatertightRay,
     tris: &'a [PackedTriangle],
+    cut: Option<&'a Cutouts>,
     t_min: f32,
     t_max: f32,
     pub found: bool,
@@ -136,10 +145,17 @@ pub(crate) struct AnyHit<'a> {
 }
 
 impl<'a> AnyHit<'a> {
-    pub fn new(w: WatertightRay, tris: &'a [PackedTriangle], t_min: f32, t_max: f32) -> Self {
+    pub fn new(
+        w: WatertightRay,
+        tris: &'a [PackedTriangle],
+        cut: Option<&'a Cutouts>,
+        t_min: f32,
+        t_max: f32,
+    ) -> Self {
         AnyHit {
             w,
             tris,
+            cut,
             t_min,
             t_max,
             found: false,
@@ -155,10 +171,8 @@ impl CellVisitor for AnyHit<'_> {
             if self.mailbox.seen(p) {
                 continue;
             }
-            if self
-                .w
-                .hits_packed(&self.tris[p as usize], self.t_min, self.t_max)
-            {
+            let tri = &self.tris[p as usize];
+            if self.w.blocks(tri, p, self.cut, self.t_min, self.t_max) {
                 self.found = true;
                 return ControlFlow::Break(());
             }

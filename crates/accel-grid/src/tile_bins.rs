@@ -13,11 +13,13 @@
 //! Written here because it must reproduce this crate's test and tie rule
 //! bit for bit, which no rasteriser or ray-tracing crate does.
 
-use geometry::{Aabb, Camera, PackedTriangle, Ray, Triangles, WatertightRay};
+use std::sync::Arc;
+
+use geometry::{Aabb, Camera, Cutouts, PackedTriangle, Ray, Triangles, WatertightRay};
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::Hit;
+use crate::{kept, Hit};
 
 /// The tiles of a render: `[x0, x1) x [y0, y1)` in full-image pixels, cut
 /// into squares of side `tile` from `(x0, y0)` (the last row and column
@@ -94,6 +96,7 @@ pub(crate) struct Bins {
 pub struct TileBins {
     bins: Bins,
     tris: Vec<PackedTriangle>,
+    cutouts: Option<Arc<Cutouts>>,
 }
 
 /// The largest tile side [`TileBins::build`] coarsens to.
@@ -212,6 +215,7 @@ impl TileBins {
         Some(TileBins {
             bins,
             tris: tris.packed(),
+            cutouts: tris.shared_cutouts(),
         })
     }
 
@@ -245,6 +249,7 @@ impl TileBins {
         // whose bin holds every triangle its rays may hit.
         let bin = self.bins.bin(x as u32, y as u32)?;
         let w = WatertightRay::new(ray);
+        let cut = self.cutouts.as_deref();
         let mut best: Option<Hit> = None;
         for e in bin {
             // A triangle starting beyond the best hit cannot beat it or tie.
@@ -254,7 +259,8 @@ impl TileBins {
             if !e.may_contain(x, y) {
                 continue;
             }
-            if let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY) {
+            let hit = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY);
+            if let Some(h) = hit.filter(|h| kept(cut, e.prim, h)) {
                 Hit::keep_nearest(&mut best, h, e.prim);
             }
         }

@@ -138,13 +138,25 @@ impl Accelerator for UniformGrid {
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
+        let mut q = Nearest::new(
+            WatertightRay::new(ray),
+            &self.packed,
+            self.tris.cutouts(),
+            t_min,
+            t_max,
+        );
         self.walk(ray, t_min, t_max, &mut q);
         q.best
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, t_min, t_max);
+        let mut q = AnyHit::new(
+            WatertightRay::new(ray),
+            &self.packed,
+            self.tris.cutouts(),
+            t_min,
+            t_max,
+        );
         self.walk(ray, t_min, t_max, &mut q);
         q.found
     }

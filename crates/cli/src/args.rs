@@ -442,9 +442,10 @@ fn parse_effects(s: &str) -> Result<EffectsOverride, String> {
             "reflections" => e.reflections = Some(on_off(value)?),
             "occluder-proof" => e.no_occluder_proof = !on_off(value)?,
             "textures" => e.textures = Some(on_off(value)?),
+            "cutouts" => e.cutouts = Some(on_off(value)?),
             _ => {
                 return Err(format!(
-                    "unknown effect '{key}' (known: shadows, reflections, occluder-proof, textures)"
+                    "unknown effect '{key}' (known: shadows, reflections, occluder-proof, textures, cutouts)"
                 ))
             }
         }

@@ -32,19 +32,24 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
         true,
         Method::Lmm(lmm).soft_reach(b),
         &EffectsOverride::default(),
-    )
-    .describe(&scene, Method::Lmm(lmm).soft_name());
+    );
+    // Watertight, yet open: a cut-out's holes.
+    let cut_out = |k: usize| scene.objects[k].closed.is_closed() && !plan.closed[k];
+    let closed = plan.closed.clone();
+    let plan = plan.describe(&scene, Method::Lmm(lmm).soft_name());
     if args.json {
         // No triangles, no bounds and no light mesh, as in the text.
         let lattice = mesh.lattice.as_ref().ok().filter(|_| !b.is_empty());
         let objects: Vec<_> = scene
             .objects
             .iter()
-            .map(|o| {
+            .enumerate()
+            .map(|(k, o)| {
                 json!({
                     "name": o.name,
                     "triangles": o.triangles.end - o.triangles.start,
-                    "closed": o.closed.is_closed(),
+                    "closed": closed[k],
+                    "cut_out": cut_out(k),
                     "boundary_edges": o.closed.boundary_edges,
                     "bad_edges": o.closed.bad_edges,
                     "doubled_faces": o.closed.doubled_faces,
@@ -76,15 +81,13 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
     }
     writeln!(out, "scene    {}", args.scene.display())?;
     writeln!(out, "triangles {}", scene.triangles.len())?;
-    let closed = scene
-        .objects
-        .iter()
-        .filter(|o| o.closed.is_closed())
-        .count();
-    writeln!(out, "objects  {} ({closed} closed)", scene.objects.len())?;
-    for o in &scene.objects {
-        let state = if o.closed.is_closed() {
+    let n_closed = closed.iter().filter(|&&c| c).count();
+    writeln!(out, "objects  {} ({n_closed} closed)", scene.objects.len())?;
+    for (k, o) in scene.objects.iter().enumerate() {
+        let state = if closed[k] {
             "closed".to_string()
+        } else if cut_out(k) {
+            "open: watertight, with cut-outs (alpha-masked holes)".to_string()
         } else {
             format!(
                 "open: {} boundary edges, {} bad edges, {} doubled faces",

@@ -11,19 +11,23 @@
 //! scaled by the largest coordinate of the point and of its triangle's
 //! vertices, with no absolute floor, so that the offset scales with the
 //! scene), [`Camera`], and
-//! [`check_closed`] for the closedness check that LMM's `ct` mode needs.
+//! [`check_closed`] for the closedness check that LMM's `ct` mode needs,
+//! and [`Cutouts`], the holes alpha masks cut in triangles, which every ray
+//! must see alike.
 //!
 //! Architecture invariant: this crate does no I/O and knows nothing of
 //! lights, materials, accelerators or file formats.
 
 mod aabb;
 mod camera;
+mod cutout;
 mod ray;
 mod topology;
 mod triangle;
 
 pub use aabb::Aabb;
 pub use camera::{Camera, CameraError};
+pub use cutout::{AlphaImage, CutoutMap, Cutouts, Wrap};
 pub use glam::Vec3;
 pub use ray::{offset_ray_origin, ray_offset, ray_offset_bound, Ray};
 pub use topology::{check_closed, shells, ClosedReport};

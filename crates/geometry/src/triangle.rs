@@ -1,6 +1,8 @@
 use glam::{DVec2, Vec3, Vec4, Vec4Swizzles};
 
-use crate::{Aabb, Ray};
+use std::sync::Arc;
+
+use crate::{Aabb, Cutouts, Ray};
 
 /// A triangle soup stored for intersection: three vertex positions per
 /// triangle, in the order the scene gave them. Primitive ids used everywhere
@@ -8,11 +10,37 @@ use crate::{Aabb, Ray};
 #[derive(Clone, Debug, Default)]
 pub struct Triangles {
     verts: Vec<[Vec3; 3]>,
+    /// The holes of masked triangles; `None` when no triangle has a mask,
+    /// so that a scene without any pays one branch per hit.
+    cutouts: Option<Arc<Cutouts>>,
 }
 
 impl Triangles {
     pub fn new(verts: Vec<[Vec3; 3]>) -> Self {
-        Triangles { verts }
+        Triangles {
+            verts,
+            cutouts: None,
+        }
+    }
+
+    /// These triangles with the holes of `cutouts` (made for as many
+    /// triangles; otherwise, or when it masks none, without holes).
+    pub fn with_cutouts(mut self, cutouts: Cutouts) -> Self {
+        let fits = cutouts.len() == self.verts.len() && cutouts.masked() > 0;
+        self.cutouts = fits.then(|| Arc::new(cutouts));
+        self
+    }
+
+    /// The holes, if any triangle has a mask.
+    #[inline(always)]
+    pub fn cutouts(&self) -> Option<&Cutouts> {
+        self.cutouts.as_deref()
+    }
+
+    /// [`Self::cutouts`], shared, for a structure that keeps packed copies
+    /// of the triangles instead of these.
+    pub fn shared_cutouts(&self) -> Option<Arc<Cutouts>> {
+        self.cutouts.clone()
     }
 
     pub fn len(&self) -> usize {
@@ -254,6 +282,30 @@ impl WatertightRay {
     #[inline(always)]
     pub fn hits_packed(&self, tri: &PackedTriangle, t_min: f32, t_max: f32) -> bool {
         self.exact::<true>(tri, t_min, t_max).is_some()
+    }
+
+    /// Whether the ray is stopped by `tri`, triangle `prim` of triangles
+    /// with the holes `cut`: [`Self::hits_packed`], and for a masked
+    /// triangle the full test too, whose barycentrics find the mask's
+    /// texel. Unmasked triangles pay one branch per hit, not per test.
+    #[inline(always)]
+    pub fn blocks(
+        &self,
+        tri: &PackedTriangle,
+        prim: u32,
+        cut: Option<&Cutouts>,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
+        if !self.hits_packed(tri, t_min, t_max) {
+            return false;
+        }
+        match cut {
+            Some(c) if c.is_masked(prim) => self
+                .intersect_packed(tri, t_min, t_max)
+                .is_some_and(|h| c.keeps(prim, h.u, h.v)),
+            _ => true,
+        }
     }
 
     /// [`Self::intersect_packed`]'s decision with the side the ray comes

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use accel_grid::Accelerator;
-use geometry::{ray_offset_bound, Aabb, PackedTriangle, Ray, Vec3, WatertightRay};
+use geometry::{ray_offset_bound, Aabb, PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use templates_gen::{SubgridSet, Template};
 
 use crate::buckets::{FewDistinct, TriangleBuckets};
@@ -982,7 +982,7 @@ impl<'a> LmmVisibility<'a> {
     ) -> bool {
         c.short_rays += 1;
         let lattice = self.mesh.lattice();
-        let (tris, x) = (self.accel.triangles().as_slice(), lattice.point(idx));
+        let (tris, x) = (self.accel.triangles(), lattice.point(idx));
         NEAR.with(|cell| {
             let Ok(mut blocks) = cell.try_borrow_mut() else {
                 return !blocked_near(ct, tris, origin.at, x);
@@ -1318,24 +1318,31 @@ fn near_triangles(ct: &CtSupport, lo: Vec3, hi: Vec3) -> Option<([u32; NEAR_LIST
 
 /// [`blocked_near`] from a [`near_triangles`] list that holds every
 /// triangle the segment `a` -> `b` may meet: the same test on them.
-fn blocked_listed(tris: &[[Vec3; 3]], list: &[u32], a: Vec3, b: Vec3) -> bool {
+fn blocked_listed(tris: &Triangles, list: &[u32], a: Vec3, b: Vec3) -> bool {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    list.iter().any(|&t| short_ray_hits(&w, &tris[t as usize]))
+    list.iter().any(|&t| short_ray_hits(&w, tris, t))
 }
 
 /// Whether the short segment `w` hits `tri`, by the test and range of
 /// [`blocked_from`]: the one test of [`blocked_near`] and
-/// [`blocked_listed`], so that the two answer alike.
+/// [`blocked_listed`], so that the two answer alike (a hit in a cut-out's
+/// hole does not block, as in the accelerators).
 #[inline(always)]
-fn short_ray_hits(w: &WatertightRay, tri: &[Vec3; 3]) -> bool {
-    w.hits_packed(&PackedTriangle::new(tri), 0.0, SEGMENT_END)
+fn short_ray_hits(w: &WatertightRay, tris: &Triangles, t: u32) -> bool {
+    w.blocks(
+        &PackedTriangle::new(tris.get(t)),
+        t,
+        tris.cutouts(),
+        0.0,
+        SEGMENT_END,
+    )
 }
 
 /// [`blocked_from`]'s answer for the segment `a` -> `b`, from the triangles
 /// of `ct`'s range grids near it (see `LmmVisibility::local_ray_clear`).
-fn blocked_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> bool {
+fn blocked_near(ct: &CtSupport, tris: &Triangles, a: Vec3, b: Vec3) -> bool {
     let w = WatertightRay::new(&Ray::segment(a, b));
-    let hit = |t: usize| short_ray_hits(&w, &tris[t]);
+    let hit = |t: usize| short_ray_hits(&w, tris, t as u32);
     let (lo, hi) = (a.min(b), a.max(b));
     ct.open.any_in_box(lo, hi, hit) || ct.closed.any_in_box(lo, hi, hit)
 }
@@ -1739,7 +1746,7 @@ mod tests {
             };
             let want = brute.occluded(&Ray::segment(a, b), 0.0, SEGMENT_END);
             assert_eq!(
-                blocked_near(&ct, &tris, a, b),
+                blocked_near(&ct, brute.triangles(), a, b),
                 want,
                 "segment {a:?} -> {b:?}"
             );
@@ -1851,9 +1858,9 @@ mod tests {
             let reach = if n % 4 == 0 { 1.0 } else { rng.gen::<f32>() };
             let from = x + dir * (reach * ct.open_radius);
             let want = brute.occluded(&Ray::segment(from, x), 0.0, SEGMENT_END);
-            assert_eq!(blocked_near(&ct, &tris, from, x), want);
+            assert_eq!(blocked_near(&ct, brute.triangles(), from, x), want);
             assert_eq!(
-                blocked_listed(&tris, &list[..len], from, x),
+                blocked_listed(brute.triangles(), &list[..len], from, x),
                 want,
                 "{from:?} -> {x:?}"
             );

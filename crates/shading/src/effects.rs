@@ -72,6 +72,9 @@ pub struct EffectsOverride {
     /// Textures read (`Some(true)` changes nothing where none is used) or
     /// not (every material its plain k_d).
     pub textures: Option<bool>,
+    /// Cut-outs' holes cut (`Some(true)` changes nothing) or not (every
+    /// masked surface solid).
+    pub cutouts: Option<bool>,
 }
 
 /// How far from a shaded point a soft light's visibility reads the scene:
@@ -107,8 +110,17 @@ pub struct EffectsPlan {
     /// Whether any soft visibility is needed at all (some soft light may be
     /// occluded somewhere): under `lmm`, whether the light mesh is built.
     pub soft_visibility: bool,
+    /// Per object: whether it is closed for LMM's `ct` and the occluder
+    /// proof, its surface whole (no cut-out's holes) as well as watertight.
+    pub closed: Vec<bool>,
     /// Objects that are not closed: near them `ct` falls back to `ot`.
     pub open_objects: Vec<String>,
+    /// Whether rays pass through cut-outs' holes: some triangle's material
+    /// has a cut-out that removes something, and `cutouts=off` is not set.
+    pub cutouts: bool,
+    /// Triangles whose material has such a cut-out, and those materials.
+    pub cutout_triangles: usize,
+    pub cutout_materials: usize,
     /// Whether any triangle reads a texture: a material of its has one
     /// and the triangle has texture coordinates.
     pub textures_sampled: bool,
@@ -208,6 +220,17 @@ impl EffectsPlan {
             Some(method) => lines.push(format!("soft visibility ({method}): {needed}")),
         }
         lines.push(self.describe_textures(scene));
+        if self.cutout_triangles > 0 {
+            let state = if self.cutouts {
+                "every ray passes their holes"
+            } else {
+                "cutouts=off, rendered solid"
+            };
+            lines.push(format!(
+                "cut-outs: {} triangles of {} masked materials ({state})",
+                self.cutout_triangles, self.cutout_materials
+            ));
+        }
         if self.coloured_triangles > 0 {
             lines.push(format!(
                 "vertex colours: on {} of {} triangles",
@@ -273,6 +296,14 @@ pub fn plan_effects(
             resolve(asked, method_soft)
         })
         .collect();
+    let (cutout_triangles, cut_objects, cutout_materials) = cutout_use(scene);
+    let cutouts = cutout_triangles > 0 && forced.cutouts != Some(false);
+    let closed: Vec<bool> = scene
+        .objects
+        .iter()
+        .zip(&cut_objects)
+        .map(|(o, &cut)| o.closed.is_closed() && !(cutouts && cut))
+        .collect();
     let may_be_shadowed = if forced.no_occluder_proof {
         vec![vec![true; scene.lights.len()]; scene.objects.len()]
     } else {
@@ -284,7 +315,7 @@ pub fn plan_effects(
                 _ => Some(0.0),
             })
             .collect();
-        occluder_proof(scene, eye, &reach)
+        occluder_proof(scene, &closed, eye, &reach)
     };
     let reflective_materials = scene
         .materials
@@ -321,14 +352,43 @@ pub fn plan_effects(
         open_objects: scene
             .objects
             .iter()
-            .filter(|o| !o.closed.is_closed())
-            .map(|o| o.name.clone())
+            .zip(&closed)
+            .filter(|(_, &c)| !c)
+            .map(|(o, _)| o.name.clone())
             .collect(),
+        closed,
+        cutouts,
+        cutout_triangles,
+        cutout_materials,
         textures_sampled: textures > 0 && forced.textures != Some(false),
         textures,
         texture_bytes,
         coloured_triangles: coloured_triangles(scene),
     }
+}
+
+/// The triangles whose material has a cut-out that removes something,
+/// whether each object has one, and how many such materials they use.
+fn cutout_use(scene: &Scene) -> (usize, Vec<bool>, usize) {
+    let cuts: Vec<bool> = scene
+        .materials
+        .iter()
+        .map(|m| m.cutout.as_ref().is_some_and(|c| !c.cuts_nothing()))
+        .collect();
+    let cut = |t: u32| cuts[scene.material_of[t as usize] as usize];
+    let triangles = (0..scene.triangles.len() as u32)
+        .filter(|&t| cut(t))
+        .count();
+    let objects = scene
+        .objects
+        .iter()
+        .map(|o| o.triangles.clone().any(cut))
+        .collect();
+    let mut used = vec![false; cuts.len()];
+    for &m in &scene.material_of {
+        used[m as usize] |= cuts[m as usize];
+    }
+    (triangles, objects, used.iter().filter(|&&u| u).count())
 }
 
 /// Triangles whose vertex colours are not all white (white changes
@@ -376,7 +436,7 @@ fn resolve(mode: ShadowMode, method_soft: bool) -> ShadowMode {
 
 /// For each object and light, whether an occluder may lie between the
 /// object and the light. The proof that none can: the object is a closed
-/// convex solid (so it cannot shadow its own lit side), no other object's
+/// (`closed`: watertight and without cut-outs) convex solid (so it cannot shadow its own lit side), no other object's
 /// box meets the box spanned by the object and the light (every segment
 /// from the object to the light lies in that box), and `eye` lies outside
 /// the object's box.
@@ -395,7 +455,12 @@ fn resolve(mode: ShadowMode, method_soft: bool) -> ShadowMode {
 /// only reach its inside through its surface, where it stops (and a
 /// mirror's ray from a point outside is again outside), so every hit on
 /// the object is then on its outer side.
-fn occluder_proof(scene: &Scene, eye: Vec3, reach: &[Option<f32>]) -> Vec<Vec<bool>> {
+fn occluder_proof(
+    scene: &Scene,
+    closed: &[bool],
+    eye: Vec3,
+    reach: &[Option<f32>],
+) -> Vec<Vec<bool>> {
     let tris = scene.triangles.as_slice();
     let boxes: Vec<Aabb> = scene
         .objects
@@ -416,7 +481,7 @@ fn occluder_proof(scene: &Scene, eye: Vec3, reach: &[Option<f32>]) -> Vec<Vec<bo
         .enumerate()
         .map(|(k, o)| {
             let own = &tris[o.triangles.start as usize..o.triangles.end as usize];
-            let convex = o.closed.is_closed() && !contains(&boxes[k], eye) && is_convex(own);
+            let convex = closed[k] && !contains(&boxes[k], eye) && is_convex(own);
             scene
                 .lights
                 .iter()

@@ -24,6 +24,7 @@
 //! rays; the integrator only picks which of the two answers them). It
 //! parses no command line and prints nothing: the CLI does both.
 
+pub mod cutout;
 pub mod effects;
 pub mod load;
 pub mod metrics;

@@ -19,6 +19,7 @@ use lightmesh_core::{
     LmmParams, LmmVisibility, ObjectSpan, ReferenceError, ShadePoint, Visibility,
 };
 
+use crate::cutout::ray_triangles;
 use crate::effects::{plan_effects, EffectsOverride, EffectsPlan, ShadowMode, SoftReach};
 use crate::output::{
     check_destination, check_light_channels, write_frame, Aov, OutputError, PartInfo,
@@ -357,15 +358,6 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
     check_region(job, &scene.settings)?;
     let mut notes = complete_scene(&mut scene)?;
     let camera = make_camera(&scene, &job.scene)?;
-    let t = Instant::now();
-    let mut accel = build_accelerator(job.accel, scene.triangles.clone(), &job.accel_config)
-        .map_err(|source| PipelineError::Accel {
-            path: job.scene.clone(),
-            source,
-        })?;
-    // Every shadow ray ends at a light; the visibility code names it by
-    // its index in this order.
-    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     let requested = scene.shadow_modes();
     let plan = plan_effects(
         &scene,
@@ -375,6 +367,19 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         job.method.soft_reach(scene.bounds()),
         &job.effects,
     );
+    let t = Instant::now();
+    // The holes are the accelerator's to see: every ray goes through it.
+    let triangles = ray_triangles(&scene, &plan);
+    let mut accel =
+        build_accelerator(job.accel, triangles, &job.accel_config).map_err(|source| {
+            PipelineError::Accel {
+                path: job.scene.clone(),
+                source,
+            }
+        })?;
+    // Every shadow ray ends at a light; the visibility code names it by
+    // its index in this order.
+    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
     let region = job
         .region
         .unwrap_or(Region::full(scene.settings.width, scene.settings.height));
@@ -614,9 +619,10 @@ pub fn make_visibility<'a>(
             let objects: Vec<ObjectSpan> = scene
                 .objects
                 .iter()
-                .map(|o| ObjectSpan {
+                .zip(&prepared.plan.closed)
+                .map(|(o, &closed)| ObjectSpan {
                     triangles: o.triangles.clone(),
-                    closed: o.closed.is_closed(),
+                    closed,
                 })
                 .collect();
             let template = prepared.template.as_ref().map(|t| Arc::clone(&t.template));
@@ -916,11 +922,7 @@ pub fn run(
         method: job.method.name(),
         triangles: scene.triangles.len(),
         objects: scene.objects.len(),
-        closed_objects: scene
-            .objects
-            .iter()
-            .filter(|o| o.closed.is_closed())
-            .count(),
+        closed_objects: prepared.plan.closed.iter().filter(|&&c| c).count(),
         lights: scene.lights.len(),
         notes: [prepared.notes.clone(), degraded_paths(&counters.visibility)].concat(),
         plan: prepared.plan.describe(scene, job.method.soft_name()),

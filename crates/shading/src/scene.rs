@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use geometry::{Aabb, ClosedReport, Triangles, Vec3};
 use glam::Vec2;
 
+use crate::cutout::Cutout;
 use crate::effects::ShadowMode;
 use crate::texture::TextureMap;
 
@@ -18,6 +19,9 @@ pub struct Material {
     /// coordinates (glTF's base colour texture, MTL's `map_Kd`). Triangles
     /// without coordinates read none of it.
     pub kd_map: Option<TextureMap>,
+    /// Where the surface is not there (an alpha mask): a hole every ray
+    /// passes through.
+    pub cutout: Option<Cutout>,
     /// Specular highlight coefficient k_s (Blinn-Phong lobe), linear RGB.
     pub ks: Vec3,
     /// Blinn-Phong exponent of the highlight.
@@ -33,6 +37,7 @@ impl Default for Material {
             name: "default".to_string(),
             kd: Vec3::splat(0.7),
             kd_map: None,
+            cutout: None,
             ks: Vec3::ZERO,
             shininess: 32.0,
             kr: Vec3::ZERO,

@@ -2,9 +2,9 @@
 //! chains ([`Texture`]) and how a material samples one ([`TextureMap`]:
 //! wrap modes, filters, a uv transform).
 //!
-//! A texture scales k_d and nothing else: visibility (shadow rays, the
-//! light mesh) never reads it, and alpha is kept but not used (a masked
-//! leaf casts the shadow of its whole triangle; the loaders say so).
+//! A texture scales k_d, and its alpha can cut holes (`crate::cutout`,
+//! which the accelerators read as geometry); visibility never reads its
+//! colour.
 //!
 //! Texels are stored as 8-bit sRGB with linear alpha, 4 bytes each, as
 //! images come: a 4096x4096 texture with its mip chain takes 85 MiB, where
@@ -23,6 +23,10 @@ use std::sync::{Arc, LazyLock};
 
 use glam::{Affine2, Vec2, Vec3, Vec4};
 
+use geometry::AlphaImage;
+pub use geometry::Wrap;
+
+use crate::cutout::Channel;
 use crate::output::srgb8_to_linear;
 
 /// Largest side of a texture, in texels: a larger image is refused by the
@@ -191,6 +195,32 @@ impl Texture {
     pub fn bytes(&self) -> usize {
         self.levels.iter().map(|l| l.texels.len()).sum()
     }
+
+    /// Whether any texel's alpha is below opaque.
+    pub fn has_alpha(&self) -> bool {
+        self.levels[0].texels.chunks_exact(4).any(|t| t[3] < 255)
+    }
+
+    /// One channel of level 0 as stored, a byte a texel: what a cut-out
+    /// compares with its cutoff (coverage is data, not colour: no sRGB
+    /// decoding, the luminance too is of the stored bytes).
+    pub fn channel(&self, channel: Channel) -> AlphaImage {
+        let l = &self.levels[0];
+        let pick = |t: &[u8]| match channel {
+            Channel::Red => t[0],
+            Channel::Green => t[1],
+            Channel::Blue => t[2],
+            Channel::Alpha => t[3],
+            Channel::Luminance => {
+                let y =
+                    0.2126 * f32::from(t[0]) + 0.7152 * f32::from(t[1]) + 0.0722 * f32::from(t[2]);
+                y.round().clamp(0.0, 255.0) as u8
+            }
+        };
+        let values = l.texels.chunks_exact(4).map(pick).collect();
+        // A level always fills its size (checked when it was made).
+        AlphaImage::new(l.width, l.height, values).unwrap_or_else(|| AlphaImage::constant(255))
+    }
 }
 
 /// The sRGB transfer function's inverse for every 8-bit value: a table,
@@ -317,64 +347,6 @@ impl Level {
     }
 }
 
-/// What a texture coordinate outside [0, 1] reads (glTF's sampler wrap
-/// modes; an MTL map repeats unless `-clamp on`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Wrap {
-    #[default]
-    Repeat,
-    ClampToEdge,
-    MirroredRepeat,
-}
-
-impl Wrap {
-    /// The coordinate in [0, 1] that `u` reads: its fraction (repeat), its
-    /// fraction of a period of 2 mirrored (mirrored repeat), or `u` clamped.
-    #[inline]
-    fn fold(self, u: f32) -> f32 {
-        // Most coordinates are inside already: no `floor` (a call on
-        // x86-64's baseline) for them.
-        if (0.0..=1.0).contains(&u) {
-            return u;
-        }
-        match self {
-            Wrap::Repeat => u - u.floor(),
-            Wrap::ClampToEdge => u.clamp(0.0, 1.0),
-            Wrap::MirroredRepeat => {
-                let m = u - 2.0 * (0.5 * u).floor();
-                if m > 1.0 {
-                    2.0 - m
-                } else {
-                    m
-                }
-            }
-        }
-    }
-
-    /// The texel index in [0, n) that index `i` reads.
-    #[inline]
-    fn index(self, i: i64, n: u32) -> u32 {
-        let n = i64::from(n);
-        // Most reads land inside the image: no division for them.
-        if (0..n).contains(&i) {
-            return i as u32;
-        }
-        let i = match self {
-            Wrap::Repeat => i.rem_euclid(n),
-            Wrap::ClampToEdge => i.clamp(0, n - 1),
-            Wrap::MirroredRepeat => {
-                let m = i.rem_euclid(2 * n);
-                if m < n {
-                    m
-                } else {
-                    2 * n - 1 - m
-                }
-            }
-        };
-        i as u32
-    }
-}
-
 /// How texels are blended within one mip level.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Filter {
@@ -496,17 +468,6 @@ mod tests {
         for v in 0..=255u8 {
             assert_eq!(encode_srgb(decode(grey(v)).x), v, "round trip of {v}");
         }
-    }
-
-    #[test]
-    fn wrap_modes_fold_indices_into_the_image() {
-        let idx = |w: Wrap| [-3i64, -1, 0, 3, 4, 7, 8].map(|i| w.index(i, 4));
-        assert_eq!(idx(Wrap::Repeat), [1, 3, 0, 3, 0, 3, 0]);
-        assert_eq!(idx(Wrap::ClampToEdge), [0, 0, 0, 3, 3, 3, 3]);
-        assert_eq!(idx(Wrap::MirroredRepeat), [2, 0, 0, 3, 3, 0, 0]);
-        // Huge indices (a far-out coordinate) stay in range.
-        assert!(Wrap::Repeat.index(i64::MAX, 5) < 5);
-        assert!(Wrap::MirroredRepeat.index(i64::MIN, 5) < 5);
     }
 
     /// A 2x1 image of black and white: at texel centres bilinear gives the
@@ -685,13 +646,6 @@ mod tests {
                 }
             }
         }
-        let fold = |w: Wrap, u: f32| w.fold(u);
-        assert_eq!(fold(Wrap::Repeat, 2.25), 0.25);
-        assert_eq!(fold(Wrap::Repeat, -0.25), 0.75);
-        assert_eq!(fold(Wrap::MirroredRepeat, 1.25), 0.75);
-        assert_eq!(fold(Wrap::MirroredRepeat, -0.25), 0.25);
-        assert_eq!(fold(Wrap::MirroredRepeat, 2.25), 0.25);
-        assert_eq!(fold(Wrap::ClampToEdge, -3.0), 0.0);
         // The same texel as the unfolded coordinate would have read.
         let map = TextureMap {
             magnify: Filter::Nearest,

@@ -24,6 +24,7 @@ use std::sync::Arc;
 
 use glam::{Affine2, Mat2, Mat3, Mat4, Vec2, Vec3, Vec4};
 use gltf::khr_lights_punctual::Kind;
+use gltf::material::AlphaMode;
 use gltf::mesh::{Mode, Semantic};
 use rayon::prelude::*;
 
@@ -33,6 +34,7 @@ use super::accessor::{
 };
 use super::builder::{Corners, SceneBuilder};
 use super::images::ImageFiles;
+use crate::cutout::{Channel, Cutout};
 use crate::texture::{Filter, Texture, TextureMap, Wrap};
 use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
 
@@ -1396,8 +1398,12 @@ fn pbr_to_material(m: &gltf::Material, index: usize, kd_map: Option<TextureMap>)
     let name = m
         .name()
         .map_or_else(|| format!("material {index}"), str::to_string);
+    let cutout = cutout(m, kd_map.as_ref());
     if let Some(sg) = m.pbr_specular_glossiness() {
-        return specular_glossiness_to_material(&sg, name, kd_map);
+        return Material {
+            cutout,
+            ..specular_glossiness_to_material(&sg, name, kd_map)
+        };
     }
     let pbr = m.pbr_metallic_roughness();
     let [r, g, b, _] = pbr.base_color_factor();
@@ -1408,10 +1414,35 @@ fn pbr_to_material(m: &gltf::Material, index: usize, kd_map: Option<TextureMap>)
         name,
         kd: base * (1.0 - metal),
         kd_map,
+        cutout,
         ks: Vec3::splat(0.04).lerp(base, metal),
         shininess: blinn_phong_exponent(rough),
         kr: base * metal * (1.0 - rough) * (1.0 - rough),
     }
+}
+
+/// The cut-out of a material whose `alphaMode` is MASK (at its
+/// `alphaCutoff`, 0.5 by default) or BLEND (at 0.5: no partial
+/// transparency, which the loader warns of): coverage is the diffuse
+/// texture's alpha (`kd_map`, the one k_d reads, with its sampler and
+/// transform) times the factor's. An OPAQUE material ignores alpha, as the
+/// specification says.
+fn cutout(m: &gltf::Material, kd_map: Option<&TextureMap>) -> Option<Cutout> {
+    let cutoff = match m.alpha_mode() {
+        AlphaMode::Opaque => return None,
+        AlphaMode::Mask => m.alpha_cutoff().unwrap_or(Cutout::DEFAULT_CUTOFF),
+        AlphaMode::Blend => Cutout::DEFAULT_CUTOFF,
+    };
+    let factor = match m.pbr_specular_glossiness() {
+        Some(sg) => sg.diffuse_factor()[3],
+        None => m.pbr_metallic_roughness().base_color_factor()[3],
+    };
+    Some(Cutout {
+        map: kd_map.cloned(),
+        channel: Channel::Alpha,
+        factor,
+        cutoff,
+    })
 }
 
 /// The Blinn-Phong exponent equivalent to a GGX lobe of roughness `rough`
@@ -1440,6 +1471,7 @@ fn specular_glossiness_to_material(
         name,
         kd: Vec3::new(r, g, b).clamp(Vec3::ZERO, Vec3::ONE),
         kd_map,
+        cutout: None,
         ks: Vec3::from_array(sg.specular_factor()).clamp(Vec3::ZERO, Vec3::ONE),
         shininess: blinn_phong_exponent(1.0 - sg.glossiness_factor()),
         kr: Vec3::ZERO,
@@ -1514,32 +1546,20 @@ fn warn_ignored_material_features(b: &mut SceneBuilder, doc: &gltf::Document) {
             named.join(", ")
         ));
     }
-    // Texture alpha is kept but never read; the transparency warning
-    // below does not say that a cut-out leaf still casts a full shadow.
-    let alpha_textured = doc
+    let blended = doc
         .materials()
-        .filter(|m| {
-            m.alpha_mode() != gltf::material::AlphaMode::Opaque
-                && m.pbr_metallic_roughness().base_color_texture().is_some()
-        })
+        .filter(|m| m.alpha_mode() == AlphaMode::Blend)
         .count();
-    if alpha_textured > 0 {
+    if blended > 0 {
         b.warn(format!(
-            "{alpha_textured} materials with alphaMode MASK or BLEND have base colour textures: their alpha is not used (a masked texture casts the shadow of its whole triangle)"
+            "{blended} materials have alphaMode BLEND: rendered as cut-outs at alpha 0.5 (no partial transparency)"
         ));
     }
-    let transparent = doc
-        .materials()
-        .filter(|m| {
-            m.alpha_mode() != gltf::material::AlphaMode::Opaque
-                || m.pbr_metallic_roughness().base_color_factor()[3] < 1.0
-        })
-        .count();
     let emissive = doc
         .materials()
         .filter(|m| m.emissive_factor().iter().any(|&e| e > 0.0))
         .count();
-    b.warn_unrendered(transparent, emissive);
+    b.warn_unrendered(0, emissive);
 }
 
 #[cfg(test)]

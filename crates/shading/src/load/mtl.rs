@@ -25,7 +25,10 @@ pub(crate) struct MtlMaterial {
     pub illum_line: u32,
     /// The `map_Kd` statement: the diffuse texture.
     pub kd_map: Option<MapStatement>,
-    /// Texture maps other than `map_Kd` (bump, specular, ...): not used.
+    /// The `map_d` statement: the dissolve (coverage) mask, a cut-out.
+    pub d_map: Option<MapStatement>,
+    /// Texture maps other than `map_Kd` and `map_d` (bump, specular, ...):
+    /// not used.
     pub other_maps: bool,
     /// `d` below 1 or `Tr` above 0: rendered opaque all the same.
     pub transparent: bool,
@@ -33,9 +36,10 @@ pub(crate) struct MtlMaterial {
     pub emissive: bool,
 }
 
-/// A `map_Kd [options] file` statement, with the options that change what
-/// is read: `-o` and `-s` (offset and scale of the coordinates) and
-/// `-clamp`. The others (`-bm`, `-mm`, `-blendu`, ...) are skipped with
+/// A `map_Kd [options] file` or `map_d [options] file` statement, with
+/// the options that change what is read: `-o` and `-s` (offset and scale
+/// of the coordinates), `-clamp` and `-imfchan` (the channel a scalar map
+/// reads). The others (`-bm`, `-mm`, `-blendu`, ...) are skipped with
 /// their arguments.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct MapStatement {
@@ -45,6 +49,8 @@ pub(crate) struct MapStatement {
     pub offset: Vec2,
     pub scale: Vec2,
     pub clamp: bool,
+    /// `-imfchan`'s letter (`r`, `g`, `b`, `m` for matte, `l`, `z`).
+    pub channel: Option<char>,
     pub line: u32,
     /// The library it is in (set by the loader): `file` is found from its
     /// folder, and messages name it.
@@ -80,19 +86,17 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
             }
             continue;
         };
-        if key == "map_Kd" {
+        if key == "map_Kd" || key == "map_d" {
             match parse_map(line, &rest) {
-                Ok((file, offset, scale, clamp)) => {
-                    m.kd_map = Some(MapStatement {
-                        file,
-                        offset,
-                        scale,
-                        clamp,
-                        line: no,
-                        library: PathBuf::new(),
-                    })
+                Ok(map) => {
+                    let map = Some(MapStatement { line: no, ..map });
+                    if key == "map_Kd" {
+                        m.kd_map = map;
+                    } else {
+                        m.d_map = map;
+                    }
                 }
-                Err(e) => problems.push(format!("line {no}: map_Kd: {e}")),
+                Err(e) => problems.push(format!("line {no}: {key}: {e}")),
             }
             continue;
         }
@@ -145,10 +149,12 @@ fn option_arity(option: &str) -> Option<std::ops::RangeInclusive<usize>> {
     }
 }
 
-/// The file, offset, scale and clamp of `map_Kd`'s arguments. Options come
-/// first; the rest of the statement is the file name, spaces included.
-fn parse_map(line: &str, args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), String> {
+/// The file and options of a map statement's arguments (its line and
+/// library left for the caller). Options come first; the rest of the
+/// statement is the file name, spaces included.
+fn parse_map(line: &str, args: &[&str]) -> Result<MapStatement, String> {
     let (mut offset, mut scale, mut clamp) = (Vec2::ZERO, Vec2::ONE, false);
+    let mut channel = None;
     let mut i = 0;
     while let Some(arity) = args.get(i).and_then(|a| option_arity(a)) {
         let option = args[i];
@@ -186,6 +192,10 @@ fn parse_map(line: &str, args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), S
                 }
             }
             "-clamp" => clamp = values[0] == "on",
+            "-imfchan" => match values[0] {
+                c @ ("r" | "g" | "b" | "m" | "l" | "z") => channel = c.chars().next(),
+                c => return Err(format!("-imfchan `{c}` is not one of r, g, b, m, l, z")),
+            },
             _ => {}
         }
         i += 1 + values.len();
@@ -197,7 +207,15 @@ fn parse_map(line: &str, args: &[&str]) -> Result<(PathBuf, Vec2, Vec2, bool), S
     // tabs inside the name survive: `first` is a slice of `line`.
     let start = first.as_ptr() as usize - line.as_ptr() as usize;
     let file = line[start..].trim_end();
-    Ok((PathBuf::from(file), offset, scale, clamp))
+    Ok(MapStatement {
+        file: PathBuf::from(file),
+        offset,
+        scale,
+        clamp,
+        channel,
+        line: 0,
+        library: PathBuf::new(),
+    })
 }
 
 /// `K r [g b]`: one number means grey. `spectral` and `xyz` forms are not
@@ -242,6 +260,7 @@ impl MtlMaterial {
             name: self.name.clone(),
             kd: self.kd.map_or(d.kd, |k| k.max(Vec3::ZERO)),
             kd_map: None,
+            cutout: None,
             ks: if illum >= 2 { ks } else { Vec3::ZERO },
             shininess: self.ns.map_or(d.shininess, |n| n.clamp(1.0, 10_000.0)),
             kr: if illum_reflects(illum) {

@@ -22,6 +22,7 @@ use super::builder::{Corners, SceneBuilder};
 use super::images::ImageFiles;
 use super::mtl::{parse_mtl, MapStatement, MtlMaterial};
 use super::triangulate::{Outcome, Triangles, Triangulator};
+use crate::cutout::{Channel, Cutout};
 use crate::output::srgb_to_linear;
 use crate::texture::{TextureMap, Wrap};
 use crate::{Scene, SceneError};
@@ -708,8 +709,10 @@ impl MaterialLibs {
             }
         };
         let (mut mats, problems) = parse_mtl(&text);
-        for map in mats.iter_mut().filter_map(|m| m.kd_map.as_mut()) {
-            map.library = path.clone();
+        for m in &mut mats {
+            for map in [&mut m.kd_map, &mut m.d_map].into_iter().flatten() {
+                map.library = path.clone();
+            }
         }
         let mut warnings = self.warnings.borrow_mut();
         for p in problems {
@@ -805,19 +808,24 @@ fn add_materials(
     // library shared by many models can name hundreds, and looking for a
     // missing file lists folders.
     let used = |m: &MtlMaterial| usemtl.iter().any(|(name, _)| *name == m.name);
-    let files: Vec<Option<PathBuf>> = mats
+    let file = |m: &MtlMaterial, map: &Option<MapStatement>| {
+        let map = map.as_ref().filter(|_| used(m))?;
+        let dir = map.library.parent().unwrap_or(Path::new(""));
+        Some(texture_path(dir, &map.file))
+    };
+    let files: Vec<[Option<PathBuf>; 2]> = mats
         .iter()
-        .map(|m| {
-            let map = m.kd_map.as_ref().filter(|_| used(m))?;
-            let dir = map.library.parent().unwrap_or(Path::new(""));
-            Some(texture_path(dir, &map.file))
-        })
+        .map(|m| [file(m, &m.kd_map), file(m, &m.d_map)])
         .collect();
-    images.prefetch(files.iter().flatten().map(PathBuf::as_path));
-    for (m, file) in mats.iter().zip(&files) {
+    images.prefetch(files.iter().flatten().flatten().map(PathBuf::as_path));
+    for (m, [kd_file, d_file]) in mats.iter().zip(&files) {
         let mut material = m.to_material();
-        if let (Some(map), Some(file)) = (&m.kd_map, file) {
-            material.kd_map = diffuse_map(b, images, map, file, &m.name);
+        if let (Some(map), Some(file)) = (&m.kd_map, kd_file) {
+            material.kd_map = texture_map(b, images, map, file, &m.name, "keeps its plain Kd");
+        }
+        if let (Some(map), Some(file)) = (&m.d_map, d_file) {
+            material.cutout = texture_map(b, images, map, file, &m.name, "stays solid")
+                .map(|tm| dissolve_cutout(map, tm));
         }
         b.add_material(material);
     }
@@ -841,22 +849,46 @@ fn add_materials(
     first
 }
 
-/// The texture of a `map_Kd` statement, read from `file` (its name
-/// resolved by [`texture_path`]), or `None` with a warning when the image cannot
-/// be used. The coordinates' `-o` and `-s` apply in the OBJ's own frame
-/// (v up), which the loader has flipped: u' = s u + o, and v' = 1 - (s (1 - v) + o).
-fn diffuse_map(
+/// The cut-out of a `map_d` statement read as `tm`: kept where the
+/// channel `-imfchan` names (`m`atte is alpha; `z`, depth, has no meaning
+/// here and reads as luminance), or else the image's alpha if it has any
+/// and its luminance if not, is at least 0.5. The scalar `d` does not
+/// scale it: exporters write `d 0` for opaque as often as for invisible.
+fn dissolve_cutout(map: &MapStatement, tm: TextureMap) -> Cutout {
+    let channel = match map.channel {
+        Some('r') => Channel::Red,
+        Some('g') => Channel::Green,
+        Some('b') => Channel::Blue,
+        Some('m') => Channel::Alpha,
+        Some(_) => Channel::Luminance,
+        None => Cutout::channel_of(&tm.texture),
+    };
+    Cutout {
+        map: Some(tm),
+        channel,
+        factor: 1.0,
+        cutoff: Cutout::DEFAULT_CUTOFF,
+    }
+}
+
+/// The texture of a `map_Kd` or `map_d` statement, read from `file` (its
+/// name resolved by [`texture_path`]), or `None` with a warning ending in
+/// `fallback` (what the material does without it) when the image cannot be
+/// used. The coordinates' `-o` and `-s` apply in the OBJ's own frame (v
+/// up), which the loader has flipped: u' = s u + o, and v' = 1 - (s (1 - v) + o).
+fn texture_map(
     b: &mut SceneBuilder,
     images: &mut ImageFiles,
     map: &MapStatement,
     file: &Path,
     material: &str,
+    fallback: &str,
 ) -> Option<TextureMap> {
     let texture = match images.get(file) {
         Ok(t) => t?,
         Err(e) => {
             b.warn(format!(
-                "{e}: material `{material}` (line {} of {}) keeps its plain Kd",
+                "{e}: material `{material}` (line {} of {}) {fallback}",
                 map.line,
                 map.library.display()
             ));

@@ -17,6 +17,7 @@ use serde::Deserialize;
 
 use super::builder::{Corners, SceneBuilder, DEFAULT_AMBIENT, MAX_TRIANGLES, NO_TRIANGLES};
 use super::images::ImageFiles;
+use crate::cutout::{Channel, Cutout};
 use crate::effects::ShadowMode;
 use crate::texture::TextureMap;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
@@ -165,6 +166,17 @@ struct MaterialEntry {
     /// `kd_texture`, read (by [`load_textures`]).
     #[serde(skip)]
     kd_map: Option<TextureMap>,
+    /// An image whose channel cuts holes where it is below
+    /// `alpha_cutoff`, relative to the scene file.
+    cutout_texture: Option<PathBuf>,
+    /// "alpha", "luminance", "red", "green" or "blue"; by default alpha if
+    /// the image has any, else luminance.
+    cutout_channel: Option<String>,
+    /// The coverage below which there is a hole (default 0.5).
+    alpha_cutoff: Option<f32>,
+    /// `cutout_texture`, read.
+    #[serde(skip)]
+    cutout: Option<Cutout>,
     ks: Option<Colour>,
     shininess: Option<f32>,
     kr: Option<Colour>,
@@ -379,11 +391,28 @@ fn validate_material(i: usize, m: &MaterialEntry) -> Result<(), String> {
     if m.name.is_empty() {
         return Err(format!("material[{i}].name must not be empty"));
     }
-    if m.kd_texture
-        .as_ref()
-        .is_some_and(|f| f.as_os_str().is_empty())
-    {
-        return Err(format!("material[{i}].kd_texture must not be empty"));
+    for (key, file) in [
+        ("kd_texture", &m.kd_texture),
+        ("cutout_texture", &m.cutout_texture),
+    ] {
+        if file.as_ref().is_some_and(|f| f.as_os_str().is_empty()) {
+            return Err(format!("material[{i}].{key} must not be empty"));
+        }
+    }
+    if m.cutout_texture.is_none() && (m.cutout_channel.is_some() || m.alpha_cutoff.is_some()) {
+        return Err(format!(
+            "material[{i}]: cutout_channel and alpha_cutoff need a cutout_texture"
+        ));
+    }
+    if let Some(c) = &m.cutout_channel {
+        cutout_channel(c).map_err(|e| format!("material[{i}].cutout_channel: {e}"))?;
+    }
+    if let Some(c) = m.alpha_cutoff {
+        if !(0.0..=1.0).contains(&c) {
+            return Err(format!(
+                "material[{i}].alpha_cutoff must be between 0 and 1, got {c}"
+            ));
+        }
     }
     for (key, value) in [("kd", m.kd), ("ks", m.ks), ("kr", m.kr)] {
         if let Some(v) = value {
@@ -634,23 +663,54 @@ fn check_placement(i: usize, e: &MeshEntry, scene: &Scene, xf: &Xform) -> Result
     ))
 }
 
-/// Reads the `kd_texture` of every `[[material]]`, each file once. The
-/// scene file names them itself, so one that cannot be read is an error
-/// (as a missing mesh file is), where a mesh's own texture costs a warning.
+/// `cutout_channel`'s value.
+fn cutout_channel(name: &str) -> Result<Channel, String> {
+    Ok(match name {
+        "alpha" => Channel::Alpha,
+        "luminance" => Channel::Luminance,
+        "red" => Channel::Red,
+        "green" => Channel::Green,
+        "blue" => Channel::Blue,
+        _ => {
+            return Err(format!(
+                "`{name}` is not one of alpha, luminance, red, green, blue"
+            ))
+        }
+    })
+}
+
+/// Reads the `kd_texture` and `cutout_texture` of every `[[material]]`,
+/// each file once. The scene file names them itself, so one that cannot be
+/// read is an error (as a missing mesh file is), where a mesh's own texture
+/// costs a warning.
 fn load_textures(
     dir: &Path,
     defs: &mut [MaterialEntry],
     images: &mut ImageFiles,
 ) -> Result<(), String> {
     for (i, def) in defs.iter_mut().enumerate() {
-        let Some(file) = &def.kd_texture else {
+        // A file that failed once has already returned its error, so
+        // `None` (failed before) is not met here.
+        let mut read = |key: &str, file: &Option<PathBuf>| -> Result<_, String> {
+            let Some(file) = file else { return Ok(None) };
+            images
+                .get(&dir.join(file))
+                .map_err(|e| format!("material[{i}].{key}: {e}"))
+        };
+        def.kd_map = read("kd_texture", &def.kd_texture)?.map(TextureMap::new);
+        let Some(texture) = read("cutout_texture", &def.cutout_texture)? else {
             continue;
         };
-        let texture = images
-            .get(&dir.join(file))
-            .map_err(|e| format!("material[{i}].kd_texture: {e}"))?;
-        // A file that failed once has already returned its error above.
-        def.kd_map = texture.map(TextureMap::new);
+        let channel = match &def.cutout_channel {
+            Some(c) => cutout_channel(c)?,
+            None => Cutout::channel_of(&texture),
+        };
+        def.cutout = Some(Cutout {
+            map: Some(TextureMap::new(texture)),
+            channel,
+            factor: 1.0,
+            cutoff: def.alpha_cutoff.unwrap_or(Cutout::DEFAULT_CUTOFF),
+        });
     }
     Ok(())
 }
@@ -661,6 +721,9 @@ fn apply_def(m: &mut Material, def: &MaterialEntry) {
     }
     if let Some(map) = &def.kd_map {
         m.kd_map = Some(map.clone());
+    }
+    if let Some(cutout) = &def.cutout {
+        m.cutout = Some(cutout.clone());
     }
     if let Some(ks) = def.ks {
         m.ks = ks.vec();
