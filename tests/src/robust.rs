@@ -238,3 +238,59 @@ pub fn shadow_errors(s: &ShadowScene, frame: &Frame, margin: f64) -> (usize, usi
     }
     (acne, leaks, checked)
 }
+
+/// Renders the scene file at `path` in process by RT, as `lmm-cli render`
+/// would; the frame and the camera it was seen through.
+pub fn render_file(path: &std::path::Path) -> (Frame, Camera) {
+    let job = RenderJob::new(path);
+    let prepared = shading::pipeline::prepare(&job).expect("prepare");
+    let vis = make_visibility(Method::Rt, &prepared).expect("visibility");
+    (
+        render_prepared(&prepared, &vis, &NoProgress).0,
+        prepared.camera,
+    )
+}
+
+/// Checks the image of a square in the plane z = 0 spanning [lo, hi] on x
+/// and y, seen from +z with y up, whose mask keeps quadrant (column,
+/// row) where `kept[row][column]` (row 0 at the top): each pixel whose ray
+/// meets the square, more than 8 % of its side from a quadrant's edge
+/// (an 8x8 mask read bilinearly blurs half a texel, 6.25 %), shows a lit
+/// surface on a kept quadrant and the black background on the others.
+pub fn assert_cut_quadrants(
+    frame: &Frame,
+    camera: &Camera,
+    (lo, hi): (f32, f32),
+    kept: [[bool; 2]; 2],
+    what: &str,
+) {
+    let mid = 0.5 * (lo + hi);
+    let margin = 0.08 * (hi - lo);
+    let mut seen = [[0; 2]; 2];
+    for y in 0..frame.height {
+        for x in 0..frame.width {
+            let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+            let p = ray.origin + ray.dir * (-ray.origin.z / ray.dir.z);
+            let away = |c: f32| [lo, mid, hi].iter().all(|e| (c - e).abs() > margin);
+            let inside = (lo..hi).contains(&p.x) && (lo..hi).contains(&p.y);
+            if !(inside && away(p.x) && away(p.y)) {
+                continue;
+            }
+            let (col, row) = (usize::from(p.x > mid), usize::from(p.y < mid));
+            let got = frame.pixels[(y * frame.width + x) as usize];
+            if kept[row][col] {
+                assert!(
+                    got.min_element() > 0.05,
+                    "{what}: ({x}, {y}) is {got}, kept"
+                );
+            } else {
+                assert_eq!(got, Vec3::ZERO, "{what}: ({x}, {y}) is a hole");
+            }
+            seen[row][col] += 1;
+        }
+    }
+    assert!(
+        seen.iter().flatten().all(|&n| n > 10),
+        "{what}: pixels per quadrant {seen:?}"
+    );
+}

@@ -860,3 +860,46 @@ fn specular_glossiness_materials_keep_their_diffuse_texture() {
     assert_eq!(map.texture.size(), (4, 2));
     assert!(s.uvs.is_some());
 }
+
+/// alphaMode MASK through the renderer: coverage is the base colour
+/// texture's alpha times the factor's, kept at or above alphaCutoff. With
+/// a factor of 0.8 and a cutoff of 0.3, alphas 255 and 100 (0.8 x 100 /
+/// 255 = 0.31) are kept and 50 and 0 are holes: the top half of the quad
+/// stays. BLEND cuts at 0.5 (0.8 x 100 / 255 < 0.5 too: the top left
+/// only), and OPAQUE ignores alpha.
+#[test]
+fn alpha_mask_cuts_the_quad_at_its_cutoff_times_the_factor() {
+    let tmp = TempDir::new("gltf-mask");
+    let (bin, accessors) = quad();
+    let alpha = [255u8, 100, 50, 0];
+    let texels: Vec<[u8; 4]> = (0..64)
+        .map(|i| alpha[usize::from(i % 8 >= 4) + 2 * usize::from(i / 8 >= 4)])
+        .map(|a| [255, 255, 255, a])
+        .collect();
+    let image = base64(&png(8, 8, &texels));
+    tmp.write(
+        "s.toml",
+        "[render]\nwidth = 40\nheight = 40\nbackground = [0.0, 0.0, 0.0]\n\
+         [camera]\neye = [0.5, 0.5, 2.0]\ntarget = [0.5, 0.5, 0.0]\nvfov = 40.0\n\
+         [[light]]\nposition = [0.5, 0.5, 2.0]\nintensity = [5.0, 5.0, 5.0]\n\
+         [[mesh]]\nfile = \"mask.gltf\"\n",
+    );
+    for (mode, kept) in [
+        (
+            r#""alphaMode": "MASK", "alphaCutoff": 0.3"#,
+            [[true, true], [false, false]],
+        ),
+        (r#""alphaMode": "BLEND""#, [[true, false], [false, false]]),
+        (r#""alphaMode": "OPAQUE""#, [[true, true], [true, true]]),
+    ] {
+        let rest = format!(
+            r#"  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0, "TEXCOORD_0": 2}}, "indices": 1, "material": 0}}]}}],
+  "materials": [{{{mode}, "pbrMetallicRoughness": {{"baseColorFactor": [1, 1, 1, 0.8], "baseColorTexture": {{"index": 0}}}}}}],
+  "textures": [{{"source": 0}}],
+  "images": [{{"uri": "data:image/png;base64,{image}"}}]"#
+        );
+        write_gltf(&tmp, "mask", &bin, &accessors, &rest);
+        let (frame, camera) = lightmesh_tests::robust::render_file(&tmp.path("s.toml"));
+        lightmesh_tests::robust::assert_cut_quadrants(&frame, &camera, (0.0, 1.0), kept, mode);
+    }
+}

@@ -368,6 +368,27 @@ mod tests {
         assert_eq!(mats[2].mirror_clamp_note(), None);
     }
 
+    /// `map_d` is read as `map_Kd` is, with `-imfchan`; a bad channel is
+    /// a problem of its line, and `map_d` is not counted among the unused
+    /// maps.
+    #[test]
+    fn map_d_takes_the_map_options_and_imfchan() {
+        let (mats, problems) = parse_mtl(
+            "newmtl a\nmap_d -imfchan g -clamp on leaf mask.png\n             newmtl b\nmap_d -imfchan q x.png\n",
+        );
+        let d = mats[0].d_map.as_ref().expect("map_d");
+        assert_eq!(
+            (d.file.to_str(), d.channel, d.clamp, d.line),
+            (Some("leaf mask.png"), Some('g'), true, 2)
+        );
+        assert!(!mats[0].other_maps && mats[0].kd_map.is_none());
+        assert!(mats[1].d_map.is_none());
+        assert_eq!(
+            problems,
+            ["line 4: map_d: -imfchan `q` is not one of r, g, b, m, l, z"]
+        );
+    }
+
     #[test]
     fn map_kd_takes_options_and_a_file_name_with_spaces() {
         let (mats, problems) = parse_mtl(

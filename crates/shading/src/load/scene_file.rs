@@ -969,6 +969,64 @@ mod tests {
         );
     }
 
+    /// `cutout_texture` with its channel and cutoff becomes the material's
+    /// cut-out (by default alpha for an image with any, luminance for one
+    /// without); impossible values are errors naming the key.
+    #[test]
+    fn cutout_texture_makes_a_cut_out_and_bad_values_are_errors() {
+        let dir = TestDir::new("cutout-texture");
+        image::GrayImage::from_pixel(4, 2, image::Luma([90]))
+            .save(dir.path("mask.png"))
+            .expect("png");
+        image::RgbaImage::from_pixel(2, 2, image::Rgba([9, 9, 9, 100]))
+            .save(dir.path("leaf.png"))
+            .expect("png");
+        let cut = |body: &str| {
+            let text = format!("[[material]]\nname = \"red\"\n{body}\n");
+            load_quad(&dir, &text).map(|s| s.materials[s.material_of[0] as usize].cutout.clone())
+        };
+        let c = cut("cutout_texture = \"mask.png\"")
+            .expect("loads")
+            .expect("cut");
+        assert_eq!(
+            (c.channel, c.cutoff, c.factor),
+            (Channel::Luminance, 0.5, 1.0)
+        );
+        assert_eq!(c.map.expect("map").texture.size(), (4, 2));
+        let c = cut("cutout_texture = \"leaf.png\"\nalpha_cutoff = 0.25").expect("loads");
+        assert_eq!(
+            c.map(|c| (c.channel, c.cutoff)),
+            Some((Channel::Alpha, 0.25))
+        );
+        let c = cut("cutout_texture = \"leaf.png\"\ncutout_channel = \"green\"").expect("loads");
+        assert_eq!(c.map(|c| c.channel), Some(Channel::Green));
+        for (body, want) in [
+            (
+                "cutout_texture = \"\"",
+                "material[0].cutout_texture must not be empty",
+            ),
+            (
+                "alpha_cutoff = 0.5",
+                "material[0]: cutout_channel and alpha_cutoff need a cutout_texture",
+            ),
+            (
+                "cutout_texture = \"leaf.png\"\nalpha_cutoff = 1.5",
+                "material[0].alpha_cutoff must be between 0 and 1, got 1.5",
+            ),
+            (
+                "cutout_texture = \"leaf.png\"\ncutout_channel = \"matte\"",
+                "material[0].cutout_channel: `matte` is not one of",
+            ),
+            (
+                "cutout_texture = \"gone.png\"",
+                "material[0].cutout_texture",
+            ),
+        ] {
+            let e = cut(body).expect_err(body);
+            assert!(e.contains(want), "{body}: {e}");
+        }
+    }
+
     /// `kd_texture` is read relative to the scene file and shared by the
     /// materials that name it; one that cannot be read is an error naming
     /// the key and the file (the user wrote it, unlike a mesh's own maps).
