@@ -19,7 +19,7 @@ use geometry::{Aabb, Camera, Cutouts, PackedTriangle, Ray, Triangles, Watertight
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::{kept, Hit};
+use crate::Hit;
 
 /// The tiles of a render: `[x0, x1) x [y0, y1)` in full-image pixels, cut
 /// into squares of side `tile` from `(x0, y0)` (the last row and column
@@ -248,8 +248,14 @@ impl TileBins {
         // rounded onto the next pixel's edge takes that pixel's tile,
         // whose bin holds every triangle its rays may hit.
         let bin = self.bins.bin(x as u32, y as u32)?;
+        // Holes out of line, and before the ray's setup: tested in this
+        // loop, even never, or with the setup passed on by reference, they
+        // cost 30 to 50 instructions a camera ray (callgrind, child park),
+        // the setup then kept in memory rather than in registers.
+        if let Some(c) = self.cutouts.as_deref() {
+            return Some(self.nearest_cut(bin, ray, x, y, c));
+        }
         let w = WatertightRay::new(ray);
-        let cut = self.cutouts.as_deref();
         let mut best: Option<Hit> = None;
         for e in bin {
             // A triangle starting beyond the best hit cannot beat it or tie.
@@ -259,12 +265,33 @@ impl TileBins {
             if !e.may_contain(x, y) {
                 continue;
             }
-            let hit = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY);
-            if let Some(h) = hit.filter(|h| kept(cut, e.prim, h)) {
+            if let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY) {
                 Hit::keep_nearest(&mut best, h, e.prim);
             }
         }
         Some(best)
+    }
+
+    /// [`Self::nearest`]'s walk of `bin` for triangles with holes `cut`
+    /// (cold: so that the plain walk is laid out as the likely path).
+    #[cold]
+    #[inline(never)]
+    fn nearest_cut(&self, bin: &[Entry], ray: &Ray, x: f32, y: f32, cut: &Cutouts) -> Option<Hit> {
+        let w = WatertightRay::new(ray);
+        let mut best: Option<Hit> = None;
+        for e in bin {
+            if best.is_some_and(|b| e.lb > b.t) {
+                break;
+            }
+            if !e.may_contain(x, y) {
+                continue;
+            }
+            let hit = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY);
+            if let Some(h) = hit.filter(|h| cut.keeps(e.prim, h.u, h.v)) {
+                Hit::keep_nearest(&mut best, h, e.prim);
+            }
+        }
+        best
     }
 
     /// Triangle references over all bins.

@@ -1522,8 +1522,8 @@ fn unread_textures(m: &gltf::Material) -> [bool; 4] {
 }
 
 /// Warns of what the materials ask for that formula (1) has no term for:
-/// textures other than base colour (their factors are used), alpha,
-/// transparency and emission.
+/// textures other than base colour (their factors are used), blending
+/// (rendered as a cut-out) and emission.
 fn warn_ignored_material_features(b: &mut SceneBuilder, doc: &gltf::Document) {
     let mut seen = [false; 4];
     let mut unused = 0;
