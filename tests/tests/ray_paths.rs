@@ -109,14 +109,16 @@ fn the_shipped_scenes_render_the_same_through_the_bins() {
         "scenes/spot.toml",
         "scenes/paper/gazebo.toml",
         "scenes/box/Box.glb",
+        "scenes/foliage.toml",
     ] {
         light_binned += usize::from(assert_same_image(&job(workspace(scene), (72, 54))));
     }
     // The cow has too many triangles for so few pixels to pay for bins,
     // and nothing can shadow the box (the plan proves its light
-    // unoccluded), so neither gets them.
+    // unoccluded), so neither gets them; the foliage's cut-out leaves go
+    // through them with their holes.
     assert_eq!(
-        light_binned, 2,
+        light_binned, 3,
         "the light bins were not built exactly where they pay"
     );
 }
