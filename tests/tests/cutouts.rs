@@ -427,7 +427,7 @@ fn a_cut_out_solid_is_open_and_closed_again_with_cutouts_off() {
     assert_eq!(cut.open_objects, vec!["cage".to_string()]);
     assert_eq!(solid.closed, vec![true, true]);
     assert!(cut.describe(&s, Some("lmm")).iter().any(
-        |l| l == "cut-outs: 12 triangles of 1 masked materials (every ray passes their holes)"
+        |l| l == "cut-outs: 12 triangles of 1 masked materials, 16 bytes of masks (every ray passes their holes)"
     ));
 }
 
@@ -523,4 +523,41 @@ fn mtl_map_d_cuts_by_brightness_alpha_or_the_channel_named() {
             statement,
         );
     }
+}
+
+/// Where a mask cannot be read, or the mesh has no texture coordinates to
+/// read it at, the surface stays solid, and the loss of a mask is said for
+/// each material that loses it: a sprite whose corner texel is
+/// transparent must not remove a whole object that has no coordinates.
+#[test]
+fn without_coordinates_or_a_readable_mask_the_surface_stays_solid() {
+    let tmp = lightmesh_tests::TempDir::new("map-d-solid");
+    tmp.write(
+        "sq.obj",
+        "mtllib sq.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nusemtl m\nf 1 2 3 4\n",
+    );
+    let a = |alpha: u8| [255, 255, 255, alpha];
+    tmp.write("sprite.png", png([a(0), a(255), a(255), a(255)]));
+    tmp.write(
+        "sq.mtl",
+        "newmtl m\nKd 0.8 0.8 0.8\nmap_Kd sprite.png\nmap_d sprite.png\n",
+    );
+    let path = tmp.write("s.toml", file_scene("sq.obj"));
+    let s = shading::load_scene(&path).expect("loads");
+    assert!(s.uvs.is_none());
+    let (frame, camera) = lightmesh_tests::robust::render_file(&path);
+    let all = [[true, true], [true, true]];
+    lightmesh_tests::robust::assert_cut_quadrants(&frame, &camera, (-1.0, 1.0), all, "no vt");
+    // A mask file that is not there: one warning for the file's colour
+    // map, one for the cut-out it loses.
+    tmp.write("sq.mtl", "newmtl m\nmap_Kd gone.png\nmap_d gone.png\n");
+    let s = shading::load_scene(&path).expect("loads");
+    let w = s.warnings.join("\n");
+    assert!(w.contains("keeps its plain Kd"), "{w}");
+    assert!(
+        w.contains("gone.png: cannot be read (see above): material `m` (line 3 of"),
+        "{w}"
+    );
+    assert!(w.contains("stays solid (its map_d cut-out is lost)"), "{w}");
+    assert!(s.materials.iter().all(|m| m.cutout.is_none()));
 }

@@ -891,8 +891,8 @@ fn an_obj_naming_its_library_after_its_first_usemtl_keeps_the_material() {
     }
 }
 
-/// Glass and lamps render as opaque (or cut-out) and unlit surfaces; the
-/// loaders say so (glTF BLEND and emission, MTL `d`, `Tr` and `Ke`).
+/// Glass and lamps render as opaque, unlit surfaces; the loaders say so
+/// (glTF BLEND without a texture and emission, MTL `d`, `Tr` and `Ke`).
 #[test]
 fn transparent_and_emissive_materials_are_warned_about() {
     let tmp = TempDir::new("unrendered");
@@ -909,15 +909,17 @@ fn transparent_and_emissive_materials_are_warned_about() {
         "m.obj",
         "mtllib m.mtl\nusemtl glass\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
     );
-    for (path, transparent) in [
-        (
-            write_triangle_gltf(&tmp, "m", gltf),
-            "1 materials have alphaMode BLEND: rendered as cut-outs at alpha 0.5",
-        ),
-        (obj, "1 materials are transparent"),
-    ] {
-        let w = load_scene(&path).expect("loads").warnings.join("\n");
-        assert!(w.contains(transparent), "{}: {w}", path.display());
+    // A BLEND material without a texture (glass) has no shape to cut out:
+    // it renders opaque, as MTL's `d` does.
+    for path in [write_triangle_gltf(&tmp, "m", gltf), obj] {
+        let s = load_scene(&path).expect("loads");
+        assert!(s.materials.iter().all(|m| m.cutout.is_none()));
+        let w = s.warnings.join("\n");
+        assert!(
+            w.contains("1 materials are transparent"),
+            "{}: {w}",
+            path.display()
+        );
         assert!(
             w.contains("1 materials are emissive"),
             "{}: {w}",

@@ -22,7 +22,7 @@ use glam::Vec2;
 
 use crate::effects::EffectsPlan;
 use crate::texture::{Filter, Texture, TextureMap};
-use crate::Scene;
+use crate::{Material, Scene};
 
 /// Which channel of an image is the coverage.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -80,31 +80,67 @@ impl Cutout {
         255.0 * self.cutoff / self.factor
     }
 
-    /// Whether the cut removes nothing anywhere, so that no triangle needs
-    /// a test: a threshold at or below 0, or a constant coverage above it.
-    pub fn cuts_nothing(&self) -> bool {
-        let t = self.threshold();
-        t <= 0.0 || (self.map.is_none() && t <= 255.0)
+    /// The map the cut reads: none in a scene without texture coordinates
+    /// (`textured` false), where the colour reads none either (a sprite's
+    /// transparent corner texel would otherwise remove the whole object).
+    fn map_read(&self, textured: bool) -> Option<&TextureMap> {
+        self.map.as_ref().filter(|_| textured)
     }
+
+    /// Whether the cut removes nothing anywhere, so that no triangle needs
+    /// a test: a threshold at or below 0, or a constant coverage (no map
+    /// read) at or above it.
+    pub fn cuts_nothing(&self, textured: bool) -> bool {
+        let t = self.threshold();
+        t <= 0.0 || (self.map_read(textured).is_none() && t <= 255.0)
+    }
+
+    /// The mask image the cut reads, if any, as a key for counting
+    /// distinct masks, with its bytes.
+    pub fn mask_read(&self, textured: bool) -> Option<(*const Texture, Channel, usize)> {
+        let map = self.map_read(textured)?;
+        let (w, h) = map.texture.size();
+        Some((
+            Arc::as_ptr(&map.texture),
+            self.channel,
+            w as usize * h as usize,
+        ))
+    }
+}
+
+/// `material`'s cut-out if it removes something, in a scene with texture
+/// coordinates (`textured`) or without.
+pub fn cutting(material: &Material, textured: bool) -> Option<&Cutout> {
+    material
+        .cutout
+        .as_ref()
+        .filter(|c| !c.cuts_nothing(textured))
 }
 
 /// The holes of every triangle whose material has a cut-out (that cuts
 /// something), or `None` when there is none. A triangle without texture
-/// coordinates reads the image at (0, 0) all over, as its colour does.
+/// coordinates, in a scene with some, reads the image at (0, 0) all over,
+/// as its colour does.
 pub fn scene_cutouts(scene: &Scene) -> Option<Cutouts> {
+    let textured = scene.uvs.is_some();
+    let cuts = |m| cutting(m, textured);
+    if !scene.materials.iter().any(|m| cuts(m).is_some()) {
+        return None;
+    }
     let _span = tracing::info_span!("cutouts").entered();
     let mut cutouts = Cutouts::new(scene.triangles.len());
     let mut images = ImageCache::default();
-    let maps: Vec<Option<(u32, &Cutout)>> = scene
+    let maps: Vec<Option<(u32, Option<&TextureMap>)>> = scene
         .materials
         .iter()
         .map(|m| {
-            let c = m.cutout.as_ref().filter(|c| !c.cuts_nothing())?;
-            let map = match &c.map {
-                Some(map) => CutoutMap {
-                    image: images.get(&map.texture, c.channel),
-                    wrap: map.wrap,
-                    nearest: map.magnify == Filter::Nearest,
+            let c = cuts(m)?;
+            let tm = c.map_read(textured);
+            let map = match tm {
+                Some(tm) => CutoutMap {
+                    image: images.get(&tm.texture, c.channel),
+                    wrap: tm.wrap,
+                    nearest: tm.magnify == Filter::Nearest,
                     threshold: c.threshold(),
                 },
                 None => CutoutMap {
@@ -114,14 +150,11 @@ pub fn scene_cutouts(scene: &Scene) -> Option<Cutouts> {
                     threshold: f32::INFINITY,
                 },
             };
-            Some((cutouts.add_map(map), c))
+            Some((cutouts.add_map(map), tm))
         })
         .collect();
-    if maps.iter().all(Option::is_none) {
-        return None;
-    }
     for (t, &m) in scene.material_of.iter().enumerate() {
-        let Some(Some((map, c))) = maps.get(m as usize) else {
+        let Some(Some((map, tm))) = maps.get(m as usize) else {
             continue;
         };
         let uv = scene
@@ -130,7 +163,7 @@ pub fn scene_cutouts(scene: &Scene) -> Option<Cutouts> {
             .and_then(|uvs| uvs.get(t))
             .copied()
             .unwrap_or([Vec2::ZERO; 3]);
-        let uv = match &c.map {
+        let uv = match tm {
             Some(tm) => uv.map(|p| tm.transform.transform_point2(p)),
             None => uv,
         };
@@ -143,7 +176,10 @@ pub fn scene_cutouts(scene: &Scene) -> Option<Cutouts> {
 /// its cut-outs when the plan cuts them (not under `cutouts=off`).
 pub fn ray_triangles(scene: &Scene, plan: &EffectsPlan) -> Triangles {
     let triangles = scene.triangles.clone();
-    match scene_cutouts(scene).filter(|_| plan.cutouts) {
+    if !plan.cutouts {
+        return triangles;
+    }
+    match scene_cutouts(scene) {
         Some(cutouts) => triangles.with_cutouts(cutouts),
         None => triangles,
     }
@@ -197,9 +233,13 @@ mod tests {
 
     #[test]
     fn constant_coverage_cuts_all_or_nothing() {
-        assert!(cut(0.6, 0.5, false).cuts_nothing());
-        assert!(!cut(0.4, 0.5, false).cuts_nothing());
-        assert!(cut(0.4, 0.0, true).cuts_nothing());
-        assert!(!cut(1.0, 0.5, true).cuts_nothing());
+        assert!(cut(0.6, 0.5, false).cuts_nothing(true));
+        assert!(!cut(0.4, 0.5, false).cuts_nothing(true));
+        assert!(cut(0.4, 0.0, true).cuts_nothing(true));
+        assert!(!cut(1.0, 0.5, true).cuts_nothing(true));
+        // Without texture coordinates in the scene the map is not read:
+        // the factor's alpha alone decides.
+        assert!(cut(1.0, 0.5, true).cuts_nothing(false));
+        assert!(!cut(0.4, 0.5, true).cuts_nothing(false));
     }
 }

@@ -118,9 +118,14 @@ pub struct EffectsPlan {
     /// Whether rays pass through cut-outs' holes: some triangle's material
     /// has a cut-out that removes something, and `cutouts=off` is not set.
     pub cutouts: bool,
-    /// Triangles whose material has such a cut-out, and those materials.
+    /// Per object: whether rays pass holes in it (it has a masked
+    /// triangle, and the cut-outs are on).
+    pub cut_objects: Vec<bool>,
+    /// Triangles whose material has such a cut-out, those materials, and
+    /// the bytes of the distinct mask channels they read.
     pub cutout_triangles: usize,
     pub cutout_materials: usize,
+    pub cutout_mask_bytes: usize,
     /// Whether any triangle reads a texture: a material of its has one
     /// and the triangle has texture coordinates.
     pub textures_sampled: bool,
@@ -227,8 +232,10 @@ impl EffectsPlan {
                 "cutouts=off, rendered solid"
             };
             lines.push(format!(
-                "cut-outs: {} triangles of {} masked materials ({state})",
-                self.cutout_triangles, self.cutout_materials
+                "cut-outs: {} triangles of {} masked materials, {} of masks ({state})",
+                self.cutout_triangles,
+                self.cutout_materials,
+                byte_size(self.cutout_mask_bytes)
             ));
         }
         if self.coloured_triangles > 0 {
@@ -243,16 +250,10 @@ impl EffectsPlan {
 
     fn describe_textures(&self, scene: &Scene) -> String {
         if self.textures_sampled {
-            // A palette texture takes bytes or KiB, a photograph MiBs.
-            let bytes = self.texture_bytes;
-            let size = match bytes {
-                0..1024 => format!("{bytes} bytes"),
-                1024..1_048_576 => format!("{:.1} KiB", bytes as f64 / 1024.0),
-                _ => format!("{:.1} MiB", bytes as f64 / 1_048_576.0),
-            };
             return format!(
-                "textures: {} sampled ({size} with their mip levels)",
-                self.textures
+                "textures: {} sampled ({} with their mip levels)",
+                self.textures,
+                byte_size(self.texture_bytes)
             );
         }
         let why = if self.textures > 0 {
@@ -263,6 +264,15 @@ impl EffectsPlan {
             "no material has one"
         };
         format!("textures: none sampled ({why})")
+    }
+}
+
+/// A palette texture takes bytes or KiB, a photograph MiBs.
+fn byte_size(bytes: usize) -> String {
+    match bytes {
+        0..1024 => format!("{bytes} bytes"),
+        1024..1_048_576 => format!("{:.1} KiB", bytes as f64 / 1024.0),
+        _ => format!("{:.1} MiB", bytes as f64 / 1_048_576.0),
     }
 }
 
@@ -296,13 +306,14 @@ pub fn plan_effects(
             resolve(asked, method_soft)
         })
         .collect();
-    let (cutout_triangles, cut_objects, cutout_materials) = cutout_use(scene);
-    let cutouts = cutout_triangles > 0 && forced.cutouts != Some(false);
+    let cut = cutout_use(scene);
+    let cutouts = cut.triangles > 0 && forced.cutouts != Some(false);
+    let cut_objects: Vec<bool> = cut.objects.iter().map(|&c| c && cutouts).collect();
     let closed: Vec<bool> = scene
         .objects
         .iter()
         .zip(&cut_objects)
-        .map(|(o, &cut)| o.closed.is_closed() && !(cutouts && cut))
+        .map(|(o, &cut)| o.closed.is_closed() && !cut)
         .collect();
     let may_be_shadowed = if forced.no_occluder_proof {
         vec![vec![true; scene.lights.len()]; scene.objects.len()]
@@ -357,9 +368,11 @@ pub fn plan_effects(
             .map(|(o, _)| o.name.clone())
             .collect(),
         closed,
+        cut_objects,
         cutouts,
-        cutout_triangles,
-        cutout_materials,
+        cutout_triangles: cut.triangles,
+        cutout_materials: cut.materials,
+        cutout_mask_bytes: cut.mask_bytes,
         textures_sampled: textures > 0 && forced.textures != Some(false),
         textures,
         texture_bytes,
@@ -367,13 +380,23 @@ pub fn plan_effects(
     }
 }
 
-/// The triangles whose material has a cut-out that removes something,
-/// whether each object has one, and how many such materials they use.
-fn cutout_use(scene: &Scene) -> (usize, Vec<bool>, usize) {
+/// What the scene's cut-outs that remove something amount to.
+struct CutoutUse {
+    triangles: usize,
+    /// Per object: whether it has such a triangle.
+    objects: Vec<bool>,
+    materials: usize,
+    /// The distinct mask channels they read, a byte a texel.
+    mask_bytes: usize,
+}
+
+fn cutout_use(scene: &Scene) -> CutoutUse {
+    let textured = scene.uvs.is_some();
+    let cutout = |m| crate::cutout::cutting(m, textured);
     let cuts: Vec<bool> = scene
         .materials
         .iter()
-        .map(|m| m.cutout.as_ref().is_some_and(|c| !c.cuts_nothing()))
+        .map(|m| cutout(m).is_some())
         .collect();
     let cut = |t: u32| cuts[scene.material_of[t as usize] as usize];
     let triangles = (0..scene.triangles.len() as u32)
@@ -388,7 +411,20 @@ fn cutout_use(scene: &Scene) -> (usize, Vec<bool>, usize) {
     for &m in &scene.material_of {
         used[m as usize] |= cuts[m as usize];
     }
-    (triangles, objects, used.iter().filter(|&&u| u).count())
+    let mut masks = Vec::new();
+    for (m, _) in scene.materials.iter().zip(&used).filter(|(_, &u)| u) {
+        if let Some(mask) = cutout(m).and_then(|c| c.mask_read(textured)) {
+            if !masks.contains(&mask) {
+                masks.push(mask);
+            }
+        }
+    }
+    CutoutUse {
+        triangles,
+        objects,
+        materials: used.iter().filter(|&&u| u).count(),
+        mask_bytes: masks.iter().map(|m| m.2).sum(),
+    }
 }
 
 /// Triangles whose vertex colours are not all white (white changes

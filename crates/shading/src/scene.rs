@@ -16,8 +16,9 @@ pub struct Material {
     /// Diffuse reflectance k_d, linear RGB.
     pub kd: Vec3,
     /// A texture k_d is multiplied by, read at the triangle's texture
-    /// coordinates (glTF's base colour texture, MTL's `map_Kd`). Triangles
-    /// without coordinates read none of it.
+    /// coordinates (glTF's base colour texture, MTL's `map_Kd`). In a
+    /// scene without any coordinates it is not read; a triangle without
+    /// them in a scene with some reads it at (0, 0).
     pub kd_map: Option<TextureMap>,
     /// Where the surface is not there (an alpha mask): a hole every ray
     /// passes through.

@@ -308,7 +308,7 @@ impl SceneBuilder {
     }
 
     /// Warns of the materials whose transparency or emission the renderer
-    /// ignores (both loaders find them in their own terms).
+    /// ignores (each loader counts them in its own terms).
     pub(crate) fn warn_unrendered(&mut self, transparent: usize, emissive: usize) {
         if transparent > 0 {
             self.warn(format!(

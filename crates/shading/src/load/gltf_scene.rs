@@ -1081,7 +1081,7 @@ impl Walk<'_, '_> {
             Ok(image) => image?,
             Err(why) => {
                 self.b.warn(format!(
-                    "{why}: its materials keep their base colour factor"
+                    "{why}: its materials keep their base colour factor (a masked one is cut by the factor's alpha alone)"
                 ));
                 return None;
             }
@@ -1422,15 +1422,17 @@ fn pbr_to_material(m: &gltf::Material, index: usize, kd_map: Option<TextureMap>)
 }
 
 /// The cut-out of a material whose `alphaMode` is MASK (at its
-/// `alphaCutoff`, 0.5 by default) or BLEND (at 0.5: no partial
-/// transparency, which the loader warns of): coverage is the diffuse
-/// texture's alpha (`kd_map`, the one k_d reads, with its sampler and
-/// transform) times the factor's. An OPAQUE material ignores alpha, as the
-/// specification says.
+/// `alphaCutoff`, 0.5 by default) or BLEND with a diffuse texture (at 0.5:
+/// no partial transparency, which the loader warns of): coverage is the
+/// diffuse texture's alpha (`kd_map`, the one k_d reads, with its sampler
+/// and transform) times the factor's. An OPAQUE material ignores alpha, as
+/// the specification says; a BLEND one without a texture (a glass pane)
+/// has no shape to cut, and renders opaque, with the loader's warning.
 fn cutout(m: &gltf::Material, kd_map: Option<&TextureMap>) -> Option<Cutout> {
     let cutoff = match m.alpha_mode() {
         AlphaMode::Opaque => return None,
         AlphaMode::Mask => m.alpha_cutoff().unwrap_or(Cutout::DEFAULT_CUTOFF),
+        AlphaMode::Blend if kd_map.is_none() => return None,
         AlphaMode::Blend => Cutout::DEFAULT_CUTOFF,
     };
     let factor = match m.pbr_specular_glossiness() {
@@ -1546,20 +1548,24 @@ fn warn_ignored_material_features(b: &mut SceneBuilder, doc: &gltf::Document) {
             named.join(", ")
         ));
     }
-    let blended = doc
-        .materials()
-        .filter(|m| m.alpha_mode() == AlphaMode::Blend)
-        .count();
-    if blended > 0 {
+    let blend = |textured: bool| {
+        doc.materials()
+            .filter(|m| {
+                m.alpha_mode() == AlphaMode::Blend && diffuse_texture(m).is_some() == textured
+            })
+            .count()
+    };
+    let (cut, glass) = (blend(true), blend(false));
+    if cut > 0 {
         b.warn(format!(
-            "{blended} materials have alphaMode BLEND: rendered as cut-outs at alpha 0.5 (no partial transparency)"
+            "{cut} materials have alphaMode BLEND with a texture: rendered as cut-outs at alpha 0.5 (no partial transparency)"
         ));
     }
     let emissive = doc
         .materials()
         .filter(|m| m.emissive_factor().iter().any(|&e| e > 0.0))
         .count();
-    b.warn_unrendered(0, emissive);
+    b.warn_unrendered(glass, emissive);
 }
 
 #[cfg(test)]

@@ -87,7 +87,7 @@ pub(crate) fn parse_mtl(text: &str) -> (Vec<MtlMaterial>, Vec<String>) {
             continue;
         };
         if key == "map_Kd" || key == "map_d" {
-            match parse_map(line, &rest) {
+            match parse_map(line, &rest, key == "map_d") {
                 Ok(map) => {
                     let map = Some(MapStatement { line: no, ..map });
                     if key == "map_Kd" {
@@ -151,8 +151,9 @@ fn option_arity(option: &str) -> Option<std::ops::RangeInclusive<usize>> {
 
 /// The file and options of a map statement's arguments (its line and
 /// library left for the caller). Options come first; the rest of the
-/// statement is the file name, spaces included.
-fn parse_map(line: &str, args: &[&str]) -> Result<MapStatement, String> {
+/// statement is the file name, spaces included. `-imfchan` is read for a
+/// `scalar` map (`map_d`) and skipped for a colour one, as the others are.
+fn parse_map(line: &str, args: &[&str], scalar: bool) -> Result<MapStatement, String> {
     let (mut offset, mut scale, mut clamp) = (Vec2::ZERO, Vec2::ONE, false);
     let mut channel = None;
     let mut i = 0;
@@ -192,7 +193,7 @@ fn parse_map(line: &str, args: &[&str]) -> Result<MapStatement, String> {
                 }
             }
             "-clamp" => clamp = values[0] == "on",
-            "-imfchan" => match values[0] {
+            "-imfchan" if scalar => match values[0] {
                 c @ ("r" | "g" | "b" | "m" | "l" | "z") => channel = c.chars().next(),
                 c => return Err(format!("-imfchan `{c}` is not one of r, g, b, m, l, z")),
             },
@@ -387,6 +388,11 @@ mod tests {
             problems,
             ["line 4: map_d: -imfchan `q` is not one of r, g, b, m, l, z"]
         );
+        // A colour map skips it, whatever its value, as the other options.
+        let (mats, problems) = parse_mtl("newmtl a\nmap_Kd -imfchan R leaf.png\n");
+        assert!(problems.is_empty(), "{problems:?}");
+        let kd = mats[0].kd_map.as_ref().expect("map_Kd kept");
+        assert_eq!((kd.file.to_str(), kd.channel), (Some("leaf.png"), None));
     }
 
     #[test]

@@ -821,10 +821,10 @@ fn add_materials(
     for (m, [kd_file, d_file]) in mats.iter().zip(&files) {
         let mut material = m.to_material();
         if let (Some(map), Some(file)) = (&m.kd_map, kd_file) {
-            material.kd_map = texture_map(b, images, map, file, &m.name, "keeps its plain Kd");
+            material.kd_map = texture_map(b, images, map, file, &m.name, MapUse::Colour);
         }
         if let (Some(map), Some(file)) = (&m.d_map, d_file) {
-            material.cutout = texture_map(b, images, map, file, &m.name, "stays solid")
+            material.cutout = texture_map(b, images, map, file, &m.name, MapUse::Cutout)
                 .map(|tm| dissolve_cutout(map, tm));
         }
         b.add_material(material);
@@ -847,6 +847,25 @@ fn add_materials(
         ));
     }
     first
+}
+
+/// What a map statement gives its material.
+#[derive(Clone, Copy, PartialEq)]
+enum MapUse {
+    /// `map_Kd`: the colour.
+    Colour,
+    /// `map_d`: the cut-out.
+    Cutout,
+}
+
+impl MapUse {
+    /// What the material does without it.
+    fn fallback(self) -> &'static str {
+        match self {
+            MapUse::Colour => "keeps its plain Kd",
+            MapUse::Cutout => "stays solid (its map_d cut-out is lost)",
+        }
+    }
 }
 
 /// The cut-out of a `map_d` statement read as `tm`: kept where the
@@ -873,8 +892,7 @@ fn dissolve_cutout(map: &MapStatement, tm: TextureMap) -> Cutout {
 
 /// The texture of a `map_Kd` or `map_d` statement, read from `file` (its
 /// name resolved by [`texture_path`]), or `None` with a warning ending in
-/// `fallback` (what the material does without it) when the image cannot be
-/// used. The coordinates' `-o` and `-s` apply in the OBJ's own frame (v
+/// what the material does without it when the image cannot be used. The coordinates' `-o` and `-s` apply in the OBJ's own frame (v
 /// up), which the loader has flipped: u' = s u + o, and v' = 1 - (s (1 - v) + o).
 fn texture_map(
     b: &mut SceneBuilder,
@@ -882,16 +900,25 @@ fn texture_map(
     map: &MapStatement,
     file: &Path,
     material: &str,
-    fallback: &str,
+    role: MapUse,
 ) -> Option<TextureMap> {
+    let fallback = role.fallback();
+    let at = |map: &MapStatement| format!("(line {} of {})", map.line, map.library.display());
     let texture = match images.get(file) {
-        Ok(t) => t?,
-        Err(e) => {
+        Ok(Some(t)) => t,
+        // Said once for the file; a lost cut-out changes the geometry, so
+        // each material that loses one says so too.
+        Ok(None) if role == MapUse::Cutout => {
             b.warn(format!(
-                "{e}: material `{material}` (line {} of {}) {fallback}",
-                map.line,
-                map.library.display()
+                "{}: cannot be read (see above): material `{material}` {} {fallback}",
+                file.display(),
+                at(map)
             ));
+            return None;
+        }
+        Ok(None) => return None,
+        Err(e) => {
+            b.warn(format!("{e}: material `{material}` {} {fallback}", at(map)));
             return None;
         }
     };
