@@ -115,14 +115,6 @@ impl AlphaImage {
         }
     }
 
-    pub fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
-    }
-
-    pub fn bytes(&self) -> usize {
-        self.values.len()
-    }
-
     #[inline]
     fn at(&self, x: u32, y: u32) -> f32 {
         f32::from(self.values[(y * self.width + x) as usize])
@@ -221,20 +213,6 @@ impl Cutouts {
     /// Triangles with a mask.
     pub fn masked(&self) -> usize {
         self.corners.len()
-    }
-
-    /// Bytes held, the images counted once each.
-    pub fn bytes(&self) -> usize {
-        let mut seen: Vec<*const AlphaImage> = Vec::new();
-        let mut images = 0;
-        for m in &self.maps {
-            let p = Arc::as_ptr(&m.image);
-            if !seen.contains(&p) {
-                seen.push(p);
-                images += m.image.bytes();
-            }
-        }
-        images + self.slot.len() * 4 + self.corners.len() * std::mem::size_of::<([Vec2; 3], u32)>()
     }
 
     /// Whether triangle `prim` has a mask (a hit on any other is kept
