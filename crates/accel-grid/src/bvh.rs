@@ -19,7 +19,7 @@ use geometry::{Aabb, PackedTriangle, Ray, Triangles, Vec3, WatertightRay};
 use glam::{Vec3A, Vec4};
 
 use crate::cells::{check_input, grid_bounds};
-use crate::{kept, AccelError, AccelStats, Accelerator, Crossing, Hit};
+use crate::{with_holes, AccelError, AccelStats, Accelerator, Crossing, Hit, Holes};
 
 /// Centroid bins per axis of the SAH split search.
 const BINS: usize = 16;
@@ -259,14 +259,11 @@ impl Bvh {
     }
 }
 
-impl Accelerator for Bvh {
-    fn triangles(&self) -> &Triangles {
-        &self.tris
-    }
-
-    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+impl Bvh {
+    /// [`Accelerator::intersect`] with the hole test `holes`.
+    #[inline(always)]
+    fn nearest<H: Holes>(&self, ray: &Ray, t_min: f32, t_max: f32, holes: H) -> Option<Hit> {
         let w = WatertightRay::new(ray);
-        let cut = self.tris.cutouts();
         let best = std::cell::Cell::new(None::<Hit>);
         // Inclusive of the best t: a tie with a smaller id must still be
         // found, as brute force (which tests in id order) finds it.
@@ -277,7 +274,7 @@ impl Accelerator for Bvh {
                 // The full range, as in the grids: the test rejects a
                 // farther t only after its edge functions anyway.
                 let hit = w.intersect_packed(&self.packed[i], t_min, t_max);
-                if let Some(h) = hit.filter(|h| kept(cut, self.ids[i], h)) {
+                if let Some(h) = hit.filter(|h| holes.keeps(self.ids[i], h)) {
                     Hit::keep_nearest(&mut b, h, self.ids[i]);
                 }
             }
@@ -287,9 +284,10 @@ impl Accelerator for Bvh {
         best.get()
     }
 
-    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+    /// [`Accelerator::occluded`] with the hole test `holes`.
+    #[inline(always)]
+    fn any_hit<H: Holes>(&self, ray: &Ray, t_min: f32, t_max: f32, holes: H) -> bool {
         let w = WatertightRay::new(ray);
-        let cut = self.tris.cutouts();
         let mut found = false;
         self.walk::<false>(
             ray,
@@ -297,7 +295,7 @@ impl Accelerator for Bvh {
             || t_max,
             |first, count| {
                 found = (first..first + count)
-                    .any(|i| w.blocks(&self.packed[i], self.ids[i], cut, t_min, t_max));
+                    .any(|i| holes.blocks(&w, &self.packed[i], self.ids[i], t_min, t_max));
                 if found {
                     std::ops::ControlFlow::Break(())
                 } else {
@@ -306,6 +304,22 @@ impl Accelerator for Bvh {
             },
         );
         found
+    }
+}
+
+impl Accelerator for Bvh {
+    fn triangles(&self) -> &Triangles {
+        &self.tris
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        with_holes!(self.tris.cutouts(), |holes| self
+            .nearest(ray, t_min, t_max, holes))
+    }
+
+    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        with_holes!(self.tris.cutouts(), |holes| self
+            .any_hit(ray, t_min, t_max, holes))
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {

@@ -64,7 +64,7 @@ pub use uniform::UniformGrid;
 
 pub use geometry::{Crossing, Side};
 
-use geometry::{Cutouts, Ray, TriHit, Triangles, Vec3};
+use geometry::{Cutouts, PackedTriangle, Ray, TriHit, Triangles, Vec3, WatertightRay};
 
 /// The nearest hit found on a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,6 +105,61 @@ impl Hit {
 pub(crate) fn kept(cut: Option<&Cutouts>, prim: u32, h: &TriHit) -> bool {
     cut.is_none_or(|c| c.keeps(prim, h.u, h.v))
 }
+
+/// The hole test of a query, as a type: [`Solid`] for triangles without
+/// holes, so that their loops are compiled as if holes did not exist (a
+/// test of an `Option` in the grids' loops, never taken, cost 2 to 4 % of
+/// a render), and `&Cutouts` for the others. [`with_holes!`] picks one.
+pub(crate) trait Holes: Copy {
+    fn keeps(self, prim: u32, h: &TriHit) -> bool;
+    fn blocks(self, w: &WatertightRay, tri: &PackedTriangle, prim: u32, t0: f32, t1: f32) -> bool;
+}
+
+/// No triangle has a hole.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Solid;
+
+impl Holes for Solid {
+    #[inline(always)]
+    fn keeps(self, _: u32, _: &TriHit) -> bool {
+        true
+    }
+
+    #[inline(always)]
+    fn blocks(self, w: &WatertightRay, tri: &PackedTriangle, _: u32, t0: f32, t1: f32) -> bool {
+        w.hits_packed(tri, t0, t1)
+    }
+}
+
+impl Holes for &Cutouts {
+    #[inline(always)]
+    fn keeps(self, prim: u32, h: &TriHit) -> bool {
+        Cutouts::keeps(self, prim, h.u, h.v)
+    }
+
+    #[inline(always)]
+    fn blocks(self, w: &WatertightRay, tri: &PackedTriangle, prim: u32, t0: f32, t1: f32) -> bool {
+        w.blocks(tri, prim, Some(self), t0, t1)
+    }
+}
+
+/// `$body` with `$h` bound to the hole test of `$cut` (an
+/// `Option<&Cutouts>`): the body is compiled once for each.
+macro_rules! with_holes {
+    ($cut:expr, |$h:ident| $body:expr) => {
+        match $cut {
+            None => {
+                let $h = $crate::Solid;
+                $body
+            }
+            Some(c) => {
+                let $h = c;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_holes;
 
 /// Build-time figures reported in the render summary.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -37,7 +37,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::tile_bins::{distance_order, Bins, TileGrid, View, MARGIN_PX};
-use crate::{AccelStats, Accelerator, Crossing, Hit};
+use crate::{with_holes, AccelStats, Accelerator, Crossing, Hit, Holes};
 
 /// Face pixels per tile side: as the camera's bins, the pixel boxes of the
 /// entries then prefilter within a tile.
@@ -376,24 +376,19 @@ impl LightBins {
         let last = l.size - 1;
         let bin = bins.bin((x as u32).min(last), (y as u32).min(last))?;
         let w = WatertightRay::new(ray);
-        let cut = self.cutouts.as_deref();
-        let hits = |p: u32| w.blocks(&self.tris[p as usize], p, cut, t_min, t_max);
-        let mut close = l.near.iter().take_while(|&&(lb, _)| lb < near);
-        if close.any(|&(_, p)| hits(p)) {
-            return Some(true);
-        }
         // A hit lies within the segment's length (plus the line's miss) of
         // the light; triangles starting beyond cannot block it.
         let reach = len * (1.0 + 1e-5 + MISS as f32);
-        for e in bin {
-            if e.lb > reach {
-                break;
-            }
-            if e.may_contain(x, y) && hits(e.prim) {
-                return Some(true);
-            }
-        }
-        Some(false)
+        let blocked = with_holes!(self.cutouts.as_deref(), |holes| {
+            let hits = |p: u32| holes.blocks(&w, &self.tris[p as usize], p, t_min, t_max);
+            let mut close = l.near.iter().take_while(|&&(lb, _)| lb < near);
+            close.any(|&(_, p)| hits(p))
+                || bin
+                    .iter()
+                    .take_while(|e| e.lb <= reach)
+                    .any(|e| e.may_contain(x, y) && hits(e.prim))
+        });
+        Some(blocked)
     }
 
     /// Triangle references over all lights' faces.

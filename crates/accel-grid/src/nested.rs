@@ -10,7 +10,7 @@ use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
 use crate::reach::{Occupancy, TargetReach};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
-use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
+use crate::{with_holes, AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Cells per triangle of the automatic first level: much coarser than the
 /// uniform grid, since dense cells get their own subgrid, so that a ray
@@ -362,27 +362,19 @@ impl Accelerator for NestedGrid {
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut q = Nearest::new(
-            WatertightRay::new(ray),
-            &self.packed,
-            self.tris.cutouts(),
-            t_min,
-            t_max,
-        );
-        self.walk(ray, t_min, t_max, &mut q);
-        q.best
+        with_holes!(self.tris.cutouts(), |holes| {
+            let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            self.walk(ray, t_min, t_max, &mut q);
+            q.best
+        })
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        let mut q = AnyHit::new(
-            WatertightRay::new(ray),
-            &self.packed,
-            self.tris.cutouts(),
-            t_min,
-            t_max,
-        );
-        self.walk(ray, t_min, t_max, &mut q);
-        q.found
+        with_holes!(self.tris.cutouts(), |holes| {
+            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            self.walk(ray, t_min, t_max, &mut q);
+            q.found
+        })
     }
 
     fn set_targets(&mut self, targets: &[Vec3]) {
@@ -403,15 +395,11 @@ impl Accelerator for NestedGrid {
             return self.occluded(ray, t_min, t_max);
         };
         let done = reach.done_after();
-        let mut q = AnyHit::new(
-            WatertightRay::new(ray),
-            &self.packed,
-            self.tris.cutouts(),
-            t_min,
-            t_max,
-        );
-        self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);
-        q.found
+        with_holes!(self.tris.cutouts(), |holes| {
+            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);
+            q.found
+        })
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {

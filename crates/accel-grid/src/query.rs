@@ -3,10 +3,10 @@
 
 use std::ops::ControlFlow;
 
-use geometry::{Cutouts, PackedTriangle, WatertightRay};
+use geometry::{PackedTriangle, WatertightRay};
 
 use crate::lattice::Span;
-use crate::{kept, Crossing, Hit};
+use crate::{Crossing, Hit, Holes};
 
 /// What a query does with the primitives of each cell the ray visits, in
 /// order along the ray.
@@ -77,28 +77,28 @@ impl HitMailbox {
 /// once it lies before the current cell's end: any closer triangle would
 /// have its hit in a cell already visited.
 #[derive(Debug)]
-pub(crate) struct Nearest<'a> {
+pub(crate) struct Nearest<'a, H> {
     w: WatertightRay,
     tris: &'a [PackedTriangle],
-    cut: Option<&'a Cutouts>,
+    holes: H,
     t_min: f32,
     t_max: f32,
     pub best: Option<Hit>,
     mailbox: Mailbox,
 }
 
-impl<'a> Nearest<'a> {
+impl<'a, H: Holes> Nearest<'a, H> {
     pub fn new(
         w: WatertightRay,
         tris: &'a [PackedTriangle],
-        cut: Option<&'a Cutouts>,
+        holes: H,
         t_min: f32,
         t_max: f32,
     ) -> Self {
         Nearest {
             w,
             tris,
-            cut,
+            holes,
             t_min,
             t_max,
             best: None,
@@ -107,7 +107,7 @@ impl<'a> Nearest<'a> {
     }
 }
 
-impl CellVisitor for Nearest<'_> {
+impl<H: Holes> CellVisitor for Nearest<'_, H> {
     #[inline]
     fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()> {
         for &p in prims {
@@ -119,7 +119,7 @@ impl CellVisitor for Nearest<'_> {
             let hit = self
                 .w
                 .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max);
-            if let Some(h) = hit.filter(|h| kept(self.cut, p, h)) {
+            if let Some(h) = hit.filter(|h| self.holes.keeps(p, h)) {
                 Hit::keep_nearest(&mut self.best, h, p);
             }
         }
@@ -134,28 +134,28 @@ impl CellVisitor for Nearest<'_> {
 
 /// Any hit in range (shadow rays): the first one found ends the walk.
 #[derive(Debug)]
-pub(crate) struct AnyHit<'a> {
+pub(crate) struct AnyHit<'a, H> {
     w: WatertightRay,
     tris: &'a [PackedTriangle],
-    cut: Option<&'a Cutouts>,
+    holes: H,
     t_min: f32,
     t_max: f32,
     pub found: bool,
     mailbox: Mailbox,
 }
 
-impl<'a> AnyHit<'a> {
+impl<'a, H: Holes> AnyHit<'a, H> {
     pub fn new(
         w: WatertightRay,
         tris: &'a [PackedTriangle],
-        cut: Option<&'a Cutouts>,
+        holes: H,
         t_min: f32,
         t_max: f32,
     ) -> Self {
         AnyHit {
             w,
             tris,
-            cut,
+            holes,
             t_min,
             t_max,
             found: false,
@@ -164,7 +164,7 @@ impl<'a> AnyHit<'a> {
     }
 }
 
-impl CellVisitor for AnyHit<'_> {
+impl<H: Holes> CellVisitor for AnyHit<'_, H> {
     #[inline]
     fn visit(&mut self, prims: &[u32], _span: &Span) -> ControlFlow<()> {
         for &p in prims {
@@ -172,7 +172,7 @@ impl CellVisitor for AnyHit<'_> {
                 continue;
             }
             let tri = &self.tris[p as usize];
-            if self.w.blocks(tri, p, self.cut, self.t_min, self.t_max) {
+            if self.holes.blocks(&self.w, tri, p, self.t_min, self.t_max) {
                 self.found = true;
                 return ControlFlow::Break(());
             }

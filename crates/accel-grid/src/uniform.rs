@@ -6,7 +6,7 @@ use crate::cells::{
 };
 use crate::lattice::{auto_resolution, Lattice, RayData, Span};
 use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
-use crate::{AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
+use crate::{with_holes, AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Cells per triangle of the automatic resolution. Two to four is the usual
 /// range for uniform grids over triangles; three measured best on the
@@ -138,27 +138,19 @@ impl Accelerator for UniformGrid {
     }
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut q = Nearest::new(
-            WatertightRay::new(ray),
-            &self.packed,
-            self.tris.cutouts(),
-            t_min,
-            t_max,
-        );
-        self.walk(ray, t_min, t_max, &mut q);
-        q.best
+        with_holes!(self.tris.cutouts(), |holes| {
+            let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            self.walk(ray, t_min, t_max, &mut q);
+            q.best
+        })
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        let mut q = AnyHit::new(
-            WatertightRay::new(ray),
-            &self.packed,
-            self.tris.cutouts(),
-            t_min,
-            t_max,
-        );
-        self.walk(ray, t_min, t_max, &mut q);
-        q.found
+        with_holes!(self.tris.cutouts(), |holes| {
+            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            self.walk(ray, t_min, t_max, &mut q);
+            q.found
+        })
     }
 
     fn crossings(&self, ray: &Ray, t_min: f32, t_max: f32, visit: &mut dyn FnMut(u32, Crossing)) {
