@@ -19,7 +19,7 @@ use geometry::{Aabb, Camera, Cutouts, PackedTriangle, Ray, Triangles, Watertight
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::Hit;
+use crate::{Hit, Holes, Solid};
 
 /// The tiles of a render: `[x0, x1) x [y0, y1)` in full-image pixels, cut
 /// into squares of side `tile` from `(x0, y0)` (the last row and column
@@ -255,6 +255,21 @@ impl TileBins {
         if let Some(c) = self.cutouts.as_deref() {
             return Some(self.nearest_cut(bin, ray, x, y, c));
         }
+        Some(self.walk(bin, ray, x, y, Solid))
+    }
+
+    /// [`Self::nearest`] for triangles with holes `cut` (cold: so that the
+    /// plain walk is laid out as the likely path).
+    #[cold]
+    #[inline(never)]
+    fn nearest_cut(&self, bin: &[Entry], ray: &Ray, x: f32, y: f32, cut: &Cutouts) -> Option<Hit> {
+        self.walk(bin, ray, x, y, cut)
+    }
+
+    /// The nearest hit of `bin` for the camera ray `ray` through `(x, y)`
+    /// that `holes` keeps.
+    #[inline(always)]
+    fn walk<H: Holes>(&self, bin: &[Entry], ray: &Ray, x: f32, y: f32, holes: H) -> Option<Hit> {
         let w = WatertightRay::new(ray);
         let mut best: Option<Hit> = None;
         for e in bin {
@@ -265,29 +280,8 @@ impl TileBins {
             if !e.may_contain(x, y) {
                 continue;
             }
-            if let Some(h) = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY) {
-                Hit::keep_nearest(&mut best, h, e.prim);
-            }
-        }
-        Some(best)
-    }
-
-    /// [`Self::nearest`]'s walk of `bin` for triangles with holes `cut`
-    /// (cold: so that the plain walk is laid out as the likely path).
-    #[cold]
-    #[inline(never)]
-    fn nearest_cut(&self, bin: &[Entry], ray: &Ray, x: f32, y: f32, cut: &Cutouts) -> Option<Hit> {
-        let w = WatertightRay::new(ray);
-        let mut best: Option<Hit> = None;
-        for e in bin {
-            if best.is_some_and(|b| e.lb > b.t) {
-                break;
-            }
-            if !e.may_contain(x, y) {
-                continue;
-            }
             let hit = w.intersect_packed(&self.tris[e.prim as usize], 0.0, f32::INFINITY);
-            if let Some(h) = hit.filter(|h| cut.keeps(e.prim, h.u, h.v)) {
+            if let Some(h) = hit.filter(|h| holes.keeps(e.prim, h)) {
                 Hit::keep_nearest(&mut best, h, e.prim);
             }
         }
