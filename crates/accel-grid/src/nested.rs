@@ -7,7 +7,7 @@ use crate::cells::{
     GridDefect,
 };
 use crate::lattice::{auto_resolution, Lattice, RayData, Span};
-use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
+use crate::query::{AnyHit, CellVisitor, Crossings, Nearest, Query};
 use crate::reach::{Occupancy, TargetReach};
 use crate::uniform::{first_span, MAX_AUTO_AXIS};
 use crate::{with_holes, AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
@@ -363,7 +363,13 @@ impl Accelerator for NestedGrid {
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            let mut q = Nearest::new(Query::new(
+                WatertightRay::new(ray),
+                &self.packed,
+                holes,
+                t_min,
+                t_max,
+            ));
             self.walk(ray, t_min, t_max, &mut q);
             q.best
         })
@@ -371,7 +377,13 @@ impl Accelerator for NestedGrid {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            let mut q = AnyHit::new(Query::new(
+                WatertightRay::new(ray),
+                &self.packed,
+                holes,
+                t_min,
+                t_max,
+            ));
             self.walk(ray, t_min, t_max, &mut q);
             q.found
         })
@@ -396,7 +408,13 @@ impl Accelerator for NestedGrid {
         };
         let done = reach.done_after();
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            let mut q = AnyHit::new(Query::new(
+                WatertightRay::new(ray),
+                &self.packed,
+                holes,
+                t_min,
+                t_max,
+            ));
             self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);
             q.found
         })

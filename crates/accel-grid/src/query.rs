@@ -73,21 +73,19 @@ impl HitMailbox {
     }
 }
 
-/// Nearest hit. Keeps the best hit over all cells visited so far and stops
-/// once it lies before the current cell's end: any closer triangle would
-/// have its hit in a cell already visited.
+/// What the hit queries carry: the ray's setup, the triangles, the hole
+/// test, the open t-range and the mailbox.
 #[derive(Debug)]
-pub(crate) struct Nearest<'a, H> {
+pub(crate) struct Query<'a, H> {
     w: WatertightRay,
     tris: &'a [PackedTriangle],
     holes: H,
     t_min: f32,
     t_max: f32,
-    pub best: Option<Hit>,
     mailbox: Mailbox,
 }
 
-impl<'a, H: Holes> Nearest<'a, H> {
+impl<'a, H: Holes> Query<'a, H> {
     pub fn new(
         w: WatertightRay,
         tris: &'a [PackedTriangle],
@@ -95,15 +93,29 @@ impl<'a, H: Holes> Nearest<'a, H> {
         t_min: f32,
         t_max: f32,
     ) -> Self {
-        Nearest {
+        Query {
             w,
             tris,
             holes,
             t_min,
             t_max,
-            best: None,
             mailbox: Mailbox::new(),
         }
+    }
+}
+
+/// Nearest hit. Keeps the best hit over all cells visited so far and stops
+/// once it lies before the current cell's end: any closer triangle would
+/// have its hit in a cell already visited.
+#[derive(Debug)]
+pub(crate) struct Nearest<'a, H> {
+    q: Query<'a, H>,
+    pub best: Option<Hit>,
+}
+
+impl<'a, H: Holes> Nearest<'a, H> {
+    pub fn new(q: Query<'a, H>) -> Self {
+        Nearest { q, best: None }
     }
 }
 
@@ -111,15 +123,14 @@ impl<H: Holes> CellVisitor for Nearest<'_, H> {
     #[inline]
     fn visit(&mut self, prims: &[u32], span: &Span) -> ControlFlow<()> {
         for &p in prims {
-            if self.mailbox.seen(p) {
+            let q = &mut self.q;
+            if q.mailbox.seen(p) {
                 continue;
             }
             // The full range, not the best t so far: an equal t with a
             // smaller id must still win, as it does in brute force.
-            let hit = self
-                .w
-                .intersect_packed(&self.tris[p as usize], self.t_min, self.t_max);
-            if let Some(h) = hit.filter(|h| self.holes.keeps(p, h)) {
+            let hit = q.w.intersect_packed(&q.tris[p as usize], q.t_min, q.t_max);
+            if let Some(h) = hit.filter(|h| q.holes.keeps(p, h)) {
                 Hit::keep_nearest(&mut self.best, h, p);
             }
         }
@@ -135,32 +146,13 @@ impl<H: Holes> CellVisitor for Nearest<'_, H> {
 /// Any hit in range (shadow rays): the first one found ends the walk.
 #[derive(Debug)]
 pub(crate) struct AnyHit<'a, H> {
-    w: WatertightRay,
-    tris: &'a [PackedTriangle],
-    holes: H,
-    t_min: f32,
-    t_max: f32,
+    q: Query<'a, H>,
     pub found: bool,
-    mailbox: Mailbox,
 }
 
 impl<'a, H: Holes> AnyHit<'a, H> {
-    pub fn new(
-        w: WatertightRay,
-        tris: &'a [PackedTriangle],
-        holes: H,
-        t_min: f32,
-        t_max: f32,
-    ) -> Self {
-        AnyHit {
-            w,
-            tris,
-            holes,
-            t_min,
-            t_max,
-            found: false,
-            mailbox: Mailbox::new(),
-        }
+    pub fn new(q: Query<'a, H>) -> Self {
+        AnyHit { q, found: false }
     }
 }
 
@@ -168,11 +160,13 @@ impl<H: Holes> CellVisitor for AnyHit<'_, H> {
     #[inline]
     fn visit(&mut self, prims: &[u32], _span: &Span) -> ControlFlow<()> {
         for &p in prims {
-            if self.mailbox.seen(p) {
+            let q = &mut self.q;
+            if q.mailbox.seen(p) {
                 continue;
             }
-            let tri = &self.tris[p as usize];
-            if self.holes.blocks(&self.w, tri, p, self.t_min, self.t_max) {
+            if q.holes
+                .blocks(&q.w, &q.tris[p as usize], p, q.t_min, q.t_max)
+            {
                 self.found = true;
                 return ControlFlow::Break(());
             }

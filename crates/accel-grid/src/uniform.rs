@@ -5,7 +5,7 @@ use crate::cells::{
     GridDefect,
 };
 use crate::lattice::{auto_resolution, Lattice, RayData, Span};
-use crate::query::{AnyHit, CellVisitor, Crossings, Nearest};
+use crate::query::{AnyHit, CellVisitor, Crossings, Nearest, Query};
 use crate::{with_holes, AccelConfig, AccelError, AccelStats, Accelerator, Crossing, Hit};
 
 /// Cells per triangle of the automatic resolution. Two to four is the usual
@@ -139,7 +139,13 @@ impl Accelerator for UniformGrid {
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = Nearest::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            let mut q = Nearest::new(Query::new(
+                WatertightRay::new(ray),
+                &self.packed,
+                holes,
+                t_min,
+                t_max,
+            ));
             self.walk(ray, t_min, t_max, &mut q);
             q.best
         })
@@ -147,7 +153,13 @@ impl Accelerator for UniformGrid {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(WatertightRay::new(ray), &self.packed, holes, t_min, t_max);
+            let mut q = AnyHit::new(Query::new(
+                WatertightRay::new(ray),
+                &self.packed,
+                holes,
+                t_min,
+                t_max,
+            ));
             self.walk(ray, t_min, t_max, &mut q);
             q.found
         })
