@@ -363,13 +363,7 @@ impl Accelerator for NestedGrid {
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = Nearest::new(Query::new(
-                WatertightRay::new(ray),
-                &self.packed,
-                holes,
-                t_min,
-                t_max,
-            ));
+            let mut q = Nearest::new(Query::new(ray, &self.packed, holes, t_min, t_max));
             self.walk(ray, t_min, t_max, &mut q);
             q.best
         })
@@ -377,13 +371,7 @@ impl Accelerator for NestedGrid {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(Query::new(
-                WatertightRay::new(ray),
-                &self.packed,
-                holes,
-                t_min,
-                t_max,
-            ));
+            let mut q = AnyHit::new(Query::new(ray, &self.packed, holes, t_min, t_max));
             self.walk(ray, t_min, t_max, &mut q);
             q.found
         })
@@ -408,13 +396,7 @@ impl Accelerator for NestedGrid {
         };
         let done = reach.done_after();
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(Query::new(
-                WatertightRay::new(ray),
-                &self.packed,
-                holes,
-                t_min,
-                t_max,
-            ));
+            let mut q = AnyHit::new(Query::new(ray, &self.packed, holes, t_min, t_max));
             self.walk_until(ray, t_min, t_max, &mut q, |c| done[c] != 0);
             q.found
         })

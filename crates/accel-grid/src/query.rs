@@ -3,7 +3,7 @@
 
 use std::ops::ControlFlow;
 
-use geometry::{PackedTriangle, WatertightRay};
+use geometry::{PackedTriangle, Ray, WatertightRay};
 
 use crate::lattice::Span;
 use crate::{Crossing, Hit, Holes};
@@ -86,15 +86,10 @@ pub(crate) struct Query<'a, H> {
 }
 
 impl<'a, H: Holes> Query<'a, H> {
-    pub fn new(
-        w: WatertightRay,
-        tris: &'a [PackedTriangle],
-        holes: H,
-        t_min: f32,
-        t_max: f32,
-    ) -> Self {
+    #[inline(always)]
+    pub fn new(ray: &Ray, tris: &'a [PackedTriangle], holes: H, t_min: f32, t_max: f32) -> Self {
         Query {
-            w,
+            w: WatertightRay::new(ray),
             tris,
             holes,
             t_min,

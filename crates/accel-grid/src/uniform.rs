@@ -139,13 +139,7 @@ impl Accelerator for UniformGrid {
 
     fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = Nearest::new(Query::new(
-                WatertightRay::new(ray),
-                &self.packed,
-                holes,
-                t_min,
-                t_max,
-            ));
+            let mut q = Nearest::new(Query::new(ray, &self.packed, holes, t_min, t_max));
             self.walk(ray, t_min, t_max, &mut q);
             q.best
         })
@@ -153,13 +147,7 @@ impl Accelerator for UniformGrid {
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         with_holes!(self.tris.cutouts(), |holes| {
-            let mut q = AnyHit::new(Query::new(
-                WatertightRay::new(ray),
-                &self.packed,
-                holes,
-                t_min,
-                t_max,
-            ));
+            let mut q = AnyHit::new(Query::new(ray, &self.packed, holes, t_min, t_max));
             self.walk(ray, t_min, t_max, &mut q);
             q.found
         })
