@@ -33,9 +33,7 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
         Method::Lmm(lmm).soft_reach(b),
         &EffectsOverride::default(),
     );
-    // Watertight, yet open: a cut-out's holes.
-    let cut_out = |k: usize| scene.objects[k].closed.is_closed() && !plan.closed[k];
-    let closed = plan.closed.clone();
+    let (closed, cut_out) = (plan.closed.clone(), plan.cut_objects.clone());
     let plan = plan.describe(&scene, Method::Lmm(lmm).soft_name());
     if args.json {
         // No triangles, no bounds and no light mesh, as in the text.
@@ -49,7 +47,7 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
                     "name": o.name,
                     "triangles": o.triangles.end - o.triangles.start,
                     "closed": closed[k],
-                    "cut_out": cut_out(k),
+                    "cut_out": cut_out[k],
                     "boundary_edges": o.closed.boundary_edges,
                     "bad_edges": o.closed.bad_edges,
                     "doubled_faces": o.closed.doubled_faces,
@@ -84,13 +82,18 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
     let n_closed = closed.iter().filter(|&&c| c).count();
     writeln!(out, "objects  {} ({n_closed} closed)", scene.objects.len())?;
     for (k, o) in scene.objects.iter().enumerate() {
+        let holes = if cut_out[k] {
+            ", with cut-outs (alpha-masked holes)"
+        } else {
+            ""
+        };
         let state = if closed[k] {
             "closed".to_string()
-        } else if cut_out(k) {
-            "open: watertight, with cut-outs (alpha-masked holes)".to_string()
+        } else if o.closed.is_closed() {
+            format!("open: watertight{holes}")
         } else {
             format!(
-                "open: {} boundary edges, {} bad edges, {} doubled faces",
+                "open: {} boundary edges, {} bad edges, {} doubled faces{holes}",
                 o.closed.boundary_edges, o.closed.bad_edges, o.closed.doubled_faces
             )
         };

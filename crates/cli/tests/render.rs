@@ -820,3 +820,22 @@ fn unwritable_or_unreadable_places_are_named() {
         text(&o.stdout)
     );
 }
+
+/// A cut-out object is open in `info`, whatever its mesh, and says why;
+/// the plan counts its masked triangles.
+#[test]
+fn info_names_cut_out_objects_open() {
+    let o = lmm(&["info", "scenes/foliage.toml"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(out.contains("objects  1 (0 closed)"), "{out}");
+    assert!(out.contains("with cut-outs (alpha-masked holes)"), "{out}");
+    assert!(
+        out.contains("plan     cut-outs: 600 triangles of 1 masked materials, 4.0 KiB of masks"),
+        "{out}"
+    );
+    let o = lmm(&["info", "scenes/foliage.toml", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["objects"][0]["cut_out"], true);
+    assert_eq!(v["objects"][0]["closed"], false);
+}
