@@ -80,6 +80,44 @@ impl Wrap {
     }
 }
 
+/// The texel of a `width` x `height` image whose square holds `uv`
+/// (already folded into [0, 1] by [`Wrap::fold`]), wrapped: a nearest read.
+#[inline]
+pub fn nearest_texel(uv: Vec2, (width, height): (u32, u32), wrap: [Wrap; 2]) -> (u32, u32) {
+    let x = wrap[0].index((uv.x * width as f32).floor() as i64, width);
+    let y = wrap[1].index((uv.y * height as f32).floor() as i64, height);
+    (x, y)
+}
+
+/// The four texel centres a bilinear read at `uv` blends, and its weights:
+/// columns `x`, rows `y` (each wrapped), the fractions `fx` of `x[1]` and
+/// `fy` of `y[1]`. One rule for colour textures and cut-out masks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bilinear {
+    pub x: [u32; 2],
+    pub y: [u32; 2],
+    pub fx: f32,
+    pub fy: f32,
+}
+
+impl Bilinear {
+    /// The read at `uv` (already folded into [0, 1] by [`Wrap::fold`]) of
+    /// a `width` x `height` image.
+    #[inline]
+    pub fn at(uv: Vec2, (width, height): (u32, u32), wrap: [Wrap; 2]) -> Bilinear {
+        let s = uv.x * width as f32 - 0.5;
+        let t = uv.y * height as f32 - 0.5;
+        let (s0, t0) = (s.floor(), t.floor());
+        let (x, y) = (s0 as i64, t0 as i64);
+        Bilinear {
+            x: [wrap[0].index(x, width), wrap[0].index(x + 1, width)],
+            y: [wrap[1].index(y, height), wrap[1].index(y + 1, height)],
+            fx: s - s0,
+            fy: t - t0,
+        }
+    }
+}
+
 /// One 8-bit channel of an image, row-major from the top row (texture
 /// coordinates with v down, as glTF has them).
 #[derive(Clone, PartialEq, Eq)]
@@ -124,23 +162,16 @@ impl AlphaImage {
     /// the bilinear blend of the four texel centres around it.
     #[inline]
     fn read(&self, uv: Vec2, wrap: [Wrap; 2], nearest: bool) -> f32 {
-        let (w, h) = (self.width, self.height);
-        let s = wrap[0].fold(uv.x) * w as f32;
-        let t = wrap[1].fold(uv.y) * h as f32;
+        let uv = Vec2::new(wrap[0].fold(uv.x), wrap[1].fold(uv.y));
+        let size = (self.width, self.height);
         if nearest {
-            let x = wrap[0].index(s.floor() as i64, w);
-            let y = wrap[1].index(t.floor() as i64, h);
+            let (x, y) = nearest_texel(uv, size, wrap);
             return self.at(x, y);
         }
-        let (s, t) = (s - 0.5, t - 0.5);
-        let (s0, t0) = (s.floor(), t.floor());
-        let (fs, ft) = (s - s0, t - t0);
-        let (x, y) = (s0 as i64, t0 as i64);
-        let (x0, x1) = (wrap[0].index(x, w), wrap[0].index(x + 1, w));
-        let (y0, y1) = (wrap[1].index(y, h), wrap[1].index(y + 1, h));
-        let top = self.at(x0, y0) + (self.at(x1, y0) - self.at(x0, y0)) * fs;
-        let bottom = self.at(x0, y1) + (self.at(x1, y1) - self.at(x0, y1)) * fs;
-        top + (bottom - top) * ft
+        let Bilinear { x, y, fx, fy } = Bilinear::at(uv, size, wrap);
+        let top = self.at(x[0], y[0]) + (self.at(x[1], y[0]) - self.at(x[0], y[0])) * fx;
+        let bottom = self.at(x[0], y[1]) + (self.at(x[1], y[1]) - self.at(x[0], y[1])) * fx;
+        top + (bottom - top) * fy
     }
 }
 

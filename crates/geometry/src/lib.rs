@@ -27,7 +27,7 @@ mod triangle;
 
 pub use aabb::Aabb;
 pub use camera::{Camera, CameraError};
-pub use cutout::{AlphaImage, CutoutMap, Cutouts, Wrap};
+pub use cutout::{nearest_texel, AlphaImage, Bilinear, CutoutMap, Cutouts, Wrap};
 pub use glam::Vec3;
 pub use ray::{offset_ray_origin, ray_offset, ray_offset_bound, Ray};
 pub use topology::{check_closed, shells, ClosedReport};

@@ -23,8 +23,8 @@ use std::sync::{Arc, LazyLock};
 
 use glam::{Affine2, Vec2, Vec3, Vec4};
 
-use geometry::AlphaImage;
 pub use geometry::Wrap;
+use geometry::{nearest_texel, AlphaImage, Bilinear};
 
 use crate::cutout::Channel;
 use crate::output::srgb8_to_linear;
@@ -312,31 +312,18 @@ impl Level {
 
     /// The texel whose square holds `uv`.
     fn nearest(&self, uv: Vec2, wrap: [Wrap; 2]) -> Vec4 {
-        let x = wrap[0].index((uv.x * self.width as f32).floor() as i64, self.width);
-        let y = wrap[1].index((uv.y * self.height as f32).floor() as i64, self.height);
+        let (x, y) = nearest_texel(uv, (self.width, self.height), wrap);
         decode(self.at(x, y))
     }
 
     /// The bilinear blend of the four texel centres around `uv`.
     fn bilinear(&self, uv: Vec2, wrap: [Wrap; 2]) -> Vec4 {
-        let s = uv.x * self.width as f32 - 0.5;
-        let t = uv.y * self.height as f32 - 0.5;
-        let (s0, t0) = (s.floor(), t.floor());
-        let (fs, ft) = (s - s0, t - t0);
-        let (x, y) = (s0 as i64, t0 as i64);
-        let (x0, x1) = (
-            wrap[0].index(x, self.width),
-            wrap[0].index(x + 1, self.width),
-        );
-        let (y0, y1) = (
-            wrap[1].index(y, self.height),
-            wrap[1].index(y + 1, self.height),
-        );
+        let Bilinear { x, y, fx, fy } = Bilinear::at(uv, (self.width, self.height), wrap);
         let lut = &*SRGB_TO_LINEAR;
         let texel = |x, y| decode_with(lut, self.at(x, y));
-        let top = texel(x0, y0).lerp(texel(x1, y0), fs);
-        let bottom = texel(x0, y1).lerp(texel(x1, y1), fs);
-        top.lerp(bottom, ft)
+        let top = texel(x[0], y[0]).lerp(texel(x[1], y[0]), fx);
+        let bottom = texel(x[0], y[1]).lerp(texel(x[1], y[1]), fx);
+        top.lerp(bottom, fy)
     }
 
     fn filtered(&self, uv: Vec2, filter: Filter, wrap: [Wrap; 2]) -> Vec4 {
