@@ -1,6 +1,6 @@
-use geometry::{Ray, Triangles, WatertightRay};
+use geometry::{PackedTriangle, Ray, Triangles, WatertightRay};
 
-use crate::{kept, AccelStats, Accelerator, Crossing, Hit};
+use crate::{with_holes, AccelStats, Accelerator, Crossing, Hit, Holes};
 
 /// Tests every triangle: the slow, obviously right reference.
 #[derive(Debug)]
@@ -14,19 +14,15 @@ impl BruteForce {
     }
 }
 
-impl Accelerator for BruteForce {
-    fn triangles(&self) -> &Triangles {
-        &self.tris
-    }
-
-    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+impl BruteForce {
+    /// [`Accelerator::intersect`] with the hole test `holes`.
+    fn nearest<H: Holes>(&self, ray: &Ray, t_min: f32, t_max: f32, holes: H) -> Option<Hit> {
         let w = WatertightRay::new(ray);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
-        let cut = self.tris.cutouts();
         for (i, tri) in self.tris.as_slice().iter().enumerate() {
             let hit = w.intersect(tri, t_min, t_best);
-            if let Some(h) = hit.filter(|h| kept(cut, i as u32, h)) {
+            if let Some(h) = hit.filter(|h| holes.keeps(i as u32, h)) {
                 t_best = h.t;
                 best = Some(Hit {
                     t: h.t,
@@ -38,13 +34,26 @@ impl Accelerator for BruteForce {
         }
         best
     }
+}
+
+impl Accelerator for BruteForce {
+    fn triangles(&self) -> &Triangles {
+        &self.tris
+    }
+
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        with_holes!(self.tris.cutouts(), |holes| self
+            .nearest(ray, t_min, t_max, holes))
+    }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         let w = WatertightRay::new(ray);
-        let cut = self.tris.cutouts();
-        self.tris.as_slice().iter().enumerate().any(|(i, tri)| {
-            w.intersect(tri, t_min, t_max)
-                .is_some_and(|h| kept(cut, i as u32, &h))
+        with_holes!(self.tris.cutouts(), |holes| {
+            self.tris
+                .as_slice()
+                .iter()
+                .enumerate()
+                .any(|(i, tri)| holes.blocks(&w, &PackedTriangle::new(tri), i as u32, t_min, t_max))
         })
     }
 

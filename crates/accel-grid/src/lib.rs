@@ -99,13 +99,6 @@ impl Hit {
     }
 }
 
-/// Whether hit `h` on triangle `prim` counts: it is not in a cut-out's
-/// hole. One branch when no triangle has a mask.
-#[inline(always)]
-pub(crate) fn kept(cut: Option<&Cutouts>, prim: u32, h: &TriHit) -> bool {
-    cut.is_none_or(|c| c.keeps(prim, h.u, h.v))
-}
-
 /// The hole test of a query, as a type: [`Solid`] for triangles without
 /// holes, so that their loops are compiled as if holes did not exist (a
 /// test of an `Option` in the grids' loops, never taken, cost 2 to 4 % of
