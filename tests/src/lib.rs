@@ -160,6 +160,7 @@ pub fn scene(
                 name: format!("light{i}"),
                 position,
                 intensity,
+                emission: lightmesh_core::Emission::EVERYWHERE,
                 shadow: shading::effects::ShadowMode::Auto,
             })
             .collect(),

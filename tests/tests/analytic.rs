@@ -37,6 +37,7 @@ fn plane_scene(half: f32, light: Vec3, intensity: Vec3, kd: Vec3, ambient: Vec3)
             name: "key".into(),
             position: light,
             intensity,
+            emission: lightmesh_core::Emission::EVERYWHERE,
             shadow: shading::effects::ShadowMode::Auto,
         }],
         camera: None,

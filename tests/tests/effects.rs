@@ -263,6 +263,7 @@ fn two_lights(modes: [ShadowMode; 2]) -> Scene {
         name: "second".into(),
         position: Vec3::new(-2.0, 3.5, 1.0),
         intensity: Vec3::splat(10.0),
+        emission: lightmesh_core::Emission::EVERYWHERE,
         shadow: ShadowMode::Auto,
     });
     for (l, m) in s.lights.iter_mut().zip(modes) {

@@ -227,6 +227,9 @@ const STRINGS: &[&str] = &[
     "\"point\"",
     "\"spot\"",
     "\"directional\"",
+    "\"range\"",
+    "\"innerConeAngle\"",
+    "\"outerConeAngle\"",
     "\"perspective\"",
     "\"orthographic\"",
     "\"KHR_lights_punctual\"",
@@ -593,7 +596,8 @@ fn inline_gltf() -> String {
     format!(
         r#"{{"asset": {{"version": "2.0"}},
  "extensionsUsed": ["KHR_lights_punctual"],
- "extensions": {{"KHR_lights_punctual": {{"lights": [{{"type": "point", "intensity": 5, "color": [1, 1, 1]}}]}}}},
+ "extensions": {{"KHR_lights_punctual": {{"lights": [{{"type": "point", "intensity": 5, "color": [1, 1, 1]}},
+   {{"type": "spot", "intensity": 3, "range": 9, "spot": {{"innerConeAngle": 0.2, "outerConeAngle": 0.6}}}}]}}}},
  "buffers": [{{"byteLength": {len}, "uri": "data:application/octet-stream;base64,{data}"}}],
  "bufferViews": [{{"buffer": 0, "byteLength": 36}}, {{"buffer": 0, "byteOffset": 36, "byteLength": 6}}],
  "accessors": [
@@ -602,8 +606,9 @@ fn inline_gltf() -> String {
  "materials": [{{"pbrMetallicRoughness": {{"baseColorFactor": [0.8, 0.5, 0.2, 1]}}}}],
  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}, "indices": 1, "material": 0}}]}}],
  "cameras": [{{"type": "perspective", "perspective": {{"yfov": 0.8, "znear": 0.1}}}}],
- "nodes": [{{"mesh": 0, "children": [1, 2]}}, {{"camera": 0, "translation": [0, 0, 3]}},
-           {{"translation": [0, 2, 2], "rotation": [0, 0, 0, 1], "scale": [1, 1, 1], "extensions": {{"KHR_lights_punctual": {{"light": 0}}}}}}],
+ "nodes": [{{"mesh": 0, "children": [1, 2, 3]}}, {{"camera": 0, "translation": [0, 0, 3]}},
+           {{"translation": [0, 2, 2], "rotation": [0, 0, 0, 1], "scale": [1, 1, 1], "extensions": {{"KHR_lights_punctual": {{"light": 0}}}}}},
+           {{"translation": [0, 3, 0], "rotation": [-0.7071068, 0, 0, 0.7071068], "extensions": {{"KHR_lights_punctual": {{"light": 1}}}}}}],
  "scenes": [{{"nodes": [0]}}], "scene": 0}}"#,
         len = bin.len(),
         data = base64(&bin),
@@ -822,6 +827,10 @@ shadow = "soft"
 position = [-1, 3, 1]
 intensity = 2
 shadow = "hard"
+target = [0, 0, 0]
+inner_angle = 10
+outer_angle = 30
+range = 8
 [[material]]
 name = "mirror"
 kd = 0.2

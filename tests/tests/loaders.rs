@@ -618,14 +618,19 @@ fn gltf_node_graph_transforms_instances_camera_and_lights() {
     assert!(close(cam.up, Vec3::Y));
     assert!((cam.vfov_deg - 0.5f32.to_degrees()).abs() < 1e-4);
 
-    // Point light: color * intensity; spot as point; directional skipped.
+    // Point light: color * intensity; the spot down its node's -Z with
+    // the extension's default cone (0 to pi/4); directional skipped.
     assert_eq!(s.lights.len(), 2);
     assert!(close(s.lights[0].position, Vec3::new(1.0, 2.0, 3.0)));
     assert!(close(s.lights[0].intensity, Vec3::new(8.0, 4.0, 2.0)));
+    assert!(s.lights[0].emission.is_everywhere());
     assert!(close(s.lights[1].position, Vec3::new(0.0, 5.0, 0.0)));
     assert!(close(s.lights[1].intensity, Vec3::splat(2.0)));
+    let spot = s.lights[1].emission.spot().expect("a spot");
+    assert!(close(spot.axis(), Vec3::NEG_Z));
+    assert_eq!(spot.angles(), (0.0, std::f32::consts::FRAC_PI_4));
     assert!(
-        has_warning(&s, "1 spot lights treated as point lights"),
+        s.warnings.iter().all(|w| !w.contains("spot")),
         "{:?}",
         s.warnings
     );

@@ -63,6 +63,7 @@ fn quad(half: f32, reps: f32, kd: Vec3, map: TextureMap, light: Vec3) -> Scene {
             name: "key".into(),
             position: light,
             intensity: Vec3::splat(40.0),
+            emission: lightmesh_core::Emission::EVERYWHERE,
             shadow: shading::effects::ShadowMode::Auto,
         }],
         camera: None,

@@ -57,7 +57,13 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
         let lights: Vec<_> = scene
             .lights
             .iter()
-            .map(|l| json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array()}))
+            .map(|l| {
+                let spot = l.emission.spot().map(|s| {
+                    let (inner, outer) = s.angles();
+                    json!({"direction": s.axis().to_array(), "inner_deg": inner.to_degrees(), "outer_deg": outer.to_degrees()})
+                });
+                json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array(), "spot": spot, "range": l.emission.range()})
+            })
             .collect();
         let v = json!({
             "scene": args.scene,
@@ -105,9 +111,10 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
         )?;
     }
     for l in &scene.lights {
+        let reach = l.reach().map_or_else(String::new, |r| format!(", {r}"));
         writeln!(
             out,
-            "light    {}: position {}, intensity {}",
+            "light    {}: position {}, intensity {}{reach}",
             l.name, l.position, l.intensity
         )?;
     }

@@ -839,3 +839,29 @@ fn info_names_cut_out_objects_open() {
     assert_eq!(v["objects"][0]["cut_out"], true);
     assert_eq!(v["objects"][0]["closed"], false);
 }
+
+/// A spot light's cone and range are shown by `info` (text and JSON) and
+/// in the render's plan.
+#[test]
+fn info_and_the_plan_show_a_spot_lights_cone_and_range() {
+    let o = lmm(&["info", "scenes/stage.toml"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("full within 18 deg, none past 28 deg; range 8"),
+        "{out}"
+    );
+    let o = lmm(&["info", "scenes/stage.toml", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let spot = &v["lights"][0]["spot"];
+    assert!(
+        (spot["outer_deg"].as_f64().expect("outer") - 28.0).abs() < 1e-4,
+        "{spot}"
+    );
+    assert!(
+        (spot["inner_deg"].as_f64().expect("inner") - 18.0).abs() < 1e-4,
+        "{spot}"
+    );
+    assert_eq!(v["lights"][0]["range"], 8.0);
+    assert!(v["lights"][1]["spot"].is_null() && v["lights"][1]["range"].is_null());
+}

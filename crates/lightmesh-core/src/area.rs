@@ -110,13 +110,14 @@ impl Visibility for AreaLightMc<'_> {
         (lit / all).min(1.0)
     }
 
-    /// Lights whose centre is behind the surface get 0 and no rays (their
-    /// shading term is 0).
+    /// Lights whose centre is behind the surface, or that do not reach the
+    /// point, get 0 and no rays (their shading term is 0).
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         for (i, v) in out.iter_mut().enumerate() {
-            *v = match self.lights.positions().get(i) {
-                Some(&l) if sp.n.dot(l - sp.p) > 0.0 => self.visibility(sp, i, counters),
-                _ => 0.0,
+            *v = if i < self.lights.len() && self.lights.shines_on(i, sp) {
+                self.visibility(sp, i, counters)
+            } else {
+                0.0
             };
         }
     }

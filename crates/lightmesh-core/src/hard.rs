@@ -1,10 +1,11 @@
 use accel_grid::Accelerator;
 use geometry::{Ray, Triangles, Vec3};
 
-use crate::{Counters, ShadePoint, Visibility};
+use crate::{Counters, Emission, ShadePoint, Visibility};
 
 /// Point lights as the accelerator's light tables know them: positions,
-/// and per light its index among the accelerator's targets
+/// where each shines ([`Emission`]: a spot's cone, a range), and per light
+/// its index among the accelerator's targets
 /// (`Accelerator::set_targets`, which the renderer gives all of a scene's
 /// lights). The soft lights of a scene with some hard lights are not its
 /// targets in order; a shadow ray named after the wrong target is still
@@ -13,13 +14,30 @@ use crate::{Counters, ShadePoint, Visibility};
 pub struct Lights {
     positions: Vec<Vec3>,
     targets: Vec<usize>,
+    /// Where each light shines; empty when every light shines everywhere,
+    /// so that the test for it is one length check per point.
+    emission: Vec<Emission>,
 }
 
 impl Lights {
     /// Lights that are the accelerator's targets in this order.
     pub fn new(positions: Vec<Vec3>) -> Self {
         let targets = (0..positions.len()).collect();
-        Lights { positions, targets }
+        Lights {
+            positions,
+            targets,
+            emission: Vec::new(),
+        }
+    }
+
+    /// Light `j` shines as `emission[j]` says (a missing entry: everywhere).
+    pub fn with_emission(mut self, emission: Vec<Emission>) -> Self {
+        self.emission = if emission.iter().all(Emission::is_everywhere) {
+            Vec::new()
+        } else {
+            emission
+        };
+        self
     }
 
     /// Light `j` is the accelerator's target `targets[j]`; a light without
@@ -35,6 +53,35 @@ impl Lights {
 
     pub fn len(&self) -> usize {
         self.positions.len()
+    }
+
+    /// Whether light `i` can light `sp`: it lies in front of the surface
+    /// and `sp` is inside its cone and range. Every method gives a light
+    /// that does not 0 without any work (its Q(i, P) is 0 too).
+    #[inline]
+    pub fn shines_on(&self, i: usize, sp: &ShadePoint) -> bool {
+        self.shines_from(i, self.positions[i], sp)
+    }
+
+    /// Whether light `i` may shine on some point within `radius` of `x`
+    /// ([`Emission::may_reach_ball`]; `true` for a light that shines
+    /// everywhere).
+    #[inline]
+    pub(crate) fn may_shine_near(&self, i: usize, x: Vec3, radius: f32) -> bool {
+        self.emission
+            .get(i)
+            .is_none_or(|e| e.may_reach_ball(x - self.positions[i], radius))
+    }
+
+    /// [`Self::shines_on`] for light `i` at `position` (the caller's copy
+    /// of `positions()[i]`, which loops over the lights already hold).
+    #[inline]
+    pub(crate) fn shines_from(&self, i: usize, position: Vec3, sp: &ShadePoint) -> bool {
+        sp.n.dot(position - sp.p) > 0.0
+            && self
+                .emission
+                .get(i)
+                .is_none_or(|e| e.reaches(sp.p - position))
     }
 
     pub fn is_empty(&self) -> bool {
@@ -123,9 +170,10 @@ impl<'a> HardShadows<'a> {
         self.lights.lit_from(self.accel, origin, light, counters)
     }
 
-    /// The position of light `i`.
-    pub fn light(&self, i: usize) -> Vec3 {
-        self.lights.positions()[i]
+    /// Whether light `i` can light `sp` ([`Lights::shines_on`]).
+    #[inline]
+    pub fn shines_on(&self, i: usize, sp: &ShadePoint) -> bool {
+        self.lights.shines_on(i, sp)
     }
 }
 
@@ -158,7 +206,7 @@ impl Visibility for HardShadows<'_> {
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         let mut origin = None;
         for (i, (v, &light)) in out.iter_mut().zip(self.lights.positions()).enumerate() {
-            *v = if sp.n.dot(light - sp.p) > 0.0 {
+            *v = if self.lights.shines_from(i, light, sp) {
                 let origin = *origin.get_or_insert_with(|| self.origin(sp));
                 self.visibility_from(origin, i, counters)
             } else {

@@ -4,8 +4,9 @@
 //! Main types: the [`Visibility`] trait that shading calls for the factor
 //! V(L_i, P) of formulas (1) and (2), the [`ShadePoint`] it is asked about,
 //! [`Counters`] (per-thread ray and event counts, summed at the end),
-//! [`Lights`] (positions, and each light's index among the accelerator's
-//! targets, through which every method casts its shadow rays),
+//! [`Lights`] (positions, where each light shines as an [`Emission`], and
+//! each light's index among the accelerator's targets, through which
+//! every method casts its shadow rays),
 //! [`HardShadows`], one shadow ray per light per point, and
 //! [`LmmVisibility`], formula (2) over a lazily computed [`LightMesh`] (dense
 //! for small lattices, sparse bricks for large ones)
@@ -20,8 +21,9 @@
 //! tests check them against.
 //! `docs/lmm.md` describes the method as implemented.
 //!
-//! Architecture invariant: this crate knows lights only as positions (and
-//! which accelerator target each one is) and knows nothing of materials,
+//! Architecture invariant: this crate knows lights only as positions, the
+//! region each one shines on (so that no method works for a point no light
+//! reaches) and which accelerator target each one is, and knows nothing of materials,
 //! colours, images or scene files. The one file it touches is a template,
 //! and only through [`templates`]: the caller chooses where templates are
 //! read and written (`load_or_generate`), this crate never opens a path.
@@ -29,6 +31,7 @@
 mod area;
 mod buckets;
 mod cell_masks;
+mod emission;
 mod hard;
 mod lattice;
 mod limit;
@@ -39,6 +42,7 @@ pub mod reference;
 mod shells;
 
 pub use area::AreaLightMc;
+pub use emission::{Emission, EmissionError, Spot};
 pub use hard::{segment_blocked, HardShadows, Lights};
 pub use lattice::{Lattice, LatticeIndex};
 pub use limit::{LmmLimit, ReferenceError, MAX_SAMPLES};

@@ -130,21 +130,20 @@ impl Visibility for LmmLimit<'_> {
     }
 
     /// One set of samples and local tests for all lights; lights behind the
-    /// surface get 0 and no rays.
+    /// surface or not reaching it get 0 and no rays.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         let n = out.len().min(self.lights.len());
         let (head, tail) = out.split_at_mut(n);
         tail.fill(0.0);
         head.fill(0.0);
-        let lights = &self.lights.positions()[..n];
-        let front = |l: Vec3| sp.n.dot(l - sp.p) > 0.0;
-        if !lights.iter().any(|&l| front(l)) {
+        let front = |i: usize| self.lights.shines_on(i, sp);
+        if !(0..n).any(front) {
             return;
         }
         // `head` holds lit counts until the division (exact: N <= 2^24).
         let visible = self.for_each_visible(sp, counters, |y, c| {
-            for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
-                if front(l) {
+            for (i, v) in head.iter_mut().enumerate() {
+                if front(i) {
                     c.shadow_rays += 1;
                     *v += f32::from(u8::from(!self.lights.blocked_from(self.accel, y, i)));
                 }
@@ -152,8 +151,8 @@ impl Visibility for LmmLimit<'_> {
         });
         if visible == 0 {
             counters.empty_set_fallbacks += 1;
-            for (i, (v, &l)) in head.iter_mut().zip(lights).enumerate() {
-                if front(l) {
+            for (i, v) in head.iter_mut().enumerate() {
+                if front(i) {
                     *v = self.lights.lit(self.accel, sp, i, counters);
                 }
             }

@@ -499,12 +499,17 @@ impl<'a> LmmVisibility<'a> {
     }
 
     /// Formula (2) for lights `first .. first + out.len()`, written to
-    /// `out`. Lights behind the surface get 0.
+    /// `out`. Lights behind the surface, or not reaching it, get 0.
     fn interpolate(&self, sp: &ShadePoint, first: usize, out: &mut [f32], c: &mut Counters) {
         let lights = &self.lights.positions()[first..first + out.len()];
-        // Every light behind the surface: all get 0 below, so no set (its
-        // light points would be initialised for nothing).
-        if lights.iter().all(|&light| sp.n.dot(light - sp.p) <= 0.0) {
+        let shines = |i: usize, light: Vec3| self.lights.shines_from(first + i, light, sp);
+        // Every light behind the surface or out of reach: all get 0 below,
+        // so no set (its light points would be initialised for nothing).
+        if !lights
+            .iter()
+            .enumerate()
+            .any(|(i, &light)| shines(i, light))
+        {
             out.fill(0.0);
             return;
         }
@@ -528,19 +533,15 @@ impl<'a> LmmVisibility<'a> {
             c.empty_set_fallbacks += 1;
             let origin = self.origin(sp);
             for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
-                if sp.n.dot(light - sp.p) > 0.0 {
+                if shines(i, light) {
                     *v = self.lights.lit_from(self.accel, origin.at, first + i, c);
                 }
             }
             return;
         }
         let m = m as f32;
-        for (v, &light) in out.iter_mut().zip(lights) {
-            *v = if sp.n.dot(light - sp.p) > 0.0 {
-                *v / m
-            } else {
-                0.0
-            };
+        for (i, (v, &light)) in out.iter_mut().zip(lights).enumerate() {
+            *v = if shines(i, light) { *v / m } else { 0.0 };
         }
     }
 
@@ -1154,7 +1155,15 @@ impl<'a> LmmVisibility<'a> {
     #[inline(never)]
     fn init_visibility(&self, slot: PointSlot<'_>, idx: LatticeIndex, c: &mut Counters) -> u32 {
         let x = self.mesh.lattice().point(idx);
+        // A set holds light points within r of its (snapped) shaded point,
+        // so a light that reaches nothing within r + h of this one is
+        // never read from it: its bit stays 0, without a ray.
+        let l = self.mesh.lattice();
+        let near = l.r() + l.h();
         slot.publish_visibility(self.lights.len(), |i| {
+            if !self.lights.may_shine_near(i, x, near) {
+                return false;
+            }
             c.shadow_rays += 1;
             !self.lights.blocked_from(self.accel, x, i)
         })

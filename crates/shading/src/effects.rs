@@ -191,8 +191,11 @@ impl EffectsPlan {
             }
             let objects = self.may_be_shadowed.len();
             let shadowed = self.may_be_shadowed.iter().filter(|o| o[i]).count();
+            let reach = light
+                .reach()
+                .map_or_else(String::new, |r| format!(" ({r}: no shadow work outside)"));
             lines.push(format!(
-                "light '{}': {} shadows, may be occluded on {shadowed} of {objects} objects",
+                "light '{}': {} shadows, may be occluded on {shadowed} of {objects} objects{reach}",
                 light.name, self.shadows[i]
             ));
         }

@@ -598,12 +598,16 @@ pub fn make_visibility<'a>(
     prepared: &'a Prepared,
 ) -> Result<RoutedVisibility<'a>, PipelineError> {
     let scene = &prepared.scene;
-    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    let light_set = |which: &[usize]| {
+        let of = |i: &usize| &scene.lights[*i];
+        Lights::new(which.iter().map(|i| of(i).position).collect())
+            .with_emission(which.iter().map(|i| of(i).emission).collect())
+    };
+    let n_lights = scene.lights.len();
     let accel = prepared.accel.as_ref();
     let soft_lights = prepared.plan.soft_lights();
     // The accelerator's targets are all the scene's lights, in order.
-    let positions = Lights::new(soft_lights.iter().map(|&i| lights[i]).collect())
-        .with_targets(soft_lights.clone());
+    let positions = light_set(&soft_lights).with_targets(soft_lights.clone());
     let err = |source: LmmError| PipelineError::Lmm {
         path: scene.source.clone(),
         source,
@@ -640,17 +644,17 @@ pub fn make_visibility<'a>(
             AreaLightMc::new(accel, positions, radius, samples).map_err(reference_err)?,
         )),
     };
-    let mut soft_index = vec![None; lights.len()];
+    let mut soft_index = vec![None; n_lights];
     if soft.is_some() {
         for (j, &i) in soft_lights.iter().enumerate() {
             soft_index[i] = Some(j);
         }
     }
     let n_soft = soft_lights.len();
-    let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..lights.len());
+    let all_soft = soft.is_some() && soft_lights.iter().copied().eq(0..n_lights);
     let plan = &prepared.plan;
     Ok(RoutedVisibility {
-        hard: HardShadows::new(accel, lights),
+        hard: HardShadows::new(accel, light_set(&(0..n_lights).collect::<Vec<_>>())),
         soft,
         soft_index,
         n_soft,
@@ -747,10 +751,6 @@ impl RoutedVisibility<'_> {
             None => self.plan.needs_test(object, i),
         }
     }
-
-    fn in_front(&self, sp: &ShadePoint, i: usize) -> bool {
-        sp.n.dot(self.hard.light(i) - sp.p) > 0.0
-    }
 }
 
 impl Visibility for RoutedVisibility<'_> {
@@ -805,7 +805,7 @@ impl Visibility for RoutedVisibility<'_> {
             }
             match self.soft_index.get(i).copied().flatten() {
                 Some(_) if self.soft.is_some() => soft_needed = true,
-                _ if self.in_front(sp, i) => {
+                _ if self.hard.shines_on(i, sp) => {
                     let origin = *origin.get_or_insert_with(|| self.hard.origin(sp));
                     *v = self.hard.visibility_from(origin, i, counters);
                 }

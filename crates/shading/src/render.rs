@@ -131,7 +131,8 @@ impl Frame {
 pub struct RenderCounters {
     pub primary_rays: u64,
     pub reflection_rays: u64,
-    /// Light evaluations skipped because the light was behind the surface.
+    /// Light evaluations skipped because the light was behind the surface
+    /// or does not reach the point (outside a spot's cone, past a range).
     pub lights_culled: u64,
     /// Light evaluations the effects plan proved unoccluded (no test made).
     pub lights_unoccludable: u64,
@@ -420,7 +421,17 @@ impl Integrator<'_> {
             // A light (almost) on the surface: I / d^2 overflows. The point
             // is a singularity of the point-light model; it gets no light
             // rather than an infinite pixel.
-            let irradiance = light.intensity / d2;
+            let mut irradiance = light.intensity / d2;
+            // Outside a spot's cone or past a range: no light, and the
+            // visibility did no shadow work for it (the same factor).
+            if !light.emission.is_everywhere() {
+                let emitted = light.emission.factor(-to_light);
+                if emitted <= 0.0 {
+                    c.lights_culled += 1;
+                    continue;
+                }
+                irradiance *= emitted;
+            }
             if !irradiance.is_finite() {
                 c.lights_culled += 1;
                 continue;

@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use geometry::{Aabb, ClosedReport, Triangles, Vec3};
 use glam::Vec2;
 
+use lightmesh_core::Emission;
+
 use crate::cutout::Cutout;
 use crate::effects::ShadowMode;
 use crate::texture::TextureMap;
@@ -56,15 +58,47 @@ pub struct Object {
 }
 
 /// A point light. `intensity` is radiant intensity per colour channel; the
-/// irradiance at distance d is `intensity / d^2` (documented in docs/).
+/// irradiance at distance d is `intensity / d^2`, scaled by `emission`'s
+/// factor (a spot light's cone, a range; documented in docs/).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointLight {
     pub name: String,
     pub position: Vec3,
     pub intensity: Vec3,
+    /// Where the light shines: everywhere, or in a cone and/or a range.
+    pub emission: Emission,
     /// How this light's shadows are made (`auto`: as the render method
     /// makes them).
     pub shadow: ShadowMode,
+}
+
+impl PointLight {
+    /// Where the light shines, in words ("spot along [0, -1, 0], full
+    /// within 15 deg, none past 25 deg; range 10"), or `None` for a light
+    /// that shines everywhere.
+    pub fn reach(&self) -> Option<String> {
+        let spot = self.emission.spot().map(|s| {
+            let (inner, outer) = s.angles();
+            format!(
+                "spot along {:.3}, full within {} deg, none past {} deg",
+                s.axis(),
+                round_deg(inner),
+                round_deg(outer)
+            )
+        });
+        let range = self.emission.range().map(|r| format!("range {r}"));
+        match (spot, range) {
+            (None, None) => None,
+            (Some(s), None) => Some(s),
+            (None, Some(r)) => Some(r),
+            (Some(s), Some(r)) => Some(format!("{s}; {r}")),
+        }
+    }
+}
+
+/// Degrees to 0.01, so that the 25 deg a file gave reads back as 25.
+fn round_deg(radians: f32) -> f64 {
+    (f64::from(radians).to_degrees() * 100.0).round() / 100.0
 }
 
 /// Where the camera is. The image size comes from [`RenderSettings`].
@@ -213,6 +247,7 @@ impl Scene {
             name: "default key light".to_string(),
             position,
             intensity: Vec3::splat(d2),
+            emission: Emission::EVERYWHERE,
             shadow: ShadowMode::Auto,
         }
     }

@@ -216,11 +216,13 @@ fn bad_inputs_are_errors_and_nan_points_do_not_panic() {
     );
     let vis = lmm(&accel, &scene, &[Vec3::new(0.0, 3.0, 0.0)], bounds, p);
     let mut c = Counters::default();
+    // A NaN point faces no light: 0, with no set and no ray.
     let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];
-    assert!((0.0..=1.0).contains(&v));
+    assert_eq!(v, 0.0);
+    assert_eq!((c.sets, c.shadow_rays), (0, 0));
     // Far outside the lattice: an empty set, answered exactly.
     let far = sp(Vec3::new(1e6, 0.0, 0.0), UP);
     let v = all(&vis, &far, 1, &mut c)[0];
     assert_eq!(v, rt(&accel, &far, Vec3::new(0.0, 3.0, 0.0)));
-    assert_eq!(c.empty_set_fallbacks, 2);
+    assert_eq!(c.empty_set_fallbacks, 1);
 }

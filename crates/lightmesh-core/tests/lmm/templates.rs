@@ -423,7 +423,7 @@ fn template_parameters_and_the_template_itself_are_checked() {
 }
 
 #[test]
-fn non_finite_and_far_points_fall_back_to_exact_rays_with_templates() {
+fn non_finite_points_get_no_light_and_far_ones_exact_rays_with_templates() {
     let scene = floating_box();
     let accel = scene.accel();
     let light = Vec3::new(0.0, 3.0, 0.0);
@@ -435,11 +435,13 @@ fn non_finite_and_far_points_fall_back_to_exact_rays_with_templates() {
         params_t(40, 2.0, LocalVisibility::Ot, 16),
     );
     let mut c = Counters::default();
+    // A NaN point faces no light: 0, with no set and no ray.
     let v = all(&vis, &sp(Vec3::splat(f32::NAN), UP), 1, &mut c)[0];
-    assert!((0.0..=1.0).contains(&v));
+    assert_eq!(v, 0.0);
+    assert_eq!((c.sets, c.shadow_rays), (0, 0));
     let far = sp(Vec3::new(1e6, 0.0, 0.0), UP);
     assert_eq!(all(&vis, &far, 1, &mut c)[0], rt(&accel, &far, light));
-    assert_eq!(c.empty_set_fallbacks, 2);
+    assert_eq!(c.empty_set_fallbacks, 1);
 }
 
 /// Closed solids (light points inside them), an open wall (light points

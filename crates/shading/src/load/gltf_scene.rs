@@ -26,6 +26,7 @@ use glam::{Affine2, Mat2, Mat3, Mat4, Vec2, Vec3, Vec4};
 use gltf::khr_lights_punctual::Kind;
 use gltf::material::AlphaMode;
 use gltf::mesh::{Mode, Semantic};
+use lightmesh_core::{Emission, EmissionError, Spot};
 use rayon::prelude::*;
 
 use super::accessor::{
@@ -528,7 +529,9 @@ fn world_transforms(doc: &gltf::Document) -> Result<Vec<Mat4>, String> {
 #[derive(Debug, Default)]
 struct Notes {
     skipped_modes: Vec<(&'static str, usize)>,
-    spot_lights: usize,
+    /// Spot lights with an impossible cone or direction, lights with an
+    /// impossible range: what was done about each.
+    bad_lights: Vec<String>,
     directional_lights: usize,
     extra_cameras: usize,
     orthographic: usize,
@@ -554,11 +557,8 @@ impl Notes {
                 "{n} {mode} primitives skipped: only triangles are surfaces"
             ));
         }
-        if self.spot_lights > 0 {
-            b.warn(format!(
-                "{} spot lights treated as point lights (cone ignored)",
-                self.spot_lights
-            ));
+        for w in self.bad_lights {
+            b.warn(w);
         }
         if self.directional_lights > 0 {
             b.warn(format!(
@@ -747,25 +747,58 @@ impl Walk<'_, '_> {
 
     /// KHR_lights_punctual intensity is in candela for point and spot
     /// lights; ours is radiant intensity per channel, so it is taken as
-    /// `color * intensity` (docs/scene-format.md).
+    /// `color * intensity` (docs/scene-format.md). A spot shines down the
+    /// node's -Z axis; `range` is not scaled by the node (the extension's
+    /// rule).
     fn light(&mut self, light: &gltf::khr_lights_punctual::Light, node: &gltf::Node, world: &Mat4) {
+        let name = light
+            .name()
+            .or(node.name())
+            .map_or_else(|| format!("light {}", light.index()), str::to_string);
+        let mut emission = Emission::EVERYWHERE;
         match light.kind() {
             Kind::Directional => {
                 self.notes.directional_lights += 1;
                 return;
             }
-            Kind::Spot { .. } => self.notes.spot_lights += 1,
+            Kind::Spot {
+                inner_cone_angle,
+                outer_cone_angle,
+            } => {
+                let axis = world.transform_vector3(Vec3::NEG_Z);
+                match spot_cone(axis, inner_cone_angle, outer_cone_angle) {
+                    Ok((spot, None)) => emission = emission.with_spot(spot),
+                    Ok((spot, Some(fixed))) => {
+                        self.notes
+                            .bad_lights
+                            .push(format!("light `{name}`: {fixed}"));
+                        emission = emission.with_spot(spot);
+                    }
+                    Err(e) => {
+                        self.notes
+                            .bad_lights
+                            .push(format!("light `{name}`: {e}: the light is skipped"));
+                        return;
+                    }
+                }
+            }
             Kind::Point => {}
         }
-        let name = light
-            .name()
-            .or(node.name())
-            .map_or_else(|| format!("light {}", light.index()), str::to_string);
+        if let Some(range) = light.range() {
+            match emission.with_range(range) {
+                Ok(ranged) => emission = ranged,
+                Err(e) => self
+                    .notes
+                    .bad_lights
+                    .push(format!("light `{name}`: {e}: it is ignored")),
+            }
+        }
         let intensity = Vec3::from(light.color()).max(Vec3::ZERO) * light.intensity().max(0.0);
         self.b.lights.push(PointLight {
             name,
             position: world.transform_point3(Vec3::ZERO),
             intensity,
+            emission,
             shadow: crate::effects::ShadowMode::Auto,
         });
     }
@@ -1323,6 +1356,33 @@ fn sampled(texture: Arc<Texture>, sampler: &gltf::texture::Sampler) -> TextureMa
         mipmaps,
         ..TextureMap::new(texture)
     }
+}
+
+/// A spot light's cone from the file's half-angles (radians). The
+/// extension asks for 0 <= inner < outer <= pi/2; angles outside that are
+/// brought into it, and the second value says how. A direction that the
+/// node's transform collapsed is an error: there is no cone to draw.
+fn spot_cone(axis: Vec3, inner: f32, outer: f32) -> Result<(Spot, Option<String>), EmissionError> {
+    if let Ok(spot) = Spot::new(axis, inner, outer) {
+        return Ok((spot, None));
+    }
+    let right = std::f32::consts::FRAC_PI_2;
+    let fixed_outer = if outer.is_finite() {
+        outer.clamp(1e-3, right)
+    } else {
+        std::f32::consts::FRAC_PI_4
+    };
+    let fixed_inner = if inner.is_finite() {
+        inner.clamp(0.0, fixed_outer)
+    } else {
+        0.0
+    };
+    let spot = Spot::new(axis, fixed_inner, fixed_outer)?;
+    let how = format!(
+        "spot cone angles inner {inner} and outer {outer} (radians) are outside 0 <= inner <= outer <= pi/2: \
+         used as {fixed_inner} and {fixed_outer}"
+    );
+    Ok((spot, Some(how)))
 }
 
 /// KHR_texture_transform's matrix T * R * S: scale, then rotate, then

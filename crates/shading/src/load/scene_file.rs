@@ -21,6 +21,7 @@ use crate::cutout::{Channel, Cutout};
 use crate::effects::ShadowMode;
 use crate::texture::TextureMap;
 use crate::{CameraSpec, Material, PointLight, RenderSettings, Scene, SceneError};
+use lightmesh_core::{Emission, EmissionError, Spot};
 
 const MAX_IMAGE_SIDE: u32 = RenderSettings::MAX_SIDE;
 const MAX_DEPTH: u32 = RenderSettings::MAX_DEPTH;
@@ -154,6 +155,15 @@ struct LightEntry {
     /// "auto" (default), "soft", "hard" or "none".
     #[serde(default)]
     shadow: Option<String>,
+    /// A spot light: the axis it shines along, or a point it aims at.
+    direction: Option<[f32; 3]>,
+    target: Option<[f32; 3]>,
+    /// A spot's half-angles in degrees: full intensity within the inner,
+    /// none past the outer (default 0 and 45, as glTF's).
+    inner_angle: Option<f32>,
+    outer_angle: Option<f32>,
+    /// A distance past which the light gives nothing.
+    range: Option<f32>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -275,10 +285,7 @@ pub(crate) fn load(path: &Path, images: &mut ImageFiles) -> Result<Scene, SceneE
                 .or_insert_with(|| own_materials(&mut b, scene, &file.material, &mut used_defs)),
         };
         add_mesh(&mut b, entry, scene, xf, ids);
-        mesh_lights.extend(scene.lights.iter().map(|l| PointLight {
-            position: xf.point(l.position),
-            ..l.clone()
-        }));
+        mesh_lights.extend(scene.lights.iter().map(|l| xf.light(l)));
         if mesh_camera.is_none() {
             mesh_camera = scene.camera.map(|c| xf.camera(c));
         }
@@ -325,6 +332,7 @@ fn validate(file: &SceneFile) -> Result<(), String> {
         finite3(&format!("light[{i}].position"), l.position)?;
         colour(&format!("light[{i}].intensity"), l.intensity)?;
         shadow_mode(i, l)?;
+        emission(i, l)?;
     }
     for (i, m) in file.material.iter().enumerate() {
         validate_material(i, m)?;
@@ -523,6 +531,8 @@ struct Xform {
     m: Mat4,
     normal: Mat3,
     flip: bool,
+    /// The geometric mean of the scale's magnitudes.
+    size: f32,
 }
 
 impl Xform {
@@ -553,11 +563,36 @@ impl Xform {
             // can mirror; the determinant itself underflows f32 for a
             // scale of 1e-13 per axis and would lose the sign.
             flip: scale.x.signum() * scale.y.signum() * scale.z.signum() < 0.0,
+            // In f64: the product of three tiny scales underflows f32.
+            size: scale.abs().as_dvec3().element_product().cbrt() as f32,
         }
     }
 
     fn point(&self, p: Vec3) -> Vec3 {
         self.m.transform_point3(p)
+    }
+
+    /// A mesh file's light placed with the mesh: its position, its spot's
+    /// axis, and its range scaled by the mean of the scale's magnitudes
+    /// (exact for a uniform scale, which is what a change of units is).
+    fn light(&self, l: &PointLight) -> PointLight {
+        let mut e = Emission::EVERYWHERE;
+        if let Some(spot) = l.emission.spot() {
+            let (inner, outer) = spot.angles();
+            // The linear part of a valid placement keeps a unit axis
+            // nonzero; if rounding ever collapsed it, the old axis stands.
+            let axis = self.m.transform_vector3(spot.axis());
+            e = e.with_spot(Spot::new(axis, inner, outer).unwrap_or(*spot));
+        }
+        if let Some(range) = l.emission.range() {
+            let scaled = range * self.size;
+            e = e.with_range(scaled).unwrap_or(e);
+        }
+        PointLight {
+            position: self.point(l.position),
+            emission: e,
+            ..l.clone()
+        }
     }
 
     fn camera(&self, c: CameraSpec) -> CameraSpec {
@@ -821,9 +856,72 @@ fn light(i: usize, l: &LightEntry) -> PointLight {
         name: l.name.clone().unwrap_or_else(|| format!("light {i}")),
         position: Vec3::from(l.position),
         intensity: l.intensity.vec(),
-        // Checked by `validate`.
+        // Both checked by `validate`.
+        emission: emission(i, l).unwrap_or_default(),
         shadow: shadow_mode(i, l).unwrap_or_default(),
     }
+}
+
+/// A light's cone and range; the errors name the key.
+fn emission(i: usize, l: &LightEntry) -> Result<Emission, String> {
+    let key = |k: &str| format!("light[{i}].{k}");
+    let mut e = Emission::EVERYWHERE;
+    let axis = match (l.direction, l.target) {
+        (Some(_), Some(_)) => {
+            return Err(format!(
+                "light[{i}]: give a spot's `direction` or its `target`, not both"
+            ))
+        }
+        (Some(d), None) => {
+            finite3(&key("direction"), d)?;
+            Some((Vec3::from(d), "direction"))
+        }
+        (None, Some(t)) => {
+            finite3(&key("target"), t)?;
+            Some((Vec3::from(t) - Vec3::from(l.position), "target"))
+        }
+        (None, None) => None,
+    };
+    match axis {
+        Some((axis, from)) => {
+            let (inner, outer) = (l.inner_angle.unwrap_or(0.0), l.outer_angle.unwrap_or(45.0));
+            finite(&key("inner_angle"), inner)?;
+            finite(&key("outer_angle"), outer)?;
+            let spot = Spot::new(axis, inner.to_radians(), outer.to_radians()).map_err(|err| match err {
+                EmissionError::Direction(_) if from == "target" => {
+                    format!("{}: the target is the light's own position", key("target"))
+                }
+                EmissionError::Direction(_) => format!("{}: the direction is zero", key("direction")),
+                _ => format!(
+                    "light[{i}]: the spot's angles must satisfy 0 <= inner_angle <= outer_angle <= 90 \
+                     degrees with outer_angle > 0, got inner_angle {inner} and outer_angle {outer}"
+                ),
+            })?;
+            e = e.with_spot(spot);
+        }
+        None => {
+            for (k, v) in [
+                ("inner_angle", l.inner_angle),
+                ("outer_angle", l.outer_angle),
+            ] {
+                if v.is_some() {
+                    return Err(format!(
+                        "{}: a spot's cone needs its `direction` or `target`",
+                        key(k)
+                    ));
+                }
+            }
+        }
+    }
+    if let Some(r) = l.range {
+        e = e.with_range(r).map_err(|_| {
+            format!(
+                "{} must be a positive finite distance, got {r}",
+                key("range")
+            )
+        })?;
+    }
+    Ok(e)
 }
 
 fn shadow_mode(i: usize, l: &LightEntry) -> Result<ShadowMode, String> {
@@ -1093,5 +1191,95 @@ mod tests {
             .collect();
         assert_eq!(maps.len(), 2);
         assert!(std::sync::Arc::ptr_eq(&maps[0].texture, &maps[1].texture));
+    }
+
+    fn light_of(dir: &TestDir, keys: &str) -> Result<PointLight, String> {
+        let s = load_quad(
+            dir,
+            &format!("[[light]]\nposition = [0, 0, 4]\nintensity = 1\n{keys}"),
+        )?;
+        Ok(s.lights[0].clone())
+    }
+
+    #[test]
+    fn spot_keys_make_a_cone_and_a_range() {
+        let dir = TestDir::new("spot-keys");
+        let l = light_of(
+            &dir,
+            "direction = [0, 0, -2]\ninner_angle = 10\nouter_angle = 30\nrange = 9",
+        )
+        .expect("spot");
+        let spot = l.emission.spot().expect("a spot");
+        assert!((spot.axis() - Vec3::NEG_Z).length() < 1e-6);
+        let (inner, outer) = spot.angles();
+        assert!(
+            (inner.to_degrees() - 10.0).abs() < 1e-4 && (outer.to_degrees() - 30.0).abs() < 1e-4
+        );
+        assert_eq!(l.emission.range(), Some(9.0));
+        // A target aims it; the outer angle defaults to glTF's 45 degrees.
+        let l = light_of(&dir, "target = [4, 0, 0]").expect("aimed");
+        let spot = l.emission.spot().expect("a spot");
+        assert!((spot.axis() - Vec3::new(1.0, 0.0, -1.0).normalize()).length() < 1e-6);
+        assert_eq!(spot.angles(), (0.0, 45f32.to_radians()));
+        let l = light_of(&dir, "range = 3").expect("ranged");
+        assert!(l.emission.spot().is_none());
+        assert_eq!(l.emission.range(), Some(3.0));
+        assert!(light_of(&dir, "").expect("plain").emission.is_everywhere());
+    }
+
+    #[test]
+    fn impossible_spot_keys_are_errors_naming_the_key() {
+        let dir = TestDir::new("spot-errors");
+        for (keys, needle) in [
+            (
+                "direction = [0, 0, -1]\ntarget = [0, 0, 0]",
+                "light[0]: give a spot's `direction` or its `target`, not both",
+            ),
+            (
+                "direction = [0, 0, 0]",
+                "light[0].direction: the direction is zero",
+            ),
+            (
+                "target = [0, 0, 4]",
+                "light[0].target: the target is the light's own position",
+            ),
+            (
+                "direction = [0, 0, -1]\ninner_angle = 40\nouter_angle = 30",
+                "inner_angle 40 and outer_angle 30",
+            ),
+            (
+                "direction = [0, 0, -1]\nouter_angle = 95",
+                "outer_angle <= 90",
+            ),
+            ("direction = [0, 0, -1]\nouter_angle = 0", "outer_angle > 0"),
+            (
+                "direction = [0, 0, -1]\ninner_angle = -5",
+                "0 <= inner_angle",
+            ),
+            (
+                "outer_angle = 30",
+                "light[0].outer_angle: a spot's cone needs its `direction` or `target`",
+            ),
+            (
+                "inner_angle = 3",
+                "light[0].inner_angle: a spot's cone needs",
+            ),
+            (
+                "range = 0",
+                "light[0].range must be a positive finite distance, got 0",
+            ),
+            (
+                "range = -2",
+                "light[0].range must be a positive finite distance",
+            ),
+            (
+                "direction = [0, 0, -1]\nouter_angle = nan",
+                "light[0].outer_angle",
+            ),
+            ("directon = [0, 0, -1]", "unknown field `directon`"),
+        ] {
+            let e = light_of(&dir, keys).expect_err(keys);
+            assert!(e.contains(needle), "{keys}: {e}");
+        }
     }
 }
