@@ -63,6 +63,12 @@ impl Lights {
         self.shines_from(i, self.positions[i], sp)
     }
 
+    /// Whether every light shines everywhere (no cone, no range).
+    #[inline]
+    pub fn shine_everywhere(&self) -> bool {
+        self.emission.is_empty()
+    }
+
     /// Whether light `i` may shine on some point within `radius` of `x`
     /// ([`Emission::may_reach_ball`]; `true` for a light that shines
     /// everywhere).

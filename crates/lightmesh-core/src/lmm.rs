@@ -1159,9 +1159,9 @@ impl<'a> LmmVisibility<'a> {
         // so a light that reaches nothing within r + h of this one is
         // never read from it: its bit stays 0, without a ray.
         let l = self.mesh.lattice();
-        let near = l.r() + l.h();
+        let near = (!self.lights.shine_everywhere()).then(|| l.r() + l.h());
         slot.publish_visibility(self.lights.len(), |i| {
-            if !self.lights.may_shine_near(i, x, near) {
+            if near.is_some_and(|d| !self.lights.may_shine_near(i, x, d)) {
                 return false;
             }
             c.shadow_rays += 1;
