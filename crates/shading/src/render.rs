@@ -96,13 +96,14 @@ pub struct Frame {
     pub full_height: u32,
     pub pixels: Vec<Vec3>,
     /// Per pixel, the visibility factor averaged over all lights (a light
-    /// behind the surface counts as 0) at the first hit
+    /// behind the surface, or not reaching it, counts as 0) at the first hit
     /// (the average over samples), for the `visibility` AOV.
     pub visibility: Vec<f32>,
     /// The scene's light count, when `light_visibility` is kept.
     pub lights: usize,
     /// With [`RenderOptions::light_visibility`]: per pixel, each light's
-    /// visibility at the first hit (0 for a light behind the surface),
+    /// visibility at the first hit (0 for a light behind the surface or
+    /// not reaching it),
     /// averaged over samples, `lights` values a pixel (pixel `k`, light `i`
     /// at `k * lights + i`); their mean is `visibility`. Else empty.
     pub light_visibility: Vec<f32>,
