@@ -234,6 +234,7 @@ const STRINGS: &[&str] = &[
     "\"orthographic\"",
     "\"KHR_lights_punctual\"",
     "\"KHR_draco_mesh_compression\"",
+    "\"KHR_mesh_quantization\"",
     "\"uri\"",
     "\"children\"",
     "\"mesh\"",

@@ -1271,3 +1271,128 @@ fn a_scene_file_placing_more_triangles_than_the_cap_is_refused_by_entry() {
         "{err}"
     );
 }
+
+/// A quad whose attributes are stored as KHR_mesh_quantization allows
+/// (positions as normalized shorts scaled by the node, normals as
+/// normalized bytes padded to 4, texture coordinates as plain shorts),
+/// written beside its float twin: both load to the same scene.
+fn write_quantized_quad(tmp: &TempDir, quantized: bool) -> PathBuf {
+    // Corners in [-1, 1]; -32768 and -128 are -1 too (glTF's clamp).
+    let corners: [[i16; 3]; 4] = [
+        [-32768, -32767, 0],
+        [32767, -32767, 0],
+        [32767, 32767, 0],
+        [-32767, 32767, 0],
+    ];
+    let normals: [[i8; 3]; 4] = [[0, 0, 127], [0, 0, 127], [0, 90, 90], [-128, 0, 0]];
+    let uvs: [[u16; 2]; 4] = [[0, 0], [3, 0], [3, 2], [0, 2]];
+    let mut bin = Vec::new();
+    let f = |c: i16| (f32::from(c) / 32767.0).max(-1.0);
+    let g = |c: i8| (f32::from(c) / 127.0).max(-1.0);
+    let views_and_accessors = if quantized {
+        for c in corners {
+            c.iter().for_each(|v| bin.extend(v.to_le_bytes()));
+            bin.extend([0u8; 2]);
+        }
+        for n in normals {
+            n.iter().for_each(|v| bin.push(*v as u8));
+            bin.push(0);
+        }
+        for t in uvs {
+            t.iter().for_each(|v| bin.extend(v.to_le_bytes()));
+        }
+        (
+            r#"{"buffer": 0, "byteOffset": 0, "byteLength": 32, "byteStride": 8},
+               {"buffer": 0, "byteOffset": 32, "byteLength": 16, "byteStride": 4},
+               {"buffer": 0, "byteOffset": 48, "byteLength": 16}"#,
+            r#"{"bufferView": 0, "componentType": 5122, "normalized": true, "count": 4, "type": "VEC3", "min": [-32767, -32767, 0], "max": [32767, 32767, 0]},
+               {"bufferView": 1, "componentType": 5120, "normalized": true, "count": 4, "type": "VEC3"},
+               {"bufferView": 2, "componentType": 5123, "count": 4, "type": "VEC2"}"#,
+        )
+    } else {
+        for c in corners {
+            c.iter().for_each(|&v| bin.extend(f(v).to_le_bytes()));
+        }
+        for n in normals {
+            n.iter().for_each(|&v| bin.extend(g(v).to_le_bytes()));
+        }
+        for t in uvs {
+            t.iter()
+                .for_each(|&v| bin.extend(f32::from(v).to_le_bytes()));
+        }
+        (
+            r#"{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+               {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+               {"buffer": 0, "byteOffset": 96, "byteLength": 32}"#,
+            r#"{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1, -1, 0], "max": [1, 1, 0]},
+               {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+               {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2"}"#,
+        )
+    };
+    let index_at = bin.len();
+    for i in [0u16, 1, 2, 0, 2, 3] {
+        bin.extend(i.to_le_bytes());
+    }
+    let stem = if quantized { "quantized" } else { "float" };
+    tmp.write(&format!("{stem}.bin"), &bin);
+    // A texture, so that the texture coordinates are read.
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([200, 100, 50, 255]))
+        .save(tmp.path("texel.png"))
+        .expect("png");
+    let (views, accessors) = views_and_accessors;
+    let json = format!(
+        r#"{{
+  "asset": {{"version": "2.0"}},
+  "extensionsUsed": ["KHR_mesh_quantization"],
+  "extensionsRequired": ["KHR_mesh_quantization"],
+  "buffers": [{{"uri": "{stem}.bin", "byteLength": {len}}}],
+  "bufferViews": [{views}, {{"buffer": 0, "byteOffset": {index_at}, "byteLength": 12}}],
+  "accessors": [{accessors}, {{"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}}],
+  "images": [{{"uri": "texel.png"}}],
+  "textures": [{{"source": 0}}],
+  "materials": [{{"pbrMetallicRoughness": {{"baseColorTexture": {{"index": 0}}}}}}],
+  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}}, "indices": 3, "material": 0}}]}}],
+  "nodes": [{{"mesh": 0, "scale": [2, 2, 2], "translation": [1, 0, 0]}}],
+  "scenes": [{{"nodes": [0]}}]
+}}"#,
+        len = bin.len()
+    );
+    tmp.write(&format!("{stem}.gltf"), json)
+}
+
+#[test]
+fn quantized_attributes_load_as_their_float_twins() {
+    let tmp = TempDir::new("quantized");
+    let q = load_scene(&write_quantized_quad(&tmp, true)).expect("the quantized file loads");
+    let f = load_scene(&write_quantized_quad(&tmp, false)).expect("the float file loads");
+    check_invariants(&q);
+    assert!(q.warnings.is_empty(), "{:?}", q.warnings);
+    let (tq, tf) = (q.triangles.as_slice(), f.triangles.as_slice());
+    assert_eq!(tq.len(), 2);
+    for (a, b) in tq.iter().flatten().zip(tf.iter().flatten()) {
+        assert!(close(*a, *b), "{a:?} vs {b:?}");
+    }
+    // The node's scale and offset apply to the dequantized corners.
+    assert!(
+        close(tq[0][0], Vec3::new(-1.0, -2.0, 0.0)) && close(tq[0][1], Vec3::new(3.0, -2.0, 0.0))
+    );
+    let (nq, nf) = (
+        q.normals.as_ref().expect("normals"),
+        f.normals.as_ref().expect("normals"),
+    );
+    for (a, b) in nq.iter().flatten().zip(nf.iter().flatten()) {
+        assert!(close(*a, *b), "{a:?} vs {b:?}");
+    }
+    assert!(
+        close(nq[1][1], Vec3::new(0.0, 1.0, 1.0).normalize()),
+        "{:?}",
+        nq[1]
+    );
+    assert_eq!(q.uvs, f.uvs);
+    let uv = q.uvs.as_ref().expect("uvs");
+    assert_eq!(
+        uv[0][1],
+        glam::Vec2::new(3.0, 0.0),
+        "plain shorts keep their integer values"
+    );
+}

@@ -26,19 +26,24 @@ fn fail<T>(acc: &gltf::Accessor, message: impl std::fmt::Display) -> Result<T, A
     )))
 }
 
-/// A float VEC3 accessor (positions, normals).
+/// A VEC3 accessor (positions, normals, morph displacements): floats, or
+/// the integer types KHR_mesh_quantization allows ([`read_quantized`]).
 pub(crate) fn read_vec3(
     acc: &gltf::Accessor,
     buffers: &[&[u8]],
 ) -> Result<Vec<Vec3>, AccessorError> {
-    expect_floats(acc, Dimensions::Vec3, "VEC3")?;
-    read(acc, buffers, 12, |b| Vec3::from_array(f32s(b)))
+    if acc.dimensions() != Dimensions::Vec3 {
+        return fail(acc, format!("expected VEC3, found {:?}", acc.dimensions()));
+    }
+    Ok(read_quantized::<3>(acc, buffers)?
+        .into_iter()
+        .map(Vec3::from_array)
+        .collect())
 }
 
-/// A VEC2 of floats, or of normalized unsigned bytes or shorts mapped to
-/// [0, 1] (`TEXCOORD_n`, glTF 2.0 3.7.2.1). Integers that are not
-/// normalized are refused: only KHR_mesh_quantization allows them, and a
-/// file requiring that extension is refused before this.
+/// A VEC2 accessor (`TEXCOORD_n`): floats, normalized unsigned bytes or
+/// shorts mapped to [0, 1] (glTF 2.0 3.7.2.1), or the other integer types
+/// KHR_mesh_quantization allows ([`read_quantized`]).
 pub(crate) fn read_vec2(
     acc: &gltf::Accessor,
     buffers: &[&[u8]],
@@ -46,10 +51,44 @@ pub(crate) fn read_vec2(
     if acc.dimensions() != Dimensions::Vec2 {
         return fail(acc, format!("expected VEC2, found {:?}", acc.dimensions()));
     }
-    Ok(read_unorm::<2>(acc, buffers, 2)?
+    Ok(read_quantized::<2>(acc, buffers)?
         .into_iter()
         .map(Vec2::from_array)
         .collect())
+}
+
+/// `N` components an element of floats, or of signed or unsigned bytes or
+/// shorts (KHR_mesh_quantization): normalized ones mapped to [0, 1]
+/// (unsigned) or [-1, 1] (signed, `max(c / 127, -1)` as glTF 2.0 3.11
+/// says), others taken as their integer values (the node's transform then
+/// scales them, which is what a quantizing exporter writes).
+fn read_quantized<const N: usize>(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+) -> Result<Vec<[f32; N]>, AccessorError> {
+    let norm = acc.normalized();
+    let signed = |c: f32, max: f32| if norm { (c / max).max(-1.0) } else { c };
+    let unsigned = |c: f32, max: f32| if norm { c / max } else { c };
+    let short = |b: &[u8], k: usize| [b[2 * k], b[2 * k + 1]];
+    match acc.data_type() {
+        DataType::F32 => read(acc, buffers, 4 * N, f32s::<N>),
+        DataType::I8 => read(acc, buffers, N, |b| {
+            std::array::from_fn(|k| signed(f32::from(b[k] as i8), 127.0))
+        }),
+        DataType::U8 => read(acc, buffers, N, |b| {
+            std::array::from_fn(|k| unsigned(f32::from(b[k]), 255.0))
+        }),
+        DataType::I16 => read(acc, buffers, 2 * N, |b| {
+            std::array::from_fn(|k| signed(f32::from(i16::from_le_bytes(short(b, k))), 32767.0))
+        }),
+        DataType::U16 => read(acc, buffers, 2 * N, |b| {
+            std::array::from_fn(|k| unsigned(f32::from(u16::from_le_bytes(short(b, k))), 65535.0))
+        }),
+        DataType::U32 => fail(
+            acc,
+            "expected floats, bytes or shorts, found unsigned ints (not a vertex attribute type)",
+        ),
+    }
 }
 
 /// A `COLOR_n` accessor: VEC3 or VEC4 (alpha dropped: it is not rendered)

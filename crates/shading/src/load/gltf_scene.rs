@@ -41,10 +41,12 @@ use crate::{CameraSpec, Material, PointLight, Scene, SceneError};
 
 /// Extensions a file may require, all implemented (KHR_texture_transform
 /// for base colour textures, the only ones read; specular-glossiness
-/// through [`specular_glossiness_to_material`]).
+/// through [`specular_glossiness_to_material`]; KHR_mesh_quantization
+/// through the accessor readers, which take its integer attribute types).
 const SUPPORTED_REQUIRED: &[&str] = &[
     "KHR_lights_punctual",
     "KHR_materials_pbrSpecularGlossiness",
+    "KHR_mesh_quantization",
     "KHR_texture_transform",
 ];
 
@@ -65,6 +67,10 @@ pub(crate) fn load(path: &Path, files: &mut ImageFiles) -> Result<Scene, SceneEr
         .map_err(|e| b.invalid(format!("not valid glTF: {e}")))?;
     check_required_extensions(&document).map_err(|m| b.invalid(m))?;
     let mut json = document.into_json();
+    // The gltf crate's validation refuses a required extension it does
+    // not know; this one lives in our accessor readers, checked above.
+    json.extensions_required
+        .retain(|e| e != "KHR_mesh_quantization");
     check_unvalidated(&json).map_err(|m| b.invalid(m))?;
     let file = path.file_name().map_or_else(
         || path.display().to_string(),
