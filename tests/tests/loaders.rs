@@ -619,8 +619,9 @@ fn gltf_node_graph_transforms_instances_camera_and_lights() {
     assert!((cam.vfov_deg - 0.5f32.to_degrees()).abs() < 1e-4);
 
     // Point light: color * intensity; the spot down its node's -Z with
-    // the extension's default cone (0 to pi/4); directional skipped.
-    assert_eq!(s.lights.len(), 2);
+    // the extension's default cone (0 to pi/4); the sun's light travels
+    // down its node's -Z too, so it lies towards +Z.
+    assert_eq!(s.lights.len(), 3);
     assert!(close(s.lights[0].position, Vec3::new(1.0, 2.0, 3.0)));
     assert!(close(s.lights[0].intensity, Vec3::new(8.0, 4.0, 2.0)));
     assert!(s.lights[0].emission.is_everywhere());
@@ -634,8 +635,13 @@ fn gltf_node_graph_transforms_instances_camera_and_lights() {
         "{:?}",
         s.warnings
     );
+    assert!(close(s.lights[2].intensity, Vec3::splat(3.0)));
+    assert!(close(
+        s.lights[2].emission.toward().expect("directional"),
+        Vec3::Z
+    ));
     assert!(
-        has_warning(&s, "1 directional lights skipped"),
+        s.warnings.iter().all(|w| !w.contains("light")),
         "{:?}",
         s.warnings
     );

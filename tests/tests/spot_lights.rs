@@ -323,6 +323,19 @@ fn impossible_gltf_spots_and_ranges_are_mended_or_skipped_with_a_warning() {
     let (_, outer) = lights[0].emission.spot().expect("spot").angles();
     assert_eq!(outer, std::f32::consts::FRAC_PI_2);
     assert!(w.contains("used as 0.2 and 1.5707"), "{w}");
+    // An outer angle past f32 (JSON's 1e39) is a right angle too.
+    let huge =
+        spot_json(0.2, 0.5, "").replace("\"outerConeAngle\": 0.5", "\"outerConeAngle\": 1e39");
+    let (lights, _) = warned(&huge, "");
+    let (_, outer) = lights[0].emission.spot().expect("spot").angles();
+    assert_eq!(outer, std::f32::consts::FRAC_PI_2);
+    // A cone of no angle lights nothing: skipped, and said.
+    let (lights, w) = warned(&spot_json(0.0, 0.0, ""), "");
+    assert!(lights.iter().all(|l| l.name != "lamp"), "{lights:?}");
+    assert!(
+        w.contains("light `lamp`: the spot cone's angles") && w.contains("the light is skipped"),
+        "{w}"
+    );
     // A node scaled to nothing has no axis: the spot is skipped.
     let (lights, w) = warned(&spot_json(0.1, 0.5, ""), r#", "scale": [0, 0, 0]"#);
     assert!(lights.iter().all(|l| l.name != "lamp"), "{lights:?}");

@@ -62,7 +62,7 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
                     let (inner, outer) = s.angles();
                     json!({"direction": s.axis().to_array(), "inner_deg": inner.to_degrees(), "outer_deg": outer.to_degrees()})
                 });
-                json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array(), "spot": spot, "range": l.emission.range()})
+                json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array(), "spot": spot, "range": l.emission.range(), "directional": l.emission.toward().map(|t| (-t).to_array())})
             })
             .collect();
         let v = json!({

@@ -56,6 +56,10 @@ impl<'a> AreaLightMc<'a> {
         }
         let lights = lights.into();
         check_lights(lights.positions())?;
+        // A sphere around a light at infinity has no size to sample.
+        if let Some(i) = (0..lights.len()).find(|&i| lights.toward(i).is_some()) {
+            return Err(ReferenceError::Directional(i));
+        }
         let strata = Strata::new(samples)?;
         Ok(AreaLightMc {
             accel,

@@ -1,6 +1,7 @@
-//! Where a point light shines, and how strongly: everywhere for a plain
+//! Where a light shines, and how strongly: everywhere for a plain
 //! point light, inside a cone for a spot light, within a distance for a
-//! light with a range. Visibility needs this only to skip the points no
+//! light with a range, and along one direction from infinitely far for a
+//! directional light (a sun). Visibility needs this only to skip the points no
 //! light reaches (no shadow ray, no interpolation set for them); shading
 //! takes the same factor into Q(i, P), so the two can never disagree about
 //! which points are dark.
@@ -22,6 +23,8 @@ pub enum EmissionError {
     Angles { inner: f32, outer: f32 },
     #[error("the range {0} is not a positive finite distance")]
     Range(f32),
+    #[error("the direction {0:?} of a directional light is zero or not finite")]
+    Parallel(Vec3),
 }
 
 /// A spot light's cone: full intensity within `inner` of the axis, none
@@ -86,7 +89,11 @@ impl Spot {
 pub struct Emission {
     spot: Option<Spot>,
     range: Option<f32>,
-    /// `spot` or `range` is set: one flag for the hot loops to test.
+    /// A directional light: the unit vector from the scene towards it.
+    /// Its light arrives along it everywhere, with no falloff, and its
+    /// shadow rays run to infinity. Never with a spot or a range.
+    toward: Option<Vec3>,
+    /// `spot`, `range` or `toward` is set: one flag for the hot loops to test.
     bounded: bool,
 }
 
@@ -96,10 +103,37 @@ impl Emission {
     pub const EVERYWHERE: Emission = Emission {
         spot: None,
         range: None,
+        toward: None,
         bounded: false,
     };
 
+    /// A directional light whose light travels along `travel` (any
+    /// length): glTF's -Z of the light's node. Its intensity is the
+    /// irradiance on a surface facing it.
+    pub fn directional(travel: Vec3) -> Result<Emission, EmissionError> {
+        let d = travel.as_dvec3();
+        let len = d.length();
+        if !(len.is_finite() && len > 0.0) {
+            return Err(EmissionError::Parallel(travel));
+        }
+        Ok(Emission {
+            toward: Some((-d / len).as_vec3()),
+            bounded: true,
+            ..Emission::EVERYWHERE
+        })
+    }
+
+    /// A directional light's unit vector towards it.
+    #[inline]
+    pub fn toward(&self) -> Option<Vec3> {
+        self.toward
+    }
+
+    /// A cone for a light at a position (a directional light keeps none).
     pub fn with_spot(self, spot: Spot) -> Emission {
+        if self.toward.is_some() {
+            return self;
+        }
         Emission {
             spot: Some(spot),
             bounded: true,
@@ -112,6 +146,10 @@ impl Emission {
     pub fn with_range(self, range: f32) -> Result<Emission, EmissionError> {
         if !(range.is_finite() && range > 0.0) {
             return Err(EmissionError::Range(range));
+        }
+        // No distance to a directional light: glTF gives it no range.
+        if self.toward.is_some() {
+            return Ok(self);
         }
         Ok(Emission {
             range: Some(range),
@@ -128,7 +166,8 @@ impl Emission {
         self.range
     }
 
-    /// Whether the light shines the same everywhere (no cone, no range).
+    /// Whether the light is a plain point light: no cone, no range, not
+    /// directional.
     #[inline]
     pub fn is_everywhere(&self) -> bool {
         !self.bounded
@@ -136,10 +175,11 @@ impl Emission {
 
     /// The factor in [0, 1] of the light's intensity at offset `to_point`
     /// (the point minus the light's position): exactly 1 for a plain point
-    /// light, 0 at the light itself for a spot or a ranged light.
+    /// light and a directional one, 0 at the light itself for a spot or a
+    /// ranged light.
     #[inline]
     pub fn factor(&self, to_point: Vec3) -> f32 {
-        if self.is_everywhere() {
+        if self.is_everywhere() || self.toward.is_some() {
             return 1.0;
         }
         let d = to_point.length();
@@ -164,7 +204,7 @@ impl Emission {
     /// angular radius, and the range by its radius, each with a margin
     /// for rounding.
     pub fn may_reach_ball(&self, to_centre: Vec3, radius: f32) -> bool {
-        if self.is_everywhere() {
+        if self.is_everywhere() || self.toward.is_some() {
             return true;
         }
         let d = to_centre.length();

@@ -83,11 +83,19 @@ impl Lights {
     /// of `positions()[i]`, which loops over the lights already hold).
     #[inline]
     pub(crate) fn shines_from(&self, i: usize, position: Vec3, sp: &ShadePoint) -> bool {
-        sp.n.dot(position - sp.p) > 0.0
-            && self
-                .emission
-                .get(i)
-                .is_none_or(|e| e.reaches(sp.p - position))
+        match self.emission.get(i) {
+            None => sp.n.dot(position - sp.p) > 0.0,
+            Some(e) => match e.toward() {
+                Some(toward) => sp.n.dot(toward) > 0.0,
+                None => sp.n.dot(position - sp.p) > 0.0 && e.reaches(sp.p - position),
+            },
+        }
+    }
+
+    /// Light `i`'s unit vector towards it when it is directional.
+    #[inline]
+    pub fn toward(&self, i: usize) -> Option<Vec3> {
+        self.emission.get(i).and_then(Emission::toward)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -95,11 +103,17 @@ impl Lights {
     }
 
     /// Whether the segment from `origin` (already off any surface) to
-    /// light `i` is blocked, with the far-end rule of [`segment_blocked`].
+    /// light `i` is blocked, with the far-end rule of [`segment_blocked`]
+    /// (for a directional light, the ray from `origin` towards it).
     /// The accelerator may answer faster through the light's tables; with
     /// another target, or none, it gives the plain query's answer.
     #[inline]
     pub(crate) fn blocked_from(&self, accel: &dyn Accelerator, origin: Vec3, i: usize) -> bool {
+        // A directional light: a ray to infinity, which no light table
+        // (made for a segment to a point) answers.
+        if let Some(toward) = self.toward(i) {
+            return accel.occluded(&Ray::new(origin, toward), 0.0, f32::INFINITY);
+        }
         let target = self.targets.get(i).copied().unwrap_or(usize::MAX);
         let ray = Ray::segment(origin, self.positions[i]);
         accel.occluded_towards(&ray, 0.0, SEGMENT_END, target)

@@ -157,16 +157,17 @@ impl std::ops::AddAssign for Counters {
 /// The light-visibility factor of formulas (1) and (2).
 pub trait Visibility: Send + Sync + std::fmt::Debug {
     /// The fraction in `[0, 1]` of light `light` that reaches `sp`.
-    /// The caller has already checked that the light is in front of the
-    /// surface (n . l > 0).
+    /// The caller has already checked that the light shines on the point
+    /// ([`Lights::shines_on`]: in front of the surface, inside its cone
+    /// and range); what a method answers otherwise is unspecified.
     fn visibility(&self, sp: &ShadePoint, light: usize, counters: &mut Counters) -> f32;
 
     /// `out[i]` = the visibility of light `i` for every light at once
     /// (`out.len()` = the number of lights). Implementations that share
     /// work between lights (LMM forms one interpolation set per point)
-    /// override it. Callers still cull lights behind the surface
-    /// (n . (L_i - P) <= 0): implementations may report 0 for them without
-    /// doing any work.
+    /// override it. Callers still cull lights that do not shine on the
+    /// point ([`Lights::shines_on`]: behind the surface, outside a cone or
+    /// range): implementations report 0 for them without doing any work.
     fn visibility_all(&self, sp: &ShadePoint, out: &mut [f32], counters: &mut Counters) {
         for (i, v) in out.iter_mut().enumerate() {
             *v = self.visibility(sp, i, counters);

@@ -27,6 +27,11 @@ pub enum ReferenceError {
     BadRadius(f32),
     #[error("light {0} has a non-finite position")]
     NonFiniteLight(usize),
+    #[error(
+        "light {0} is directional: mc-area models spherical lights around point lights \
+         (give the light a position, or use another method)"
+    )]
+    Directional(usize),
     #[error(transparent)]
     Lmm(#[from] LmmError),
 }

@@ -443,7 +443,7 @@ impl<'a> LmmVisibility<'a> {
                 ct.viewpoint = eye;
                 if self.params.lit_classes {
                     (ct.lit_outside, ct.lit_inside) =
-                        light_classes(self.accel, ct, self.lights.positions(), self.mesh.lattice());
+                        light_classes(self.accel, ct, &self.lights, self.mesh.lattice());
                 }
             } else {
                 ct.viewpoint = ct.far[0];
@@ -1270,11 +1270,13 @@ fn closed_winding_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> 
 /// point's shadow segment that is not tested (the last `1 - SEGMENT_END`
 /// of its length, up to the farthest light point) and the rounding there.
 /// Only lights whose bit is in the flag word (the first `32 - FLAG_BITS`)
-/// take part.
+/// take part. A directional light is outside: a ray to infinity from
+/// inside a closed object meets its surface, so a light point that sees
+/// such a light is outside every one.
 fn light_classes(
     accel: &dyn Accelerator,
     ct: &CtSupport,
-    lights: &[Vec3],
+    lights: &Lights,
     lattice: &Lattice,
 ) -> (u32, u32) {
     let tris = accel.triangles().as_slice();
@@ -1282,7 +1284,11 @@ fn light_classes(
     let (lo, hi) = (lattice.origin(), lattice.point([nx - 1, ny - 1, nz - 1]));
     let v = ct.viewpoint;
     let (mut outside, mut inside) = (0, 0);
-    for (i, &light) in lights.iter().enumerate().take(32 - FLAG_BITS) {
+    for (i, &light) in lights.positions().iter().enumerate().take(32 - FLAG_BITS) {
+        if lights.toward(i).is_some() {
+            outside |= 1 << (FLAG_BITS + i);
+            continue;
+        }
         let reach = (light - lo).abs().max((light - hi).abs()).length();
         let margin = 2.0 * (1.0 - SEGMENT_END) * reach + ct.surface_eps;
         if ct.closed.any_within(tris, light, margin) {
@@ -1967,17 +1973,28 @@ mod tests {
             Vec3::new(1.7, 1e-3, 1.6),
             Vec3::new(0.3, -0.15, 0.2),
         ];
-        let (outside, inside) = light_classes(&accel, &ct, &lights, &lattice);
+        let (outside, inside) = light_classes(&accel, &ct, &Lights::new(lights.to_vec()), &lattice);
         let bit = |i: usize| 1u32 << (FLAG_BITS + i);
         assert_eq!(outside, bit(1), "{outside:#b}");
         assert_eq!(inside, bit(2), "{inside:#b}");
+        // The same three as directional lights: all outside, whatever
+        // their nominal positions (one lies inside the slab).
+        let suns = Lights::new(lights.to_vec()).with_emission(vec![
+            crate::Emission::directional(
+                Vec3::NEG_Y
+            )
+            .expect("a direction");
+            3
+        ]);
+        let (outside, inside) = light_classes(&accel, &ct, &suns, &lattice);
+        assert_eq!((outside, inside), (bit(0) | bit(1) | bit(2), 0));
 
         // 30 lights clear above the ground: the 27 whose bits are in the
         // flag word are classed, the rest not.
         let many: Vec<Vec3> = (0..30)
             .map(|i| Vec3::new(-1.5 + 0.1 * i as f32, 2.0, 0.3))
             .collect();
-        let (outside, inside) = light_classes(&accel, &ct, &many, &lattice);
+        let (outside, inside) = light_classes(&accel, &ct, &Lights::new(many), &lattice);
         assert_eq!(outside, !0 << FLAG_BITS, "{outside:#b}");
         assert_eq!(inside, 0);
     }

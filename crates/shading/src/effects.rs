@@ -191,9 +191,11 @@ impl EffectsPlan {
             }
             let objects = self.may_be_shadowed.len();
             let shadowed = self.may_be_shadowed.iter().filter(|o| o[i]).count();
-            let reach = light
-                .reach()
-                .map_or_else(String::new, |r| format!(" ({r}: no shadow work outside)"));
+            let reach = match light.reach() {
+                None => String::new(),
+                Some(r) if light.emission.toward().is_some() => format!(" ({r})"),
+                Some(r) => format!(" ({r}: no shadow work outside)"),
+            };
             lines.push(format!(
                 "light '{}': {} shadows, may be occluded on {shadowed} of {objects} objects{reach}",
                 light.name, self.shadows[i]
@@ -513,6 +515,8 @@ fn occluder_proof(
             )
         })
         .collect();
+    // How far a directional light's rays may run inside the scene.
+    let world = 2.0 * scene.bounds().extent().length();
     // In parallel: the convexity test is quadratic in an object's size.
     scene
         .objects
@@ -529,7 +533,16 @@ fn occluder_proof(
                     let Some(d) = reach.filter(|_| convex) else {
                         return true;
                     };
-                    let span = boxes[k].padded(d).grow(l.position);
+                    let padded = boxes[k].padded(d);
+                    let span = match l.emission.toward() {
+                        // To infinity: the box swept towards the light
+                        // until past every object.
+                        Some(toward) => {
+                            let far = toward * (world + padded.extent().length());
+                            padded.grow(padded.min + far).grow(padded.max + far)
+                        }
+                        None => padded.grow(l.position),
+                    };
                     boxes
                         .iter()
                         .enumerate()

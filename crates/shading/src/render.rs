@@ -403,9 +403,7 @@ impl Integrator<'_> {
         let tested = self.plan.tested_mask(object);
         let mut vis_total = 0.0;
         for (i, light) in scene.lights.iter().enumerate() {
-            let to_light = light.position - p;
-            let d2 = to_light.length_squared();
-            let wi = to_light / d2.sqrt();
+            let (to_light, d2, wi) = light.incidence(p);
             // Lights behind the (geometric) surface contribute nothing; the
             // visibility did no shadow work for them either.
             if ng.dot(wi).is_nan() || ng.dot(wi) <= 0.0 {

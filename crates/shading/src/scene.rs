@@ -73,10 +73,32 @@ pub struct PointLight {
 }
 
 impl PointLight {
+    /// The offset from `p` to the light, its squared length and the unit
+    /// direction to it. A directional light arrives along its one
+    /// direction with no falloff: its offset is that unit vector, its
+    /// squared length 1.
+    #[inline]
+    pub fn incidence(&self, p: Vec3) -> (Vec3, f32, Vec3) {
+        if !self.emission.is_everywhere() {
+            if let Some(toward) = self.emission.toward() {
+                return (toward, 1.0, toward);
+            }
+        }
+        let to_light = self.position - p;
+        let d2 = to_light.length_squared();
+        (to_light, d2, to_light / d2.sqrt())
+    }
+
     /// Where the light shines, in words ("spot along [0, -1, 0], full
     /// within 15 deg, none past 25 deg; range 10"), or `None` for a light
     /// that shines everywhere.
     pub fn reach(&self) -> Option<String> {
+        if let Some(toward) = self.emission.toward() {
+            return Some(format!(
+                "directional, its light travelling along {:.3}",
+                -toward
+            ));
+        }
         let spot = self.emission.spot().map(|s| {
             let (inner, outer) = s.angles();
             format!(
@@ -86,13 +108,25 @@ impl PointLight {
                 round_deg(outer)
             )
         });
-        let range = self.emission.range().map(|r| format!("range {r}"));
+        let range = self
+            .emission
+            .range()
+            .map(|r| format!("range {}", short_number(r)));
         match (spot, range) {
             (None, None) => None,
             (Some(s), None) => Some(s),
             (None, Some(r)) => Some(r),
             (Some(s), Some(r)) => Some(format!("{s}; {r}")),
         }
+    }
+}
+
+/// A distance as a file would give it: 8 as `8`, 3.4e38 as `3.4e38`.
+fn short_number(x: f32) -> String {
+    if x != 0.0 && !(1e-3..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 

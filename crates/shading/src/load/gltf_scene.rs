@@ -538,7 +538,6 @@ struct Notes {
     /// Spot lights with an impossible cone or direction, lights with an
     /// impossible range: what was done about each.
     bad_lights: Vec<String>,
-    directional_lights: usize,
     extra_cameras: usize,
     orthographic: usize,
     bad_normals: Vec<String>,
@@ -565,12 +564,6 @@ impl Notes {
         }
         for w in self.bad_lights {
             b.warn(w);
-        }
-        if self.directional_lights > 0 {
-            b.warn(format!(
-                "{} directional lights skipped: only point lights are supported",
-                self.directional_lights
-            ));
         }
         if self.orthographic > 0 {
             b.warn(format!(
@@ -753,9 +746,10 @@ impl Walk<'_, '_> {
 
     /// KHR_lights_punctual intensity is in candela for point and spot
     /// lights; ours is radiant intensity per channel, so it is taken as
-    /// `color * intensity` (docs/scene-format.md). A spot shines down the
+    /// `color * intensity` (docs/scene-format.md); a directional light's
+    /// lux are its irradiance. Spot and directional lights shine down the
     /// node's -Z axis; `range` is not scaled by the node (the extension's
-    /// rule).
+    /// rule) and a directional light has none.
     fn light(&mut self, light: &gltf::khr_lights_punctual::Light, node: &gltf::Node, world: &Mat4) {
         let name = light
             .name()
@@ -764,8 +758,15 @@ impl Walk<'_, '_> {
         let mut emission = Emission::EVERYWHERE;
         match light.kind() {
             Kind::Directional => {
-                self.notes.directional_lights += 1;
-                return;
+                match Emission::directional(world.transform_vector3(Vec3::NEG_Z)) {
+                    Ok(sun) => emission = sun,
+                    Err(e) => {
+                        self.notes
+                            .bad_lights
+                            .push(format!("light `{name}`: {e}: the light is skipped"));
+                        return;
+                    }
+                }
             }
             Kind::Spot {
                 inner_cone_angle,
@@ -1366,17 +1367,24 @@ fn sampled(texture: Arc<Texture>, sampler: &gltf::texture::Sampler) -> TextureMa
 
 /// A spot light's cone from the file's half-angles (radians). The
 /// extension asks for 0 <= inner < outer <= pi/2; angles outside that are
-/// brought into it, and the second value says how. A direction that the
-/// node's transform collapsed is an error: there is no cone to draw.
+/// brought into it (a NaN outer angle takes the default pi/4), and the
+/// second value says how. A direction that the node's transform
+/// collapsed, or an outer angle <= 0, is an error: there is no cone to
+/// draw.
 fn spot_cone(axis: Vec3, inner: f32, outer: f32) -> Result<(Spot, Option<String>), EmissionError> {
     if let Ok(spot) = Spot::new(axis, inner, outer) {
         return Ok((spot, None));
     }
     let right = std::f32::consts::FRAC_PI_2;
-    let fixed_outer = if outer.is_finite() {
-        outer.clamp(1e-3, right)
-    } else {
+    // A cone of no angle lights nothing: no light to mend.
+    if outer <= 0.0 {
+        return Err(EmissionError::Angles { inner, outer });
+    }
+    // NaN takes the extension's default; anything wider, a right angle.
+    let fixed_outer = if outer.is_nan() {
         std::f32::consts::FRAC_PI_4
+    } else {
+        outer.min(right)
     };
     let fixed_inner = if inner.is_finite() {
         inner.clamp(0.0, fixed_outer)

@@ -150,7 +150,8 @@ fn default_vfov() -> f32 {
 #[serde(deny_unknown_fields)]
 struct LightEntry {
     name: Option<String>,
-    position: [f32; 3],
+    /// Absent for a directional light (`direction` alone).
+    position: Option<[f32; 3]>,
     intensity: Colour,
     /// "auto" (default), "soft", "hard" or "none".
     #[serde(default)]
@@ -329,7 +330,9 @@ fn validate(file: &SceneFile) -> Result<(), String> {
         validate_camera(c)?;
     }
     for (i, l) in file.light.iter().enumerate() {
-        finite3(&format!("light[{i}].position"), l.position)?;
+        if let Some(p) = l.position {
+            finite3(&format!("light[{i}].position"), p)?;
+        }
         colour(&format!("light[{i}].intensity"), l.intensity)?;
         shadow_mode(i, l)?;
         emission(i, l)?;
@@ -577,6 +580,10 @@ impl Xform {
     /// (exact for a uniform scale, which is what a change of units is).
     fn light(&self, l: &PointLight) -> PointLight {
         let mut e = Emission::EVERYWHERE;
+        if let Some(toward) = l.emission.toward() {
+            let travel = self.m.transform_vector3(-toward);
+            e = Emission::directional(travel).unwrap_or(l.emission);
+        }
         if let Some(spot) = l.emission.spot() {
             let (inner, outer) = spot.angles();
             // The linear part of a valid placement keeps a unit axis
@@ -585,7 +592,10 @@ impl Xform {
             e = e.with_spot(Spot::new(axis, inner, outer).unwrap_or(*spot));
         }
         if let Some(range) = l.emission.range() {
-            let scaled = range * self.size;
+            // A range scaled below f32's smallest stays the smallest (it
+            // still lights nothing); one scaled past f32's largest is no
+            // range at all, which is what it was in effect.
+            let scaled = (range * self.size).max(f32::MIN_POSITIVE);
             e = e.with_range(scaled).unwrap_or(e);
         }
         PointLight {
@@ -854,7 +864,8 @@ fn add_mesh(b: &mut SceneBuilder, entry: &MeshEntry, scene: &Scene, xf: &Xform, 
 fn light(i: usize, l: &LightEntry) -> PointLight {
     PointLight {
         name: l.name.clone().unwrap_or_else(|| format!("light {i}")),
-        position: Vec3::from(l.position),
+        // A directional light has no position; it is never read.
+        position: l.position.map_or(Vec3::ZERO, Vec3::from),
         intensity: l.intensity.vec(),
         // Both checked by `validate`.
         emission: emission(i, l).unwrap_or_default(),
@@ -862,9 +873,13 @@ fn light(i: usize, l: &LightEntry) -> PointLight {
     }
 }
 
-/// A light's cone and range; the errors name the key.
+/// A light's cone and range, or that it is directional; the errors name
+/// the key.
 fn emission(i: usize, l: &LightEntry) -> Result<Emission, String> {
     let key = |k: &str| format!("light[{i}].{k}");
+    let Some(position) = l.position else {
+        return directional(i, l);
+    };
     let mut e = Emission::EVERYWHERE;
     let axis = match (l.direction, l.target) {
         (Some(_), Some(_)) => {
@@ -878,7 +893,9 @@ fn emission(i: usize, l: &LightEntry) -> Result<Emission, String> {
         }
         (None, Some(t)) => {
             finite3(&key("target"), t)?;
-            Some((Vec3::from(t) - Vec3::from(l.position), "target"))
+            // In f64: far-apart points overflow an f32 difference.
+            let axis = Vec3::from(t).as_dvec3() - Vec3::from(position).as_dvec3();
+            Some(((axis / axis.length()).as_vec3(), "target"))
         }
         (None, None) => None,
     };
@@ -922,6 +939,32 @@ fn emission(i: usize, l: &LightEntry) -> Result<Emission, String> {
         })?;
     }
     Ok(e)
+}
+
+/// A light without a position: directional, its light travelling along
+/// `direction`; nothing else of a spot applies.
+fn directional(i: usize, l: &LightEntry) -> Result<Emission, String> {
+    let Some(d) = l.direction else {
+        return Err(format!(
+            "light[{i}]: a light needs a `position` (a point or spot light), or only a \
+             `direction` (a directional light)"
+        ));
+    };
+    finite3(&format!("light[{i}].direction"), d)?;
+    let extra = [
+        ("target", l.target.is_some()),
+        ("inner_angle", l.inner_angle.is_some()),
+        ("outer_angle", l.outer_angle.is_some()),
+        ("range", l.range.is_some()),
+    ];
+    if let Some((k, _)) = extra.iter().find(|(_, set)| *set) {
+        return Err(format!(
+            "light[{i}].{k}: a directional light (a `direction` without a `position`) has no cone, \
+             target or range"
+        ));
+    }
+    Emission::directional(Vec3::from(d))
+        .map_err(|_| format!("light[{i}].direction: the direction is zero"))
 }
 
 fn shadow_mode(i: usize, l: &LightEntry) -> Result<ShadowMode, String> {
@@ -1281,5 +1324,43 @@ mod tests {
             let e = light_of(&dir, keys).expect_err(keys);
             assert!(e.contains(needle), "{keys}: {e}");
         }
+    }
+
+    fn sun_of(dir: &TestDir, keys: &str) -> Result<PointLight, String> {
+        let s = load_quad(dir, &format!("[[light]]\nintensity = 1\n{keys}"))?;
+        Ok(s.lights[0].clone())
+    }
+
+    #[test]
+    fn a_direction_without_a_position_is_a_directional_light() {
+        let dir = TestDir::new("sun-keys");
+        let l = sun_of(&dir, "direction = [0, -2, 0]").expect("a sun");
+        assert_eq!(l.emission.toward(), Some(Vec3::Y));
+        assert!(l.emission.spot().is_none() && l.emission.range().is_none());
+        for (keys, needle) in [
+            ("", "light[0]: a light needs a `position` (a point or spot light), or only a `direction`"),
+            ("direction = [0, 0, 0]", "light[0].direction: the direction is zero"),
+            ("direction = [0, -1, 0]\nrange = 3", "light[0].range: a directional light"),
+            ("direction = [0, -1, 0]\nouter_angle = 30", "light[0].outer_angle: a directional light"),
+            ("direction = [0, -1, 0]\ntarget = [0, 0, 0]", "light[0].target: a directional light"),
+            ("direction = [0, -1, inf]", "light[0].direction"),
+        ] {
+            let e = sun_of(&dir, keys).expect_err(keys);
+            assert!(e.contains(needle), "{keys}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_far_target_is_aimed_at_not_mistaken_for_the_position() {
+        let dir = TestDir::new("far-target");
+        // 4e38 apart: the difference overflows f32.
+        let s = load_quad(
+            &dir,
+            "[[light]]\nposition = [2e38, 0, 0]\nintensity = 1\ntarget = [-2e38, 0, 0]",
+        )
+        .expect("aimed far away");
+        let l = &s.lights[0];
+        let axis = l.emission.spot().expect("a spot").axis();
+        assert!((axis - Vec3::NEG_X).length() < 1e-6, "{axis:?}");
     }
 }
