@@ -83,6 +83,17 @@ impl Lights {
     /// of `positions()[i]`, which loops over the lights already hold).
     #[inline]
     pub(crate) fn shines_from(&self, i: usize, position: Vec3, sp: &ShadePoint) -> bool {
+        if self.emission.is_empty() {
+            return sp.n.dot(position - sp.p) > 0.0;
+        }
+        self.shines_from_special(i, position, sp)
+    }
+
+    /// [`Self::shines_from`] for a scene with a spot, ranged or
+    /// directional light, out of line: the common loop stays as small as
+    /// it was before those lights existed (inlined, this cost LMM 1.5 %).
+    #[inline(never)]
+    fn shines_from_special(&self, i: usize, position: Vec3, sp: &ShadePoint) -> bool {
         match self.emission.get(i) {
             None => sp.n.dot(position - sp.p) > 0.0,
             Some(e) => match e.toward() {
@@ -111,8 +122,10 @@ impl Lights {
     pub(crate) fn blocked_from(&self, accel: &dyn Accelerator, origin: Vec3, i: usize) -> bool {
         // A directional light: a ray to infinity, which no light table
         // (made for a segment to a point) answers.
-        if let Some(toward) = self.toward(i) {
-            return accel.occluded(&Ray::new(origin, toward), 0.0, f32::INFINITY);
+        if !self.emission.is_empty() {
+            if let Some(toward) = self.toward(i) {
+                return blocked_towards(accel, origin, toward);
+            }
         }
         let target = self.targets.get(i).copied().unwrap_or(usize::MAX);
         let ray = Ray::segment(origin, self.positions[i]);
@@ -208,6 +221,15 @@ pub fn segment_blocked(accel: &dyn Accelerator, sp: &ShadePoint, target: Vec3) -
 
 /// The far end of every occlusion segment, in units of the segment.
 pub(crate) const SEGMENT_END: f32 = 1.0 - 1e-5;
+
+/// Whether the ray from `origin` towards a directional light is blocked,
+/// out of line and cold so that the point lights' shadow rays keep the
+/// code they had before directional lights existed.
+#[cold]
+#[inline(never)]
+fn blocked_towards(accel: &dyn Accelerator, origin: Vec3, toward: Vec3) -> bool {
+    accel.occluded(&Ray::new(origin, toward), 0.0, f32::INFINITY)
+}
 
 /// Whether the segment from `origin` (already off any surface) to `target`
 /// is blocked, with the same far-end rule as [`segment_blocked`].
