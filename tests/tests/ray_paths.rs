@@ -108,13 +108,15 @@ fn the_shipped_scenes_render_the_same_through_the_bins() {
         "scenes/cornell.toml",
         "scenes/spot.toml",
         "scenes/stage.toml",
+        "scenes/sunlit.toml",
         "scenes/paper/gazebo.toml",
         "scenes/box/Box.glb",
         "scenes/foliage.toml",
     ] {
         light_binned += usize::from(assert_same_image(&job(workspace(scene), (72, 54))));
     }
-    // The cow (twice: under plain and spot lights) has too many triangles
+    // The cow (three times: under plain, spot and directional lights; a
+    // directional light is never binned) has too many triangles
     // for so few pixels to pay for bins,
     // and nothing can shadow the box (the plan proves its light
     // unoccluded), so neither gets them; the foliage's cut-out leaves go
