@@ -244,3 +244,49 @@ fn the_area_light_reference_refuses_a_sun_and_the_limit_takes_it() {
     let (frame, _) = render_with(sun_scene((8, 6)), limit, |_| {});
     assert!(frame.visibility.iter().all(|v| (0.0..=1.0).contains(v)));
 }
+
+/// A closed room with the camera inside and the sun outside: no sunlight
+/// inside under any method. (`ct` once classed every light point that sees
+/// a sun as outside the eye's solids, which an eye inside the room is not:
+/// light points just outside the walls joined the sets along the room's
+/// edges.)
+#[test]
+fn a_sun_outside_a_closed_room_does_not_light_it_from_inside() {
+    let room = || {
+        let mut s = scene(
+            vec![
+                Part::new(
+                    "room",
+                    box_mesh(Vec3::new(-2.0, 0.0, -2.0), Vec3::new(2.0, 3.0, 2.0)),
+                ),
+                Part::new(
+                    "cube",
+                    box_mesh(Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 1.0, 0.5)),
+                ),
+            ],
+            &[(Vec3::ZERO, Vec3::splat(3.0))],
+            CameraSpec {
+                eye: Vec3::new(0.3, 1.5, 1.7),
+                target: Vec3::new(0.0, 1.0, -1.0),
+                up: Vec3::Y,
+                vfov_deg: 70.0,
+            },
+            (40, 30),
+        );
+        s.lights[0].emission =
+            Emission::directional(Vec3::new(0.3, -1.0, 0.2)).expect("a direction");
+        s
+    };
+    for local in [LocalVisibility::Ct, LocalVisibility::Ot] {
+        for ki in [2.0, 3.0] {
+            let (frame, _) = render_with(room(), lmm(40, ki, local), |_| {});
+            let lit = frame.visibility.iter().filter(|&&v| v > 0.0).count();
+            assert_eq!(
+                lit, 0,
+                "{local:?} kI {ki}: {lit} pixels see the sun through the walls"
+            );
+        }
+    }
+    let (frame, _) = render_with(room(), Method::Rt, |_| {});
+    assert!(frame.visibility.iter().all(|&v| v == 0.0));
+}

@@ -62,7 +62,7 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
                     let (inner, outer) = s.angles();
                     json!({"direction": s.axis().to_array(), "inner_deg": inner.to_degrees(), "outer_deg": outer.to_degrees()})
                 });
-                json!({"name": l.name, "position": l.position.to_array(), "intensity": l.intensity.to_array(), "spot": spot, "range": l.emission.range(), "directional": l.emission.toward().map(|t| (-t).to_array())})
+                json!({"name": l.name, "position": l.emission.toward().is_none().then(|| l.position.to_array()), "intensity": l.intensity.to_array(), "spot": spot, "range": l.emission.range(), "directional": l.emission.toward().map(|t| (-t).to_array())})
             })
             .collect();
         let v = json!({
@@ -112,10 +112,16 @@ pub fn run(args: &InfoArgs, out: &mut impl Write) -> anyhow::Result<()> {
     }
     for l in &scene.lights {
         let reach = l.reach().map_or_else(String::new, |r| format!(", {r}"));
+        // A directional light's position is never read: not shown.
+        let at = if l.emission.toward().is_some() {
+            String::new()
+        } else {
+            format!("position {}, ", l.position)
+        };
         writeln!(
             out,
-            "light    {}: position {}, intensity {}{reach}",
-            l.name, l.position, l.intensity
+            "light    {}: {at}intensity {}{reach}",
+            l.name, l.intensity
         )?;
     }
     writeln!(

@@ -865,3 +865,28 @@ fn info_and_the_plan_show_a_spot_lights_cone_and_range() {
     assert_eq!(v["lights"][0]["range"], 8.0);
     assert!(v["lights"][1]["spot"].is_null() && v["lights"][1]["range"].is_null());
 }
+
+/// A directional light is shown by its direction, with no position.
+#[test]
+fn info_shows_a_directional_light_by_its_direction() {
+    let o = lmm(&["info", "scenes/sunlit.toml"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    let sun = out
+        .lines()
+        .find(|l| l.starts_with("light    sun:"))
+        .expect("the sun's line");
+    assert!(!sun.contains("position"), "{sun}");
+    assert!(
+        sun.contains("directional, its light travelling along [0.391, -0.869, 0.304]"),
+        "{sun}"
+    );
+    let o = lmm(&["info", "scenes/sunlit.toml", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(v["lights"][0]["position"].is_null());
+    let d = v["lights"][0]["directional"]
+        .as_array()
+        .expect("a direction");
+    assert!((d[1].as_f64().expect("y") + 0.869).abs() < 1e-3, "{d:?}");
+    assert!(v["lights"][1]["directional"].is_null() && v["lights"][1]["position"].is_array());
+}

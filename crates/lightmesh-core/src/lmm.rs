@@ -1270,9 +1270,10 @@ fn closed_winding_near(ct: &CtSupport, tris: &[[Vec3; 3]], a: Vec3, b: Vec3) -> 
 /// point's shadow segment that is not tested (the last `1 - SEGMENT_END`
 /// of its length, up to the farthest light point) and the rounding there.
 /// Only lights whose bit is in the flag word (the first `32 - FLAG_BITS`)
-/// take part. A directional light is outside: a ray to infinity from
-/// inside a closed object meets its surface, so a light point that sees
-/// such a light is outside every one.
+/// take part. A directional light is at infinity: its class is that of
+/// the far points (beyond every triangle) relative to the viewpoint, which
+/// is "outside" only when the eye is outside every closed object (an eye
+/// in a closed room sees light points outside it as inside).
 fn light_classes(
     accel: &dyn Accelerator,
     ct: &CtSupport,
@@ -1284,9 +1285,21 @@ fn light_classes(
     let (lo, hi) = (lattice.origin(), lattice.point([nx - 1, ny - 1, nz - 1]));
     let v = ct.viewpoint;
     let (mut outside, mut inside) = (0, 0);
+    // A directional light lies beyond every triangle, as the far points
+    // do: its class is theirs, decided when both routes agree.
+    let far_class = {
+        let [a, b] = ct.far;
+        let direct = closed_winding(accel, ct, a, v);
+        (closed_winding(accel, ct, b, v) == direct).then_some(direct)
+    };
     for (i, &light) in lights.positions().iter().enumerate().take(32 - FLAG_BITS) {
         if lights.toward(i).is_some() {
-            outside |= 1 << (FLAG_BITS + i);
+            let bit = 1 << (FLAG_BITS + i);
+            match far_class {
+                Some(w) if w.is_zero() => outside |= bit,
+                Some(_) => inside |= bit,
+                None => {}
+            }
             continue;
         }
         let reach = (light - lo).abs().max((light - hi).abs()).length();
@@ -1977,8 +1990,9 @@ mod tests {
         let bit = |i: usize| 1u32 << (FLAG_BITS + i);
         assert_eq!(outside, bit(1), "{outside:#b}");
         assert_eq!(inside, bit(2), "{inside:#b}");
-        // The same three as directional lights: all outside, whatever
-        // their nominal positions (one lies inside the slab).
+        // The same three as directional lights: all in the far points'
+        // class, outside from this eye, whatever their nominal positions
+        // (one lies inside the slab).
         let suns = Lights::new(lights.to_vec()).with_emission(vec![
             crate::Emission::directional(
                 Vec3::NEG_Y
