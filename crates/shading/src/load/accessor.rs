@@ -32,13 +32,7 @@ pub(crate) fn read_vec3(
     acc: &gltf::Accessor,
     buffers: &[&[u8]],
 ) -> Result<Vec<Vec3>, AccessorError> {
-    if acc.dimensions() != Dimensions::Vec3 {
-        return fail(acc, format!("expected VEC3, found {:?}", acc.dimensions()));
-    }
-    Ok(read_quantized::<3>(acc, buffers)?
-        .into_iter()
-        .map(Vec3::from_array)
-        .collect())
+    read_vectors(acc, buffers, (Dimensions::Vec3, "VEC3"), Vec3::from_array)
 }
 
 /// A VEC2 accessor (`TEXCOORD_n`): floats, normalized unsigned bytes or
@@ -48,12 +42,26 @@ pub(crate) fn read_vec2(
     acc: &gltf::Accessor,
     buffers: &[&[u8]],
 ) -> Result<Vec<Vec2>, AccessorError> {
-    if acc.dimensions() != Dimensions::Vec2 {
-        return fail(acc, format!("expected VEC2, found {:?}", acc.dimensions()));
+    read_vectors(acc, buffers, (Dimensions::Vec2, "VEC2"), Vec2::from_array)
+}
+
+/// [`read_quantized`] elements of `dims` (and its glTF name) made into
+/// vectors.
+fn read_vectors<const N: usize, T>(
+    acc: &gltf::Accessor,
+    buffers: &[&[u8]],
+    (dims, name): (Dimensions, &str),
+    vector: fn([f32; N]) -> T,
+) -> Result<Vec<T>, AccessorError> {
+    if acc.dimensions() != dims {
+        return fail(
+            acc,
+            format!("expected {name}, found {:?}", acc.dimensions()),
+        );
     }
-    Ok(read_quantized::<2>(acc, buffers)?
+    Ok(read_quantized::<N>(acc, buffers)?
         .into_iter()
-        .map(Vec2::from_array)
+        .map(vector)
         .collect())
 }
 
