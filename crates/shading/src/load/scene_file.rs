@@ -46,6 +46,7 @@ struct SceneFile {
 struct MeshEntry {
     file: PathBuf,
     name: Option<String>,
+    #[serde(default, deserialize_with = "some_triple")]
     translate: Option<[f32; 3]>,
     rotate: Option<Rotate>,
     scale: Option<Scale>,
@@ -99,6 +100,7 @@ impl<'de> serde::de::Visitor<'de> for RotateVisitor {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct AxisAngle {
+    #[serde(deserialize_with = "triple")]
     axis: [f32; 3],
     angle: f32,
 }
@@ -107,7 +109,7 @@ struct AxisAngle {
 #[serde(untagged, expecting = "one number, or three numbers [x, y, z]")]
 enum Scale {
     Uniform(f32),
-    PerAxis([f32; 3]),
+    PerAxis(#[serde(deserialize_with = "triple")] [f32; 3]),
 }
 
 /// An RGB triple, or one number for grey.
@@ -115,7 +117,7 @@ enum Scale {
 #[serde(untagged, expecting = "one number (grey), or three numbers [r, g, b]")]
 enum Colour {
     Grey(f32),
-    Rgb([f32; 3]),
+    Rgb(#[serde(deserialize_with = "triple")] [f32; 3]),
 }
 
 impl Colour {
@@ -130,12 +132,27 @@ impl Colour {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CameraTable {
+    #[serde(deserialize_with = "triple")]
     eye: [f32; 3],
+    #[serde(deserialize_with = "triple")]
     target: [f32; 3],
-    #[serde(default = "default_up")]
+    #[serde(default = "default_up", deserialize_with = "triple")]
     up: [f32; 3],
     #[serde(default = "default_vfov")]
     vfov: f32,
+}
+
+/// Exactly three numbers. serde's array reader takes the first three and
+/// TOML lets the rest go, so `[1, 0, 0, 5]` would read as `[1, 0, 0]`.
+fn triple<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f32; 3], D::Error> {
+    let v = Vec::<f32>::deserialize(d)?;
+    <[f32; 3]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::invalid_length(v.len(), &"three numbers [x, y, z]"))
+}
+
+/// [`triple`] for an optional key.
+fn some_triple<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f32; 3]>, D::Error> {
+    triple(d).map(Some)
 }
 
 fn default_up() -> [f32; 3] {
@@ -151,13 +168,16 @@ fn default_vfov() -> f32 {
 struct LightEntry {
     name: Option<String>,
     /// Absent for a directional light (`direction` alone).
+    #[serde(default, deserialize_with = "some_triple")]
     position: Option<[f32; 3]>,
     intensity: Colour,
     /// "auto" (default), "soft", "hard" or "none".
     #[serde(default)]
     shadow: Option<String>,
     /// A spot light: the axis it shines along, or a point it aims at.
+    #[serde(default, deserialize_with = "some_triple")]
     direction: Option<[f32; 3]>,
+    #[serde(default, deserialize_with = "some_triple")]
     target: Option<[f32; 3]>,
     /// A spot's half-angles in degrees: full intensity within the inner,
     /// none past the outer (default 0 and 45, as glTF's).
@@ -1362,5 +1382,44 @@ mod tests {
         let l = &s.lights[0];
         let axis = l.emission.spot().expect("a spot").axis();
         assert!((axis - Vec3::NEG_X).length() < 1e-6, "{axis:?}");
+    }
+
+    #[test]
+    fn three_number_keys_take_exactly_three() {
+        let dir = TestDir::new("triples");
+        for (text, needle) in [
+            (
+                "[[light]]\nposition = [0, 0, 4, 9]\nintensity = 1",
+                "invalid length 4, expected three numbers",
+            ),
+            (
+                "[[light]]\nposition = [0, 0]\nintensity = 1",
+                "invalid length 2, expected three numbers",
+            ),
+            (
+                "[[light]]\nposition = [0, 0, 4]\nintensity = 1\ndirection = [0, -1, 0, 0]",
+                "invalid length 4",
+            ),
+            (
+                "[[light]]\nposition = [0, 0, 4]\nintensity = [1, 1, 1, 1]",
+                "one number (grey), or three numbers",
+            ),
+            (
+                "[camera]\neye = [0, 0, 4, 1]\ntarget = [0, 0, 0]",
+                "invalid length 4",
+            ),
+            (
+                "[camera]\neye = [0, 0, 4]\ntarget = [0, 0, 0]\nup = [0, 1]",
+                "invalid length 2",
+            ),
+        ] {
+            let e = load_quad(&dir, text).expect_err(text);
+            assert!(e.contains(needle), "{text}: {e}");
+        }
+        let e = load_quad(&dir, "translate = [1, 2, 3, 4]").expect_err("translate");
+        assert!(e.contains("invalid length 4"), "{e}");
+        let e = load_quad(&dir, "scale = [1, 2, 3, 4]").expect_err("scale");
+        assert!(e.contains("one number, or three numbers"), "{e}");
+        assert!(load_quad(&dir, "translate = [1, 2, 3]\nscale = [1, 2, 3]").is_ok());
     }
 }
