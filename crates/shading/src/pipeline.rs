@@ -381,8 +381,16 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
             }
         })?;
     // Every shadow ray ends at a light; the visibility code names it by
-    // its index in this order.
-    let lights: Vec<Vec3> = scene.lights.iter().map(|l| l.position).collect();
+    // its index in this order. A directional light's rays end at no point:
+    // its place holds NaN, for which no accelerator builds a table.
+    let lights: Vec<Vec3> = scene
+        .lights
+        .iter()
+        .map(|l| match l.emission.toward() {
+            Some(_) => Vec3::NAN,
+            None => l.position,
+        })
+        .collect();
     let region = job
         .region
         .unwrap_or(Region::full(scene.settings.width, scene.settings.height));
