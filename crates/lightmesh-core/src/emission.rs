@@ -232,8 +232,11 @@ impl Emission {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
     use std::f32::consts::FRAC_PI_4;
+
+    use super::*;
 
     fn spot(inner_deg: f32, outer_deg: f32) -> Emission {
         let s = Spot::new(Vec3::NEG_Y, inner_deg.to_radians(), outer_deg.to_radians());
@@ -305,13 +308,8 @@ mod tests {
     #[test]
     fn a_ball_is_reached_if_any_of_its_points_is() {
         let e = spot(20.0, 40.0).with_range(10.0).expect("valid");
-        let mut rng = 0x2545_f491_4f6c_dd1du64;
-        let mut unit = || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            (rng >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rng = Pcg64::seed_from_u64(25);
+        let mut unit = || rng.gen::<f32>();
         let (mut refused, mut lit) = (0, 0);
         for _ in 0..2000 {
             let centre = Vec3::new(unit() - 0.5, -unit(), unit() - 0.5) * 24.0;
