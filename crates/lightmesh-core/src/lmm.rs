@@ -1286,12 +1286,16 @@ fn light_classes(
     let v = ct.viewpoint;
     let (mut outside, mut inside) = (0, 0);
     // A directional light lies beyond every triangle, as the far points
-    // do: its class is theirs, decided when both routes agree.
-    let far_class = {
-        let [a, b] = ct.far;
-        let direct = closed_winding(accel, ct, a, v);
-        (closed_winding(accel, ct, b, v) == direct).then_some(direct)
-    };
+    // do: its class is theirs, decided when both routes agree (and only
+    // cast when the scene has such a light).
+    let directional = (0..lights.len()).any(|i| lights.toward(i).is_some());
+    let far_class = directional
+        .then(|| {
+            let [a, b] = ct.far;
+            let direct = closed_winding(accel, ct, a, v);
+            (closed_winding(accel, ct, b, v) == direct).then_some(direct)
+        })
+        .flatten();
     for (i, &light) in lights.positions().iter().enumerate().take(32 - FLAG_BITS) {
         if lights.toward(i).is_some() {
             let bit = 1 << (FLAG_BITS + i);
