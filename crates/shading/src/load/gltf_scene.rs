@@ -774,11 +774,12 @@ impl Walk<'_, '_> {
             } => {
                 let axis = world.transform_vector3(Vec3::NEG_Z);
                 match spot_cone(axis, inner_cone_angle, outer_cone_angle) {
-                    Ok((spot, None)) => emission = emission.with_spot(spot),
-                    Ok((spot, Some(fixed))) => {
-                        self.notes
-                            .bad_lights
-                            .push(format!("light `{name}`: {fixed}"));
+                    Ok((spot, fixed)) => {
+                        if let Some(fixed) = fixed {
+                            self.notes
+                                .bad_lights
+                                .push(format!("light `{name}`: {fixed}"));
+                        }
                         emission = emission.with_spot(spot);
                     }
                     Err(e) => {
