@@ -140,18 +140,24 @@ const LIGHT_POINT_RAYS_AHEAD: u64 = 2;
 /// after [`LIGHT_POINT_RAYS_PER_TRIANGLE`]. A soft light's rays that do
 /// not end at it (area samples) never count. A light the plan proved
 /// unoccluded on every object is never asked, so never binned.
-fn lights_to_bin(job: &RenderJob, scene: &Scene, plan: &EffectsPlan, rays: u64) -> Vec<Binning> {
+fn lights_to_bin(
+    job: &RenderJob,
+    plan: &EffectsPlan,
+    targets: &[Vec3],
+    rays: u64,
+    tris: usize,
+) -> Vec<Binning> {
     let bins = job.shadow_rays == ShadowRays::LightBins;
-    let tris = scene.triangles.len() as u64;
+    let tris = tris as u64;
     let objects = plan.may_be_shadowed.len();
     plan.shadows
         .iter()
         .enumerate()
         .map(|(i, &mode)| match mode {
             _ if !(0..objects).any(|o| plan.needs_test(o, i)) => Binning::Never,
-            // Bins hold segments to a point; a directional light's rays
-            // run to infinity and go through the accelerator.
-            _ if scene.lights[i].emission.toward().is_some() => Binning::Never,
+            // Bins hold segments to a point: a light with no point (NaN,
+            // a directional light) gets none.
+            _ if !targets[i].is_finite() => Binning::Never,
             ShadowMode::Hard if bins && rays >= LIGHT_BIN_RAYS_PER_TRIANGLE * tris => Binning::Now,
             ShadowMode::Soft if bins => Binning::After {
                 asked: LIGHT_POINT_RAYS_PER_TRIANGLE * tris,
@@ -396,7 +402,7 @@ pub fn prepare_scene(mut scene: Scene, job: &RenderJob) -> Result<Prepared, Pipe
         .unwrap_or(Region::full(scene.settings.width, scene.settings.height));
     let rays =
         u64::from(region.width()) * u64::from(region.height()) * u64::from(scene.settings.spp);
-    let binned = lights_to_bin(job, &scene, &plan, rays);
+    let binned = lights_to_bin(job, &plan, &lights, rays, scene.triangles.len());
     let work = Arc::new(WorkProgress::default());
     if binned.iter().any(|&b| b != Binning::Never) {
         let tiles = (((rays / 24) as f64).sqrt() as u32).clamp(8, LIGHT_FACE_TILES);
